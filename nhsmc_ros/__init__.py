@@ -1,0 +1,3 @@
+"""nhsmc_ros: robust sliding-mode trajectory tracking for nonholonomic mechanical systems."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,16 @@
+"""Pure core (numpy, no rclpy): systems, law (14), plant, references, simulation, metrics."""
+
+from .controller import ControllerGains, ControlStep, NonFiniteInput, SlidingModeController
+from .disturbances import Disturbance
+from .metrics import compute_metrics, result_metrics
+from .plant import Plant
+from .references import Reference, ReferenceSample, make_reference
+from .simulation import SimulationResult, simulate
+from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot, make_system
+
+__all__ = [
+    "ControlStep", "ControllerGains", "DifferentialDriveRobot", "Disturbance", "NonFiniteInput",
+    "NonholonomicSystem", "Plant", "Reference", "ReferenceSample", "SimulationResult",
+    "SlidingModeController", "WheeledMobileRobot", "compute_metrics", "make_reference",
+    "make_system", "result_metrics", "simulate",
+]

@@ -1,0 +1,322 @@
+"""Parameters of a scenario: one flat table of dotted names shared by the CLI and the ROS nodes.
+
+A YAML file may hold the names flat (`controller.k: [10, 10]`), nested
+(`controller: {k: [10, 10]}`), or as a ROS 2 parameter file (`smc_node: {ros__parameters: ...}`);
+in the last form `system.*` of a node whose name contains "plant" is the true plant
+(`plant.system.*`), so `nhsmc simulate --params config/paper.yaml` reads the nodes' own file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from .controller import EPS_MODES, ETA_MODES, SWITCHING, ControllerGains
+from .disturbances import KINDS as DISTURBANCE_KINDS
+from .disturbances import Disturbance
+from .plant import METHODS
+from .references import KINDS as REFERENCE_KINDS
+from .references import Reference, make_reference
+from .systems import SYSTEMS, NonholonomicSystem, make_system
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    description: str
+    choices: tuple[str, ...] = ()
+    min_value: float | None = None
+    max_value: float | None = None
+
+
+INF = math.inf
+
+CONTROLLER_PARAMS = (
+    ParamSpec("controller.lambda", [4.0, 4.0],
+              "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
+    ParamSpec("controller.k", [10.0, 10.0], "K of (14): p diagonal or p*p row-major, pos. def."),
+    ParamSpec("controller.k_d", [2.0, 2.0], "K_d of (14): p diagonal or p*p, pos. def."),
+    ParamSpec("controller.eta_mode", "constant", "upper bound eta: constant or Lemma 1",
+              ETA_MODES),
+    ParamSpec("controller.eta", 5.0, "constant eta (Section IV: 5)", min_value=0.0),
+    ParamSpec("controller.bbar", [0.0, 0.0, 0.0, 0.0],
+              "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
+    ParamSpec("controller.eps_mode", "exponential", "eps(t): constant or eps0 exp(-decay t)",
+              EPS_MODES),
+    ParamSpec("controller.eps0", 0.5, "eps(0) > 0 of (14)", min_value=1e-12),
+    ParamSpec("controller.eps_decay", 0.1, "decay rate of eps(t) in 1/s", min_value=0.0),
+    ParamSpec("controller.switching", "sign", "switching function of the K_d term", SWITCHING),
+    ParamSpec("controller.boundary_layer", 0.05,
+              "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
+    ParamSpec("controller.torque_limit", [INF, INF],
+              "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator"),
+)
+
+PLANT_PARAMS = (
+    ParamSpec("plant.method", "auto", "integration form (auto = fast path for wmr)", METHODS),
+    ParamSpec("plant.substeps", 1, "RK4 substeps per integration period", min_value=1,
+              max_value=1000),
+    ParamSpec("plant.q0", [], "initial generalized coordinates q(0) (empty = zeros)"),
+    ParamSpec("plant.qd0", [], "initial velocities q'(0) with A q' = 0 (empty = zeros)"),
+    ParamSpec("plant.disturbance.type", "paper", "d(t) of (1)", DISTURBANCE_KINDS),
+    ParamSpec("plant.disturbance.value", [], "constant d (n values)"),
+    ParamSpec("plant.disturbance.amplitude", [], "sinusoid amplitude (n values)"),
+    ParamSpec("plant.disturbance.frequency", 1.0, "sinusoid frequency in Hz"),
+    ParamSpec("plant.disturbance.phase", 0.0, "sinusoid phase in rad"),
+    ParamSpec("plant.disturbance.std", 0.1, "random: RMS per coordinate", min_value=0.0),
+    ParamSpec("plant.disturbance.cutoff", 5.0, "random: band limit in Hz", min_value=1e-9),
+    ParamSpec("plant.disturbance.seed", 0, "random: seed"),
+)
+
+REFERENCE_PARAMS = (
+    ParamSpec("reference.type", "paper", "z_d generator", REFERENCE_KINDS),
+    ParamSpec("reference.value", [], "constant: z_d (p values)"),
+    ParamSpec("reference.amplitude", [], "sinusoid: amplitude per output (1 or p values)"),
+    ParamSpec("reference.frequency", [0.1], "sinusoid/circle/figure8: frequency in Hz"),
+    ParamSpec("reference.phase", [], "sinusoid: phase per output in rad"),
+    ParamSpec("reference.offset", [], "sinusoid: offset per output"),
+    ParamSpec("reference.radius", 1.0, "circle/figure8: radius"),
+    ParamSpec("reference.center", [0.0, 0.0], "circle/figure8: center"),
+    ParamSpec("reference.times", [], "spline: waypoint times in s"),
+    ParamSpec("reference.waypoints", [], "spline: row-major waypoints (p per time)"),
+    ParamSpec("reference.degree", 5, "spline degree: 5 (C4) or 3 (C2)"),
+    ParamSpec("reference.file", "", "csv: file with columns t, z..., [z_dot...], [z_ddot...]"),
+)
+
+RUN_PARAMS = (
+    ParamSpec("simulation.duration", 10.0, "run length in s", min_value=1e-6),
+    ParamSpec("simulation.rate", 1000.0, "control rate in Hz (zero-order hold)", min_value=1e-3),
+    ParamSpec("metrics.threshold", 0.05, "||s|| threshold of reaching_time_s", min_value=0.0),
+    ParamSpec("metrics.settle_s", 1.0, "start of the after-settle window in s", min_value=0.0),
+)
+
+
+SYSTEM_PRESETS: dict[str, dict[str, Any]] = {
+    "wmr": {},
+    "diffdrive": {
+        "reference.type": "sinusoid",
+        "reference.amplitude": [6.0, 3.0],
+        "reference.frequency": [0.25, 0.25],
+        "controller.k": [5.0, 5.0],
+        "controller.switching": "saturation",
+        "controller.boundary_layer": 0.5,
+        "controller.eps_mode": "constant",
+        "controller.eps0": 2.0,
+        "controller.torque_limit": [20.0, 20.0],
+    },
+}
+"""Defaults that differ by system (the Section IV values are the spec defaults)."""
+
+
+def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, ...]:
+    """Physical parameters of a built-in system, with that system's defaults (SI units)."""
+    cls = SYSTEMS.get(kind)
+    if cls is None:
+        raise ValueError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}")
+    units = {"mass": "kg", "inertia": "kg m^2", "wheel_mass": "kg", "wheel_inertia": "kg m^2",
+             "wheel_inertia_diameter": "kg m^2", "half_axle": "m", "wheel_radius": "m",
+             "com_offset": "m"}
+    return tuple(ParamSpec(prefix + f.name, float(f.default), f"{kind} {f.name} in {units[f.name]}")
+                 for f in dataclasses.fields(cls))
+
+
+SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class", tuple(SYSTEMS))
+
+
+def all_specs(kind: str) -> dict[str, ParamSpec]:
+    specs = [SYSTEM_TYPE, *system_param_specs(kind), *system_param_specs(kind, "plant.system."),
+             *CONTROLLER_PARAMS, *PLANT_PARAMS, *REFERENCE_PARAMS, *RUN_PARAMS]
+    return {s.name: s for s in specs}
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def load_params_file(path: str | Path) -> dict[str, Any]:
+    """Flat parameters from a YAML file (flat, nested, or a ROS 2 parameter file)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path} is not valid YAML: {exc}".replace("\n", " ")) from None
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{path}: top level must be a mapping, got {type(data).__name__}")
+    if any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
+        merged: dict[str, Any] = {}
+        for node, section in data.items():
+            if not (isinstance(section, Mapping) and isinstance(section.get("ros__parameters"),
+                                                                 Mapping)):
+                continue
+            params = flatten(section["ros__parameters"])
+            if "plant" in str(node):
+                params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
+                          for k, v in params.items()}
+            merged.update({k: v for k, v in params.items() if k in _ALL_NAMES or
+                           k.startswith(("system.", "plant.system."))})
+        return merged
+    return flatten(data)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a closed-loop run needs, validated."""
+
+    model: NonholonomicSystem
+    truth: NonholonomicSystem
+    gains: ControllerGains
+    disturbance: Disturbance
+    plant_method: str
+    substeps: int
+    q0: np.ndarray
+    qd0: np.ndarray
+    reference: Reference
+    duration: float
+    rate: float
+    threshold: float
+    settle_s: float
+
+
+def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any]:
+    """Defaults merged with `params`, every value checked against its spec."""
+    kind = kind or str(params.get("system.type", SYSTEM_TYPE.default))
+    specs = all_specs(kind)
+    unknown = sorted(set(params) - set(specs))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {unknown} for system {kind!r}")
+    if kind not in SYSTEMS:
+        raise ValueError(f"system.type must be one of {tuple(SYSTEMS)}, got {kind!r}")
+    values = {name: spec.default for name, spec in specs.items()}
+    values.update(SYSTEM_PRESETS[kind])
+    values["system.type"] = kind
+    for name, value in params.items():
+        if name != "system.type":
+            values[name] = check_value(specs[name], value)
+    return values
+
+
+def check_value(spec: ParamSpec, value: Any) -> Any:
+    """value converted to the type of spec.default, or ValueError naming the parameter."""
+    default = spec.default
+    name = spec.name
+    if isinstance(default, list):
+        if not isinstance(value, (list, tuple, np.ndarray)):
+            value = [value]
+        try:
+            out = [float(v) for v in value]
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a list of numbers, got {value!r}") from None
+        if any(math.isnan(v) for v in out):
+            raise ValueError(f"{name} must not contain NaN, got {out}")
+        return out
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ValueError(f"{name} must be a string, got {value!r}")
+        if spec.choices and value not in spec.choices:
+            raise ValueError(f"{name} must be one of {spec.choices}, got {value!r}")
+        return value
+    if isinstance(default, bool) or isinstance(value, bool):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if isinstance(default, int):
+        if not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        value = int(value)
+    else:
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number, got {value!r}") from None
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+    if spec.min_value is not None and value < spec.min_value:
+        raise ValueError(f"{name} must be >= {spec.min_value}, got {value!r}")
+    if spec.max_value is not None and value > spec.max_value:
+        raise ValueError(f"{name} must be <= {spec.max_value}, got {value!r}")
+    return value
+
+
+def build_system(values: Mapping[str, Any], prefix: str = "system.") -> NonholonomicSystem:
+    kind = values["system.type"]
+    fields = {s.name[len(prefix):]: values[s.name] for s in system_param_specs(kind, prefix)}
+    return make_system(kind, **fields)
+
+
+def build_gains(values: Mapping[str, Any]) -> ControllerGains:
+    limit = values["controller.torque_limit"]
+    return ControllerGains(
+        lambda_=values["controller.lambda"], k=values["controller.k"],
+        k_d=values["controller.k_d"], eta_mode=values["controller.eta_mode"],
+        eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),  # type: ignore[arg-type]
+        eps_mode=values["controller.eps_mode"], eps0=values["controller.eps0"],
+        eps_decay=values["controller.eps_decay"], switching=values["controller.switching"],
+        boundary_layer=values["controller.boundary_layer"],
+        torque_limit=limit if limit else INF)
+
+
+def build_disturbance(values: Mapping[str, Any], n: int) -> Disturbance:
+    v = "plant.disturbance."
+    return Disturbance(n, values[v + "type"], tuple(values[v + "value"]),
+                       tuple(values[v + "amplitude"]), values[v + "frequency"],
+                       values[v + "phase"], values[v + "std"], values[v + "cutoff"],
+                       values[v + "seed"])
+
+
+def build_reference(values: Mapping[str, Any], system: NonholonomicSystem) -> Reference:
+    r = "reference."
+    freq = values[r + "frequency"]
+    kind = values[r + "type"]
+    kw: dict[str, Any] = {
+        "value": values[r + "value"], "amplitude": values[r + "amplitude"],
+        "phase": values[r + "phase"], "offset": values[r + "offset"],
+        "radius": values[r + "radius"], "center": values[r + "center"],
+        "times": values[r + "times"], "waypoints": values[r + "waypoints"],
+        "degree": values[r + "degree"], "file": values[r + "file"],
+        "frequency": freq if kind == "sinusoid" else (freq[0] if freq else 0.1),
+    }
+    return make_reference(kind, system.p, system.output_names, **kw)
+
+
+def initial_state(values: Mapping[str, Any], n: int) -> tuple[np.ndarray, np.ndarray]:
+    q0 = np.array(values["plant.q0"] or [0.0] * n, float)
+    qd0 = np.array(values["plant.qd0"] or [0.0] * n, float)
+    if q0.size != n or qd0.size != n:
+        raise ValueError(f"plant.q0 and plant.qd0 need {n} values (got {q0.size}, {qd0.size})")
+    return q0, qd0
+
+
+def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> Scenario:
+    """Validated Scenario from flat parameters; ValueError with the reason otherwise."""
+    values = resolve(params, kind)
+    model = build_system(values)
+    for name in list(values):
+        if name.startswith("system.") and "plant." + name not in params:
+            values["plant." + name] = values[name]
+    truth = build_system(values, "plant.system.")
+    gains = build_gains(values).validated(model.p, model.r)
+    q0, qd0 = initial_state(values, model.n)
+    return Scenario(model, truth, gains, build_disturbance(values, model.n),
+                    values["plant.method"], values["plant.substeps"], q0, qd0,
+                    build_reference(values, model), values["simulation.duration"],
+                    values["simulation.rate"], values["metrics.threshold"],
+                    values["metrics.settle_s"])
+
+
+_ALL_NAMES = set(all_specs("wmr")) | set(all_specs("diffdrive"))

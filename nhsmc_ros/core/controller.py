@@ -1,0 +1,265 @@
+"""The sliding-mode law (14) for any system of the class.
+
+    Ebar(q) tau = -K s - s eta^2 / (||s|| eta + eps(t)) - K_d sw(s)                    (14)
+
+with e = z - z_d (8), z_r' = z_d' - Lambda e (9), s = e' + Lambda e (10), eta the upper bound of
+Lemma 1 (or a constant, as in Section IV) and sw the switching function (the paper's sign, or a
+boundary-layer saturation / tanh).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from .systems import Array, NonholonomicSystem, WheeledMobileRobot
+
+SWITCHING = ("sign", "saturation", "tanh")
+ETA_MODES = ("constant", "lemma1")
+EPS_MODES = ("constant", "exponential")
+
+
+class ControlStep(NamedTuple):
+    """One evaluation of law (14): the torque and its diagnostics."""
+
+    tau: Array
+    e: Array
+    e_dot: Array
+    s: Array
+    u: Array
+    eta: float
+    saturated: bool
+
+
+class NonFiniteInput(ValueError):
+    """Raised when a state or reference given to the controller is not finite."""
+
+
+def as_gain_matrix(value, p: int, name: str) -> Array:
+    """A p x p symmetric positive-definite gain from a scalar, p diagonal entries or p*p entries."""
+    arr = np.asarray(value, dtype=float).ravel()
+    if arr.size == 1:
+        mat = np.eye(p) * arr[0]
+    elif arr.size == p:
+        mat = np.diag(arr)
+    elif arr.size == p * p:
+        mat = arr.reshape(p, p)
+    else:
+        raise ValueError(f"{name} needs 1, {p} (diagonal) or {p * p} (row-major) values, "
+                         f"got {arr.size}")
+    if not np.all(np.isfinite(mat)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if not np.allclose(mat, mat.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(mat).max())):
+        raise ValueError(f"{name} must be symmetric, got {mat.tolist()}")
+    eig = np.linalg.eigvalsh(mat)
+    if eig.min() <= 0.0:
+        raise ValueError(f"{name} must be positive definite (eigenvalues {eig.tolist()})")
+    return mat
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Tuning of law (14). Defaults are the paper's Section IV values with a decaying eps."""
+
+    lambda_: Array | list[float] | float = field(default_factory=lambda: [4.0, 4.0])
+    k: Array | list[float] | float = field(default_factory=lambda: [10.0, 10.0])
+    k_d: Array | list[float] | float = field(default_factory=lambda: [2.0, 2.0])
+    eta_mode: str = "constant"
+    eta: float = 5.0
+    bbar: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    eps_mode: str = "exponential"
+    eps0: float = 0.5
+    eps_decay: float = 0.1
+    switching: str = "sign"
+    boundary_layer: float = 0.05
+    torque_limit: Array | list[float] | float = math.inf
+
+    def validated(self, p: int, r: int) -> "ControllerGains":
+        """Checked copy with gains as p x p matrices and torque limits as r values."""
+        lam = as_gain_matrix(self.lambda_, p, "lambda_")
+        k = as_gain_matrix(self.k, p, "k")
+        k_d = as_gain_matrix(self.k_d, p, "k_d")
+        if self.eta_mode not in ETA_MODES:
+            raise ValueError(f"eta_mode must be one of {ETA_MODES}, got {self.eta_mode!r}")
+        _finite_nonneg("eta", self.eta)
+        bbar = tuple(float(b) for b in self.bbar)
+        if len(bbar) != 4:
+            raise ValueError(f"bbar needs 4 values (bbar1..bbar4 of Lemma 1), got {len(bbar)}")
+        for i, b in enumerate(bbar, 1):
+            _finite_nonneg(f"bbar{i}", b)
+        if self.eps_mode not in EPS_MODES:
+            raise ValueError(f"eps_mode must be one of {EPS_MODES}, got {self.eps_mode!r}")
+        if not (math.isfinite(self.eps0) and self.eps0 > 0.0):
+            raise ValueError(f"eps0 must be positive and finite (law (14)), got {self.eps0!r}")
+        _finite_nonneg("eps_decay", self.eps_decay)
+        if self.eps_mode == "exponential" and self.eps_decay <= 0.0:
+            raise ValueError("eps_decay must be > 0 for an exponential eps (finite integral)")
+        if self.switching not in SWITCHING:
+            raise ValueError(f"switching must be one of {SWITCHING}, got {self.switching!r}")
+        if self.switching != "sign" and not (math.isfinite(self.boundary_layer)
+                                             and self.boundary_layer > 0.0):
+            raise ValueError(f"boundary_layer must be positive, got {self.boundary_layer!r}")
+        limit = np.asarray(self.torque_limit, dtype=float).ravel()
+        if limit.size == 1:
+            limit = np.full(r, limit[0])
+        if limit.size != r:
+            raise ValueError(f"torque_limit needs 1 or {r} values, got {limit.size}")
+        if np.any(np.isnan(limit)) or np.any(limit <= 0.0):
+            raise ValueError(f"torque_limit must be positive (inf = none), got {limit.tolist()}")
+        return ControllerGains(lam, k, k_d, self.eta_mode, float(self.eta), bbar,  # type: ignore[arg-type]
+                               self.eps_mode, float(self.eps0), float(self.eps_decay),
+                               self.switching, float(self.boundary_layer), limit)
+
+
+def _finite_nonneg(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+class SlidingModeController:
+    """Law (14) on a model of the system; `step` is one evaluation at time t."""
+
+    def __init__(self, system: NonholonomicSystem, gains: ControllerGains | None = None) -> None:
+        self.system = system
+        self.gains = (gains or ControllerGains()).validated(system.p, system.r)
+        g = self.gains
+        self._diag = all(np.count_nonzero(x - np.diag(np.diag(x))) == 0
+                         for x in (g.lambda_, g.k, g.k_d))  # type: ignore[arg-type]
+        self._fast = _WmrKernel(system, g) if (
+            isinstance(system, WheeledMobileRobot) and self._diag) else None
+
+    def epsilon(self, t: float) -> float:
+        """eps(t) of (14): constant (Remark 6) or eps0 exp(-decay t) (finite integral)."""
+        g = self.gains
+        if g.eps_mode == "constant":
+            return g.eps0
+        return g.eps0 * math.exp(-g.eps_decay * max(t, 0.0))
+
+    def upper_bound(self, zr_dot: Array, zr_ddot: Array, qd: Array) -> float:
+        """eta of Lemma 1: b1 ||zr''|| + b2 ||zr'|| + b3 ||zr'|| ||q'|| + b4 (or constant)."""
+        g = self.gains
+        if g.eta_mode == "constant":
+            return g.eta
+        b1, b2, b3, b4 = g.bbar
+        nzr = float(np.linalg.norm(zr_dot))
+        return b1 * float(np.linalg.norm(zr_ddot)) + b2 * nzr + b3 * nzr * float(
+            np.linalg.norm(qd)) + b4
+
+    def switch(self, s: Array) -> Array:
+        g = self.gains
+        if g.switching == "sign":
+            return np.sign(s)
+        if g.switching == "saturation":
+            return np.clip(s / g.boundary_layer, -1.0, 1.0)
+        return np.tanh(s / g.boundary_layer)
+
+    def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
+             zd_ddot: Array) -> ControlStep:
+        """Evaluate (8)-(10) and (14); raise NonFiniteInput on NaN/Inf inputs."""
+        if self._fast is not None:
+            return self._fast(t, q, qd, zd, zd_dot, zd_ddot, self.epsilon(t))
+        return self.step_general(t, q, qd, zd, zd_dot, zd_ddot)
+
+    def step_general(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
+                     zd_ddot: Array) -> ControlStep:
+        """Law (14) with numpy for any system of the class."""
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        zd, zd_dot, zd_ddot = (np.asarray(v, dtype=float) for v in (zd, zd_dot, zd_ddot))
+        _check_finite(t, q, qd, zd, zd_dot, zd_ddot)
+        sysm, g = self.system, self.gains
+        e = sysm.z(q) - zd
+        e_dot = sysm.z_dot(q, qd) - zd_dot
+        lam = g.lambda_
+        s = e_dot + lam @ e
+        zr_dot = zd_dot - lam @ e
+        zr_ddot = zd_ddot - lam @ e_dot
+        eta = self.upper_bound(zr_dot, zr_ddot, qd)
+        denom = float(np.linalg.norm(s)) * eta + self.epsilon(t)
+        robust = s * (eta * eta / denom) if denom > 0.0 else np.zeros_like(s)
+        u = -g.k @ s - robust - g.k_d @ self.switch(s)
+        tau = np.asarray(sysm.solve_input(q, u), dtype=float)
+        limit = g.torque_limit
+        saturated = bool(np.any(np.abs(tau) > limit))  # type: ignore[operator]
+        if saturated:
+            tau = np.clip(tau, -limit, limit)
+        if not np.all(np.isfinite(tau)):
+            raise NonFiniteInput(f"torque not finite at q={q.tolist()} (singular input map)")
+        return ControlStep(tau, e, e_dot, s, u, float(eta), saturated)
+
+
+def _check_finite(t: float, *arrays: Array) -> None:
+    if not math.isfinite(t):
+        raise NonFiniteInput(f"time is not finite: {t!r}")
+    for name, arr in zip(("q", "q'", "z_d", "z_d'", "z_d''"), arrays):
+        if not np.all(np.isfinite(arr)):
+            raise NonFiniteInput(f"{name} is not finite: {np.asarray(arr).tolist()}")
+
+
+class _WmrKernel:
+    """Law (14) for the Section IV robot with diagonal gains in plain float arithmetic.
+
+    Same mathematics as `step_general` (a test checks agreement); about 10x faster.
+    """
+
+    def __init__(self, system: WheeledMobileRobot, g: ControllerGains) -> None:
+        self.l1, self.l2 = float(g.lambda_[0, 0]), float(g.lambda_[1, 1])  # type: ignore[index]
+        self.k1, self.k2 = float(g.k[0, 0]), float(g.k[1, 1])  # type: ignore[index]
+        self.d1, self.d2 = float(g.k_d[0, 0]), float(g.k_d[1, 1])  # type: ignore[index]
+        self.lemma1 = g.eta_mode == "lemma1"
+        self.eta = g.eta
+        self.bbar = g.bbar
+        self.mode = SWITCHING.index(g.switching)
+        self.phi = g.boundary_layer
+        lim = g.torque_limit
+        self.lim1, self.lim2 = float(lim[0]), float(lim[1])  # type: ignore[index]
+        self.half_p = 0.5 * system.wheel_radius
+        self.half_p_over_l = 0.5 * system.wheel_radius / system.half_axle
+
+    def _sw(self, s: float) -> float:
+        if self.mode == 0:
+            return (s > 0.0) - (s < 0.0)
+        if self.mode == 1:
+            x = s / self.phi
+            return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+        return math.tanh(s / self.phi)
+
+    def __call__(self, t, q, qd, zd, zd_dot, zd_ddot, eps: float) -> ControlStep:
+        x, y, th = float(q[0]), float(q[1]), float(q[2])
+        vx, vy, w = float(qd[0]), float(qd[1]), float(qd[2])
+        yd, thd = float(zd[0]), float(zd[1])
+        vyd, wd = float(zd_dot[0]), float(zd_dot[1])
+        ayd, awd = float(zd_ddot[0]), float(zd_ddot[1])
+        total = t + x + y + th + vx + vy + w + yd + thd + vyd + wd + ayd + awd
+        if total - total != 0.0:
+            _check_finite(t, np.asarray(q, float), np.asarray(qd, float), np.asarray(zd, float),
+                          np.asarray(zd_dot, float), np.asarray(zd_ddot, float))
+        e1, e2 = y - yd, th - thd
+        ed1, ed2 = vy - vyd, w - wd
+        s1, s2 = ed1 + self.l1 * e1, ed2 + self.l2 * e2
+        if self.lemma1:
+            zr1, zr2 = vyd - self.l1 * e1, wd - self.l2 * e2
+            a1, a2 = ayd - self.l1 * ed1, awd - self.l2 * ed2
+            b1, b2, b3, b4 = self.bbar
+            nzr = math.sqrt(zr1 * zr1 + zr2 * zr2)
+            eta = (b1 * math.sqrt(a1 * a1 + a2 * a2) + b2 * nzr
+                   + b3 * nzr * math.sqrt(vx * vx + vy * vy + w * w) + b4)
+        else:
+            eta = self.eta
+        denom = math.sqrt(s1 * s1 + s2 * s2) * eta + eps
+        gain = eta * eta / denom if denom > 0.0 else 0.0
+        u1 = -self.k1 * s1 - gain * s1 - self.d1 * self._sw(s1)
+        u2 = -self.k2 * s2 - gain * s2 - self.d2 * self._sw(s2)
+        a = self.half_p * math.cos(th) * u1
+        b = self.half_p_over_l * u2
+        t1, t2 = a + b, a - b
+        saturated = False
+        if t1 > self.lim1 or t1 < -self.lim1:
+            t1, saturated = math.copysign(self.lim1, t1), True
+        if t2 > self.lim2 or t2 < -self.lim2:
+            t2, saturated = math.copysign(self.lim2, t2), True
+        return ControlStep(np.array((t1, t2)), np.array((e1, e2)), np.array((ed1, ed2)),
+                           np.array((s1, s2)), np.array((u1, u2)), eta, saturated)

@@ -1,0 +1,79 @@
+"""Tracking metrics of a closed-loop run (offline or rebuilt from a recording)."""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from .systems import Array
+
+METRIC_NAMES = ("reaching_time_s", "rms_e", "max_abs_e_after_settle",
+                "max_abs_edot_after_settle", "max_abs_tau", "chattering_tv_per_s", "x_drift_end")
+
+
+def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
+                    threshold: float = 0.05, settle_s: float = 1.0,
+                    output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
+                    x_drift_end: float | None = None) -> dict[str, Any]:
+    """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`.
+
+    reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
+    max_abs_e_after_settle, max_abs_edot_after_settle: per output over t >= t0 + settle_s;
+    max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second.
+    """
+    t = np.asarray(t, float)
+    e, e_dot, s, tau = (np.asarray(a, float).reshape(len(t), -1) for a in (e, e_dot, s, tau))
+    t_rel = t - t[0]
+    norm_s = np.linalg.norm(s, axis=1)
+    reached = np.flatnonzero(norm_s < threshold)
+    after = t_rel >= settle_s
+    if not after.any():
+        after = np.ones_like(t_rel, dtype=bool)
+    span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    tv = np.abs(np.diff(tau, axis=0)).sum(axis=0) / span if span > 0 else np.zeros(tau.shape[1])
+    metrics: dict[str, Any] = {
+        "reaching_time_s": float(t_rel[reached[0]]) if reached.size else None,
+        "rms_e": _per(np.sqrt(np.mean(e[after] ** 2, axis=0)), output_names),
+        "max_abs_e_after_settle": _per(np.abs(e[after]).max(axis=0), output_names),
+        "max_abs_edot_after_settle": _per(np.abs(e_dot[after]).max(axis=0), output_names),
+        "max_abs_tau": _per(np.abs(tau).max(axis=0), actuator_names),
+        "chattering_tv_per_s": _per(tv, actuator_names),
+        "threshold": threshold,
+        "settle_s": settle_s,
+        "duration_s": span,
+        "samples": int(len(t)),
+    }
+    if x_drift_end is not None:
+        metrics["x_drift_end"] = float(x_drift_end)
+    return metrics
+
+
+def _per(values: Array, names: Sequence[str]) -> dict[str, float]:
+    names = list(names) or [str(i + 1) for i in range(len(values))]
+    return {n: float(v) for n, v in zip(names, values)}
+
+
+def wmr_x_drift(t: Array, x: Array, theta_d: Array, y_d_dot: Array) -> float:
+    """x(T) - x_d(T) for the Section IV robot, x_d' = -tan(theta_d) y_d' from the reference
+    kinematics q_d' = R(q_d) z_d' (trapezoidal), x_d(0) = x(0)."""
+    c = np.cos(theta_d)
+    c = np.where(np.abs(c) < 1e-12, np.copysign(1e-12, c), c)
+    xd_dot = -np.sin(theta_d) / c * y_d_dot
+    xd_end = float(x[0]) + float(np.trapezoid(xd_dot, t))
+    return float(x[-1]) - xd_end
+
+
+def result_metrics(result, threshold: float = 0.05, settle_s: float = 1.0,
+                   output_names: Sequence[str] = (),
+                   actuator_names: Sequence[str] = ()) -> dict[str, Any]:
+    """Metrics of a SimulationResult."""
+    drift = None
+    if result.system == "wmr":
+        drift = wmr_x_drift(result.t, result.q[:, 0], result.zd[:, 1], result.zd_dot[:, 0])
+    out = compute_metrics(result.t, result.e, result.e_dot, result.s, result.tau,
+                          threshold=threshold, settle_s=settle_s, output_names=output_names,
+                          actuator_names=actuator_names, x_drift_end=drift)
+    out["constraint_residual_max"] = result.constraint_residual
+    return out
+

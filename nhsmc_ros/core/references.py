@@ -1,0 +1,271 @@
+"""Desired output trajectories z_d(t) with z_d' and z_d'' (Assumption 3)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple, Sequence
+
+import numpy as np
+from scipy.interpolate import CubicSpline, make_interp_spline
+
+from .systems import Array
+
+KINDS = ("paper", "constant", "sinusoid", "circle", "figure8", "spline", "csv")
+
+
+class ReferenceSample(NamedTuple):
+    zd: Array
+    zd_dot: Array
+    zd_ddot: Array
+
+
+class Reference:
+    """z_d(t), z_d'(t), z_d''(t) of dimension `p`."""
+
+    p: int = 2
+
+    def __call__(self, t: float) -> ReferenceSample:
+        raise NotImplementedError
+
+    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        """Vectorised evaluation at times t: three (len(t), p) arrays."""
+        rows = [self(float(ti)) for ti in np.asarray(t, float)]
+        return tuple(np.array([r[i] for r in rows]).reshape(len(rows), self.p)
+                     for i in range(3))  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class PaperReference(Reference):
+    """Section IV: z_d = [2 sin 2t, 2t]."""
+
+    p: int = 2
+
+    def __call__(self, t: float) -> ReferenceSample:
+        s, c = math.sin(2.0 * t), math.cos(2.0 * t)
+        return ReferenceSample(np.array([2.0 * s, 2.0 * t]), np.array([4.0 * c, 2.0]),
+                               np.array([-8.0 * s, 0.0]))
+
+
+@dataclass(frozen=True)
+class ConstantReference(Reference):
+    value: tuple[float, ...] = (0.0, 0.0)
+
+    @property
+    def p(self) -> int:  # type: ignore[override]
+        return len(self.value)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        z = np.array(self.value, dtype=float)
+        return ReferenceSample(z, np.zeros_like(z), np.zeros_like(z))
+
+
+@dataclass(frozen=True)
+class SinusoidReference(Reference):
+    """z_d = offset + amplitude sin(2 pi frequency t + phase), per output (frequency in Hz)."""
+
+    amplitude: tuple[float, ...] = (1.0, 1.0)
+    frequency: tuple[float, ...] = (0.1, 0.1)
+    phase: tuple[float, ...] = (0.0, 0.0)
+    offset: tuple[float, ...] = (0.0, 0.0)
+
+    @property
+    def p(self) -> int:  # type: ignore[override]
+        return len(self.amplitude)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        a = np.array(self.amplitude, float)
+        w = 2.0 * math.pi * np.array(self.frequency, float)
+        arg = w * t + np.array(self.phase, float)
+        sn, cs = np.sin(arg), np.cos(arg)
+        return ReferenceSample(np.array(self.offset, float) + a * sn, a * w * cs, -a * w * w * sn)
+
+
+@dataclass(frozen=True)
+class CircleReference(Reference):
+    """Circle in the output plane: z_d = center + radius [cos wt, sin wt], w = 2 pi frequency."""
+
+    radius: float = 1.0
+    frequency: float = 0.1
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        w = 2.0 * math.pi * self.frequency
+        c, s = math.cos(w * t), math.sin(w * t)
+        r = self.radius
+        return ReferenceSample(np.array([self.center[0] + r * c, self.center[1] + r * s]),
+                               np.array([-r * w * s, r * w * c]),
+                               np.array([-r * w * w * c, -r * w * w * s]))
+
+
+@dataclass(frozen=True)
+class FigureEightReference(Reference):
+    """Lemniscate of Gerono: z_d = center + radius [sin wt, sin wt cos wt]."""
+
+    radius: float = 1.0
+    frequency: float = 0.1
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        w = 2.0 * math.pi * self.frequency
+        a = self.radius
+        s1, c1 = math.sin(w * t), math.cos(w * t)
+        s2, c2 = math.sin(2 * w * t), math.cos(2 * w * t)
+        return ReferenceSample(
+            np.array([self.center[0] + a * s1, self.center[1] + 0.5 * a * s2]),
+            np.array([a * w * c1, a * w * c2]),
+            np.array([-a * w * w * s1, -2.0 * a * w * w * s2]))
+
+
+class SplineReference(Reference):
+    """Interpolating spline through timed waypoints; held constant outside [t0, tN].
+
+    degree 5 (C4) with zero end velocity and acceleration by default, or 3 (C2, clamped).
+    """
+
+    def __init__(self, times: Sequence[float], waypoints: Sequence[Sequence[float]],
+                 degree: int = 5) -> None:
+        t = np.asarray(times, float)
+        z = np.asarray(waypoints, float)
+        if z.ndim == 1:
+            z = z.reshape(len(t), -1) if len(t) and z.size % len(t) == 0 else z[:, None]
+        if t.ndim != 1 or len(t) < 2 or z.shape[0] != len(t):
+            raise ValueError(f"spline needs >= 2 times and one waypoint row per time "
+                             f"(got {len(t)} times, waypoints shape {z.shape})")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
+            raise ValueError("spline times and waypoints must be finite")
+        if np.any(np.diff(t) <= 0.0):
+            raise ValueError("spline times must be strictly increasing")
+        if degree == 5:
+            if len(t) < 2:
+                raise ValueError("degree-5 spline needs >= 2 waypoints")
+            zeros = [(1, np.zeros(z.shape[1])), (2, np.zeros(z.shape[1]))]
+            self._spline = make_interp_spline(t, z, k=5, bc_type=(zeros, zeros))
+        elif degree == 3:
+            self._spline = CubicSpline(t, z, bc_type="clamped")
+        else:
+            raise ValueError(f"spline degree must be 3 or 5, got {degree}")
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+        self.t0, self.t1 = float(t[0]), float(t[-1])
+        self.p = z.shape[1]
+
+    def __call__(self, t: float) -> ReferenceSample:
+        if t <= self.t0 or t >= self.t1:
+            tc = self.t0 if t <= self.t0 else self.t1
+            zero = np.zeros(self.p)
+            return ReferenceSample(np.asarray(self._spline(tc), float), zero, zero.copy())
+        return ReferenceSample(np.asarray(self._spline(t), float), np.asarray(self._d1(t), float),
+                               np.asarray(self._d2(t), float))
+
+
+class TabulatedReference(Reference):
+    """Samples (t, z_d[, z_d', z_d'']) interpolated by a C2 cubic spline; missing derivatives
+    come from the spline of the level below. Outside the table the last value is held."""
+
+    def __init__(self, t: Array, zd: Array, zd_dot: Array | None = None,
+                 zd_ddot: Array | None = None) -> None:
+        t = np.asarray(t, float)
+        zd = np.asarray(zd, float).reshape(len(t), -1)
+        if len(t) < 2 or np.any(np.diff(t) <= 0.0):
+            raise ValueError("reference table needs >= 2 rows with strictly increasing t")
+        for arr in (t, zd, zd_dot, zd_ddot):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise ValueError("reference table values must be finite")
+        self.p = zd.shape[1]
+        self._z = CubicSpline(t, zd)
+        self._dz = CubicSpline(t, np.asarray(zd_dot, float).reshape(len(t), -1)) \
+            if zd_dot is not None else self._z.derivative(1)
+        if zd_ddot is not None:
+            self._ddz = CubicSpline(t, np.asarray(zd_ddot, float).reshape(len(t), -1))
+        else:
+            self._ddz = self._dz.derivative(1)
+        self.t0, self.t1 = float(t[0]), float(t[-1])
+        self.derived = (zd_dot is None, zd_ddot is None)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        if t < self.t0 or t > self.t1:
+            zero = np.zeros(self.p)
+            return ReferenceSample(np.asarray(self._z(min(max(t, self.t0), self.t1)), float),
+                                   zero, zero.copy())
+        return ReferenceSample(np.asarray(self._z(t), float), np.asarray(self._dz(t), float),
+                               np.asarray(self._ddz(t), float))
+
+
+def load_csv_reference(path: str | Path, output_names: Sequence[str]) -> TabulatedReference:
+    """Read a CSV with header `t, <z1>, <z2>, ...` and optional `<zi>_dot`, `<zi>_ddot`."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise ValueError(f"cannot read reference CSV {path}: {exc.strerror}") from None
+    if len(rows) < 3:
+        raise ValueError(f"reference CSV {path} needs a header and >= 2 rows")
+    header = [h.strip() for h in rows[0]]
+    if header[0] != "t":
+        raise ValueError(f"reference CSV {path}: first column must be 't', got {header[0]!r}")
+    missing = [n for n in output_names if n not in header]
+    if missing:
+        raise ValueError(f"reference CSV {path}: missing column(s) {missing} "
+                         f"(header {header})")
+    try:
+        data = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
+    except ValueError as exc:
+        raise ValueError(f"reference CSV {path}: {exc}") from None
+    if data.shape[1] != len(header):
+        raise ValueError(f"reference CSV {path}: rows and header differ in length")
+    col = {h: i for i, h in enumerate(header)}
+
+    def cols(suffix: str) -> Array | None:
+        names = [f"{n}{suffix}" for n in output_names]
+        if all(n in col for n in names):
+            return data[:, [col[n] for n in names]]
+        return None
+
+    return TabulatedReference(data[:, 0], cols(""), cols("_dot"), cols("_ddot"))  # type: ignore[arg-type]
+
+
+def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) -> Reference:
+    """Build a reference generator by name with its parameters (see config.py)."""
+    if kind == "paper":
+        if p != 2:
+            raise ValueError("the paper reference has 2 outputs")
+        return PaperReference()
+    if kind == "constant":
+        ref: Reference = ConstantReference(tuple(kw.get("value") or (0.0,) * p))
+    elif kind == "sinusoid":
+        def vec(name: str, default: float) -> tuple[float, ...]:
+            v = kw.get(name)
+            if v is None or len(v) == 0:
+                return (default,) * p
+            return tuple(v) * p if len(v) == 1 else tuple(v)
+        ref = SinusoidReference(vec("amplitude", 1.0), vec("frequency", 0.1), vec("phase", 0.0),
+                                vec("offset", 0.0))
+    elif kind in ("circle", "figure8"):
+        if p != 2:
+            raise ValueError(f"the {kind} reference needs 2 outputs, the system has {p}")
+        cls = CircleReference if kind == "circle" else FigureEightReference
+        center = tuple(kw.get("center") or (0.0, 0.0))
+        ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)), center)  # type: ignore[arg-type]
+    elif kind == "spline":
+        times = kw.get("times") or []
+        pts = np.asarray(kw.get("waypoints") or [], float)
+        if len(times) == 0 or pts.size != len(times) * p:
+            raise ValueError(f"spline needs times and {p} waypoint values per time "
+                             f"(got {len(times)} times and {pts.size} values)")
+        ref = SplineReference(times, pts.reshape(len(times), p), int(kw.get("degree", 5)))
+    elif kind == "csv":
+        if not kw.get("file"):
+            raise ValueError("csv reference needs a file")
+        ref = load_csv_reference(kw["file"], output_names)
+    else:
+        raise ValueError(f"unknown reference type {kind!r}; choose one of {KINDS}")
+    if ref.p != p:
+        raise ValueError(f"reference has {ref.p} outputs, the system has {p}")
+    values = ref(0.0)
+    if not all(np.all(np.isfinite(v)) for v in values):
+        raise ValueError("reference parameters give non-finite values")
+    return ref

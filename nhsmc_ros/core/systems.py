@@ -1,0 +1,330 @@
+"""Nonholonomic mechanical systems of the class (1)-(2) of the paper.
+
+A system supplies M(q), C(q, q'), G(q), E(q), A(q), a null-space basis R(q) with A R = 0 (4)
+and its derivative, the outputs z(q) with q' = R(q) z' (5), and a *regular* velocity basis
+S(q) (A S = 0, full rank everywhere) in which the plant is integrated.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+Array = np.ndarray
+
+
+class NonholonomicSystem(ABC):
+    """Interface of the general class: M q'' + C q' + G + d = E tau + A^T lambda, A q' = 0."""
+
+    name: str = "system"
+    coordinate_names: tuple[str, ...] = ()
+    output_names: tuple[str, ...] = ()
+    actuator_names: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        return len(self.coordinate_names)
+
+    @property
+    def p(self) -> int:
+        """Number of outputs n - m."""
+        return len(self.output_names)
+
+    @property
+    def m(self) -> int:
+        return self.n - self.p
+
+    @property
+    def r(self) -> int:
+        return len(self.actuator_names)
+
+    @abstractmethod
+    def M(self, q: Array) -> Array: ...
+
+    @abstractmethod
+    def C(self, q: Array, qd: Array) -> Array:
+        """Coriolis matrix chosen so that M' - 2C is skew-symmetric (Property 2)."""
+
+    def G(self, q: Array) -> Array:
+        return np.zeros(self.n)
+
+    @abstractmethod
+    def E(self, q: Array) -> Array: ...
+
+    @abstractmethod
+    def A(self, q: Array) -> Array: ...
+
+    def A_dot(self, q: Array, qd: Array) -> Array:
+        """Time derivative of A(q) along q' (central difference unless overridden)."""
+        return _directional_derivative(self.A, q, qd)
+
+    @abstractmethod
+    def R(self, q: Array) -> Array:
+        """Null-space basis of (4) matching the outputs: q' = R(q) z'."""
+
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        return _directional_derivative(self.R, q, qd)
+
+    @abstractmethod
+    def z(self, q: Array) -> Array:
+        """Outputs z(q) of (7)."""
+
+    @abstractmethod
+    def z_dot(self, q: Array, qd: Array) -> Array: ...
+
+    def S(self, q: Array) -> Array:
+        """Regular velocity basis for integration (A S = 0, rank n - m for all q)."""
+        return self.R(q)
+
+    def S_dot(self, q: Array, qd: Array) -> Array:
+        return _directional_derivative(self.S, q, qd)
+
+    def Ebar(self, q: Array) -> Array:
+        """Ebar = R^T E of (12)."""
+        return self.R(q).T @ self.E(q)
+
+    def solve_input(self, q: Array, u: Array) -> Array:
+        """tau with Ebar(q) tau = u: exact solve when r = n - m, minimum-norm for r > n - m."""
+        ebar = self.Ebar(q)
+        if ebar.shape[0] == ebar.shape[1]:
+            return np.linalg.solve(ebar, u)
+        return np.linalg.lstsq(ebar, u, rcond=None)[0]
+
+    def Mbar(self, q: Array) -> Array:
+        R = self.R(q)
+        return R.T @ self.M(q) @ R
+
+    def Cbar(self, q: Array, qd: Array) -> Array:
+        """Cbar = R^T C1 with C1 = M R' + C R (6), (12)."""
+        R = self.R(q)
+        return R.T @ (self.M(q) @ self.R_dot(q, qd) + self.C(q, qd) @ R)
+
+    def singular(self, q: Array) -> bool:
+        """True where R(q) (hence Assumption 1 in these coordinates) is not defined."""
+        return False
+
+    def velocity_from_outputs(self, q: Array, zd: Array) -> Array:
+        """q' = R(q) z' (5)."""
+        return self.R(q) @ zd
+
+
+def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:
+    return (f(q + h * qd) - f(q - h * qd)) / (2.0 * h)
+
+
+@dataclass(frozen=True)
+class WheeledMobileRobot(NonholonomicSystem):
+    """The simplified wheeled mobile robot of Section IV, q = [x, y, theta], z = [y, theta].
+
+    m x'' = lambda cos(theta) - (tau1 + tau2) sin(theta) / P, m y'' = lambda sin(theta) +
+    (tau1 + tau2) cos(theta) / P, I theta'' = L (tau1 - tau2) / P; constraint
+    x' cos(theta) + y' sin(theta) = 0. R(q) is singular at theta = +-pi/2 (NOTES.md), so the
+    plant integrates in S = [[-sin, 0], [cos, 0], [0, 1]] and tau uses the closed form of
+    Ebar^-1, finite everywhere.
+    """
+
+    mass: float = 0.5
+    inertia: float = 0.5
+    half_axle: float = 1.0
+    wheel_radius: float = 1.0
+
+    name = "wmr"
+    coordinate_names = ("x", "y", "theta")
+    output_names = ("y", "theta")
+    actuator_names = ("wheel_1", "wheel_2")
+
+    def __post_init__(self) -> None:
+        _require_positive(self, ("mass", "inertia", "half_axle", "wheel_radius"))
+
+    def M(self, q: Array) -> Array:
+        return np.diag([self.mass, self.mass, self.inertia])
+
+    def C(self, q: Array, qd: Array) -> Array:
+        return np.zeros((3, 3))
+
+    def E(self, q: Array) -> Array:
+        s, c = math.sin(q[2]), math.cos(q[2])
+        P, L = self.wheel_radius, self.half_axle
+        return np.array([[-s / P, -s / P], [c / P, c / P], [L / P, -L / P]])
+
+    def A(self, q: Array) -> Array:
+        return np.array([[math.cos(q[2]), math.sin(q[2]), 0.0]])
+
+    def A_dot(self, q: Array, qd: Array) -> Array:
+        return np.array([[-math.sin(q[2]) * qd[2], math.cos(q[2]) * qd[2], 0.0]])
+
+    def R(self, q: Array) -> Array:
+        return np.array([[-math.tan(q[2]), 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        c = math.cos(q[2])
+        return np.array([[-qd[2] / (c * c), 0.0], [0.0, 0.0], [0.0, 0.0]])
+
+    def z(self, q: Array) -> Array:
+        return np.array([q[1], q[2]])
+
+    def z_dot(self, q: Array, qd: Array) -> Array:
+        return np.array([qd[1], qd[2]])
+
+    def S(self, q: Array) -> Array:
+        return np.array([[-math.sin(q[2]), 0.0], [math.cos(q[2]), 0.0], [0.0, 1.0]])
+
+    def S_dot(self, q: Array, qd: Array) -> Array:
+        w = qd[2]
+        return np.array([[-math.cos(q[2]) * w, 0.0], [-math.sin(q[2]) * w, 0.0], [0.0, 0.0]])
+
+    def Ebar(self, q: Array) -> Array:
+        c = math.cos(q[2])
+        P, L = self.wheel_radius, self.half_axle
+        return np.array([[1.0 / (P * c), 1.0 / (P * c)], [L / P, -L / P]])
+
+    def solve_input(self, q: Array, u: Array) -> Array:
+        """Closed form of Ebar^-1 u, finite at theta = +-pi/2 (NOTES.md)."""
+        a = 0.5 * self.wheel_radius * math.cos(q[2]) * u[0]
+        b = 0.5 * self.wheel_radius / self.half_axle * u[1]
+        return np.array([a + b, a - b])
+
+    def singular(self, q: Array) -> bool:
+        return abs(math.cos(q[2])) < 1e-9
+
+
+@dataclass(frozen=True)
+class DifferentialDriveRobot(NonholonomicSystem):
+    """Differential-drive robot with wheel angles (Sarkar, Yun and Kumar 1994).
+
+    q = [x, y, theta, phi_r, phi_l]: (x, y) the axle midpoint, theta the heading (REP-103: x
+    forward), phi the wheel angles. Three constraints: no side slip
+    -x' sin + y' cos = 0 and rolling x' cos + y' sin +- b theta' - r phi' = 0. The centre of mass
+    lies `com_offset` ahead of the axle, which gives the Coriolis terms. As in that literature the
+    outputs are the wheel angles, z = [phi_r, phi_l], so R(q) = S(q) is regular everywhere and
+    Ebar = I (Assumption 1 holds for every q).
+    """
+
+    mass: float = 10.0
+    inertia: float = 0.5
+    wheel_mass: float = 0.5
+    wheel_inertia: float = 0.005
+    wheel_inertia_diameter: float = 0.0025
+    half_axle: float = 0.2
+    wheel_radius: float = 0.05
+    com_offset: float = 0.05
+
+    name = "diffdrive"
+    coordinate_names = ("x", "y", "theta", "phi_r", "phi_l")
+    output_names = ("phi_r", "phi_l")
+    actuator_names = ("wheel_right", "wheel_left")
+
+    def __post_init__(self) -> None:
+        _require_positive(
+            self,
+            ("mass", "inertia", "wheel_mass", "wheel_inertia", "wheel_inertia_diameter",
+             "half_axle", "wheel_radius"),
+        )
+        if not math.isfinite(self.com_offset):
+            raise ValueError("com_offset must be finite")
+
+    @property
+    def total_mass(self) -> float:
+        return self.mass + 2.0 * self.wheel_mass
+
+    @property
+    def total_inertia(self) -> float:
+        b, d = self.half_axle, self.com_offset
+        return (self.inertia + self.mass * d * d + 2.0 * self.wheel_mass * b * b
+                + 2.0 * self.wheel_inertia_diameter)
+
+    def M(self, q: Array) -> Array:
+        s, c = math.sin(q[2]), math.cos(q[2])
+        md = self.mass * self.com_offset
+        mt, it, iw = self.total_mass, self.total_inertia, self.wheel_inertia
+        return np.array([
+            [mt, 0.0, -md * s, 0.0, 0.0],
+            [0.0, mt, md * c, 0.0, 0.0],
+            [-md * s, md * c, it, 0.0, 0.0],
+            [0.0, 0.0, 0.0, iw, 0.0],
+            [0.0, 0.0, 0.0, 0.0, iw],
+        ])
+
+    def C(self, q: Array, qd: Array) -> Array:
+        md_w = self.mass * self.com_offset * qd[2]
+        out = np.zeros((5, 5))
+        out[0, 2] = -md_w * math.cos(q[2])
+        out[1, 2] = -md_w * math.sin(q[2])
+        return out
+
+    def E(self, q: Array) -> Array:
+        out = np.zeros((5, 2))
+        out[3, 0] = out[4, 1] = 1.0
+        return out
+
+    def A(self, q: Array) -> Array:
+        s, c = math.sin(q[2]), math.cos(q[2])
+        b, r = self.half_axle, self.wheel_radius
+        return np.array([
+            [-s, c, 0.0, 0.0, 0.0],
+            [c, s, b, -r, 0.0],
+            [c, s, -b, 0.0, -r],
+        ])
+
+    def A_dot(self, q: Array, qd: Array) -> Array:
+        s, c, w = math.sin(q[2]), math.cos(q[2]), qd[2]
+        out = np.zeros((3, 5))
+        out[0, :2] = [-c * w, -s * w]
+        out[1, :2] = out[2, :2] = [-s * w, c * w]
+        return out
+
+    def R(self, q: Array) -> Array:
+        s, c = math.sin(q[2]), math.cos(q[2])
+        h = 0.5 * self.wheel_radius
+        k = h / self.half_axle
+        return np.array([[h * c, h * c], [h * s, h * s], [k, -k], [1.0, 0.0], [0.0, 1.0]])
+
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        s, c, w = math.sin(q[2]), math.cos(q[2]), qd[2]
+        h = 0.5 * self.wheel_radius
+        out = np.zeros((5, 2))
+        out[0, :] = -h * s * w
+        out[1, :] = h * c * w
+        return out
+
+    def z(self, q: Array) -> Array:
+        return np.array([q[3], q[4]])
+
+    def z_dot(self, q: Array, qd: Array) -> Array:
+        return np.array([qd[3], qd[4]])
+
+    def Ebar(self, q: Array) -> Array:
+        return np.eye(2)
+
+    def solve_input(self, q: Array, u: Array) -> Array:
+        return np.array([u[0], u[1]], dtype=float)
+
+
+def _require_positive(obj: object, fields: tuple[str, ...]) -> None:
+    for field in fields:
+        value = getattr(obj, field)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{field} must be a positive finite number, "
+                             f"got {value!r}")
+
+
+SYSTEMS: dict[str, type[NonholonomicSystem]] = {
+    "wmr": WheeledMobileRobot,
+    "diffdrive": DifferentialDriveRobot,
+}
+
+
+def make_system(kind: str, **params: float) -> NonholonomicSystem:
+    """Build a built-in system by name ('wmr' or 'diffdrive') with physical parameters."""
+    try:
+        cls = SYSTEMS[kind]
+    except KeyError:
+        raise ValueError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}") from None
+    known = cls.__dataclass_fields__  # type: ignore[attr-defined]
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ValueError(f"system {kind!r} has no parameter(s) {unknown}; known: {sorted(known)}")
+    return cls(**{k: float(v) for k, v in params.items()})

@@ -1,0 +1,34 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "nhsmc_ros"
+
+NODES = ["plant_node", "reference_node", "smc_node"]
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "zstandard"],
+    extras_require={
+        "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+        "test": ["pytest", "hypothesis", "mcap", "mcap-ros2-support", "rosbags",
+                 "colcon-common-extensions"],
+    },
+    zip_safe=True,
+    maintainer="nhsmc developers",
+    maintainer_email="dev@nhsmc.invalid",
+    description="Robust sliding-mode trajectory tracking for nonholonomic mechanical systems",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [f"{name} = {package_name}.nodes.{name}:main" for name in NODES]
+        + ["nhsmc = nhsmc_ros.cli:main"],
+    },
+)

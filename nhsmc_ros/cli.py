@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -87,6 +88,131 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
+               "/rosout"]
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The whole closed loop: recorder, plant, SMC and reference as separate processes."""
+    import tempfile
+
+    from .launcher import ProcessGroup, ros_environment
+    from .resources import package_file
+
+    if args.duration <= 0:
+        raise UsageError(f"nhsmc demo: --duration must be positive, got {args.duration}")
+    params = Path(args.params) if args.params else package_file("config/paper.yaml")
+    load_params_file(params)
+    out = Path(args.out)
+    log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix="nhsmc_demo_"))
+    env = ros_environment(log_dir=log_dir / "ros")
+    ros = ["--ros-args", "--params-file", str(params)]
+    say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
+    with ProcessGroup(log_dir, env) as group:
+        topics = "[" + ",".join(f"'{t}'" for t in LOOP_TOPICS) + "]"
+        recorder = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                                      [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}"])
+        steps = [(recorder, "recording")]
+        for name in ("plant_node", "smc_node"):
+            steps.append((group.start_module(name, f"nhsmc_ros.nodes.{name}", ros),
+                          "plant " if name == "plant_node" else "SMC for"))
+        for proc, needle in steps:
+            if not proc.wait_for_log(needle, 30.0):
+                group.stop()
+                return _demo_failure(group, f"{proc.name} did not start")
+        reference = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                                       [*ros, "-p", "wait_for_subscribers:=2"])
+        if not reference.wait_for_log("publishing from t = 0", 30.0):
+            group.stop()
+            return _demo_failure(group, "reference_node did not start publishing")
+        deadline = time.monotonic() + args.duration + 0.2
+        while time.monotonic() < deadline:
+            if group.crashed():
+                break
+            time.sleep(0.05)
+        crashed = group.crashed()
+        codes = group.stop(["reference_node", "smc_node", "plant_node"], timeout=5.0)
+        time.sleep(0.3)
+        codes.update(group.stop(["recorder"], timeout=10.0))
+    bad = {n: c for n, c in codes.items() if c not in (0, None)} | {p.name: p.returncode
+                                                                     for p in crashed}
+    if bad:
+        return _demo_failure(group, "node(s) failed: " + ", ".join(
+            f"{n} (exit {c})" for n, c in sorted(bad.items())))
+    from .analysis import load_run, run_metrics
+
+    metrics = run_metrics(load_run(str(out), load_params_file(params)))
+    if args.json:
+        print(json.dumps(metrics))
+    else:
+        print(_metrics_table(metrics))
+    return 0
+
+
+def _demo_failure(group, reason: str) -> int:
+    print(f"nhsmc demo: {reason}", file=sys.stderr)
+    for proc in group.procs.values():
+        tail = proc.log().strip().splitlines()[-5:]
+        if tail:
+            print(f"--- {proc.name} ({proc.log_path}):", *tail, sep="\n  ", file=sys.stderr)
+    return 1
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import load_run, run_metrics
+    from .resources import package_file
+
+    params = load_params_file(args.params or package_file("config/paper.yaml"))
+    runs = [(Path(args.bag).name, load_run(args.bag, params))]
+    if args.compare:
+        runs.append((Path(args.compare).name, load_run(args.compare, params)))
+    results = [(label, run_metrics(run)) for label, run in runs]
+    if args.plot:
+        from .plotting import plot_figures
+
+        plot_figures(args.plot, [(label, {"t": r.t, "e": r.e, "e_dot": r.e_dot, "s": r.s})
+                                 for label, r in runs], runs[0][1].system.output_names)
+    if args.csv:
+        _write_run_csv(Path(args.csv), runs)
+    if args.json:
+        out = results[0][1] if len(results) == 1 else {label: m for label, m in results}
+        print(json.dumps(out))
+    else:
+        flat = [(label, {**{k: v for k, v in m.items() if k != "loop"}, **m["loop"]})
+                for label, m in results]
+        print(_metrics_table(flat[0][1], flat))
+    return 0
+
+
+def _write_run_csv(folder: Path, runs) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for label, run in runs:
+        stem = Path(label).stem
+        cols = {"t": run.t}
+        for key in ("e", "e_dot", "s", "zd"):
+            arr = getattr(run, key)
+            for i, z in enumerate(run.system.output_names):
+                cols[f"{key}_{z}" if key != "s" else f"s{i + 1}"] = arr[:, i]
+        with open(folder / f"{stem}_tracking.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            w.writerows(zip(*(c.tolist() for c in cols.values())))
+        with open(folder / f"{stem}_torques.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", *run.system.actuator_names])
+            w.writerows([[t, *row] for t, row in zip(run.t_tau.tolist(), run.tau.tolist())])
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from .mcap_io.recover import recover
+
+    counts = recover(args.src, args.dst)
+    print(f"recovered {counts['messages']} messages on {counts['channels']} topics "
+          f"into {args.dst}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nhsmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -99,6 +225,29 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", metavar="FILE.png", help="draw the paper's Figures 1-6")
     sim.add_argument("--csv", metavar="FILE.csv", help="write the time series")
     sim.set_defaults(func=cmd_simulate)
+
+    demo = sub.add_parser("demo", help="the closed loop over ROS 2 (separate processes), recorded")
+    demo.add_argument("--duration", type=float, default=10.0, metavar="S")
+    demo.add_argument("--out", default="demo.mcap", metavar="FILE.mcap")
+    demo.add_argument("--params", metavar="FILE.yaml", help="ROS parameter file of the nodes")
+    demo.add_argument("--log-dir", metavar="DIR")
+    demo.add_argument("--json", action="store_true")
+    demo.set_defaults(func=cmd_demo)
+
+    ana = sub.add_parser("analyze", help="metrics, loop health and figures of a recording")
+    ana.add_argument("bag", metavar="BAG.mcap")
+    ana.add_argument("--params", metavar="FILE.yaml", help="parameters of the run (Lambda, "
+                     "system); default: the package's paper config")
+    ana.add_argument("--json", action="store_true")
+    ana.add_argument("--plot", metavar="FILE.png")
+    ana.add_argument("--csv", metavar="DIR")
+    ana.add_argument("--compare", metavar="OTHER.mcap")
+    ana.set_defaults(func=cmd_analyze)
+
+    rec = sub.add_parser("recover", help="rewrite a truncated or crashed MCAP file")
+    rec.add_argument("src", metavar="IN.mcap")
+    rec.add_argument("dst", metavar="OUT.mcap")
+    rec.set_defaults(func=cmd_recover)
     return parser
 
 
@@ -118,6 +267,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # noqa: BLE001 - the bag errors and the rest: one line, no trace
+        from .mcap_io.bag import BagError
+
+        if isinstance(exc, BagError):
+            print(f"nhsmc: {exc}", file=sys.stderr)
+            return 1
+        raise
 
 
 if __name__ == "__main__":

@@ -233,7 +233,11 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
         if spec.choices and value not in spec.choices:
             raise ValueError(f"{name} must be one of {spec.choices}, got {value!r}")
         return value
-    if isinstance(default, bool) or isinstance(value, bool):
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be true or false, got {value!r}")
+        return value
+    if isinstance(value, bool):
         raise ValueError(f"{name} must be a number, got {value!r}")
     if isinstance(default, int):
         if not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):

@@ -256,6 +256,8 @@ class _WmrKernel:
         a = self.half_p * math.cos(th) * u1
         b = self.half_p_over_l * u2
         t1, t2 = a + b, a - b
+        if (t1 - t1) != 0.0 or (t2 - t2) != 0.0:
+            raise NonFiniteInput(f"torque not finite (inputs too large): {t1}, {t2}")
         saturated = False
         if t1 > self.lim1 or t1 < -self.lim1:
             t1, saturated = math.copysign(self.lim1, t1), True

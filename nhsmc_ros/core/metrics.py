@@ -15,15 +15,19 @@ METRIC_NAMES = ("reaching_time_s", "rms_e", "max_abs_e_after_settle",
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
-                    x_drift_end: float | None = None) -> dict[str, Any]:
+                    x_drift_end: float | None = None, t_tau: Array | None = None
+                    ) -> dict[str, Any]:
     """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`.
 
     reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
     max_abs_e_after_settle, max_abs_edot_after_settle: per output over t >= t0 + settle_s;
     max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second.
+    tau may have its own time axis `t_tau` (a recording); by default it is sampled at t.
     """
     t = np.asarray(t, float)
-    e, e_dot, s, tau = (np.asarray(a, float).reshape(len(t), -1) for a in (e, e_dot, s, tau))
+    e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1) for a in (e, e_dot, s))
+    t_tau = t if t_tau is None else np.asarray(t_tau, float)
+    tau = np.asarray(tau, float).reshape(len(t_tau), -1)
     t_rel = t - t[0]
     norm_s = np.linalg.norm(s, axis=1)
     reached = np.flatnonzero(norm_s < threshold)
@@ -31,7 +35,9 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
     if not after.any():
         after = np.ones_like(t_rel, dtype=bool)
     span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
-    tv = np.abs(np.diff(tau, axis=0)).sum(axis=0) / span if span > 0 else np.zeros(tau.shape[1])
+    tau_span = float(t_tau[-1] - t_tau[0]) if len(t_tau) > 1 else 0.0
+    tv = (np.abs(np.diff(tau, axis=0)).sum(axis=0) / tau_span if tau_span > 0
+          else np.zeros(tau.shape[1]))
     metrics: dict[str, Any] = {
         "reaching_time_s": float(t_rel[reached[0]]) if reached.size else None,
         "rms_e": _per(np.sqrt(np.mean(e[after] ** 2, axis=0)), output_names),

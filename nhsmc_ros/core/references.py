@@ -269,3 +269,100 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
     if not all(np.all(np.isfinite(v)) for v in values):
         raise ValueError("reference parameters give non-finite values")
     return ref
+
+
+class PointsTrajectory(Reference):
+    """A trajectory given as timed points (a JointTrajectory), tracked by interpolation.
+
+    One point is a setpoint (given derivatives, else zero). Several points: quintic Hermite with
+    positions, velocities and accelerations; cubic Hermite with positions and velocities; a C2
+    cubic spline with positions only. Before the first point the first segment is extrapolated
+    for one segment length, then the first point is held; after the last point its positions are
+    held with zero derivatives (as joint_trajectory_controller does).
+    """
+
+    def __init__(self, times: Array, positions: Array, velocities: Array | None = None,
+                 accelerations: Array | None = None) -> None:
+        t = np.asarray(times, float).ravel()
+        pos = np.asarray(positions, float).reshape(len(t), -1)
+        if len(t) == 0:
+            raise ValueError("trajectory has no points")
+        if len(t) > 1 and np.any(np.diff(t) <= 0.0):
+            raise ValueError("trajectory point times must be strictly increasing")
+        self.p = pos.shape[1]
+        vel = None if velocities is None else np.asarray(velocities, float).reshape(pos.shape)
+        acc = None if accelerations is None else np.asarray(accelerations, float).reshape(
+            pos.shape)
+        for arr in (t, pos, vel, acc):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise ValueError("trajectory values must be finite")
+        self.t = t
+        self.derived = (vel is None, acc is None)
+        self._hold = (pos[-1].copy(), np.zeros(self.p))
+        if len(t) == 1:
+            self._setpoint = ReferenceSample(pos[0], vel[0] if vel is not None else
+                                             np.zeros(self.p),
+                                             acc[0] if acc is not None else np.zeros(self.p))
+            return
+        self._setpoint = None
+        h = np.diff(t)[:, None]
+        if vel is None:
+            spline = CubicSpline(t, pos)
+            c = spline.c  # (4, N-1, p), highest power first, in (t - t_i)
+            coef = np.zeros((len(h), 6, self.p))
+            coef[:, :4] = c[::-1].transpose(1, 0, 2)
+        else:
+            if acc is None:
+                acc_missing = True
+                acc = np.zeros_like(pos)
+            else:
+                acc_missing = False
+            coef = _hermite_coefficients(h, pos, vel, acc, cubic=acc_missing)
+        self._coef = coef  # (N-1, 6, p), ascending powers of (t - t_i)
+
+    def __call__(self, t: float) -> ReferenceSample:
+        if self._setpoint is not None:
+            return self._setpoint
+        times = self.t
+        if t >= times[-1]:
+            return ReferenceSample(self._hold[0], self._hold[1], self._hold[1].copy())
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        if i < 0:
+            if times[0] - t > times[1] - times[0]:
+                return ReferenceSample(self._coef[0, 0].copy(), np.zeros(self.p),
+                                       np.zeros(self.p))
+            i = 0
+        x = t - times[i]
+        c = self._coef[i]
+        z = c[5]
+        dz = 5.0 * c[5]
+        ddz = 20.0 * c[5]
+        for k in (4, 3, 2):
+            z = z * x + c[k]
+            dz = dz * x + k * c[k]
+            ddz = ddz * x + k * (k - 1) * c[k]
+        z = (z * x + c[1]) * x + c[0]
+        dz = dz * x + c[1]
+        return ReferenceSample(z, dz, ddz)
+
+
+def _hermite_coefficients(h: Array, pos: Array, vel: Array, acc: Array, cubic: bool) -> Array:
+    """Per-segment ascending coefficients of the quintic (or cubic) Hermite interpolant."""
+    p0, p1 = pos[:-1], pos[1:]
+    v0, v1 = vel[:-1], vel[1:]
+    coef = np.zeros((len(h), 6, pos.shape[1]))
+    coef[:, 0], coef[:, 1] = p0, v0
+    if cubic:
+        dp = p1 - p0
+        coef[:, 2] = (3.0 * dp - (2.0 * v0 + v1) * h) / h ** 2
+        coef[:, 3] = (-2.0 * dp + (v0 + v1) * h) / h ** 3
+        return coef
+    a0, a1 = acc[:-1], acc[1:]
+    coef[:, 2] = 0.5 * a0
+    dp = p1 - p0 - v0 * h - 0.5 * a0 * h ** 2
+    dv = v1 - v0 - a0 * h
+    da = a1 - a0
+    coef[:, 3] = (10.0 * dp - 4.0 * dv * h + 0.5 * da * h ** 2) / h ** 3
+    coef[:, 4] = (-15.0 * dp + 7.0 * dv * h - da * h ** 2) / h ** 4
+    coef[:, 5] = (6.0 * dp - 3.0 * dv * h + 0.5 * da * h ** 2) / h ** 5
+    return coef

@@ -106,9 +106,14 @@ class NonholonomicSystem(ABC):
         """True where R(q) (hence Assumption 1 in these coordinates) is not defined."""
         return False
 
-    def velocity_from_outputs(self, q: Array, zd: Array) -> Array:
-        """q' = R(q) z' (5)."""
-        return self.R(q) @ zd
+    def planar_pose(self, q: Array) -> tuple[float, float, float]:
+        """(x, y, yaw) of the body frame, REP-103 (x forward), for odometry."""
+        return float(q[0]), float(q[1]), float(q[2])
+
+    def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
+        """(forward speed, yaw rate) in the body frame."""
+        c, s = math.cos(q[2]), math.sin(q[2])
+        return float(c * qd[0] + s * qd[1]), float(qd[2])
 
 
 def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:
@@ -189,6 +194,13 @@ class WheeledMobileRobot(NonholonomicSystem):
 
     def singular(self, q: Array) -> bool:
         return abs(math.cos(q[2])) < 1e-9
+
+    def planar_pose(self, q: Array) -> tuple[float, float, float]:
+        """The robot drives along (-sin theta, cos theta): body yaw = theta + pi/2 (REP-103)."""
+        return float(q[0]), float(q[1]), float(q[2]) + 0.5 * math.pi
+
+    def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
+        return float(-math.sin(q[2]) * qd[0] + math.cos(q[2]) * qd[1]), float(qd[2])
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,191 @@
+"""Offline analysis of a recording: e, e', s rebuilt from `state` and `reference`, the core's
+metrics, and loop health from the stamps (latency, unanswered and late periods, stale time)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .core.config import build_system, resolve
+from .core.controller import as_gain_matrix
+from .core.metrics import compute_metrics, wmr_x_drift
+from .core.references import PointsTrajectory
+from .core.systems import NonholonomicSystem
+from .mcap_io.bag import Bag, BagError
+from .mcap_io.cdr import CdrError, decode_joint_states, decode_joint_trajectory
+
+
+@dataclass
+class Run:
+    """Signals of one recorded run on the controller's time axis (t = 0 at the first torque)."""
+
+    system: NonholonomicSystem
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    zd: np.ndarray
+    zd_dot: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    s: np.ndarray
+    t_tau: np.ndarray
+    tau: np.ndarray
+    health: dict[str, Any]
+    messages: int
+
+
+class _Progress:
+    """A progress bar on stderr, shown only when the work takes more than a second."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total = max(total, 1)
+        self.label = label
+        self.t0 = time.monotonic()
+        self.shown = False
+
+    def __call__(self, done: int) -> None:
+        if time.monotonic() - self.t0 < 1.0:
+            return
+        self.shown = True
+        frac = min(1.0, done / self.total)
+        bar = "#" * int(30 * frac)
+        print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%", end="", file=sys.stderr,
+              flush=True)
+
+    def close(self) -> None:
+        if self.shown:
+            print(f"\r{self.label} [{'#' * 30}] 100.0%", file=sys.stderr, flush=True)
+
+
+def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | None = None
+             ) -> Run:
+    """Decode a recording and rebuild the tracking signals (BagError if it cannot)."""
+    names = {"state": "/state", "reference": "/reference", "torque": "/wheel_torques",
+             **(topics or {})}
+    bag = Bag(path)
+    missing = [t for t in (names["state"], names["reference"], names["torque"])
+               if t not in bag.topics]
+    if missing:
+        raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})")
+    values = resolve(params)
+    system = build_system(values)
+    lam = as_gain_matrix(values["controller.lambda"], system.p, "controller.lambda")
+    progress = _Progress(bag.message_count, f"reading {path}")
+    raw = bag.by_topic([names["state"], names["reference"], names["torque"]], progress)
+    progress.close()
+    states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
+    if not states_raw or not refs_raw or not torques_raw:
+        raise BagError(f"{path}: state, reference or torque stream is empty")
+    states = decode_joint_states([m.data for m in states_raw])
+    torques = decode_joint_states([m.data for m in torques_raw])
+    st_log = np.array([m.log_time_ns for m in states_raw], dtype=np.int64)
+    tq_log = np.array([m.log_time_ns for m in torques_raw], dtype=np.int64)
+    q = states.matrix("position", system.coordinate_names)
+    qd = states.matrix("velocity", system.coordinate_names)
+    tau = torques.matrix("effort", system.actuator_names)
+    valid = (states.stamp_ns >= 0) & np.all(np.isfinite(q), axis=1) & np.all(
+        np.isfinite(qd), axis=1)
+    tq_valid = (torques.stamp_ns >= 0) & np.all(np.isfinite(tau), axis=1)
+    if not tq_valid.any():
+        raise BagError(f"{path}: no valid torque message")
+    start_ns = int(torques.stamp_ns[tq_valid][0])
+
+    trajectories = []
+    origin = None
+    for m in refs_raw:
+        try:
+            tr = decode_joint_trajectory(m.data)
+            idx = [tr.joint_names.index(z) for z in system.output_names]
+        except (CdrError, ValueError):
+            continue
+        base = tr.stamp_ns or m.log_time_ns
+        origin = base if origin is None else origin
+        times = (base - origin + tr.time_from_start_ns) * 1e-9
+        try:
+            traj = PointsTrajectory(times, tr.positions[:, idx],
+                                    None if tr.velocities is None else tr.velocities[:, idx],
+                                    None if tr.accelerations is None
+                                    else tr.accelerations[:, idx])
+        except ValueError:
+            continue
+        trajectories.append((m.log_time_ns, traj))
+    if not trajectories:
+        raise BagError(f"{path}: no usable reference message")
+    ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)
+
+    sel = valid & (states.stamp_ns >= start_ns)
+    which = np.searchsorted(ref_log, st_log, side="right") - 1
+    sel &= which >= 0
+    idx_states = np.flatnonzero(sel)
+    p = system.p
+    zd = np.empty((len(idx_states), p))
+    zd_dot = np.empty_like(zd)
+    z = np.empty_like(zd)
+    z_dot = np.empty_like(zd)
+    for k, i in enumerate(idx_states):
+        ref = trajectories[which[i]][1]((states.stamp_ns[i] - origin) * 1e-9)
+        zd[k], zd_dot[k] = ref.zd, ref.zd_dot
+        z[k] = system.z(q[i])
+        z_dot[k] = system.z_dot(q[i], qd[i])
+    e = z - zd
+    e_dot = z_dot - zd_dot
+    s = e_dot + e @ lam.T
+    t = (states.stamp_ns[idx_states] - start_ns) * 1e-9
+    t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
+    health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
+                         tau[tq_valid])
+    return Run(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s, t_tau,
+               tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw))
+
+
+def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
+                tau: np.ndarray) -> dict[str, Any]:
+    """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
+    and the time spent on zero torque (stale input) or without any torque."""
+    period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
+    answered = np.isin(state_stamps, torque_stamps)
+    lat = (torque_log - torque_stamps) * 1e-9
+    answer = np.isin(torque_stamps, state_stamps)
+    lat_ans = lat[answer]
+    zero = np.all(tau == 0.0, axis=1)
+    gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
+    big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)
+    zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
+        else 0.0
+    return {
+        "state_period_s": period,
+        "states": int(len(state_stamps)),
+        "torques": int(len(torque_stamps)),
+        "answered_share": float(answered.mean()) if len(answered) else 0.0,
+        "unanswered_states": int((~answered).sum()),
+        "late_torques": int((lat_ans > period).sum()) if period > 0 else 0,
+        "latency_p50_ms": _pct(lat_ans, 50),
+        "latency_p99_ms": _pct(lat_ans, 99),
+        "latency_max_ms": float(lat_ans.max() * 1e3) if len(lat_ans) else None,
+        "zero_torque_s": zero_time,
+        "torque_gap_s": float(big.sum()),
+        "max_torque_gap_s": float(gaps.max()) if len(gaps) else 0.0,
+    }
+
+
+def _pct(values: np.ndarray, q: float) -> float | None:
+    return float(np.percentile(values, q) * 1e3) if len(values) else None
+
+
+def run_metrics(run: Run, threshold: float = 0.05, settle_s: float = 1.0) -> dict[str, Any]:
+    """The core's metric object for a recorded run, plus loop health."""
+    sysm = run.system
+    drift = None
+    if sysm.name == "wmr":
+        drift = wmr_x_drift(run.t, run.q[:, 0], run.zd[:, 1], run.zd_dot[:, 0])
+    metrics = compute_metrics(run.t, run.e, run.e_dot, run.s, run.tau, threshold=threshold,
+                              settle_s=settle_s, output_names=sysm.output_names,
+                              actuator_names=sysm.actuator_names, x_drift_end=drift,
+                              t_tau=run.t_tau)
+    metrics["system"] = sysm.name
+    metrics["loop"] = run.health
+    return metrics

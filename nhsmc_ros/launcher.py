@@ -1,0 +1,138 @@
+"""Starting and stopping node processes: each in its own process group, logs to files, clean
+stop by SIGINT with a timeout, then SIGTERM and SIGKILL to the whole group."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+
+def ros_environment(base: Mapping[str, str] | None = None, log_dir: str | Path | None = None,
+                    domain_id: int | None = None) -> dict[str, str]:
+    """Environment for ROS processes: loopback-only discovery unless set, a log directory,
+    HOME, and an optional domain id."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("HOME", "/tmp")
+    if log_dir is not None:
+        env["ROS_LOG_DIR"] = str(log_dir)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+    stopped: bool = False
+    started: float = field(default_factory=time.monotonic)
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def wait_for_log(self, needle: str, timeout: float) -> bool:
+        """True once `needle` appears in the log; False on timeout or if the process ended."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if needle in self.log():
+                return True
+            if self.popen.poll() is not None:
+                return needle in self.log()
+            time.sleep(0.02)
+        return False
+
+    @property
+    def returncode(self) -> int | None:
+        return self.popen.poll()
+
+
+class ProcessGroup:
+    """A set of node processes stopped together (also on exceptions, as a context manager)."""
+
+    def __init__(self, log_dir: str | Path, env: Mapping[str, str]) -> None:
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(env)
+        self.procs: dict[str, NodeProcess] = {}
+
+    def start_module(self, name: str, module: str, args: Sequence[str] = ()) -> NodeProcess:
+        return self.start(name, [sys.executable, "-m", module, *args])
+
+    def start(self, name: str, argv: Sequence[str]) -> NodeProcess:
+        log_path = self.log_dir / f"{name}.log"
+        fh = open(log_path, "ab")
+        popen = subprocess.Popen(list(argv), stdout=fh, stderr=subprocess.STDOUT,
+                                 stdin=subprocess.DEVNULL, env=self.env,
+                                 start_new_session=True)
+        fh.close()
+        proc = NodeProcess(name, popen, log_path)
+        self.procs[name] = proc
+        return proc
+
+    def crashed(self) -> list[NodeProcess]:
+        """Processes that ended on their own (not stopped by us)."""
+        return [p for p in self.procs.values() if not p.stopped and p.returncode is not None]
+
+    def stop(self, names: Sequence[str] | None = None, timeout: float = 5.0,
+             sig: int = signal.SIGINT) -> dict[str, int]:
+        """Signal the process groups, wait up to `timeout`, then SIGTERM, then SIGKILL."""
+        chosen = [self.procs[n] for n in (names or list(self.procs))]
+        for p in chosen:
+            p.stopped = True
+            _signal_group(p.popen, sig)
+        deadline = time.monotonic() + timeout
+        for p in chosen:
+            _wait(p.popen, deadline)
+        for escalate in (signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in chosen if p.popen.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                _signal_group(p.popen, escalate)
+            deadline = time.monotonic() + 2.0
+            for p in alive:
+                _wait(p.popen, deadline)
+        for p in chosen:  # children of the group that outlived their leader
+            _signal_group(p.popen, signal.SIGKILL)
+        return {p.name: p.popen.returncode for p in chosen}
+
+    def kill(self, name: str) -> None:
+        """SIGKILL one node (fault injection); it stays in the group for later restart."""
+        p = self.procs[name]
+        p.stopped = True
+        _signal_group(p.popen, signal.SIGKILL)
+        p.popen.wait(timeout=5.0)
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        alive = [n for n, p in self.procs.items() if p.popen.poll() is None]
+        if alive:
+            self.stop(alive, timeout=3.0)
+
+
+def _signal_group(popen: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(popen.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _wait(popen: subprocess.Popen, deadline: float) -> None:
+    try:
+        popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        pass

@@ -1,0 +1,1 @@
+"""MCAP input/output, rosbag2-compatible: definitions, writer, bulk reader, recovery."""

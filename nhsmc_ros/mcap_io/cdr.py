@@ -1,0 +1,221 @@
+"""Decoding of the loop's messages from CDR (little-endian XCDR1, as rmw_fastrtps writes it).
+
+`decode_joint_states` decodes many sensor_msgs/JointState buffers at once with numpy: messages
+of the same layout (same names and frame) are stacked and their stamps and double arrays read
+as strided views, not one Python object per message.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+_U32 = struct.Struct("<I")
+_I32U32 = struct.Struct("<iI")
+
+
+class CdrError(ValueError):
+    pass
+
+
+class CdrReader:
+    """Sequential reader; alignment is relative to the byte after the 4-byte encapsulation."""
+
+    def __init__(self, data: bytes | memoryview) -> None:
+        if len(data) < 4 or data[0] != 0 or data[1] not in (1,):
+            raise CdrError("not little-endian CDR (encapsulation header "
+                           f"{bytes(data[:4]).hex() if len(data) >= 4 else 'missing'})")
+        self.data = data
+        self.pos = 4
+
+    def align(self, n: int) -> None:
+        self.pos += (-(self.pos - 4)) % n
+
+    def _need(self, n: int) -> None:
+        if self.pos + n > len(self.data):
+            raise CdrError(f"message truncated at byte {self.pos} (needs {n} more)")
+
+    def u32(self) -> int:
+        self.align(4)
+        self._need(4)
+        (v,) = _U32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return v
+
+    def time_ns(self) -> int:
+        self.align(4)
+        self._need(8)
+        sec, nsec = _I32U32.unpack_from(self.data, self.pos)
+        self.pos += 8
+        return sec * 1_000_000_000 + nsec
+
+    def string(self) -> str:
+        n = self.u32()
+        self._need(n)
+        raw = bytes(self.data[self.pos:self.pos + n])
+        self.pos += n
+        return raw[:-1].decode() if raw.endswith(b"\0") else raw.decode()
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def doubles_at(self) -> tuple[int, int]:
+        """(offset, count) of a sequence<float64>, advancing past it."""
+        n = self.u32()
+        if n:
+            self.align(8)
+        self._need(8 * n)
+        off = self.pos
+        self.pos += 8 * n
+        return off, n
+
+    def doubles(self) -> np.ndarray:
+        off, n = self.doubles_at()
+        return np.frombuffer(self.data, "<f8", count=n, offset=off).copy()
+
+
+@dataclass
+class JointStates:
+    """Decoded sensor_msgs/JointState stream (rows in input order)."""
+
+    stamp_ns: np.ndarray
+    names: list[tuple[str, ...]]
+    position: list[np.ndarray]
+    velocity: list[np.ndarray]
+    effort: list[np.ndarray]
+
+    def matrix(self, field: str, wanted: Sequence[str]) -> np.ndarray:
+        """(N, len(wanted)) array of `field` by joint name (NaN where missing)."""
+        out = np.full((len(self.names), len(wanted)), np.nan)
+        rows = getattr(self, field)
+        cache: dict[tuple[str, ...], list[int]] = {}
+        for i, (names, row) in enumerate(zip(self.names, rows)):
+            idx = cache.get(names)
+            if idx is None:
+                pos = {n: j for j, n in enumerate(names)}
+                idx = cache[names] = [pos.get(n, -1) for n in wanted]
+            if len(row) == len(names):
+                for k, j in enumerate(idx):
+                    if j >= 0:
+                        out[i, k] = row[j]
+        return out
+
+
+def _joint_state_layout(data: bytes) -> tuple[list[tuple[int, int]], list[tuple[int, int]],
+                                              tuple[str, ...]]:
+    """Byte ranges that must match for stacking (lengths and characters, not padding), the
+    (offset, count) of the three double arrays, and the names."""
+    r = CdrReader(data)
+    r.time_ns()
+    fixed = [(0, 4)]
+    p = r.pos
+    r.string()
+    fixed.append((p, r.pos - p))
+    fixed.append((r.pos + (-(r.pos - 4)) % 4, 4))
+    names = []
+    for _ in range(r.u32()):
+        r.align(4)
+        p = r.pos
+        names.append(r.string())
+        fixed.append((p, r.pos - p))
+    arrays = []
+    for _ in range(3):
+        r.align(4)
+        fixed.append((r.pos, 4))
+        arrays.append(r.doubles_at())
+    return fixed, arrays, tuple(names)
+
+
+def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], np.ndarray, np.ndarray,
+                                             np.ndarray]:
+    r = CdrReader(data)
+    stamp = r.time_ns()
+    r.string()
+    names = tuple(r.strings())
+    return stamp, names, r.doubles(), r.doubles(), r.doubles()
+
+
+def decode_joint_states(buffers: Sequence[bytes]) -> JointStates:
+    """Bulk decode: buffers grouped by (length, layout) and read with numpy views."""
+    n = len(buffers)
+    stamps = np.zeros(n, dtype=np.int64)
+    names: list[tuple[str, ...]] = [()] * n
+    fields: list[list[np.ndarray]] = [[np.empty(0)] * n for _ in range(3)]
+    groups: dict[int, list[int]] = {}
+    for i, buf in enumerate(buffers):
+        groups.setdefault(len(buf), []).append(i)
+    for length, idx in groups.items():
+        try:
+            fixed, arrays, group_names = _joint_state_layout(buffers[idx[0]])
+        except CdrError:
+            fixed = None
+        if fixed is None or len(idx) < 8:
+            for i in idx:
+                _decode_one(buffers[i], i, stamps, names, fields)
+            continue
+        block = np.frombuffer(b"".join(buffers[i] for i in idx), np.uint8).reshape(len(idx),
+                                                                                  length)
+        mask = np.zeros(length, dtype=bool)
+        for off, size in fixed:
+            mask[off:off + size] = True
+        same = (block[:, mask] == block[0, mask]).all(axis=1)
+        idx_arr = np.asarray(idx)
+        good = idx_arr[same]
+        rows = block[same]
+        stamps[good] = (rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64) * 1_000_000_000
+                        + rows[:, 8:12].copy().view("<u4")[:, 0])
+        for f, (off, count) in enumerate(arrays):
+            values = rows[:, off:off + 8 * count].copy().view("<f8") if count else np.empty(
+                (len(good), 0))
+            for k, i in enumerate(good.tolist()):
+                fields[f][i] = values[k]
+        for i in good.tolist():
+            names[i] = group_names
+        for i in idx_arr[~same].tolist():
+            _decode_one(buffers[i], i, stamps, names, fields)
+    return JointStates(stamps, names, fields[0], fields[1], fields[2])
+
+
+def _decode_one(buf: bytes, i: int, stamps: np.ndarray, names: list, fields: list) -> None:
+    try:
+        stamp, nm, pos, vel, eff = decode_joint_state(buf)
+    except (CdrError, UnicodeDecodeError, struct.error):
+        stamps[i] = -1
+        return
+    stamps[i] = stamp
+    names[i] = nm
+    fields[0][i], fields[1][i], fields[2][i] = pos, vel, eff
+
+
+@dataclass
+class Trajectory:
+    stamp_ns: int
+    joint_names: tuple[str, ...]
+    time_from_start_ns: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray | None
+    accelerations: np.ndarray | None
+
+
+def decode_joint_trajectory(data: bytes) -> Trajectory:
+    """trajectory_msgs/JointTrajectory (positions, velocities, accelerations, time_from_start)."""
+    r = CdrReader(data)
+    stamp = r.time_ns()
+    r.string()
+    names = tuple(r.strings())
+    count = r.u32()
+    t, pos, vel, acc = [], [], [], []
+    for _ in range(count):
+        pos.append(r.doubles())
+        vel.append(r.doubles())
+        acc.append(r.doubles())
+        r.doubles()  # effort
+        t.append(r.time_ns())
+    k = len(names)
+    p = np.array(pos) if pos and all(len(x) == k for x in pos) else np.empty((0, k))
+    v = np.array(vel) if vel and all(len(x) == k for x in vel) else None
+    a = np.array(acc) if acc and all(len(x) == k for x in acc) else None
+    return Trajectory(stamp, names, np.array(t, dtype=np.int64), p, v, a)

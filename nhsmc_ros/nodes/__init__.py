@@ -1,0 +1,1 @@
+"""rclpy nodes: thin wrappers around nhsmc_ros.core."""

@@ -1,0 +1,217 @@
+"""Shared plumbing of the rclpy nodes: parameters from the core's specs, QoS, drop counters,
+time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import time
+from collections import Counter
+from typing import Any, Callable, Iterable, Mapping
+
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from ..core.config import ParamSpec, check_value
+
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+"""state, odom, wheel_torques, smc_state: reliable, keep last 10, volatile."""
+
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+"""Subscriptions that only want the newest sample (the controller's state input)."""
+
+REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""reference publisher: latched, so a controller started later gets the current trajectory."""
+
+REFERENCE_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                               reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+"""reference subscription: matches any reliable publisher (e.g. `ros2 topic pub`)."""
+
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def stamp_to_ns(stamp: TimeMsg) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> TimeMsg:
+    msg = TimeMsg()
+    msg.sec, msg.nanosec = divmod(int(ns), 1_000_000_000)
+    return msg
+
+
+def descriptor(spec: ParamSpec, read_only: bool = False) -> ParameterDescriptor:
+    """A ParameterDescriptor with the spec's description, choices and range."""
+    desc = ParameterDescriptor(description=spec.description, read_only=read_only,
+                               dynamic_typing=True)
+    if spec.choices:
+        desc.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.min_value is not None or spec.max_value is not None:
+        lo = spec.min_value if spec.min_value is not None else -sys.float_info.max
+        hi = spec.max_value if spec.max_value is not None else sys.float_info.max
+        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
+            desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(min(hi, 2**62)),
+                                               step=1)]
+        elif isinstance(spec.default, float):
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                            to_value=float(hi), step=0.0)]
+        desc.additional_constraints = (desc.additional_constraints + " " if
+                                       desc.additional_constraints else "") + (
+            f"range [{spec.min_value}, {spec.max_value if spec.max_value is not None else 'inf'}]")
+    return desc
+
+
+def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: Iterable[str] = ()
+                  ) -> dict[str, Any]:
+    """Declare ROS parameters from core specs; return their checked values (ValueError if bad)."""
+    ro = set(read_only)
+    values: dict[str, Any] = {}
+    for spec in specs:
+        default = None if spec.default == [] else spec.default
+        param = node.declare_parameter(spec.name, default, descriptor(spec, spec.name in ro))
+        value = param.value
+        values[spec.name] = spec.default if value is None else check_value(spec, _plain(value))
+    return values
+
+
+def _plain(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    return value
+
+
+def parameter_updates(params: list[Parameter], specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
+    """Checked values of changed parameters among `specs` (ValueError naming the bad one)."""
+    out: dict[str, Any] = {}
+    for p in params:
+        if p.name in specs:
+            out[p.name] = check_value(specs[p.name], _plain(p.value))
+    return out
+
+
+def accept(reason: str = "") -> SetParametersResult:
+    return SetParametersResult(successful=True, reason=reason)
+
+
+def reject(reason: str) -> SetParametersResult:
+    return SetParametersResult(successful=False, reason=reason)
+
+
+class DropCounter:
+    """Counts dropped messages by reason and logs each reason at most once per `period_s`."""
+
+    def __init__(self, node: Node, topic: str, period_s: float = 2.0) -> None:
+        self.node = node
+        self.topic = topic
+        self.counts: Counter[str] = Counter()
+        self._period = period_s
+        self._last_log: dict[str, float] = {}
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def drop(self, reason: str, detail: str = "") -> None:
+        self.counts[reason] += 1
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        last = self._last_log.get(reason)
+        if last is None or now - last >= self._period or now < last:
+            self._last_log[reason] = now
+            self.node.get_logger().warning(
+                f"dropped {self.topic} message ({reason}{': ' + detail if detail else ''}); "
+                f"{self.counts[reason]} dropped for this reason so far")
+
+
+def all_finite(values: Iterable[float]) -> bool:
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+def diagnostic_array(node: Node, level: int, message: str, values: Mapping[str, Any]
+                     ) -> DiagnosticArray:
+    status = DiagnosticStatus(level=bytes([level]), name=f"{node.get_name()}: status",
+                              message=message, hardware_id=node.get_fully_qualified_name())
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.status = [status]
+    return arr
+
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+def make_executor() -> rclpy.executors.Executor:
+    """rclpy's EventsExecutor (far less overhead per callback at 1 kHz; it cannot pass message
+    info to callbacks, so none here takes it) unless NHSMC_EXECUTOR=single."""
+    if os.environ.get("NHSMC_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:
+            pass
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+
+    A node that cannot start (bad parameters) logs the reason and exits with code 2.
+    """
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"flag": False}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    node: Node | None = None
+    try:
+        try:
+            node = factory()
+        except ValueError as exc:
+            print(f"[FATAL] invalid configuration: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        while not stop["flag"] and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)
+        while time.monotonic() < drain_until and rclpy.ok():
+            executor.spin_once(timeout_sec=0.01)
+        finish = getattr(node, "finish", None)
+        if finish is not None:
+            finish()
+    except rclpy.executors.ExternalShutdownException:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

@@ -1,0 +1,151 @@
+"""recorder: records topics to one MCAP file the way rosbag2's MCAP storage does.
+
+Raw subscriptions keep the exact CDR bytes; log_time is the receive time on the node's clock
+(simulation time under use_sim_time), publish_time the source time: the header stamp of
+stamped messages, else the receive time.
+Data reaches the disk every `flush_period` s; SIGINT/SIGTERM finish the file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import struct
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..core.config import ParamSpec
+from ..mcap_io.msgdefs import message_definition
+from ..mcap_io.writer import BagWriter
+from .common import declare_specs, run_node
+
+NODE_PARAMS = (
+    ParamSpec("output", "recording.mcap", "MCAP file to write"),
+    ParamSpec("flush_period", 0.1, "s between flushes to disk (bounds loss on a crash)",
+              min_value=0.001),
+    ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
+    ParamSpec("compression", "zstd", "chunk compression", ("zstd", "lz4", "none")),
+    ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
+)
+
+
+def _enum_name(value: Any) -> str:
+    return str(getattr(value, "name", value)).lower()
+
+
+def qos_dict(qos: QoSProfile) -> dict[str, Any]:
+    return {"history": _enum_name(qos.history), "depth": qos.depth,
+            "reliability": _enum_name(qos.reliability),
+            "durability": _enum_name(qos.durability),
+            "liveliness": _enum_name(qos.liveliness),
+            "deadline_ns": qos.deadline.nanoseconds or None,
+            "lifespan_ns": qos.lifespan.nanoseconds or None,
+            "liveliness_lease_ns": qos.liveliness_lease_duration.nanoseconds or None}
+
+
+_STAMP = struct.Struct("<iI")
+
+
+def starts_with_stamp(type_name: str) -> bool:
+    """True if the message begins with a std_msgs/Header or a builtin_interfaces/Time, whose
+    stamp is then the source time (publish_time) of the sample."""
+    for line in message_definition(type_name).splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            return line.split()[0] in ("std_msgs/Header", "Header", "builtin_interfaces/Time")
+    return False
+
+
+def message_class(type_name: str) -> type:
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.values = declare_specs(self, NODE_PARAMS)
+        self._wanted = self._topic_list("topics", [], "topics to record (empty = all)")
+        self._exclude = self._topic_list("exclude", ["/parameter_events"],
+                                         "topics never recorded")
+        self.bag = BagWriter(self.values["output"], self.values["compression"])
+        self._subs: dict[str, Any] = {}
+        self._failed: set[str] = set()
+        self.create_timer(self.values["discovery_period"], self._discover)
+        self.create_timer(self.values["flush_period"], self.bag.flush)
+        self._discover()
+        self.get_logger().info(
+            f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
+            f"{self.values['output']}")
+
+    def _topic_list(self, name: str, default: list[str], description: str) -> set[str]:
+        value = self.declare_parameter(
+            name, default or Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description=description)).value or []
+        if not all(isinstance(t, str) for t in value):
+            raise ValueError(f"{name} must be a list of topic names")
+        return {t if t.startswith("/") else "/" + t for t in value if t}
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self._failed or topic in self._exclude:
+                continue
+            if self._wanted and topic not in self._wanted:
+                continue
+            type_name = types[0]
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            try:
+                cls = message_class(type_name)
+                offered = [qos_dict(i.qos_profile) for i in infos]
+                self.bag.add_topic(topic, type_name, offered)
+            except (ImportError, AttributeError, LookupError, ValueError) as exc:
+                self._failed.add(topic)
+                self.get_logger().error(f"cannot record {topic} ({type_name}): {exc}")
+                continue
+            reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in infos)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for i in infos)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.values["queue_depth"],
+                             reliability=ReliabilityPolicy.RELIABLE if reliable
+                             else ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                             else DurabilityPolicy.VOLATILE)
+            self._subs[topic] = self.create_subscription(
+                cls, topic, self._callback(topic, starts_with_stamp(type_name)), qos, raw=True)
+            self.get_logger().info(f"subscribed {topic} [{type_name}]")
+
+    def _callback(self, topic: str, stamped: bool):
+        write = self.bag.write
+        clock = self.get_clock()
+        unpack = _STAMP.unpack_from
+
+        def on_message(data: bytes) -> None:
+            now = clock.now().nanoseconds
+            if stamped and len(data) >= 12:
+                sec, nsec = unpack(data, 4)
+                write(topic, data, now, sec * 1_000_000_000 + nsec)
+            else:
+                write(topic, data, now)
+
+        return on_message
+
+    drain_s = 0.3
+
+    def finish(self) -> None:
+        """Complete the file (run_node has drained the queues for `drain_s`)."""
+        self.bag.close()
+        self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(Recorder, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

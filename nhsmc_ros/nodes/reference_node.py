@@ -1,0 +1,102 @@
+"""reference_node: publishes z_d from the core's generators on `reference`.
+
+Each message is a trajectory_msgs/JointTrajectory window: header.stamp = the time of z_d's first
+point, joint_names = the outputs z, and points every `point_spacing` s over `horizon` s with
+positions z_d, velocities z_d' and accelerations z_d''. horizon 0 sends one point (a setpoint).
+The generator's time 0 is the first publication.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from builtin_interfaces.msg import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..core.config import REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec, build_reference, resolve
+from ..core.config import build_system
+from .common import (REFERENCE_QOS, accept, declare_specs, ns_to_stamp, parameter_updates,
+                     reject, run_node)
+
+NODE_PARAMS = (
+    ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
+    ParamSpec("horizon", 0.5, "s of trajectory per message (0 = one point)", min_value=0.0),
+    ParamSpec("point_spacing", 0.02, "s between points", min_value=1e-4),
+    ParamSpec("wait_for_subscribers", 0, "start z_d's time only once this many subscribers "
+              "are matched", min_value=0),
+    ParamSpec("duration", 0.0, "stop after this many s of trajectory (0 = run forever)",
+              min_value=0.0),
+)
+
+
+class ReferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("reference_node")
+        kind = str(self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default).value)
+        defaults = resolve({}, kind)
+        specs = {s.name: s for s in (*REFERENCE_PARAMS, *NODE_PARAMS)}
+        for name in list(specs):
+            if name.startswith("reference.") and defaults[name] != specs[name].default:
+                specs[name] = ParamSpec(name, defaults[name], specs[name].description,
+                                        specs[name].choices)
+        self._specs = specs
+        self.values: dict[str, Any] = {**defaults, **declare_specs(self, specs.values())}
+        self.system = build_system(self.values)
+        self.reference = build_reference(self.values, self.system)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.pub = self.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+        self._t0_ns: int | None = None
+        self._timer = self.create_timer(1.0 / self.values["rate"], self._tick)
+        self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
+                               f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
+
+    def _on_set_parameters(self, params: list[Parameter]):
+        try:
+            if any(p.name == "rate" for p in params):
+                raise ValueError("rate is fixed at start-up")
+            changes = parameter_updates(params, self._specs)
+            candidate = {**self.values, **changes}
+            reference = build_reference(candidate, self.system)
+        except ValueError as exc:
+            return reject(str(exc))
+        self.values, self.reference = candidate, reference
+        return accept()
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self._t0_ns is None:
+            if self.pub.get_subscription_count() < self.values["wait_for_subscribers"]:
+                return
+            self._t0_ns = now
+            self.get_logger().info("publishing from t = 0")
+        t = (now - self._t0_ns) * 1e-9
+        duration = self.values["duration"]
+        if duration > 0.0 and t > duration:
+            return
+        spacing = self.values["point_spacing"]
+        count = int(self.values["horizon"] / spacing) + 1
+        msg = JointTrajectory()
+        msg.header.stamp = ns_to_stamp(now)
+        msg.joint_names = list(self.system.output_names)
+        points = []
+        for k in range(count):
+            sample = self.reference(t + k * spacing)
+            pt = JointTrajectoryPoint()
+            pt.positions = sample.zd.tolist()
+            pt.velocities = sample.zd_dot.tolist()
+            pt.accelerations = sample.zd_ddot.tolist()
+            sec, nsec = divmod(int(round(k * spacing * 1e9)), 1_000_000_000)
+            pt.time_from_start = Duration(sec=sec, nanosec=nsec)
+            points.append(pt)
+        msg.points = points
+        self.pub.publish(msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(ReferenceNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

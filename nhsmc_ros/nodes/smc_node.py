@@ -1,0 +1,308 @@
+"""smc_node: law (14) on each `state` message, torques on `wheel_torques`.
+
+Subscribes `state` (sensor_msgs/JointState) and `reference` (trajectory_msgs/JointTrajectory);
+publishes `wheel_torques` (sensor_msgs/JointState, effort = tau, stamp = the state's stamp),
+optionally `effort_topic` (std_msgs/Float64MultiArray, for JointGroupEffortController),
+`smc_state` (sensor_msgs/JointState, layout in SLIDING_LAYOUT) and `/diagnostics`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gains, build_system,
+                           resolve, system_param_specs)
+from ..core.controller import NonFiniteInput, SlidingModeController
+from ..core.references import PointsTrajectory
+from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, REFERENCE_SUB_QOS, WARN, DropCounter,
+                     accept, all_finite, declare_specs, diagnostic_array, ns_to_stamp,
+                     parameter_updates, reject, run_node, stamp_to_ns)
+
+NODE_PARAMS = (
+    ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
+              min_value=0.0),
+    ParamSpec("reference_timeout", 1.5, "s without a reference message before zero torque "
+              "(0 = hold the last one forever)", min_value=0.0),
+    ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
+              min_value=0.0),
+    ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
+    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
+    ParamSpec("watchdog_period", 0.01, "s between staleness checks", min_value=0.001),
+)
+
+
+def sliding_layout(output_names: tuple[str, ...]) -> list[str]:
+    """Names of the `smc_state` JointState entries (values in `position`)."""
+    p = len(output_names)
+    return ([f"e/{z}" for z in output_names] + [f"e_dot/{z}" for z in output_names]
+            + [f"s/{i + 1}" for i in range(p)] + [f"u/{i + 1}" for i in range(p)]
+            + ["eta", "eps", "saturated"])
+
+
+class SmcNode(Node):
+    def __init__(self) -> None:
+        super().__init__("smc_node")
+        kind_param = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default)
+        kind = str(kind_param.value)
+        resolve({}, kind)
+        self._specs = {s.name: s for s in (*system_param_specs(kind), *CONTROLLER_PARAMS,
+                                           *NODE_PARAMS)}
+        self._values = declare_specs(self, self._specs.values())
+        self._values["system.type"] = kind
+        self.controller = self._build(self._values)
+        sysm = self.controller.system
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._coord_names = tuple(sysm.coordinate_names)
+        self._output_names = tuple(sysm.output_names)
+        self._actuators = list(sysm.actuator_names)
+        self._layout = sliding_layout(self._output_names)
+        self._index_cache: dict[tuple[str, ...], list[int] | None] = {}
+        self._ref_index_cache: dict[tuple[str, ...], list[int] | None] = {}
+
+        self.pub_torque = self.create_publisher(JointState, "wheel_torques", CONTROL_QOS)
+        self.pub_sliding = self.create_publisher(JointState, "smc_state", CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_effort = None
+        self._make_effort_publisher(self._values["effort_topic"])
+        self.create_subscription(JointState, "state", self._on_state, LATEST_QOS)
+        self.create_subscription(JointTrajectory, "reference", self._on_reference,
+                                 REFERENCE_SUB_QOS)
+        self.state_drops = DropCounter(self, "state")
+        self.reference_drops = DropCounter(self, "reference")
+
+        self._trajectory: PointsTrajectory | None = None
+        self._origin_ns: int | None = None
+        self._last_state_rx: int | None = None
+        self._last_state_stamp: int | None = None
+        self._last_ref_rx: int | None = None
+        self._said_derived: set[tuple[bool, bool]] = set()
+        self.mode = "waiting"
+        self.counts = {"states": 0, "references": 0, "torques": 0, "zero_torques": 0,
+                       "saturated": 0}
+        self._compute_us = 0.0
+        self._watchdog = self.create_timer(self._values["watchdog_period"], self._check_stale)
+        self._diag_timer = self.create_timer(self._values["diagnostics_period"],
+                                             self._publish_diagnostics)
+        self.get_logger().info(
+            f"SMC for {kind}: outputs {list(self._output_names)}, actuators {self._actuators}, "
+            f"switching {self.controller.gains.switching}, eta {self.controller.gains.eta_mode}")
+
+    # -- parameters -------------------------------------------------------------------------
+    def _build(self, values: dict[str, Any]) -> SlidingModeController:
+        return SlidingModeController(build_system(values), build_gains(values))
+
+    def _on_set_parameters(self, params: list[Parameter]):
+        try:
+            if any(p.name == "system.type" for p in params):
+                raise ValueError("system.type is fixed at start-up")
+            changes = parameter_updates(params, self._specs)
+            candidate = {**self._values, **changes}
+            controller = self._build(candidate)
+        except ValueError as exc:
+            self.get_logger().warning(f"rejected parameter update: {exc}")
+            return reject(str(exc))
+        self._values = candidate
+        self.controller = controller
+        if "effort_topic" in changes:
+            self._make_effort_publisher(changes["effort_topic"])
+        if changes:
+            self.get_logger().info(f"parameters updated: {sorted(changes)}")
+        return accept()
+
+    def _make_effort_publisher(self, topic: str) -> None:
+        if self.pub_effort is not None:
+            self.destroy_publisher(self.pub_effort)
+            self.pub_effort = None
+        if topic:
+            self.pub_effort = self.create_publisher(Float64MultiArray, topic, CONTROL_QOS)
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _indices(self, names: tuple[str, ...], wanted: tuple[str, ...],
+                 cache: dict[tuple[str, ...], list[int] | None]) -> list[int] | None:
+        if names not in cache:
+            pos = {n: i for i, n in enumerate(names)}
+            cache[names] = ([pos[n] for n in wanted]
+                            if len(pos) == len(names) and all(n in pos for n in wanted) else None)
+            if len(cache) > 64:
+                cache.clear()
+        return cache[names]
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        drops = self.reference_drops
+        try:
+            names = tuple(msg.joint_names)
+            if not names or not msg.points:
+                drops.drop("empty")
+                return
+            idx = self._indices(names, self._output_names, self._ref_index_cache)
+            if idx is None:
+                drops.drop("wrong_names", f"got {list(names)}, need {list(self._output_names)}")
+                return
+            n = len(names)
+            points = msg.points
+            has_v = all(len(pt.velocities) == n for pt in points)
+            has_a = has_v and all(len(pt.accelerations) == n for pt in points)
+            for pt in points:
+                if (len(pt.positions) != n or len(pt.velocities) not in (0, n)
+                        or len(pt.accelerations) not in (0, n)):
+                    drops.drop("wrong_size")
+                    return
+            pos = np.array([pt.positions for pt in points], float)[:, idx]
+            vel = np.array([pt.velocities for pt in points], float)[:, idx] if has_v else None
+            acc = np.array([pt.accelerations for pt in points], float)[:, idx] if has_a else None
+            rx = self._now_ns()
+            base = stamp_to_ns(msg.header.stamp) or rx
+            if self._origin_ns is None:
+                self._origin_ns = base
+            times = np.array([(base - self._origin_ns + stamp_to_ns(pt.time_from_start)) * 1e-9
+                              for pt in points])
+            trajectory = PointsTrajectory(times, pos, vel, acc)
+        except ValueError as exc:
+            drops.drop("invalid", str(exc))
+            return
+        if len(points) > 1 and trajectory.derived not in self._said_derived and any(
+                trajectory.derived):
+            self._said_derived.add(trajectory.derived)
+            missing = [k for k, d in zip(("velocities", "accelerations"), trajectory.derived) if d]
+            self.get_logger().info(f"reference has no {' and '.join(missing)}: deriving them by "
+                                   "spline interpolation")
+        self._trajectory = trajectory
+        self._last_ref_rx = rx
+        self.counts["references"] += 1
+
+    def _on_state(self, msg: JointState) -> None:
+        drops = self.state_drops
+        rx = self._now_ns()
+        names = tuple(msg.name)
+        if not names:
+            drops.drop("empty")
+            return
+        idx = self._indices(names, self._coord_names, self._index_cache)
+        if idx is None:
+            drops.drop("wrong_names", f"got {list(names)}, need {list(self._coord_names)}")
+            return
+        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+            drops.drop("wrong_size", f"{len(msg.position)} positions, {len(msg.velocity)} "
+                       f"velocities for {len(names)} names")
+            return
+        q = [msg.position[i] for i in idx]
+        qd = [msg.velocity[i] for i in idx]
+        if not (all_finite(q) and all_finite(qd)):
+            drops.drop("non_finite")
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._last_state_stamp is not None and stamp <= self._last_state_stamp:
+            drops.drop("out_of_order" if stamp < self._last_state_stamp else "duplicate")
+            return
+        max_age = self._values["max_state_age"]
+        if max_age > 0.0 and rx - stamp > max_age * 1e9:
+            drops.drop("stale", f"{(rx - stamp) * 1e-9:.3f} s old")
+            return
+        self._last_state_stamp = stamp
+        self._last_state_rx = rx
+        self.counts["states"] += 1
+        self._control(stamp, rx, np.array(q), np.array(qd))
+
+    # -- output -----------------------------------------------------------------------------
+    def _control(self, stamp: int, rx: int, q: np.ndarray, qd: np.ndarray) -> None:
+        if self._trajectory is None:
+            self.mode = "waiting"
+            return
+        ref_timeout = self._values["reference_timeout"]
+        if ref_timeout > 0.0 and rx - (self._last_ref_rx or 0) > ref_timeout * 1e9:
+            self._enter("stale_reference")
+            self._publish_zero(stamp)
+            return
+        t0 = time.perf_counter()
+        t = (stamp - self._origin_ns) * 1e-9  # type: ignore[operator]
+        ref = self._trajectory(t)
+        try:
+            step = self.controller.step(t, q, qd, ref.zd, ref.zd_dot, ref.zd_ddot)
+        except NonFiniteInput as exc:
+            self.state_drops.drop("non_finite_result", str(exc))
+            self._publish_zero(stamp)
+            return
+        self._compute_us = (time.perf_counter() - t0) * 1e6
+        self._enter("tracking")
+        self._publish_torque(stamp, step.tau.tolist())
+        if step.saturated:
+            self.counts["saturated"] += 1
+        sliding = JointState()
+        sliding.header.stamp = ns_to_stamp(stamp)
+        sliding.name = self._layout
+        sliding.position = (step.e.tolist() + step.e_dot.tolist() + step.s.tolist()
+                            + step.u.tolist() + [step.eta, self.controller.epsilon(t),
+                                                 float(step.saturated)])
+        self.pub_sliding.publish(sliding)
+
+    def _enter(self, mode: str) -> None:
+        if mode != self.mode:
+            log = self.get_logger()
+            if mode == "tracking":
+                log.info("tracking")
+            else:
+                log.error(f"{mode.replace('_', ' ')}: publishing zero torque")
+            self.mode = mode
+
+    def _publish_torque(self, stamp: int, tau: list[float]) -> None:
+        msg = JointState()
+        msg.header.stamp = ns_to_stamp(stamp)
+        msg.name = self._actuators
+        msg.effort = tau
+        self.pub_torque.publish(msg)
+        self.counts["torques"] += 1
+        if self.pub_effort is not None:
+            self.pub_effort.publish(Float64MultiArray(data=tau))
+
+    def _publish_zero(self, stamp: int) -> None:
+        self.counts["zero_torques"] += 1
+        self._publish_torque(stamp, [0.0] * len(self._actuators))
+
+    def _check_stale(self) -> None:
+        timeout = self._values["state_timeout"]
+        if timeout <= 0.0 or self._last_state_rx is None:
+            return
+        now = self._now_ns()
+        if now - self._last_state_rx > timeout * 1e9:
+            self._enter("stale_state")
+            self._publish_zero(now)
+
+    def _publish_diagnostics(self) -> None:
+        now = self._now_ns()
+        level = {"tracking": OK, "waiting": WARN}.get(self.mode, ERROR)
+        values: dict[str, Any] = {"mode": self.mode, **self.counts,
+                                  "compute_us_last": f"{self._compute_us:.1f}",
+                                  "state_drops": self.state_drops.total,
+                                  "reference_drops": self.reference_drops.total}
+        for prefix, counter in (("state_drop.", self.state_drops),
+                                ("reference_drop.", self.reference_drops)):
+            values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
+        for name, last in (("state_age_s", self._last_state_rx),
+                           ("reference_age_s", self._last_ref_rx)):
+            values[name] = f"{(now - last) * 1e-9:.3f}" if last is not None else "never"
+        message = {"tracking": "tracking", "waiting": "waiting for state and reference",
+                   "stale_state": "state stale: zero torque",
+                   "stale_reference": "reference stale: zero torque"}.get(self.mode, self.mode)
+        self.pub_diag.publish(diagnostic_array(self, level, message, values))
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(SmcNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

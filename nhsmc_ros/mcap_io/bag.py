@@ -76,7 +76,7 @@ class Bag:
         """Messages (optionally of some topics) in log-time order."""
         try:
             with self.path.open("rb") as fh:
-                reader = make_reader(fh)
+                reader = make_reader(fh, validate_crcs=True)
                 for _, channel, msg in reader.iter_messages(
                         topics=None if topics is None else list(topics), log_time_order=True):
                     yield RawMessage(channel.topic, msg.log_time, msg.publish_time, msg.data)

@@ -164,6 +164,9 @@ class SmcNode(Node):
             pos = np.array([pt.positions for pt in points], float)[:, idx]
             vel = np.array([pt.velocities for pt in points], float)[:, idx] if has_v else None
             acc = np.array([pt.accelerations for pt in points], float)[:, idx] if has_a else None
+            if not all(a is None or np.all(np.isfinite(a)) for a in (pos, vel, acc)):
+                drops.drop("non_finite")
+                return
             rx = self._now_ns()
             base = stamp_to_ns(msg.header.stamp) or rx
             if self._origin_ns is None:

@@ -1,0 +1,45 @@
+"""Test harness: every ROS process gets loopback-only discovery, its own ROS_DOMAIN_ID, a
+ROS_LOG_DIR in a temporary folder and a hard timeout (signalled as a process group)."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("HOME", "/tmp")
+
+HELPERS = Path(__file__).parent / "helpers"
+_counter = [0]
+
+
+def next_domain_id() -> int:
+    """1..101, distinct per test within a run and (by pid) across parallel runs."""
+    _counter[0] += 1
+    return 1 + (os.getpid() * 7 + _counter[0]) % 101
+
+
+@pytest.fixture
+def ros_env(tmp_path):
+    from nhsmc_ros.launcher import ros_environment
+
+    env = ros_environment(log_dir=tmp_path / "ros_log", domain_id=next_domain_id())
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    repo = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = repo + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+@pytest.fixture
+def group(tmp_path, ros_env):
+    from nhsmc_ros.launcher import ProcessGroup
+
+    with ProcessGroup(tmp_path / "logs", ros_env) as g:
+        yield g
+
+
+def probe_cmd(*args: str) -> list[str]:
+    return [sys.executable, str(HELPERS / "probe.py"), *args]

@@ -1,0 +1,188 @@
+"""Recordings are rosbag2-compatible: three independent readers decode identical values."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "nodes"))
+from rosbag_tools import read_decoded  # noqa: E402
+
+TOPICS = ["/state", "/wheel_torques", "/reference", "/smc_state", "/diagnostics", "/odom"]
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    from conftest import next_domain_id
+    from nhsmc_ros.launcher import ros_environment
+
+    tmp = tmp_path_factory.mktemp("rec")
+    env = ros_environment(log_dir=tmp / "ros", domain_id=next_domain_id())
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
+    out = tmp / "demo.mcap"
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "2",
+                           "--json", "--out", str(out), "--log-dir", str(tmp / "logs")],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_layout_is_rosbag2_mcap(recording):
+    with open(recording, "rb") as fh:
+        reader = make_reader(fh)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        metadata = list(reader.iter_metadata())
+    assert header.profile == "ros2"
+    for schema in summary.schemas.values():
+        assert schema.encoding == "ros2msg"
+        assert schema.name.count("/msg/") == 1
+    state_schema = next(s for s in summary.schemas.values()
+                        if s.name == "sensor_msgs/msg/JointState").data.decode()
+    assert "=" * 80 + "\nMSG: std_msgs/Header\n" in state_schema
+    assert "MSG: builtin_interfaces/Time" in state_schema
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "cdr"
+        qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        assert qos and {"reliability", "durability", "history", "depth"} <= set(qos[0])
+        assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
+    assert all(c.compression == "zstd" for c in summary.chunk_indexes)
+    bag_meta = [m for m in metadata if m.name == "rosbag2"]
+    assert bag_meta
+    info = yaml.safe_load(bag_meta[0].metadata["serialized_metadata"])
+    info = info["rosbag2_bagfile_information"]
+    assert info["storage_identifier"] == "mcap"
+    assert info["message_count"] == summary.statistics.message_count
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/state", "/wheel_torques", "/reference", "/smc_state"} <= topics
+
+
+def _rclpy_class(type_name):
+    import importlib
+
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def test_three_independent_readers_agree(recording):
+    from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
+
+    ours = read_decoded(recording, ["/state", "/wheel_torques", "/reference"])
+    with AnyReader([Path(recording)]) as reader:
+        conns = [c for c in reader.connections
+                 if c.topic in ("/state", "/wheel_torques", "/reference")]
+        theirs = [(c.topic, t, reader.deserialize(raw, c.msgtype))
+                  for c, t, raw in reader.messages(connections=conns)]
+    with open(recording, "rb") as fh:
+        raw = [(ch.topic, m.log_time, deserialize_message(m.data, _rclpy_class(s.name)))
+               for s, ch, m in make_reader(fh).iter_messages(
+                   topics=["/state", "/wheel_torques", "/reference"], log_time_order=True)]
+    assert len(ours) == len(theirs) == len(raw) > 1000
+    for (t1, l1, a), (t2, l2, b), (t3, l3, c) in zip(ours, theirs, raw):
+        assert t1 == t2 == t3 and l1 == l2 == l3
+        if t1 == "/reference":
+            for pa, pb, pc in zip(a.points, b.points, c.points):
+                assert list(pa.positions) == list(pb.positions) == list(pc.positions)
+                assert list(pa.accelerations) == list(pb.accelerations) == list(
+                    pc.accelerations)
+            continue
+        assert list(a.name) == list(b.name) == list(c.name)
+        assert a.header.stamp.sec == b.header.stamp.sec == c.header.stamp.sec
+        assert a.header.stamp.nanosec == b.header.stamp.nanosec == c.header.stamp.nanosec
+        for field in ("position", "velocity", "effort"):
+            va, vb, vc = (list(getattr(x, field)) for x in (a, b, c))
+            assert va == list(np.asarray(vb)) == vc
+
+
+def test_bulk_decoder_matches_reference_decoder(recording):
+    from nhsmc_ros.mcap_io.bag import Bag
+    from nhsmc_ros.mcap_io.cdr import decode_joint_states
+
+    raw = Bag(recording).by_topic(["/state"])["/state"]
+    bulk = decode_joint_states([m.data for m in raw])
+    ref = read_decoded(recording, ["/state"])
+    assert len(ref) == len(raw)
+    for i, (_, _, msg) in enumerate(ref):
+        assert bulk.stamp_ns[i] == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        assert list(bulk.position[i]) == list(msg.position)
+        assert list(bulk.velocity[i]) == list(msg.velocity)
+
+
+def test_analyze_json_plot_csv_and_compare(recording, tmp_path):
+    png = tmp_path / "fig.png"
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(recording),
+                           "--json", "--plot", str(png), "--csv", str(tmp_path / "csv")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["reaching_time_s"] <= 0.3
+    assert m["loop"]["latency_p50_ms"] > 0.0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "csv" / "demo_tracking.csv").read_text().startswith("t,e_y,e_theta")
+    table = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(recording),
+                            "--compare", str(recording)], capture_output=True, text=True,
+                           timeout=120)
+    assert table.returncode == 0, table.stderr
+    assert "latency_p99_ms" in table.stdout and table.stdout.count("demo.mcap") == 2
+
+
+def test_killed_recorder_file_is_salvaged(tmp_path, group):
+    from nhsmc_ros.resources import package_file
+
+    out = tmp_path / "killed.mcap"
+    ros = ["--ros-args", "--params-file", str(package_file("config/paper.yaml"))]
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", f"output:={out}", "-p", "topics:=['/state']"])
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node", ros)
+    assert rec.wait_for_log("recording", 30) and plant.wait_for_log("plant ", 30)
+    time.sleep(2.0)
+    t_kill = time.time_ns()
+    group.kill("recorder")
+    group.stop(["plant_node"])
+    bad = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(out)],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "Traceback" not in bad.stderr
+    assert "nhsmc recover" in bad.stderr and str(out) in bad.stderr
+    fixed = tmp_path / "fixed.mcap"
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "recover", str(out),
+                           str(fixed)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    msgs = read_decoded(fixed, ["/state"])
+    assert len(msgs) > 1000
+    assert t_kill - msgs[-1][1] < 0.15e9  # at most ~100 ms lost
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"hello world, not a bag", "not an MCAP file"),
+    (b"\x89MCAP0\r\n" + b"\x01" * 40, "truncated"),
+])
+def test_bad_files_give_one_clear_error(tmp_path, content, needle):
+    path = tmp_path / "bad.mcap"
+    path.write_bytes(content)
+    for cmd in (["analyze", str(path)], ["analyze", str(path), "--json"]):
+        proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", *cmd],
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode != 0
+        assert needle in proc.stderr and str(path) in proc.stderr
+        assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_corrupt_chunk_is_reported(recording, tmp_path):
+    data = bytearray(recording.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = b"\xff" * 64
+    path = tmp_path / "corrupt.mcap"
+    path.write_bytes(bytes(data))
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(path)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert str(path) in proc.stderr

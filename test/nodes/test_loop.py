@@ -1,0 +1,148 @@
+"""The closed loop over loopback DDS with real nodes in real processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import probe_cmd
+from rosbag_tools import read_decoded
+
+def paper_params():
+    from nhsmc_ros.resources import package_file
+
+    return str(package_file("config/paper.yaml"))
+
+
+def start_loop(group, out, smc_args=(), plant_args=(), reference=True):
+    ros = ["--ros-args", "--params-file", paper_params()]
+    topics = "['/state','/reference','/wheel_torques','/smc_state','/diagnostics']"
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}"])
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node", [*ros, *plant_args])
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *smc_args])
+    for proc, needle in ((rec, "recording"), (plant, "plant "), (smc, "SMC for")):
+        assert proc.wait_for_log(needle, 30.0), proc.log()
+    if reference:
+        start_reference(group)
+
+
+def start_reference(group, name="reference_node"):
+    ros = ["--ros-args", "--params-file", paper_params()]
+    ref = group.start_module(name, "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-r", f"__node:=reference_node", "-p",
+                              "wait_for_subscribers:=2"])
+    assert ref.wait_for_log("publishing from t = 0", 30.0), ref.log()
+    return ref
+
+
+def stop_loop(group):
+    codes = group.stop([n for n in group.procs if n != "recorder"], timeout=5.0)
+    time.sleep(0.3)
+    codes.update(group.stop(["recorder"], timeout=10.0))
+    return codes
+
+
+def test_demo_tracks_as_well_as_the_offline_simulation(tmp_path, ros_env):
+    out = tmp_path / "demo.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "4", "--json",
+         "--out", str(out), "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=120, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert m["reaching_time_s"] is not None and m["reaching_time_s"] <= 0.3
+    for z in ("y", "theta"):
+        assert m["max_abs_e_after_settle"][z] < 0.02, m
+        assert m["rms_e"][z] < 0.005, m
+    assert m["loop"]["answered_share"] > 0.9, m["loop"]
+    assert m["duration_s"] > 3.5
+    assert out.stat().st_size > 10_000
+
+
+def test_reference_loss_gives_zero_torque_then_tracking_resumes(group, tmp_path):
+    out = tmp_path / "run.mcap"
+    start_loop(group, out, smc_args=["-p", "reference_timeout:=0.3"])
+    time.sleep(2.0)
+    t_kill = time.time_ns()
+    group.kill("reference_node")
+    time.sleep(1.5)
+    t_restart = time.time_ns()
+    start_reference(group, "reference_node_2")
+    time.sleep(3.5)
+    codes = stop_loop(group)
+    assert all(c == 0 for n, c in codes.items() if n != "reference_node"), codes
+    msgs = read_decoded(out, ["/wheel_torques", "/smc_state", "/diagnostics"])
+    torques = [(t, m) for topic, t, m in msgs if topic == "/wheel_torques"]
+    assert torques
+    stale = [m for t, m in torques if t_kill + 0.45e9 < t < t_restart]
+    assert len(stale) > 100
+    assert all(list(m.effort) == [0.0, 0.0] for m in stale)
+    resumed = [m for t, m in torques if t > t_restart + 1.0e9]
+    assert len(resumed) > 500 and any(abs(v) > 0.0 for m in resumed for v in m.effort)
+    sliding = [m for topic, t, m in msgs if topic == "/smc_state"][-800:]
+    assert max(abs(m.position[4]) + abs(m.position[5]) for m in sliding) < 0.2  # s back to ~0
+    errors = [m for topic, t, m in msgs if topic == "/diagnostics"
+              and t_kill < t < t_restart + 0.2e9
+              for s in m.status if s.name.startswith("smc_node") and s.level in (2, b"\x02")]
+    assert errors, "no ERROR diagnostics while the reference was stale"
+
+
+def test_malformed_messages_are_dropped_and_counted(group, tmp_path, ros_env):
+    out = tmp_path / "run.mcap"
+    start_loop(group, out, smc_args=["-p", "controller.torque_limit:=[30.0, 30.0]"])
+    time.sleep(1.0)
+    probe = subprocess.run(probe_cmd("malformed", "20"), capture_output=True, text=True,
+                           timeout=60, env=ros_env)
+    assert probe.returncode == 0, probe.stderr
+    time.sleep(1.5)
+    for name in ("plant_node", "smc_node", "reference_node", "recorder"):
+        assert group.procs[name].returncode is None, group.procs[name].log()
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    msgs = read_decoded(out, ["/wheel_torques", "/diagnostics"])
+    # the probe's own malformed torques (stamp 0) are on the same topic: keep the SMC's
+    efforts = [v for topic, _, m in msgs if topic == "/wheel_torques"
+               and m.header.stamp.sec > 0 for v in m.effort]
+    assert len(efforts) > 1000
+    assert all(math.isfinite(v) and abs(v) <= 30.0 for v in efforts)
+    last = {}
+    for topic, _, m in msgs:
+        if topic == "/diagnostics":
+            for s in m.status:
+                last[s.name.split(":")[0]] = {kv.key: kv.value for kv in s.values}
+    smc, plant = last["smc_node"], last["plant_node"]
+    # keep-last QoS may coalesce a burst, so each kind is counted at least once, not 20 times
+    for reason in ("non_finite", "wrong_size", "wrong_names", "empty"):
+        assert int(smc.get(f"state_drop.{reason}", 0)) >= 1, smc
+        assert int(plant.get(f"torque_drop.{reason}", 0)) >= 1, plant
+        assert int(smc.get(f"reference_drop.{reason}", 0)) >= 1, smc
+    assert int(smc["state_drops"]) >= 40 and int(smc["reference_drops"]) >= 40, smc
+    assert "Traceback" not in group.procs["smc_node"].log()
+
+
+def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
+    ros = ["--ros-args", "--params-file", paper_params()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    assert smc.wait_for_log("SMC for", 30.0)
+
+    def set_param(name, value):
+        proc = subprocess.run(probe_cmd("set", "smc_node", name, json.dumps(value)),
+                              capture_output=True, text=True, timeout=60, env=ros_env)
+        assert proc.returncode == 0, proc.stderr
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+
+    bad = set_param("controller.k", [-1.0, 10.0])
+    assert not bad["successful"] and "positive definite" in bad["reason"]
+    assert bad["value"] == [10.0, 10.0]
+    assert not set_param("controller.switching", "bang")["successful"]
+    assert not set_param("controller.eta", float("nan"))["successful"]
+    assert not set_param("controller.lambda", [1.0, 2.0, 3.0])["successful"]
+    good = set_param("controller.k", [12.0, 12.0])
+    assert good["successful"] and good["value"] == [12.0, 12.0]
+    assert smc.returncode is None

@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_LOG_DIR ?= $(CURDIR)/.ros_log
 
-.PHONY: demo test simulate bench clean
+.PHONY: demo test simulate bench bag clean
 
 $(VENV)/.installed: setup.py setup.cfg package.xml
 	@$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || { \
@@ -30,6 +30,10 @@ test: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(PY) benchmarks/bench_core.py
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-43} $(PY) benchmarks/bench_mcap.py
+
+bag: $(VENV)/.installed
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-44} $(VENV)/bin/nhsmc demo --duration 10 --out bags/paper_demo.mcap
 
 clean:
 	rm -rf $(VENV) .ros_log build install log

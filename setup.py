@@ -4,7 +4,7 @@ from setuptools import find_packages, setup
 
 package_name = "nhsmc_ros"
 
-NODES = ["plant_node", "reference_node", "smc_node", "recorder"]
+NODES = ["plant_node", "reference_node", "smc_node", "recorder", "player"]
 
 setup(
     name=package_name,

@@ -41,17 +41,16 @@ class Run:
 class _Progress:
     """A progress bar on stderr, shown only when the work takes more than a second."""
 
-    def __init__(self, total: int, label: str) -> None:
-        self.total = max(total, 1)
+    def __init__(self, label: str) -> None:
         self.label = label
         self.t0 = time.monotonic()
         self.shown = False
 
-    def __call__(self, done: int) -> None:
+    def __call__(self, frac: float) -> None:
         if time.monotonic() - self.t0 < 1.0:
             return
         self.shown = True
-        frac = min(1.0, done / self.total)
+        frac = min(1.0, frac)
         bar = "#" * int(30 * frac)
         print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%", end="", file=sys.stderr,
               flush=True)
@@ -74,16 +73,15 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     values = resolve(params)
     system = build_system(values)
     lam = as_gain_matrix(values["controller.lambda"], system.p, "controller.lambda")
-    progress = _Progress(bag.message_count, f"reading {path}")
-    raw = bag.by_topic([names["state"], names["reference"], names["torque"]], progress)
+    progress = _Progress(f"reading {path}")
+    raw = bag.read([names["state"], names["reference"], names["torque"]], progress)
     progress.close()
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
-    if not states_raw or not refs_raw or not torques_raw:
+    if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
         raise BagError(f"{path}: state, reference or torque stream is empty")
-    states = decode_joint_states([m.data for m in states_raw])
-    torques = decode_joint_states([m.data for m in torques_raw])
-    st_log = np.array([m.log_time_ns for m in states_raw], dtype=np.int64)
-    tq_log = np.array([m.log_time_ns for m in torques_raw], dtype=np.int64)
+    states = decode_joint_states(states_raw.data)
+    torques = decode_joint_states(torques_raw.data)
+    st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
     q = states.matrix("position", system.coordinate_names)
     qd = states.matrix("velocity", system.coordinate_names)
     tau = torques.matrix("effort", system.actuator_names)
@@ -96,13 +94,13 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
 
     trajectories = []
     origin = None
-    for m in refs_raw:
+    for log_ns, data in zip(refs_raw.log_ns.tolist(), refs_raw.data):
         try:
-            tr = decode_joint_trajectory(m.data)
+            tr = decode_joint_trajectory(data)
             idx = [tr.joint_names.index(z) for z in system.output_names]
         except (CdrError, ValueError):
             continue
-        base = tr.stamp_ns or m.log_time_ns
+        base = tr.stamp_ns or log_ns
         origin = base if origin is None else origin
         times = (base - origin + tr.time_from_start_ns) * 1e-9
         try:
@@ -112,7 +110,7 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
                                     else tr.accelerations[:, idx])
         except ValueError:
             continue
-        trajectories.append((m.log_time_ns, traj))
+        trajectories.append((log_ns, traj))
     if not trajectories:
         raise BagError(f"{path}: no usable reference message")
     ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)

@@ -204,6 +204,28 @@ def _write_run_csv(folder: Path, runs) -> None:
             w.writerows([[t, *row] for t, row in zip(run.t_tau.tolist(), run.tau.tolist())])
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .mcap_io.bag import Bag
+
+    bag = Bag(args.bag)
+    unknown = sorted(set(args.topics or []) - set(bag.topics))
+    if unknown:
+        raise UsageError(f"nhsmc replay: {args.bag} has no topic(s) {unknown}; it has "
+                         f"{sorted(bag.topics)}")
+    ros = ["--ros-args", "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
+           "-p", f"start:={args.start}", "-p", f"loop:={str(args.loop).lower()}",
+           "-p", f"clock:={str(args.clock).lower()}"]
+    if args.topics:
+        ros += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
+    for rule in args.remap or []:
+        if ":=" not in rule:
+            raise UsageError(f"nhsmc replay: --remap needs from:=to, got {rule!r}")
+        ros += ["-r", rule]
+    from .nodes.player import main as player_main
+
+    return player_main(["nhsmc_replay", *ros])
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from .mcap_io.recover import recover
 
@@ -243,6 +265,16 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--csv", metavar="DIR")
     ana.add_argument("--compare", metavar="OTHER.mcap")
     ana.set_defaults(func=cmd_analyze)
+
+    rep = sub.add_parser("replay", help="republish a recording with its original timing")
+    rep.add_argument("bag", metavar="BAG.mcap")
+    rep.add_argument("--rate", type=float, default=1.0, metavar="X")
+    rep.add_argument("--start", type=float, default=0.0, metavar="S")
+    rep.add_argument("--loop", action="store_true")
+    rep.add_argument("--clock", action="store_true", help="publish /clock from the log times")
+    rep.add_argument("--topics", nargs="+", metavar="TOPIC")
+    rep.add_argument("--remap", action="append", metavar="FROM:=TO")
+    rep.set_defaults(func=cmd_replay)
 
     rec = sub.add_parser("recover", help="rewrite a truncated or crashed MCAP file")
     rec.add_argument("src", metavar="IN.mcap")

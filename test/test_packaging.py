@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-EXECUTABLES = ("plant_node", "reference_node", "smc_node", "recorder", "nhsmc")
+EXECUTABLES = ("plant_node", "reference_node", "smc_node", "recorder", "player", "nhsmc")
 
 
 def colcon() -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -23,13 +23,14 @@ EPS_MODES = ("constant", "exponential")
 
 
 class ControlStep(NamedTuple):
-    """One evaluation of law (14): the torque and its diagnostics."""
+    """One evaluation of law (14): the torque and its diagnostics (numpy arrays on the general
+    path, tuples of floats on the scalar fast path)."""
 
-    tau: Array
-    e: Array
-    e_dot: Array
-    s: Array
-    u: Array
+    tau: Sequence[float]
+    e: Sequence[float]
+    e_dot: Sequence[float]
+    s: Sequence[float]
+    u: Sequence[float]
     eta: float
     saturated: bool
 
@@ -128,7 +129,7 @@ class SlidingModeController:
         g = self.gains
         self._diag = all(np.count_nonzero(x - np.diag(np.diag(x))) == 0
                          for x in (g.lambda_, g.k, g.k_d))  # type: ignore[arg-type]
-        self._fast = _WmrKernel(system, g) if (
+        self._fast = _wmr_kernel(system, g) if (
             isinstance(system, WheeledMobileRobot) and self._diag) else None
 
     def epsilon(self, t: float) -> float:
@@ -160,7 +161,7 @@ class SlidingModeController:
              zd_ddot: Array) -> ControlStep:
         """Evaluate (8)-(10) and (14); raise NonFiniteInput on NaN/Inf inputs."""
         if self._fast is not None:
-            return self._fast(t, q, qd, zd, zd_dot, zd_ddot, self.epsilon(t))
+            return self._fast(t, q, qd, zd, zd_dot, zd_ddot)
         return self.step_general(t, q, qd, zd, zd_dot, zd_ddot)
 
     def step_general(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
@@ -173,95 +174,109 @@ class SlidingModeController:
         sysm, g = self.system, self.gains
         e = sysm.z(q) - zd
         e_dot = sysm.z_dot(q, qd) - zd_dot
-        lam = g.lambda_
-        s = e_dot + lam @ e
-        zr_dot = zd_dot - lam @ e
-        zr_ddot = zd_ddot - lam @ e_dot
-        eta = self.upper_bound(zr_dot, zr_ddot, qd)
-        denom = float(np.linalg.norm(s)) * eta + self.epsilon(t)
-        robust = s * (eta * eta / denom) if denom > 0.0 else np.zeros_like(s)
-        u = -g.k @ s - robust - g.k_d @ self.switch(s)
+        lam_e = g.lambda_ @ e  # type: ignore[operator]
+        s = e_dot + lam_e
+        if g.eta_mode == "constant":
+            eta = g.eta
+        else:
+            eta = self.upper_bound(zd_dot - lam_e, zd_ddot - g.lambda_ @ e_dot, qd)  # type: ignore[operator]
+        denom = math.sqrt(float(s @ s)) * eta + self.epsilon(t)
+        gain = eta * eta / denom if denom > 0.0 else 0.0
+        u = -(g.k @ s) - gain * s - g.k_d @ self.switch(s)  # type: ignore[operator]
         tau = np.asarray(sysm.solve_input(q, u), dtype=float)
+        values = tau.tolist()
+        if not all(map(math.isfinite, values)):
+            raise NonFiniteInput(f"torque not finite at q={q.tolist()} (singular input map or "
+                                 "inputs too large)")
         limit = g.torque_limit
-        saturated = bool(np.any(np.abs(tau) > limit))  # type: ignore[operator]
+        saturated = any(abs(v) > lim for v, lim in zip(values, limit))  # type: ignore[arg-type]
         if saturated:
-            tau = np.clip(tau, -limit, limit)
-        if not np.all(np.isfinite(tau)):
-            raise NonFiniteInput(f"torque not finite at q={q.tolist()} (singular input map)")
+            tau = np.clip(tau, -limit, limit)  # type: ignore[operator]
         return ControlStep(tau, e, e_dot, s, u, float(eta), saturated)
 
 
 def _check_finite(t: float, *arrays: Array) -> None:
+    if math.isfinite(t) and all(map(math.isfinite, np.concatenate(arrays).tolist())):
+        return
     if not math.isfinite(t):
         raise NonFiniteInput(f"time is not finite: {t!r}")
     for name, arr in zip(("q", "q'", "z_d", "z_d'", "z_d''"), arrays):
-        if not np.all(np.isfinite(arr)):
-            raise NonFiniteInput(f"{name} is not finite: {np.asarray(arr).tolist()}")
+        values = np.asarray(arr, dtype=float).ravel().tolist()
+        if not all(map(math.isfinite, values)):
+            raise NonFiniteInput(f"{name} is not finite: {values}")
 
 
-class _WmrKernel:
+def _wmr_kernel(system: WheeledMobileRobot, g: ControllerGains):
     """Law (14) for the Section IV robot with diagonal gains in plain float arithmetic.
 
-    Same mathematics as `step_general` (a test checks agreement); about 10x faster.
+    Same mathematics as `step_general` (a test checks agreement), several times faster; the
+    constants are bound as closure variables so one step is a single Python frame.
     """
+    l1, l2 = float(g.lambda_[0, 0]), float(g.lambda_[1, 1])  # type: ignore[index]
+    k1, k2 = float(g.k[0, 0]), float(g.k[1, 1])  # type: ignore[index]
+    d1, d2 = float(g.k_d[0, 0]), float(g.k_d[1, 1])  # type: ignore[index]
+    lemma1 = g.eta_mode == "lemma1"
+    eta_c = g.eta
+    b1, b2, b3, b4 = g.bbar
+    mode = SWITCHING.index(g.switching)
+    inv_phi = 1.0 / g.boundary_layer
+    lim1, lim2 = float(g.torque_limit[0]), float(g.torque_limit[1])  # type: ignore[index]
+    half_p = 0.5 * system.wheel_radius
+    half_p_over_l = 0.5 * system.wheel_radius / system.half_axle
+    eps0, decay, decaying = g.eps0, g.eps_decay, g.eps_mode == "exponential"
+    sqrt, cos, exp, tanh, isfinite = math.sqrt, math.cos, math.exp, math.tanh, math.isfinite
 
-    def __init__(self, system: WheeledMobileRobot, g: ControllerGains) -> None:
-        self.l1, self.l2 = float(g.lambda_[0, 0]), float(g.lambda_[1, 1])  # type: ignore[index]
-        self.k1, self.k2 = float(g.k[0, 0]), float(g.k[1, 1])  # type: ignore[index]
-        self.d1, self.d2 = float(g.k_d[0, 0]), float(g.k_d[1, 1])  # type: ignore[index]
-        self.lemma1 = g.eta_mode == "lemma1"
-        self.eta = g.eta
-        self.bbar = g.bbar
-        self.mode = SWITCHING.index(g.switching)
-        self.phi = g.boundary_layer
-        lim = g.torque_limit
-        self.lim1, self.lim2 = float(lim[0]), float(lim[1])  # type: ignore[index]
-        self.half_p = 0.5 * system.wheel_radius
-        self.half_p_over_l = 0.5 * system.wheel_radius / system.half_axle
-
-    def _sw(self, s: float) -> float:
-        if self.mode == 0:
-            return (s > 0.0) - (s < 0.0)
-        if self.mode == 1:
-            x = s / self.phi
-            return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-        return math.tanh(s / self.phi)
-
-    def __call__(self, t, q, qd, zd, zd_dot, zd_ddot, eps: float) -> ControlStep:
-        x, y, th = float(q[0]), float(q[1]), float(q[2])
-        vx, vy, w = float(qd[0]), float(qd[1]), float(qd[2])
-        yd, thd = float(zd[0]), float(zd[1])
-        vyd, wd = float(zd_dot[0]), float(zd_dot[1])
-        ayd, awd = float(zd_ddot[0]), float(zd_ddot[1])
+    def kernel(t, q, qd, zd, zd_dot, zd_ddot) -> ControlStep:
+        x, y, th = q.tolist() if type(q) is np.ndarray else map(float, q)
+        vx, vy, w = qd.tolist() if type(qd) is np.ndarray else map(float, qd)
+        yd, thd = zd.tolist() if type(zd) is np.ndarray else map(float, zd)
+        vyd, wd = zd_dot.tolist() if type(zd_dot) is np.ndarray else map(float, zd_dot)
+        ayd, awd = zd_ddot.tolist() if type(zd_ddot) is np.ndarray else map(float, zd_ddot)
         total = t + x + y + th + vx + vy + w + yd + thd + vyd + wd + ayd + awd
-        if total - total != 0.0:
+        if not isfinite(total):
             _check_finite(t, np.asarray(q, float), np.asarray(qd, float), np.asarray(zd, float),
                           np.asarray(zd_dot, float), np.asarray(zd_ddot, float))
-        e1, e2 = y - yd, th - thd
-        ed1, ed2 = vy - vyd, w - wd
-        s1, s2 = ed1 + self.l1 * e1, ed2 + self.l2 * e2
-        if self.lemma1:
-            zr1, zr2 = vyd - self.l1 * e1, wd - self.l2 * e2
-            a1, a2 = ayd - self.l1 * ed1, awd - self.l2 * ed2
-            b1, b2, b3, b4 = self.bbar
-            nzr = math.sqrt(zr1 * zr1 + zr2 * zr2)
-            eta = (b1 * math.sqrt(a1 * a1 + a2 * a2) + b2 * nzr
-                   + b3 * nzr * math.sqrt(vx * vx + vy * vy + w * w) + b4)
+        e1 = y - yd
+        e2 = th - thd
+        ed1 = vy - vyd
+        ed2 = w - wd
+        s1 = ed1 + l1 * e1
+        s2 = ed2 + l2 * e2
+        if lemma1:
+            zr1 = vyd - l1 * e1
+            zr2 = wd - l2 * e2
+            a1 = ayd - l1 * ed1
+            a2 = awd - l2 * ed2
+            nzr = sqrt(zr1 * zr1 + zr2 * zr2)
+            eta = (b1 * sqrt(a1 * a1 + a2 * a2) + b2 * nzr
+                   + b3 * nzr * sqrt(vx * vx + vy * vy + w * w) + b4)
         else:
-            eta = self.eta
-        denom = math.sqrt(s1 * s1 + s2 * s2) * eta + eps
+            eta = eta_c
+        eps = eps0 * exp(-decay * t) if decaying and t > 0.0 else eps0
+        denom = sqrt(s1 * s1 + s2 * s2) * eta + eps
         gain = eta * eta / denom if denom > 0.0 else 0.0
-        u1 = -self.k1 * s1 - gain * s1 - self.d1 * self._sw(s1)
-        u2 = -self.k2 * s2 - gain * s2 - self.d2 * self._sw(s2)
-        a = self.half_p * math.cos(th) * u1
-        b = self.half_p_over_l * u2
-        t1, t2 = a + b, a - b
-        if (t1 - t1) != 0.0 or (t2 - t2) != 0.0:
+        if mode == 0:
+            w1 = (s1 > 0.0) - (s1 < 0.0)
+            w2 = (s2 > 0.0) - (s2 < 0.0)
+        elif mode == 1:
+            w1 = min(1.0, max(-1.0, s1 * inv_phi))
+            w2 = min(1.0, max(-1.0, s2 * inv_phi))
+        else:
+            w1 = tanh(s1 * inv_phi)
+            w2 = tanh(s2 * inv_phi)
+        u1 = -k1 * s1 - gain * s1 - d1 * w1
+        u2 = -k2 * s2 - gain * s2 - d2 * w2
+        a = half_p * cos(th) * u1
+        b = half_p_over_l * u2
+        t1 = a + b
+        t2 = a - b
+        if not isfinite(t1 + t2):
             raise NonFiniteInput(f"torque not finite (inputs too large): {t1}, {t2}")
         saturated = False
-        if t1 > self.lim1 or t1 < -self.lim1:
-            t1, saturated = math.copysign(self.lim1, t1), True
-        if t2 > self.lim2 or t2 < -self.lim2:
-            t2, saturated = math.copysign(self.lim2, t2), True
-        return ControlStep(np.array((t1, t2)), np.array((e1, e2)), np.array((ed1, ed2)),
-                           np.array((s1, s2)), np.array((u1, u2)), eta, saturated)
+        if t1 > lim1 or t1 < -lim1:
+            t1, saturated = (lim1 if t1 > 0.0 else -lim1), True
+        if t2 > lim2 or t2 < -lim2:
+            t2, saturated = (lim2 if t2 > 0.0 else -lim2), True
+        return ControlStep((t1, t2), (e1, e2), (ed1, ed2), (s1, s2), (u1, u2), eta, saturated)
+
+    return kernel

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import os
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
+import numpy as np
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -18,6 +20,81 @@ MAGIC = b"\x89MCAP0\r\n"
 
 class BagError(Exception):
     """A recording that cannot be read; the message names the file and what is wrong."""
+
+
+@dataclass(frozen=True)
+class TopicData:
+    """The messages of one topic: log and publish times (ns) and the CDR buffers."""
+
+    log_ns: np.ndarray
+    publish_ns: np.ndarray
+    data: list[bytes]
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+
+_U64 = struct.Struct("<Q")
+_MSG_HEAD = struct.Struct("<HIQQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+_OP_MESSAGE, _OP_CHUNK = 0x05, 0x06
+
+
+def _chunk_records(fh, offset: int, length: int) -> bytes:
+    """The decompressed, CRC-checked records of the chunk record at `offset`."""
+    fh.seek(offset)
+    raw = fh.read(length)
+    if len(raw) < length or raw[0] != _OP_CHUNK:
+        raise ValueError(f"no chunk record at offset {offset}")
+    _start, _end, size, crc = _CHUNK_HEAD.unpack_from(raw, 9)
+    p = 9 + _CHUNK_HEAD.size
+    (clen,) = struct.unpack_from("<I", raw, p)
+    compression = raw[p + 4:p + 4 + clen].decode()
+    p += 4 + clen
+    (rlen,) = _U64.unpack_from(raw, p)
+    data = raw[p + 8:p + 8 + rlen]
+    if compression == "zstd":
+        records = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    elif compression == "lz4":
+        import lz4.frame
+
+        records = lz4.frame.decompress(data)
+    elif compression == "":
+        records = bytes(data)
+    else:
+        raise ValueError(f"unsupported chunk compression {compression!r}")
+    if len(records) != size or (crc and zlib.crc32(records) != crc):
+        raise ValueError(f"chunk at offset {offset} fails its CRC")
+    return records
+
+
+def _chunk_messages(records: bytes, ids: dict[int, str]
+                    ) -> dict[int, tuple[np.ndarray, np.ndarray, list[bytes]]]:
+    """Message records of wanted channels in a chunk: one scan for the record boundaries, then
+    channel ids and times gathered with numpy."""
+    unpack = _U64.unpack_from
+    starts = []
+    pos, end = 0, len(records)
+    while pos < end:
+        starts.append(pos)
+        pos += 9 + unpack(records, pos + 1)[0]
+    if pos != end:
+        raise ValueError("chunk records overrun the chunk")
+    arr = np.frombuffer(records, np.uint8)
+    start = np.asarray(starts, dtype=np.int64)
+    nxt = np.append(start[1:], end)
+    msg = arr[start] == _OP_MESSAGE
+    body = start[msg] + 9
+    stop = nxt[msg]
+    cid = arr[body].astype(np.int64) | (arr[body + 1].astype(np.int64) << 8)
+    times = arr[body[:, None] + np.arange(6, 22)].copy().view("<i8")
+    out = {}
+    for c in ids:
+        sel = np.flatnonzero(cid == c)
+        if sel.size:
+            b, e = (body[sel] + 22).tolist(), stop[sel].tolist()
+            out[c] = (times[sel, 0], times[sel, 1], [records[i:j] for i, j in zip(b, e)])
+    return out
 
 
 @dataclass(frozen=True)
@@ -84,13 +161,38 @@ class Bag:
             raise BagError(f"{self.path} is corrupt while reading messages ({exc}); try: "
                            f"nhsmc recover {self.path} FIXED.mcap") from None
 
-    def by_topic(self, topics: Sequence[str], progress=None) -> dict[str, list[RawMessage]]:
-        """All messages of `topics`, grouped by topic; `progress(count)` is called as it goes."""
-        out: dict[str, list[RawMessage]] = {t: [] for t in topics}
-        for i, m in enumerate(self.messages(topics)):
-            out[m.topic].append(m)
-            if progress is not None and i % 4096 == 0:
-                progress(i)
+    def read(self, topics: Sequence[str], progress=None) -> dict[str, TopicData]:
+        """All messages of `topics` in bulk, straight from the chunks (indexed, zstd/lz4/none),
+        in log-time order per topic; `progress(done_fraction)` is called per chunk."""
+        ids = {cid: c.topic for cid, c in self.channels.items() if c.topic in set(topics)}
+        logs: dict[str, list[np.ndarray]] = {t: [] for t in topics}
+        pubs: dict[str, list[np.ndarray]] = {t: [] for t in topics}
+        datas: dict[str, list[bytes]] = {t: [] for t in topics}
+        chunks = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        try:
+            with self.path.open("rb") as fh:
+                for n, index in enumerate(chunks):
+                    if not any(cid in ids for cid in index.message_index_offsets):
+                        continue
+                    records = _chunk_records(fh, index.chunk_start_offset, index.chunk_length)
+                    for cid, (log, pub, data) in _chunk_messages(records, ids).items():
+                        logs[ids[cid]].append(log)
+                        pubs[ids[cid]].append(pub)
+                        datas[ids[cid]].extend(data)
+                    if progress is not None:
+                        progress((n + 1) / len(chunks))
+        except (struct.error, zstandard.ZstdError, ValueError, EOFError, IndexError) as exc:
+            raise BagError(f"{self.path} is corrupt while reading chunks ({exc}); try: "
+                           f"nhsmc recover {self.path} FIXED.mcap") from None
+        out = {}
+        for t in topics:
+            log = np.concatenate(logs[t]) if logs[t] else np.zeros(0, np.int64)
+            pub = np.concatenate(pubs[t]) if pubs[t] else np.zeros(0, np.int64)
+            data = datas[t]
+            if np.any(np.diff(log) < 0):
+                order = np.argsort(log, kind="stable")
+                log, pub, data = log[order], pub[order], [data[i] for i in order.tolist()]
+            out[t] = TopicData(log, pub, data)
         return out
 
 

@@ -78,29 +78,35 @@ class CdrReader:
 
 
 @dataclass
+class _Group:
+    rows: np.ndarray  # indices into the stream
+    names: tuple[str, ...]
+    fields: tuple[np.ndarray, np.ndarray, np.ndarray]  # (len(rows), count) each
+
+
+@dataclass
 class JointStates:
-    """Decoded sensor_msgs/JointState stream (rows in input order)."""
+    """Decoded sensor_msgs/JointState stream: stamps per message, values in blocks of messages
+    that share one layout (same names), so no Python object is made per message."""
 
     stamp_ns: np.ndarray
-    names: list[tuple[str, ...]]
-    position: list[np.ndarray]
-    velocity: list[np.ndarray]
-    effort: list[np.ndarray]
+    groups: list[_Group]
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
 
     def matrix(self, field: str, wanted: Sequence[str]) -> np.ndarray:
-        """(N, len(wanted)) array of `field` by joint name (NaN where missing)."""
-        out = np.full((len(self.names), len(wanted)), np.nan)
-        rows = getattr(self, field)
-        cache: dict[tuple[str, ...], list[int]] = {}
-        for i, (names, row) in enumerate(zip(self.names, rows)):
-            idx = cache.get(names)
-            if idx is None:
-                pos = {n: j for j, n in enumerate(names)}
-                idx = cache[names] = [pos.get(n, -1) for n in wanted]
-            if len(row) == len(names):
-                for k, j in enumerate(idx):
-                    if j >= 0:
-                        out[i, k] = row[j]
+        """(N, len(wanted)) array of `field` ("position", "velocity", "effort") by joint name;
+        NaN where a message lacks the joint or the field (or could not be decoded)."""
+        f = ("position", "velocity", "effort").index(field)
+        out = np.full((len(self.stamp_ns), len(wanted)), np.nan)
+        for g in self.groups:
+            block = g.fields[f]
+            if block.shape[1] != len(g.names):
+                continue
+            for k, name in enumerate(wanted):
+                if name in g.names:
+                    out[g.rows, k] = block[:, g.names.index(name)]
         return out
 
 
@@ -139,55 +145,43 @@ def decode_joint_state(data: bytes) -> tuple[int, tuple[str, ...], np.ndarray, n
 
 
 def decode_joint_states(buffers: Sequence[bytes]) -> JointStates:
-    """Bulk decode: buffers grouped by (length, layout) and read with numpy views."""
+    """Bulk decode: buffers grouped by (length, layout), each group read with numpy views."""
     n = len(buffers)
-    stamps = np.zeros(n, dtype=np.int64)
-    names: list[tuple[str, ...]] = [()] * n
-    fields: list[list[np.ndarray]] = [[np.empty(0)] * n for _ in range(3)]
-    groups: dict[int, list[int]] = {}
+    stamps = np.full(n, -1, dtype=np.int64)
+    groups: list[_Group] = []
+    by_length: dict[int, list[int]] = {}
     for i, buf in enumerate(buffers):
-        groups.setdefault(len(buf), []).append(i)
-    for length, idx in groups.items():
+        by_length.setdefault(len(buf), []).append(i)
+    for length, idx in by_length.items():
         try:
-            fixed, arrays, group_names = _joint_state_layout(buffers[idx[0]])
-        except CdrError:
+            fixed, arrays, names = _joint_state_layout(buffers[idx[0]])
+        except (CdrError, UnicodeDecodeError, struct.error):
             fixed = None
-        if fixed is None or len(idx) < 8:
-            for i in idx:
-                _decode_one(buffers[i], i, stamps, names, fields)
-            continue
-        block = np.frombuffer(b"".join(buffers[i] for i in idx), np.uint8).reshape(len(idx),
-                                                                                  length)
-        mask = np.zeros(length, dtype=bool)
-        for off, size in fixed:
-            mask[off:off + size] = True
-        same = (block[:, mask] == block[0, mask]).all(axis=1)
-        idx_arr = np.asarray(idx)
-        good = idx_arr[same]
-        rows = block[same]
-        stamps[good] = (rows[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64) * 1_000_000_000
-                        + rows[:, 8:12].copy().view("<u4")[:, 0])
-        for f, (off, count) in enumerate(arrays):
-            values = rows[:, off:off + 8 * count].copy().view("<f8") if count else np.empty(
-                (len(good), 0))
-            for k, i in enumerate(good.tolist()):
-                fields[f][i] = values[k]
-        for i in good.tolist():
-            names[i] = group_names
-        for i in idx_arr[~same].tolist():
-            _decode_one(buffers[i], i, stamps, names, fields)
-    return JointStates(stamps, names, fields[0], fields[1], fields[2])
-
-
-def _decode_one(buf: bytes, i: int, stamps: np.ndarray, names: list, fields: list) -> None:
-    try:
-        stamp, nm, pos, vel, eff = decode_joint_state(buf)
-    except (CdrError, UnicodeDecodeError, struct.error):
-        stamps[i] = -1
-        return
-    stamps[i] = stamp
-    names[i] = nm
-    fields[0][i], fields[1][i], fields[2][i] = pos, vel, eff
+        if fixed is None:
+            singles = idx
+        else:
+            block = np.frombuffer(b"".join([buffers[i] for i in idx]), np.uint8).reshape(
+                len(idx), length)
+            mask = np.zeros(length, dtype=bool)
+            for off, size in fixed:
+                mask[off:off + size] = True
+            same = (block[:, mask] == block[0, mask]).all(axis=1)
+            rows = np.asarray(idx)[same]
+            good = block[same]
+            stamps[rows] = (good[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+                            * 1_000_000_000 + good[:, 8:12].copy().view("<u4")[:, 0])
+            fields = tuple(good[:, off:off + 8 * count].copy().view("<f8") if count
+                           else np.empty((len(rows), 0)) for off, count in arrays)
+            groups.append(_Group(rows, names, fields))  # type: ignore[arg-type]
+            singles = np.asarray(idx)[~same].tolist()
+        for i in singles:
+            try:
+                stamp, nm, pos, vel, eff = decode_joint_state(buffers[i])
+            except (CdrError, UnicodeDecodeError, struct.error):
+                continue
+            stamps[i] = stamp
+            groups.append(_Group(np.array([i]), nm, (pos[None, :], vel[None, :], eff[None, :])))
+    return JointStates(stamps, groups)
 
 
 @dataclass

@@ -22,6 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from ..core.config import ParamSpec, check_value
+from ..mcap_io.bag import BagError
 
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -179,7 +180,9 @@ def make_executor() -> rclpy.executors.Executor:
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
-    A node that cannot start (bad parameters) logs the reason and exits with code 2.
+    A node that cannot start (bad parameters) logs the reason and exits with code 2, one whose
+    input file is unusable with code 1. A node with a `play(should_stop)` method runs it
+    instead of spinning (the player).
     """
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -197,9 +200,15 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"[FATAL] invalid configuration: {exc}", file=sys.stderr, flush=True)
             return 2
+        except BagError as exc:
+            print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
+            return 1
         executor = make_executor()
         executor.add_node(node)
-        while not stop["flag"] and rclpy.ok():
+        play = getattr(node, "play", None)
+        if play is not None:
+            play(lambda: stop["flag"] or not rclpy.ok())
+        while play is None and not stop["flag"] and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)
         while time.monotonic() < drain_until and rclpy.ok():

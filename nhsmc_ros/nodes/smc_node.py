@@ -241,14 +241,14 @@ class SmcNode(Node):
             return
         self._compute_us = (time.perf_counter() - t0) * 1e6
         self._enter("tracking")
-        self._publish_torque(stamp, step.tau.tolist())
+        self._publish_torque(stamp, [float(v) for v in step.tau])
         if step.saturated:
             self.counts["saturated"] += 1
         sliding = JointState()
         sliding.header.stamp = ns_to_stamp(stamp)
         sliding.name = self._layout
-        sliding.position = (step.e.tolist() + step.e_dot.tolist() + step.s.tolist()
-                            + step.u.tolist() + [step.eta, self.controller.epsilon(t),
+        sliding.position = (list(step.e) + list(step.e_dot) + list(step.s) + list(step.u)
+                            + [step.eta, self.controller.epsilon(t),
                                                  float(step.saturated)])
         self.pub_sliding.publish(sliding)
 

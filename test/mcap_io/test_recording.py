@@ -107,14 +107,17 @@ def test_bulk_decoder_matches_reference_decoder(recording):
     from nhsmc_ros.mcap_io.bag import Bag
     from nhsmc_ros.mcap_io.cdr import decode_joint_states
 
-    raw = Bag(recording).by_topic(["/state"])["/state"]
-    bulk = decode_joint_states([m.data for m in raw])
+    raw = Bag(recording).read(["/state"])["/state"]
+    bulk = decode_joint_states(raw.data)
     ref = read_decoded(recording, ["/state"])
     assert len(ref) == len(raw)
+    assert raw.log_ns.tolist() == [t for _, t, _ in ref]
+    pos = bulk.matrix("position", ["x", "y", "theta"])
+    vel = bulk.matrix("velocity", ["theta", "x", "y"])
     for i, (_, _, msg) in enumerate(ref):
         assert bulk.stamp_ns[i] == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-        assert list(bulk.position[i]) == list(msg.position)
-        assert list(bulk.velocity[i]) == list(msg.velocity)
+        assert pos[i].tolist() == list(msg.position)
+        assert vel[i].tolist() == [msg.velocity[2], msg.velocity[0], msg.velocity[1]]
 
 
 def test_analyze_json_plot_csv_and_compare(recording, tmp_path):
@@ -186,3 +189,34 @@ def test_corrupt_chunk_is_reported(recording, tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert str(path) in proc.stderr
+
+
+def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_path, group):
+    from nhsmc_ros.resources import package_file
+
+    out = tmp_path / "replayed.mcap"
+    ros = ["--ros-args", "--params-file", str(package_file("config/paper.yaml"))]
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", f"output:={out}", "-p", "topics:=['/wheel_torques']"])
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    assert rec.wait_for_log("recording", 30) and smc.wait_for_log("SMC for", 30)
+    time.sleep(0.5)
+    player = group.start(
+        "player", [sys.executable, "-m", "nhsmc_ros.cli", "replay", str(recording),
+                   "--topics", "/state", "/reference"])
+    player.popen.wait(timeout=60)
+    assert player.returncode == 0, player.log()
+    time.sleep(0.3)
+    group.stop(["smc_node"])
+    group.stop(["recorder"], timeout=10)
+    original = {}
+    for _, _, m in read_decoded(recording, ["/wheel_torques"]):
+        original[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = list(m.effort)
+    replayed = {}
+    for _, _, m in read_decoded(out, ["/wheel_torques"]):
+        replayed[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = list(m.effort)
+    common = sorted(set(original) & set(replayed))
+    assert len(common) > 0.9 * len(original)
+    diff = np.array([np.abs(np.subtract(original[k], replayed[k])).max() for k in common])
+    scale = np.array([np.abs(original[k]).max() for k in common]) + 1.0
+    assert np.mean(diff <= 1e-9 * scale) > 0.99, np.sort(diff)[-10:]

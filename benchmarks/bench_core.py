@@ -1,0 +1,87 @@
+"""Core benchmark: one law-(14) step (fast path, general path) against plain baselines measured
+in the same run, and the paper's 10 s run at 1 kHz with RK4.
+
+    python benchmarks/bench_core.py
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+import numpy as np
+
+from nhsmc_ros.core.config import scenario_from_params
+from nhsmc_ros.core.controller import SlidingModeController
+from nhsmc_ros.core.plant import Plant
+from nhsmc_ros.core.simulation import simulate
+from nhsmc_ros.core.systems import DifferentialDriveRobot
+
+
+def per_call_us(fn, n: int = 20000, repeats: int = 7) -> float:
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        runs.append((time.perf_counter() - t0) / n * 1e6)
+    return statistics.median(runs)
+
+
+def plain_float_law(y, th, vy, w, yd, thd, vyd, wd):
+    """Baseline: law (14) for the Section IV robot, bare floats, no checks or diagnostics."""
+    e1, e2 = y - yd, th - thd
+    s1, s2 = vy - vyd + 4.0 * e1, w - wd + 4.0 * e2
+    g = 25.0 / (math.sqrt(s1 * s1 + s2 * s2) * 5.0 + 0.1)
+    u1 = -10.0 * s1 - g * s1 - 2.0 * ((s1 > 0) - (s1 < 0))
+    u2 = -10.0 * s2 - g * s2 - 2.0 * ((s2 > 0) - (s2 < 0))
+    a = 0.5 * math.cos(th) * u1
+    return a + 0.5 * u2, a - 0.5 * u2
+
+
+LAM, K, KD = np.diag([4.0, 4.0]), np.diag([10.0, 10.0]), np.diag([2.0, 2.0])
+
+
+def plain_numpy_law(q, qd, zd, zd1):
+    """Baseline: law (14) with numpy, bare (no checks, limits or diagnostics)."""
+    e = q[1:] - zd
+    s = qd[1:] - zd1 + LAM @ e
+    u = -K @ s - s * 25.0 / (np.linalg.norm(s) * 5.0 + 0.1) - KD @ np.sign(s)
+    c = math.cos(q[2])
+    return np.array([0.5 * c * u[0] + 0.5 * u[1], 0.5 * c * u[0] - 0.5 * u[1]])
+
+
+def main() -> None:
+    sc = scenario_from_params({})
+    ctrl = SlidingModeController(sc.model, sc.gains)
+    q, qd = np.array([0.1, 0.2, 0.3]), np.array([-0.1, 0.3, 0.5])
+    zd, zd1, zd2 = np.array([0.2, 0.1]), np.array([4.0, 2.0]), np.array([-1.0, 0.0])
+    base_float = per_call_us(lambda: plain_float_law(0.2, 0.3, 0.3, 0.5, 0.2, 0.1, 4.0, 2.0))
+    base_numpy = per_call_us(lambda: plain_numpy_law(q, qd, zd, zd1), n=5000)
+    fast = per_call_us(lambda: ctrl.step(1.0, q, qd, zd, zd1, zd2))
+    general = per_call_us(lambda: ctrl.step_general(1.0, q, qd, zd, zd1, zd2), n=5000)
+    dd = SlidingModeController(DifferentialDriveRobot())
+    q5 = np.zeros(5)
+    qd5 = DifferentialDriveRobot().S(q5) @ np.array([1.0, 2.0])
+    general_dd = per_call_us(lambda: dd.step(1.0, q5, qd5, zd, zd1, zd2), n=5000)
+    walls = []
+    for _ in range(5):
+        plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
+        plant.reset(sc.q0, sc.qd0)
+        t0 = time.perf_counter()
+        simulate(ctrl, plant, sc.reference, sc.duration, sc.rate)
+        walls.append(time.perf_counter() - t0)
+    print(f"baseline plain-float law (14):                {base_float:7.2f} us")
+    print(f"baseline plain-numpy law (14):                {base_numpy:7.2f} us")
+    print(f"controller step, Section IV fast path:        {fast:7.2f} us "
+          f"({fast / base_float:.1f}x plain float; target <= 2 us)")
+    print(f"controller step, general path (wmr):          {general:7.2f} us "
+          f"({general / base_numpy:.1f}x plain numpy; target <= 20 us)")
+    print(f"controller step, general path (diffdrive):    {general_dd:7.2f} us")
+    print(f"paper run, 10 s at 1 kHz, RK4 (median of 5):  {statistics.median(walls):7.3f} s wall "
+          "(target <= 0.5 s)")
+
+
+if __name__ == "__main__":
+    main()

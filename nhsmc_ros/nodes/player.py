@@ -1,0 +1,109 @@
+"""player: republishes recorded topics with their original timing (scaled by `rate`).
+
+The exact recorded CDR bytes are published; each topic keeps the reliability and durability it
+was recorded with. With `clock`, /clock follows the log times (for use_sim_time consumers).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import yaml
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from ..core.config import ParamSpec
+from ..mcap_io.bag import Bag
+from .common import CLOCK_QOS, declare_specs, ns_to_stamp, run_node
+from .recorder import message_class
+
+NODE_PARAMS = (
+    ParamSpec("bag", "", "MCAP file to play"),
+    ParamSpec("rate", 1.0, "playback speed factor", min_value=1e-3, max_value=1000.0),
+    ParamSpec("start", 0.0, "skip this many s from the start of the recording", min_value=0.0),
+    ParamSpec("loop", False, "play again from the start when done"),
+    ParamSpec("clock", False, "publish /clock from the log times"),
+    ParamSpec("wait_for_subscribers", 0.0, "s to wait for a subscriber on each topic",
+              min_value=0.0),
+)
+
+
+def _recorded_qos(metadata: dict[str, str]) -> QoSProfile:
+    try:
+        offered = yaml.safe_load(metadata.get("offered_qos_profiles", "")) or []
+    except yaml.YAMLError:
+        offered = []
+    reliable = all(str(p.get("reliability", "reliable")) == "reliable" for p in offered)
+    latched = bool(offered) and all(str(p.get("durability")) == "transient_local"
+                                    for p in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+class Player(Node):
+    def __init__(self) -> None:
+        super().__init__("player")
+        self.values = declare_specs(self, NODE_PARAMS)
+        topics = self.declare_parameter("topics", [""]).value or []
+        wanted = {t if t.startswith("/") else "/" + t for t in topics if t}
+        if not self.values["bag"]:
+            raise ValueError("parameter bag (the MCAP file) is required")
+        self.bag = Bag(self.values["bag"])
+        chosen = [t for t in self.bag.topics if not wanted or t in wanted]
+        unknown = sorted(wanted - set(self.bag.topics))
+        if unknown:
+            raise ValueError(f"{self.bag.path} has no topic(s) {unknown}; it has "
+                             f"{sorted(self.bag.topics)}")
+        self.pubs: dict[str, Any] = {}
+        for channel in self.bag.channels.values():
+            if channel.topic in chosen and channel.topic not in self.pubs:
+                cls = message_class(self.bag.topics[channel.topic])
+                self.pubs[channel.topic] = self.create_publisher(
+                    cls, channel.topic, _recorded_qos(dict(channel.metadata)))
+        self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
+        if not self.messages:
+            raise ValueError(f"{self.bag.path}: nothing to play on {chosen}")
+        self.pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
+                          if self.values["clock"] else None)
+        self.get_logger().info(f"playing {len(self.messages)} messages on {sorted(self.pubs)} "
+                               f"from {self.bag.path} at x{self.values['rate']:g}")
+
+    def play(self, should_stop) -> int:
+        """Publish every message at its (scaled) time; returns the number published."""
+        wait = self.values["wait_for_subscribers"]
+        deadline = time.monotonic() + wait
+        while wait and time.monotonic() < deadline and not should_stop() and any(
+                p.get_subscription_count() == 0 for p in self.pubs.values()):
+            time.sleep(0.01)
+        rate, start_ns = self.values["rate"], int(self.values["start"] * 1e9)
+        first = self.messages[0][0] + start_ns
+        count = 0
+        while True:
+            t0 = time.monotonic()
+            for log_ns, topic, data in self.messages:
+                if log_ns < first:
+                    continue
+                due = t0 + (log_ns - first) * 1e-9 / rate
+                while (delay := due - time.monotonic()) > 0:
+                    if should_stop():
+                        return count
+                    time.sleep(min(delay, 0.05))
+                if self.pub_clock is not None:
+                    self.pub_clock.publish(Clock(clock=ns_to_stamp(log_ns)))
+                self.pubs[topic].publish(data)
+                count += 1
+            if not self.values["loop"] or should_stop():
+                return count
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(Player, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,17 +1,45 @@
-"""An MCAP writer laid out like rosbag2's MCAP storage plugin (profile `ros2`)."""
+"""An MCAP writer laid out like rosbag2's MCAP storage plugin (profile `ros2`).
+
+Records are encoded here directly (MCAP spec v0): one `write` appends a message record to the
+open chunk for about a microsecond; `flush` closes the chunk (zstd, CRC, message indexes) and
+hands it to the OS; `close` writes the rosbag2 metadata, the summary section and the footer.
+"""
 
 from __future__ import annotations
 
+import struct
 import time
-from collections import Counter
+import zlib
+from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
 import yaml
-from mcap.writer import CompressionType, Writer
+import zstandard
 
 from .msgdefs import message_definition, qos_yaml, type_hash
+
+MAGIC = b"\x89MCAP0\r\n"
+_OP = {"header": 0x01, "footer": 0x02, "schema": 0x03, "channel": 0x04, "message": 0x05,
+       "chunk": 0x06, "message_index": 0x07, "chunk_index": 0x08, "statistics": 0x0B,
+       "metadata": 0x0C, "metadata_index": 0x0D, "summary_offset": 0x0E, "data_end": 0x0F}
+_MSG = struct.Struct("<BQHIQQ")
+_REC = struct.Struct("<BQ")
+
+
+def _str(s: str) -> bytes:
+    raw = s.encode()
+    return struct.pack("<I", len(raw)) + raw
+
+
+def _map(items: dict[str, str]) -> bytes:
+    body = b"".join(_str(k) + _str(v) for k, v in items.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def _record(op: str, body: bytes) -> bytes:
+    return _REC.pack(_OP[op], len(body)) + body
 
 
 @dataclass(frozen=True)
@@ -23,26 +51,43 @@ class TopicInfo:
 
 class BagWriter:
     """Writes CDR messages with `ros2msg` schemas, `cdr` channels, QoS and type-hash metadata,
-    zstd chunks, and a `rosbag2` metadata record on close. `flush()` puts every message received
-    so far on disk as complete chunks (a killed writer loses only what came after)."""
+    zstd chunks with message indexes, and a `rosbag2` metadata record on close. Whatever was
+    flushed is readable after a crash by a streaming reader (`nhsmc recover`)."""
 
     def __init__(self, path: str | Path, compression: str = "zstd",
                  chunk_size: int = 4 * 1024 * 1024) -> None:
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}.get(compression)
-        if comp is None:
-            raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
+        if compression not in ("zstd", "none"):
+            raise ValueError(f"compression must be zstd or none, got {compression!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
-        self._writer.start(profile="ros2", library="nhsmc_ros")
+        self._compression = "" if compression == "none" else "zstd"
+        self._zstd = zstandard.ZstdCompressor(level=3) if self._compression else None
+        self._chunk_size = chunk_size
+        self._offset = 0
+        self._summary_schemas: list[bytes] = []
+        self._summary_channels: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
         self._schemas: dict[str, int] = {}
         self.topics: dict[str, TopicInfo] = {}
-        self.counts: Counter[str] = Counter()
+        self._channel_counts: dict[int, int] = defaultdict(int)
+        self._pending: list[bytes] = []
+        self._pending_size = 0
+        self._index: dict[int, list[tuple[int, int]]] = defaultdict(list)
+        self._chunk_start: int | None = None
+        self._chunk_end = 0
         self._first_ns: int | None = None
         self._last_ns = 0
+        self._chunks = 0
         self._closed = False
+        self._emit(MAGIC + _record("header", _str("ros2") + _str("nhsmc_ros")))
+
+    def _emit(self, data: bytes) -> int:
+        start = self._offset
+        self._file.write(data)
+        self._offset += len(data)
+        return start
 
     def add_topic(self, topic: str, type_name: str,
                   qos_profiles: Iterable[dict[str, Any]] = (), definition: bytes | None = None,
@@ -53,72 +98,151 @@ class BagWriter:
             return self.topics[topic].channel_id
         schema_id = self._schemas.get(type_name)
         if schema_id is None:
-            schema_id = self._writer.register_schema(
-                name=type_name, encoding="ros2msg",
-                data=definition if definition is not None
-                else message_definition(type_name).encode())
+            schema_id = len(self._schemas) + 1
+            data = definition if definition is not None else message_definition(
+                type_name).encode()
+            rec = _record("schema", struct.pack("<H", schema_id) + _str(type_name)
+                          + _str("ros2msg") + struct.pack("<I", len(data)) + data)
             self._schemas[type_name] = schema_id
-        channel_id = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=schema_id,
-            metadata=metadata if metadata is not None else {
-                "offered_qos_profiles": qos_yaml(list(qos_profiles)),
-                "topic_type_hash": type_hash(type_name)})
+            self._summary_schemas.append(rec)
+            self._emit(rec)
+        channel_id = len(self.topics) + 1
+        meta = metadata if metadata is not None else {
+            "offered_qos_profiles": qos_yaml(list(qos_profiles)),
+            "topic_type_hash": type_hash(type_name)}
+        rec = _record("channel", struct.pack("<HH", channel_id, schema_id) + _str(topic)
+                      + _str("cdr") + _map(meta))
+        self._summary_channels.append(rec)
+        self._emit(rec)
         self.topics[topic] = TopicInfo(topic, type_name, channel_id)
         return channel_id
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
-        info = self.topics[topic]
-        seq = self.counts[topic]
-        self._writer.add_message(channel_id=info.channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=log_time_ns if publish_time_ns is None
-                                 else publish_time_ns, sequence=seq & 0xFFFFFFFF)
-        self.counts[topic] = seq + 1
-        if self._first_ns is None or log_time_ns < self._first_ns:
-            self._first_ns = log_time_ns
-        self._last_ns = max(self._last_ns, log_time_ns)
+        """Append one message to the open chunk."""
+        cid = self.topics[topic].channel_id
+        seq = self._channel_counts[cid]
+        self._channel_counts[cid] = seq + 1
+        self._index[cid].append((log_time_ns, self._pending_size))
+        pub = log_time_ns if publish_time_ns is None or publish_time_ns < 0 else publish_time_ns
+        rec = _MSG.pack(0x05, 22 + len(data), cid, seq & 0xFFFFFFFF, log_time_ns, pub)
+        self._pending.append(rec)
+        self._pending.append(data)
+        self._pending_size += len(rec) + len(data)
+        if self._chunk_start is None or log_time_ns < self._chunk_start:
+            self._chunk_start = log_time_ns
+        if log_time_ns > self._chunk_end:
+            self._chunk_end = log_time_ns
+        if self._pending_size >= self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        if not self._pending:
+            return
+        records = b"".join(self._pending)
+        compressed = self._zstd.compress(records) if self._zstd else records
+        start, end = self._chunk_start or 0, self._chunk_end
+        body = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+                + _str(self._compression) + struct.pack("<Q", len(compressed)) + compressed)
+        chunk = _record("chunk", body)
+        chunk_offset = self._emit(chunk)
+        index_start = self._offset
+        offsets = {}
+        for cid, entries in self._index.items():
+            payload = b"".join(struct.pack("<QQ", t, off) for t, off in entries)
+            offsets[cid] = self._emit(_record("message_index", struct.pack(
+                "<HI", cid, len(payload)) + payload))
+        offset_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in offsets.items())
+        self._chunk_indexes.append(_record("chunk_index", struct.pack(
+            "<QQQQ", start, end, chunk_offset, len(chunk)) + struct.pack(
+            "<I", len(offset_map)) + offset_map + struct.pack(
+            "<Q", self._offset - index_start) + _str(self._compression) + struct.pack(
+            "<QQ", len(compressed), len(records))))
+        self._chunks += 1
+        if self._first_ns is None or start < self._first_ns:
+            self._first_ns = start
+        self._last_ns = max(self._last_ns, end)
+        self._pending, self._pending_size = [], 0
+        self._index = defaultdict(list)
+        self._chunk_start, self._chunk_end = None, 0
 
     def flush(self) -> None:
-        """Close the chunk in progress and push it to the OS (bounded loss on a crash)."""
-        self._writer.flush()
+        """Close the open chunk and push it to the OS (bounded loss on a crash)."""
+        self._finish_chunk()
+        self._file.flush()
 
     @property
     def message_count(self) -> int:
-        return sum(self.counts.values())
+        return sum(self._channel_counts.values())
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return {t.name: self._channel_counts[t.channel_id] for t in self.topics.values()}
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._writer.add_metadata(name, data)
+        self._finish_chunk()
+        rec = _record("metadata", _str(name) + _map(data))
+        offset = self._emit(rec)
+        self._metadata_indexes.append(_record("metadata_index", struct.pack(
+            "<QQ", offset, len(rec)) + _str(name)))
 
     def close(self, bag_metadata: bool = True) -> None:
-        """Write the rosbag2 metadata record and the summary; the file is then complete."""
+        """Write the rosbag2 metadata record, the summary and the footer."""
         if self._closed:
             return
-        self._closed = True
+        self._finish_chunk()
         if bag_metadata:
-            self._writer.add_metadata("rosbag2", {"serialized_metadata": self._bag_metadata()})
-        self._writer.finish()
+            self.add_metadata("rosbag2", {"serialized_metadata": self._bag_metadata()})
+        self._closed = True
+        self._emit(_record("data_end", struct.pack("<I", 0)))
+        summary_start = self._offset
+        parts, groups, pos = [], [], summary_start
+        for op, recs in (("schema", self._summary_schemas), ("channel", self._summary_channels),
+                         ("statistics", [self._statistics()]),
+                         ("chunk_index", self._chunk_indexes),
+                         ("metadata_index", self._metadata_indexes)):
+            if recs:
+                block = b"".join(recs)
+                parts.append(block)
+                groups.append((op, pos, len(block)))
+                pos += len(block)
+        summary_offset_start = pos
+        parts.extend(_record("summary_offset", struct.pack("<BQQ", _OP[op], start, length))
+                     for op, start, length in groups)
+        parts.append(_REC.pack(_OP["footer"], 20)
+                     + struct.pack("<QQ", summary_start, summary_offset_start))
+        summary = b"".join(parts)
+        self._emit(summary + struct.pack("<I", zlib.crc32(summary)) + MAGIC)
         self._file.close()
+
+    def _statistics(self) -> bytes:
+        counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in self._channel_counts.items())
+        return _record("statistics", struct.pack(
+            "<QHIIIIQQ", self.message_count, len(self._schemas), len(self.topics), 0,
+            len(self._metadata_indexes), self._chunks, self._first_ns or 0, self._last_ns)
+            + struct.pack("<I", len(counts)) + counts)
 
     def _bag_metadata(self) -> str:
         start = self._first_ns or time.time_ns()
+        duration = {"nanoseconds": max(0, self._last_ns - start)}
         info = {"rosbag2_bagfile_information": {
             "version": 9,
             "storage_identifier": "mcap",
-            "duration": {"nanoseconds": max(0, self._last_ns - start)},
+            "duration": duration,
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": self.message_count,
             "topics_with_message_count": [
                 {"topic_metadata": {"name": t.name, "type": t.type_name,
                                     "serialization_format": "cdr",
                                     "type_description_hash": type_hash(t.type_name)},
-                 "message_count": self.counts[t.name]} for t in self.topics.values()],
+                 "message_count": self._channel_counts[t.channel_id]}
+                for t in self.topics.values()],
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.path.name],
             "files": [{"path": self.path.name,
                        "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": max(0, self._last_ns - start)},
-                       "message_count": self.message_count}],
+                       "duration": duration, "message_count": self.message_count}],
             "custom_data": {"recorded_by": "nhsmc_ros"},
             "ros_distro": "jazzy",
         }}

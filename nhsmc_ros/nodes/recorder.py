@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import struct
+import time
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -27,7 +28,7 @@ NODE_PARAMS = (
     ParamSpec("flush_period", 0.1, "s between flushes to disk (bounds loss on a crash)",
               min_value=0.001),
     ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
-    ParamSpec("compression", "zstd", "chunk compression", ("zstd", "lz4", "none")),
+    ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
     ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
 )
 
@@ -123,10 +124,11 @@ class Recorder(Node):
     def _callback(self, topic: str, stamped: bool):
         write = self.bag.write
         clock = self.get_clock()
+        sim_time = bool(self.get_parameter("use_sim_time").value)
         unpack = _STAMP.unpack_from
 
         def on_message(data: bytes) -> None:
-            now = clock.now().nanoseconds
+            now = clock.now().nanoseconds if sim_time else time.time_ns()
             if stamped and len(data) >= 12:
                 sec, nsec = unpack(data, 4)
                 write(topic, data, now, sec * 1_000_000_000 + nsec)

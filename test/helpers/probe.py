@@ -100,6 +100,16 @@ def main() -> int:
                         time.sleep(0.003)
             time.sleep(0.5)
             print(json.dumps({"sent": sent}))
+        elif cmd == "setpoint":  # what the README's `ros2 topic pub --rate 2` line sends
+            seconds = float(sys.argv[2])
+            pub = node.create_publisher(JointTrajectory, "reference", 10)
+            msg = JointTrajectory(joint_names=["y", "theta"])
+            msg.points = [JointTrajectoryPoint(positions=[1.0, 0.5])]
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                pub.publish(msg)
+                time.sleep(0.5)
+            print(json.dumps({"sent": True}))
         elif cmd == "set":
             target, name, value = sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
             cli = node.create_client(SetParameters, f"/{target}/set_parameters")

@@ -1,0 +1,48 @@
+"""The README's ways of driving smc_node with a custom reference topic."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from conftest import probe_cmd
+from rosbag_tools import read_decoded
+from test_loop import start_loop, stop_loop
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def final_errors(path):
+    sliding = [m for _, _, m in read_decoded(path, ["/smc_state"])]
+    assert len(sliding) > 500
+    return [abs(v) for v in sliding[-1].position[:2]]
+
+
+def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):
+    out = tmp_path / "setpoint.mcap"
+    start_loop(group, out, reference=False)
+    proc = subprocess.run(probe_cmd("setpoint", "5"), capture_output=True, text=True,
+                          timeout=60, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    assert max(final_errors(out)) < 0.02  # y -> 1.0, theta -> 0.5
+
+
+def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
+    code = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
+    script = tmp_path / "my_reference.py"
+    script.write_text(code)
+    out = tmp_path / "custom.mcap"
+    start_loop(group, out, reference=False)
+    pub = group.start("my_reference", [sys.executable, str(script)])
+    time.sleep(4.0)
+    assert pub.returncode is None, pub.log()
+    codes = stop_loop(group)
+    assert all(c == 0 for n, c in codes.items() if n != "my_reference"), codes
+    logs = group.procs["smc_node"].log()
+    assert "tracking" in logs
+    assert max(final_errors(out)) < 0.02

@@ -109,28 +109,39 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ros = ["--ros-args", "--params-file", str(params)]
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
+    sim = ["-p", "use_sim_time:=true"] if args.lockstep else []
+    plant_args = ["-p", "lockstep:=true", "-p", f"stop_after:={args.duration}",
+                  "-p", "clock_period:=0.01"] if args.lockstep else []
     with ProcessGroup(log_dir, env) as group:
         topics = "[" + ",".join(f"'{t}'" for t in LOOP_TOPICS) + "]"
         recorder = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
-                                      [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}"])
+                                      [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}",
+                                       *sim])
         steps = [(recorder, "recording")]
-        for name in ("plant_node", "smc_node"):
-            steps.append((group.start_module(name, f"nhsmc_ros.nodes.{name}", ros),
-                          "plant " if name == "plant_node" else "SMC for"))
+        steps.append((group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                                         [*ros, *plant_args]), "plant "))
+        steps.append((group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim]),
+                      "SMC for"))
         for proc, needle in steps:
             if not proc.wait_for_log(needle, 30.0):
                 group.stop()
                 return _demo_failure(group, f"{proc.name} did not start")
         reference = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
-                                       [*ros, "-p", "wait_for_subscribers:=2"])
+                                       [*ros, "-p", "wait_for_subscribers:=2", *sim])
         if not reference.wait_for_log("publishing from t = 0", 30.0):
             group.stop()
             return _demo_failure(group, "reference_node did not start publishing")
-        deadline = time.monotonic() + args.duration + 0.2
+        t_start = time.monotonic()
+        plant = group.procs["plant_node"]
+        deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)
         while time.monotonic() < deadline:
+            if args.lockstep and plant.returncode == 0:
+                plant.stopped = True
+                break
             if group.crashed():
                 break
-            time.sleep(0.05)
+            time.sleep(0.02)
+        wall = time.monotonic() - t_start
         crashed = group.crashed()
         codes = group.stop(["reference_node", "smc_node", "plant_node"], timeout=5.0)
         time.sleep(0.3)
@@ -143,6 +154,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .analysis import load_run, run_metrics
 
     metrics = run_metrics(load_run(str(out), load_params_file(params)))
+    metrics["wall_s"] = wall
+    metrics["lockstep"] = bool(args.lockstep)
     if args.json:
         print(json.dumps(metrics))
     else:
@@ -253,6 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="demo.mcap", metavar="FILE.mcap")
     demo.add_argument("--params", metavar="FILE.yaml", help="ROS parameter file of the nodes")
     demo.add_argument("--log-dir", metavar="DIR")
+    demo.add_argument("--lockstep", action="store_true",
+                      help="the plant owns time (/clock, use_sim_time): deterministic, and as "
+                           "fast as the loop can go")
     demo.add_argument("--json", action="store_true")
     demo.set_defaults(func=cmd_demo)
 

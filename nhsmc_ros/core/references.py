@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 from dataclasses import dataclass
@@ -318,32 +319,30 @@ class PointsTrajectory(Reference):
             else:
                 acc_missing = False
             coef = _hermite_coefficients(h, pos, vel, acc, cubic=acc_missing)
-        self._coef = coef  # (N-1, 6, p), ascending powers of (t - t_i)
+        # per segment and output: ascending coefficients in (t - t_i), as floats (the
+        # controller evaluates one point per state: plain Horner beats numpy on 2 values)
+        self._coef = coef.transpose(0, 2, 1).tolist()
+        self._times = t.tolist()
 
     def __call__(self, t: float) -> ReferenceSample:
         if self._setpoint is not None:
             return self._setpoint
-        times = self.t
+        times = self._times
         if t >= times[-1]:
             return ReferenceSample(self._hold[0], self._hold[1], self._hold[1].copy())
-        i = int(np.searchsorted(times, t, side="right")) - 1
+        i = bisect.bisect_right(times, t) - 1
         if i < 0:
             if times[0] - t > times[1] - times[0]:
-                return ReferenceSample(self._coef[0, 0].copy(), np.zeros(self.p),
-                                       np.zeros(self.p))
+                start = np.array([c[0] for c in self._coef[0]])
+                return ReferenceSample(start, np.zeros(self.p), np.zeros(self.p))
             i = 0
         x = t - times[i]
-        c = self._coef[i]
-        z = c[5]
-        dz = 5.0 * c[5]
-        ddz = 20.0 * c[5]
-        for k in (4, 3, 2):
-            z = z * x + c[k]
-            dz = dz * x + k * c[k]
-            ddz = ddz * x + k * (k - 1) * c[k]
-        z = (z * x + c[1]) * x + c[0]
-        dz = dz * x + c[1]
-        return ReferenceSample(z, dz, ddz)
+        z, dz, ddz = [], [], []
+        for c0, c1, c2, c3, c4, c5 in self._coef[i]:
+            z.append(((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0)
+            dz.append((((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1)
+            ddz.append(((20.0 * c5 * x + 12.0 * c4) * x + 6.0 * c3) * x + 2.0 * c2)
+        return ReferenceSample(np.array(z), np.array(dz), np.array(ddz))
 
 
 def _hermite_coefficients(h: Array, pos: Array, vel: Array, acc: Array, cubic: bool) -> Array:

@@ -49,6 +49,13 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        durability=DurabilityPolicy.VOLATILE)
 
 
+def clock_ns(node: Node) -> Callable[[], int]:
+    """A fast reader of the node's clock in ns (simulation time under use_sim_time): rclpy's
+    Clock.now() builds a Time object and costs several microseconds at 1 kHz."""
+    handle = node.get_clock().handle
+    return lambda: handle.get_now().nanoseconds
+
+
 def stamp_to_ns(stamp: TimeMsg) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
@@ -123,6 +130,7 @@ class DropCounter:
 
     def __init__(self, node: Node, topic: str, period_s: float = 2.0) -> None:
         self.node = node
+        self._now = clock_ns(node)
         self.topic = topic
         self.counts: Counter[str] = Counter()
         self._period = period_s
@@ -134,7 +142,7 @@ class DropCounter:
 
     def drop(self, reason: str, detail: str = "") -> None:
         self.counts[reason] += 1
-        now = self.node.get_clock().now().nanoseconds * 1e-9
+        now = self._now() * 1e-9
         last = self._last_log.get(reason)
         if last is None or now - last >= self._period or now < last:
             self._last_log[reason] = now
@@ -181,8 +189,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
     A node that cannot start (bad parameters) logs the reason and exits with code 2, one whose
-    input file is unusable with code 1. A node with a `play(should_stop)` method runs it
-    instead of spinning (the player).
+    input file is unusable with code 1. A node with a `play(should_stop, spin_once)` method
+    runs it instead of spinning (the player, the lockstep plant).
     """
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -207,7 +215,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         executor.add_node(node)
         play = getattr(node, "play", None)
         if play is not None:
-            play(lambda: stop["flag"] or not rclpy.ok())
+            play(lambda: stop["flag"] or not rclpy.ok(),
+                 lambda timeout: executor.spin_once(timeout_sec=timeout))
         while play is None and not stop["flag"] and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)

@@ -8,6 +8,7 @@ Subscribes `wheel_torques` (sensor_msgs/JointState, effort); publishes `state`
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -21,12 +22,21 @@ from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturban
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.plant import Plant
 from .common import (CLOCK_QOS, CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite,
-                     declare_specs, diagnostic_array, ns_to_stamp, reject, run_node)
+                     clock_ns, declare_specs, diagnostic_array, ns_to_stamp, reject, run_node,
+                     stamp_to_ns)
 
 NODE_PARAMS = (
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
               max_value=100000.0),
     ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
+    ParamSpec("lockstep", False, "own time: publish /clock and the state, wait for the torque "
+              "answering it (matched by stamp), then step"),
+    ParamSpec("clock_period", 0.001, "s of simulated time between /clock messages",
+              min_value=0.0),
+    ParamSpec("stop_after", 0.0, "lockstep: exit after this many s of simulated time "
+              "(0 = run until stopped)", min_value=0.0),
+    ParamSpec("lockstep_timeout", 0.5, "wall s to wait for that torque before stepping with "
+              "zero torque", min_value=0.001),
     ParamSpec("wait_for_command", True, "hold the initial state until the first torque"),
     ParamSpec("command_timeout", 0.0, "s without a torque before zero torque (0 = hold)",
               min_value=0.0),
@@ -57,6 +67,7 @@ class PlantNode(Node):
         self.system = sysm
         self._coords = list(sysm.coordinate_names)
         self._actuators = tuple(sysm.actuator_names)
+        self._now = clock_ns(self)
         self._index_cache: dict[tuple[str, ...], list[int] | None] = {}
         self.tau = np.zeros(sysm.r)
         self._dt_ns = int(round(1e9 / values["rate"]))
@@ -69,8 +80,10 @@ class PlantNode(Node):
 
         self.pub_state = self.create_publisher(JointState, "state", CONTROL_QOS)
         self.pub_odom = self.create_publisher(Odometry, "odom", CONTROL_QOS)
+        self.lockstep = bool(values["lockstep"])
         self.pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
-                          if values["publish_clock"] else None)
+                          if values["publish_clock"] or self.lockstep else None)
+        self._answers: dict[int, np.ndarray] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "wheel_torques", self._on_torque, CONTROL_QOS)
         self.drops = DropCounter(self, "wheel_torques")
@@ -81,11 +94,14 @@ class PlantNode(Node):
         self._odom.child_frame_id = values["child_frame_id"]
         self._odom_period_ns = int(1e9 / values["odom_rate"])
         self._next_odom_ns = 0
-        self.create_timer(self._dt, self._tick)
-        self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
+        if not self.lockstep:
+            self.create_timer(self._dt, self._tick)
+            self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
+        self.counts["lockstep_timeouts"] = 0
         self.get_logger().info(
             f"plant {kind} at {values['rate']:g} Hz, method {self.plant.method}, disturbance "
-            f"{self.plant.disturbance.kind}, {'sim time (/clock)' if self.pub_clock else 'wall time'}"
+            f"{self.plant.disturbance.kind}, "
+            f"{'lockstep' if self.lockstep else 'sim time (/clock)' if self.pub_clock else 'wall time'}"
             f"{', holding until the first torque' if self._holding else ''}")
 
     def _on_torque(self, msg: JointState) -> None:
@@ -110,14 +126,64 @@ class PlantNode(Node):
             self.drops.drop("non_finite")
             return
         self.tau = np.array(tau)
-        self._last_cmd_rx = self.get_clock().now().nanoseconds
+        if self.lockstep:
+            self._answers[stamp_to_ns(msg.header.stamp)] = self.tau
+        self._last_cmd_rx = self._now()
         self.counts["commands"] += 1
         if self._holding:
             self._holding = False
             self.get_logger().info("first torque received: integrating")
 
+    def play(self, should_stop, spin_once) -> None:
+        """Lockstep: the plant owns time (see `lockstep`); without it, the timers drive."""
+        if not self.lockstep:
+            while not should_stop():
+                spin_once(0.1)
+            return
+        timeout = self.values["lockstep_timeout"]
+        stop_ns = int(self.values["stop_after"] * 1e9)
+        clock_ns = int(self.values["clock_period"] * 1e9)
+        next_clock = 0
+        next_diag = time.monotonic()
+        warned = 0.0
+        while not should_stop():
+            stamp = self._t_ns
+            if stamp >= next_clock or self._holding:
+                next_clock = stamp + clock_ns
+                self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp)))  # type: ignore[union-attr]
+            self._publish_state(stamp)
+            deadline = time.monotonic() + timeout
+            while stamp not in self._answers and not should_stop() and (
+                    time.monotonic() < deadline):
+                spin_once(0.0005)
+            if should_stop():
+                return
+            tau = self._answers.pop(stamp, None)
+            if self._holding and tau is None:
+                continue  # repeat the first state until a controller answers it
+            self._holding = False
+            if tau is None:
+                tau = np.zeros(self.system.r)
+                self.counts["lockstep_timeouts"] += 1
+                if time.monotonic() - warned > 2.0:
+                    warned = time.monotonic()
+                    self.get_logger().warning(
+                        f"no torque for the state at {stamp * 1e-9:.3f} s within {timeout} s: "
+                        f"zero torque for this step ({self.counts['lockstep_timeouts']} so far)")
+            self._answers = {k: v for k, v in self._answers.items() if k > stamp}
+            self.tau = tau
+            self.plant.step(self._t_ns * 1e-9, self._dt, tau)
+            self._t_ns += self._dt_ns
+            self.counts["steps"] += 1
+            if stop_ns and self._t_ns >= stop_ns:
+                self.get_logger().info(f"simulated {self._t_ns * 1e-9:g} s: done")
+                return
+            if time.monotonic() >= next_diag:
+                next_diag = time.monotonic() + self.values["diagnostics_period"]
+                self._publish_diagnostics()
+
     def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+        now = self._now()
         if self.pub_clock is not None:
             if not self._holding:
                 self._advance(1)
@@ -143,7 +209,7 @@ class PlantNode(Node):
     def _advance(self, periods: int) -> None:
         timeout = self.values["command_timeout"]
         if timeout > 0.0 and self._last_cmd_rx is not None and (
-                self.get_clock().now().nanoseconds - self._last_cmd_rx > timeout * 1e9):
+                self._now() - self._last_cmd_rx > timeout * 1e9):
             self.tau = np.zeros(self.system.r)
         for _ in range(periods):
             self.plant.step(self._t_ns * 1e-9, self._dt, self.tau)

@@ -14,6 +14,7 @@ import time
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..core.config import ParamSpec
 from ..mcap_io.msgdefs import message_definition
 from ..mcap_io.writer import BagWriter
-from .common import declare_specs, run_node
+from .common import clock_ns, declare_specs, run_node
 
 NODE_PARAMS = (
     ParamSpec("output", "recording.mcap", "MCAP file to write"),
@@ -75,8 +76,9 @@ class Recorder(Node):
         self.bag = BagWriter(self.values["output"], self.values["compression"])
         self._subs: dict[str, Any] = {}
         self._failed: set[str] = set()
-        self.create_timer(self.values["discovery_period"], self._discover)
-        self.create_timer(self.values["flush_period"], self.bag.flush)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)  # also under use_sim_time
+        self.create_timer(self.values["discovery_period"], self._discover, clock=wall)
+        self.create_timer(self.values["flush_period"], self.bag.flush, clock=wall)
         self._discover()
         self.get_logger().info(
             f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
@@ -123,12 +125,11 @@ class Recorder(Node):
 
     def _callback(self, topic: str, stamped: bool):
         write = self.bag.write
-        clock = self.get_clock()
-        sim_time = bool(self.get_parameter("use_sim_time").value)
+        now_ns = clock_ns(self) if self.get_parameter("use_sim_time").value else time.time_ns
         unpack = _STAMP.unpack_from
 
         def on_message(data: bytes) -> None:
-            now = clock.now().nanoseconds if sim_time else time.time_ns()
+            now = now_ns()
             if stamped and len(data) >= 12:
                 sec, nsec = unpack(data, 4)
                 write(topic, data, now, sec * 1_000_000_000 + nsec)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from builtin_interfaces.msg import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -49,6 +50,10 @@ class ReferenceNode(Node):
         self.pub = self.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
         self._t0_ns: int | None = None
         self._timer = self.create_timer(1.0 / self.values["rate"], self._tick)
+        # under use_sim_time a stalled clock (a lockstep plant waiting for its first torque)
+        # must not keep late subscribers without a window: repeat it on the wall clock
+        self._last_tick_ns: int | None = None
+        self.create_timer(0.05, self._keepalive, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
 
@@ -64,30 +69,36 @@ class ReferenceNode(Node):
         self.values, self.reference = candidate, reference
         return accept()
 
+    def _keepalive(self) -> None:
+        if self._t0_ns is None or self.get_clock().now().nanoseconds == self._last_tick_ns:
+            self._tick()
+
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
+        self._last_tick_ns = now
         if self._t0_ns is None:
             if self.pub.get_subscription_count() < self.values["wait_for_subscribers"]:
                 return
             self._t0_ns = now
             self.get_logger().info("publishing from t = 0")
-        t = (now - self._t0_ns) * 1e-9
+        spacing_ns = int(round(self.values["point_spacing"] * 1e9))
+        elapsed = now - self._t0_ns
         duration = self.values["duration"]
-        if duration > 0.0 and t > duration:
+        if duration > 0.0 and elapsed > duration * 1e9:
             return
-        spacing = self.values["point_spacing"]
-        count = int(self.values["horizon"] / spacing) + 1
+        first = (elapsed // spacing_ns) * spacing_ns  # windows on one grid: bit-identical z_d
+        count = int(self.values["horizon"] * 1e9) // spacing_ns + 1
         msg = JointTrajectory()
-        msg.header.stamp = ns_to_stamp(now)
+        msg.header.stamp = ns_to_stamp(self._t0_ns + first)
         msg.joint_names = list(self.system.output_names)
         points = []
         for k in range(count):
-            sample = self.reference(t + k * spacing)
+            sample = self.reference((first + k * spacing_ns) * 1e-9)
             pt = JointTrajectoryPoint()
             pt.positions = sample.zd.tolist()
             pt.velocities = sample.zd_dot.tolist()
             pt.accelerations = sample.zd_ddot.tolist()
-            sec, nsec = divmod(int(round(k * spacing * 1e9)), 1_000_000_000)
+            sec, nsec = divmod(k * spacing_ns, 1_000_000_000)
             pt.time_from_start = Duration(sec=sec, nanosec=nsec)
             points.append(pt)
         msg.points = points

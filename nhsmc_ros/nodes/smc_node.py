@@ -25,7 +25,7 @@ from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gain
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, REFERENCE_SUB_QOS, WARN, DropCounter,
-                     accept, all_finite, declare_specs, diagnostic_array, ns_to_stamp,
+                     accept, all_finite, clock_ns, declare_specs, diagnostic_array, ns_to_stamp,
                      parameter_updates, reject, run_node, stamp_to_ns)
 
 NODE_PARAMS = (
@@ -67,6 +67,9 @@ class SmcNode(Node):
         self._output_names = tuple(sysm.output_names)
         self._actuators = list(sysm.actuator_names)
         self._layout = sliding_layout(self._output_names)
+        self._torque_msg = JointState(name=self._actuators)
+        self._sliding_msg = JointState(name=self._layout)
+        self._now = clock_ns(self)
         self._index_cache: dict[tuple[str, ...], list[int] | None] = {}
         self._ref_index_cache: dict[tuple[str, ...], list[int] | None] = {}
 
@@ -128,8 +131,6 @@ class SmcNode(Node):
             self.pub_effort = self.create_publisher(Float64MultiArray, topic, CONTROL_QOS)
 
     # -- inputs -----------------------------------------------------------------------------
-    def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
 
     def _indices(self, names: tuple[str, ...], wanted: tuple[str, ...],
                  cache: dict[tuple[str, ...], list[int] | None]) -> list[int] | None:
@@ -167,7 +168,7 @@ class SmcNode(Node):
             if not all(a is None or np.all(np.isfinite(a)) for a in (pos, vel, acc)):
                 drops.drop("non_finite")
                 return
-            rx = self._now_ns()
+            rx = self._now()
             base = stamp_to_ns(msg.header.stamp) or rx
             if self._origin_ns is None:
                 self._origin_ns = base
@@ -189,7 +190,7 @@ class SmcNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         drops = self.state_drops
-        rx = self._now_ns()
+        rx = self._now()
         names = tuple(msg.name)
         if not names:
             drops.drop("empty")
@@ -215,21 +216,23 @@ class SmcNode(Node):
         if max_age > 0.0 and rx - stamp > max_age * 1e9:
             drops.drop("stale", f"{(rx - stamp) * 1e-9:.3f} s old")
             return
-        self._last_state_stamp = stamp
         self._last_state_rx = rx
         self.counts["states"] += 1
-        self._control(stamp, rx, np.array(q), np.array(qd))
+        if self._control(stamp, rx, q, qd):
+            self._last_state_stamp = stamp
 
     # -- output -----------------------------------------------------------------------------
-    def _control(self, stamp: int, rx: int, q: np.ndarray, qd: np.ndarray) -> None:
+    def _control(self, stamp: int, rx: int, q: list[float], qd: list[float]) -> bool:
+        """Answer one state; False if it was not answered (no reference yet), so that the same
+        state may be answered once a reference is there (the lockstep plant repeats it)."""
         if self._trajectory is None:
             self.mode = "waiting"
-            return
+            return False
         ref_timeout = self._values["reference_timeout"]
         if ref_timeout > 0.0 and rx - (self._last_ref_rx or 0) > ref_timeout * 1e9:
             self._enter("stale_reference")
             self._publish_zero(stamp)
-            return
+            return True
         t0 = time.perf_counter()
         t = (stamp - self._origin_ns) * 1e-9  # type: ignore[operator]
         ref = self._trajectory(t)
@@ -238,19 +241,18 @@ class SmcNode(Node):
         except NonFiniteInput as exc:
             self.state_drops.drop("non_finite_result", str(exc))
             self._publish_zero(stamp)
-            return
+            return True
         self._compute_us = (time.perf_counter() - t0) * 1e6
         self._enter("tracking")
         self._publish_torque(stamp, [float(v) for v in step.tau])
         if step.saturated:
             self.counts["saturated"] += 1
-        sliding = JointState()
+        sliding = self._sliding_msg
         sliding.header.stamp = ns_to_stamp(stamp)
-        sliding.name = self._layout
-        sliding.position = (list(step.e) + list(step.e_dot) + list(step.s) + list(step.u)
-                            + [step.eta, self.controller.epsilon(t),
-                                                 float(step.saturated)])
+        sliding.position = [*step.e, *step.e_dot, *step.s, *step.u, step.eta,
+                            self.controller.epsilon(t), float(step.saturated)]
         self.pub_sliding.publish(sliding)
+        return True
 
     def _enter(self, mode: str) -> None:
         if mode != self.mode:
@@ -262,9 +264,8 @@ class SmcNode(Node):
             self.mode = mode
 
     def _publish_torque(self, stamp: int, tau: list[float]) -> None:
-        msg = JointState()
+        msg = self._torque_msg
         msg.header.stamp = ns_to_stamp(stamp)
-        msg.name = self._actuators
         msg.effort = tau
         self.pub_torque.publish(msg)
         self.counts["torques"] += 1
@@ -279,13 +280,13 @@ class SmcNode(Node):
         timeout = self._values["state_timeout"]
         if timeout <= 0.0 or self._last_state_rx is None:
             return
-        now = self._now_ns()
+        now = self._now()
         if now - self._last_state_rx > timeout * 1e9:
             self._enter("stale_state")
             self._publish_zero(now)
 
     def _publish_diagnostics(self) -> None:
-        now = self._now_ns()
+        now = self._now()
         level = {"tracking": OK, "waiting": WARN}.get(self.mode, ERROR)
         values: dict[str, Any] = {"mode": self.mode, **self.counts,
                                   "compute_us_last": f"{self._compute_us:.1f}",

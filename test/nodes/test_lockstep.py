@@ -1,0 +1,80 @@
+"""Lockstep simulation: the plant owns time; runs are deterministic and match the offline core."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rosbag_tools import read_decoded, stamp_ns
+
+DURATION = 3.0
+
+
+def lockstep_run(tmp_path, env, name):
+    out = tmp_path / f"{name}.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--lockstep", "--duration",
+         str(DURATION), "--json", "--out", str(out), "--log-dir", str(tmp_path / name)],
+        capture_output=True, text=True, timeout=180, env=env)
+    assert proc.returncode == 0, proc.stderr
+    series = {}
+    for topic, _, msg in read_decoded(out, ["/state", "/wheel_torques"]):
+        values = list(msg.position) + list(msg.velocity) if topic == "/state" else list(
+            msg.effort)
+        series.setdefault(topic, {})[stamp_ns(msg)] = values  # repeats of t = 0 collapse
+    return json.loads(proc.stdout), series
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    from conftest import next_domain_id
+    from nhsmc_ros.launcher import ros_environment
+    from pathlib import Path
+
+    tmp = tmp_path_factory.mktemp("lockstep")
+    runs = []
+    for name in ("a", "b"):
+        env = ros_environment(log_dir=tmp / name / "ros", domain_id=next_domain_id())
+        env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
+        runs.append(lockstep_run(tmp, env, name))
+    return runs
+
+
+def test_two_lockstep_runs_are_bit_identical(two_runs):
+    (ma, a), (mb, b) = two_runs
+    for topic in ("/state", "/wheel_torques"):
+        assert len(a[topic]) >= DURATION * 1000
+        assert a[topic] == b[topic], f"{topic} differs between two lockstep runs"
+    assert ma["reaching_time_s"] == mb["reaching_time_s"] <= 0.3
+    print(f"lockstep wall time for {DURATION} s simulated: {ma['wall_s']:.2f} s, "
+          f"{mb['wall_s']:.2f} s")
+
+
+def test_lockstep_matches_offline_simulation(two_runs):
+    from nhsmc_ros.core.config import load_params_file, scenario_from_params
+    from nhsmc_ros.core.controller import SlidingModeController
+    from nhsmc_ros.core.plant import Plant
+    from nhsmc_ros.core.simulation import simulate
+    from nhsmc_ros.resources import package_file
+
+    _, series = two_runs[0]
+    sc = scenario_from_params(load_params_file(package_file("config/paper.yaml")))
+    plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
+    plant.reset(sc.q0, sc.qd0)
+    offline = simulate(SlidingModeController(sc.model, sc.gains), plant, sc.reference,
+                       DURATION, sc.rate)
+    states = series["/state"]
+    torques = series["/wheel_torques"]
+    worst_q = worst_tau = 0.0
+    for k in range(int(DURATION * 1000)):
+        stamp = k * 1_000_000
+        q = np.array(states[stamp])
+        worst_q = max(worst_q, np.abs(q[:3] - offline.q[k]).max(), np.abs(q[3:] - offline.qd[k]).max())
+        worst_tau = max(worst_tau, np.abs(np.array(torques[stamp]) - offline.tau[k]).max()
+                        / (1.0 + np.abs(offline.tau[k]).max()))
+    assert worst_q < 1e-9, worst_q
+    assert worst_tau < 1e-9, worst_tau

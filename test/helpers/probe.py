@@ -100,6 +100,42 @@ def main() -> int:
                         time.sleep(0.003)
             time.sleep(0.5)
             print(json.dumps({"sent": sent}))
+        elif cmd == "fuzz":  # publish the messages a hypothesis strategy drew (a JSON file)
+            specs = json.loads(open(sys.argv[2]).read())
+            pubs = {"state": node.create_publisher(JointState, "state", CONTROL_QOS),
+                    "torque": node.create_publisher(JointState, "wheel_torques", CONTROL_QOS),
+                    "reference": node.create_publisher(JointTrajectory, "reference", 10)}
+            deadline = time.monotonic() + 10.0
+            while any(p.get_subscription_count() < 1 for p in pubs.values()) \
+                    and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            last = node.get_clock().now().nanoseconds
+            for spec in specs:
+                now = node.get_clock().now().nanoseconds
+                stamp = {"now": now, "zero": 0, "repeat": last, "old": now - 50_000_000,
+                         "stale": now - 10_000_000_000, "future": now + 5_000_000_000}[
+                    spec["stamp"]]
+                last = stamp
+                values = [float(v) for v in spec["values"]]
+                if spec["kind"] == "reference":
+                    m = JointTrajectory(joint_names=spec["names"])
+                    m.header.stamp = ns_to_stamp(max(stamp, 0))
+                    for k in range(spec["points"]):
+                        pt = JointTrajectoryPoint(positions=values,
+                                                  velocities=values[:spec["vel"]])
+                        pt.time_from_start.nanosec = 10_000_000 * k
+                        m.points.append(pt)
+                else:
+                    m = JointState(name=spec["names"])
+                    m.header.stamp = ns_to_stamp(max(stamp, 0))
+                    if spec["kind"] == "state":
+                        m.position, m.velocity = values, values[:spec["vel"]]
+                    else:
+                        m.effort = values
+                pubs[spec["kind"]].publish(m)
+                time.sleep(0.002)
+            time.sleep(0.5)
+            print(json.dumps({"sent": len(specs)}))
         elif cmd == "setpoint":  # what the README's `ros2 topic pub --rate 2` line sends
             seconds = float(sys.argv[2])
             pub = node.create_publisher(JointTrajectory, "reference", 10)

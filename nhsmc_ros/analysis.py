@@ -115,9 +115,14 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
         raise BagError(f"{path}: no usable reference message")
     ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)
 
-    sel = valid & (states.stamp_ns >= start_ns)
+    end_ns = int(torques.stamp_ns[tq_valid].max())
+    sel = valid & (states.stamp_ns >= start_ns) & (states.stamp_ns <= end_ns)
     which = np.searchsorted(ref_log, st_log, side="right") - 1
     sel &= which >= 0
+    # a state past the end of the window it would be compared with came after the reference
+    # stopped (the controller was then on zero torque): not a tracking sample
+    ends = np.array([tr.t[-1] for _, tr in trajectories])
+    sel &= (states.stamp_ns - origin) * 1e-9 <= ends[np.maximum(which, 0)]
     idx_states = np.flatnonzero(sel)
     p = system.p
     zd = np.empty((len(idx_states), p))
@@ -159,6 +164,8 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
         "states": int(len(state_stamps)),
         "torques": int(len(torque_stamps)),
         "answered_share": float(answered.mean()) if len(answered) else 0.0,
+        "on_time_share": float((lat_ans <= period).sum() / len(state_stamps))
+        if len(state_stamps) and period > 0 else 0.0,
         "unanswered_states": int((~answered).sum()),
         "late_torques": int((lat_ans > period).sum()) if period > 0 else 0,
         "latency_p50_ms": _pct(lat_ans, 50),

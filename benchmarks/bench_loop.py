@@ -1,0 +1,61 @@
+"""Real-time loop figures: the 1 kHz closed loop in separate processes for `--duration` s (60 by
+default), with the floor of a bare rclpy ping-pong between two processes measured in the same run.
+
+    ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py [--duration 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from nhsmc_ros.launcher import ros_environment
+
+HERE = Path(__file__).resolve().parent
+
+
+def ping_pong_floor_ms(env: dict, count: int = 3000) -> float:
+    pong = subprocess.Popen([sys.executable, str(HERE / "pingpong.py"), "pong", "120"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        out = subprocess.run([sys.executable, str(HERE / "pingpong.py"), "ping", str(count)],
+                             env=env, capture_output=True, text=True, timeout=120)
+        return float(out.stdout.strip().splitlines()[-1])
+    finally:
+        pong.kill()
+        pong.wait()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=60.0)
+    args = parser.parse_args()
+    env = ros_environment()
+    floor_before = ping_pong_floor_ms(env)
+    with tempfile.TemporaryDirectory() as d:
+        out = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration",
+                              str(args.duration), "--json", "--out", f"{d}/loop.mcap"],
+                             env=env, capture_output=True, text=True,
+                             timeout=args.duration * 3 + 120)
+        if out.returncode != 0:
+            sys.exit(f"demo failed: {out.stderr}")
+        loop = json.loads(out.stdout)["loop"]
+    floor_after = ping_pong_floor_ms(env)
+    floor = 0.5 * (floor_before + floor_after)
+    print(f"ping-pong floor (median round trip, two processes): {floor:.3f} ms "
+          f"(before {floor_before:.3f}, after {floor_after:.3f})")
+    print(f"loop {args.duration:g} s at 1 kHz: {loop['states']} states, answered "
+          f"{100 * loop['answered_share']:.2f}%, on time (before the next state) "
+          f"{100 * loop['on_time_share']:.2f}% (target >= 99%)")
+    print(f"state -> torque latency: p50 {loop['latency_p50_ms']:.3f} ms "
+          f"({loop['latency_p50_ms'] / floor:.2f}x the floor; target <= 1.5x), "
+          f"p99 {loop['latency_p99_ms']:.3f} ms, max {loop['latency_max_ms']:.3f} ms")
+
+
+if __name__ == "__main__":
+    main()

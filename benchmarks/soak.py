@@ -1,0 +1,74 @@
+"""Soak run (not in CI): the 1 kHz loop for `--duration` s (600 by default) in separate
+processes; prints each process's memory growth and the on-time share per minute.
+
+    ROS_DOMAIN_ID=46 python benchmarks/soak.py [--duration 600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from nhsmc_ros.analysis import load_run
+from nhsmc_ros.core.config import load_params_file
+from nhsmc_ros.launcher import ProcessGroup, ros_environment
+from nhsmc_ros.resources import package_file
+
+NODES = (("recorder", "recording"), ("plant_node", "plant "), ("smc_node", "SMC for"))
+
+
+def rss_kb(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=600.0)
+    args = parser.parse_args()
+    params = package_file("config/paper.yaml")
+    ros = ["--ros-args", "--params-file", str(params)]
+    with tempfile.TemporaryDirectory() as d, ProcessGroup(Path(d) / "logs",
+                                                          ros_environment()) as group:
+        out = Path(d) / "soak.mcap"
+        for name, needle in NODES:
+            extra = ["-p", f"output:={out}", "-p",
+                     "topics:=['/state','/reference','/wheel_torques']"] if name == "recorder" else []
+            proc = group.start_module(name, f"nhsmc_ros.nodes.{name}", [*ros, *extra])
+            assert proc.wait_for_log(needle, 30), proc.log()
+        ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                                 [*ros, "-p", "wait_for_subscribers:=2"])
+        assert ref.wait_for_log("publishing from t = 0", 30), ref.log()
+        time.sleep(5.0)  # warm-up before the first memory sample
+        first = {n: rss_kb(p.popen.pid) for n, p in group.procs.items()}
+        end = time.monotonic() + args.duration
+        while time.monotonic() < end:
+            crashed = group.crashed()
+            if crashed:
+                raise SystemExit(f"crashed: {[p.name for p in crashed]}")
+            time.sleep(1.0)
+        last = {n: rss_kb(p.popen.pid) for n, p in group.procs.items()}
+        group.stop(["reference_node", "smc_node", "plant_node"])
+        group.stop(["recorder"], timeout=30)
+        for name in first:
+            print(f"{name:15s} RSS {first[name] / 1024:7.1f} MB -> {last[name] / 1024:7.1f} MB "
+                  f"(growth {(last[name] - first[name]) / 1024:+.1f} MB; target <= 5 MB)")
+        run = load_run(str(out), load_params_file(params))
+        stamps = run.t
+        minute = np.floor(stamps / 60.0).astype(int)
+        for m in np.unique(minute):
+            sel = (minute == m) & (stamps >= 1.0)
+            print(f"minute {m}: {sel.sum()} states, max |e| (t >= 1 s) "
+                  f"{np.abs(run.e[sel]).max():.4f}")
+        print(f"on time overall: {100 * run.health['on_time_share']:.2f}%, answered "
+              f"{100 * run.health['answered_share']:.2f}%")
+
+
+if __name__ == "__main__":
+    main()

@@ -25,7 +25,7 @@ NODE_PARAMS = (
     ParamSpec("start", 0.0, "skip this many s from the start of the recording", min_value=0.0),
     ParamSpec("loop", False, "play again from the start when done"),
     ParamSpec("clock", False, "publish /clock from the log times"),
-    ParamSpec("wait_for_subscribers", 0.0, "s to wait for a subscriber on each topic",
+    ParamSpec("wait_for_subscribers", 2.0, "s to wait for a subscriber on each topic",
               min_value=0.0),
 )
 

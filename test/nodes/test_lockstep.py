@@ -78,3 +78,28 @@ def test_lockstep_matches_offline_simulation(two_runs):
                         / (1.0 + np.abs(offline.tau[k]).max()))
     assert worst_q < 1e-9, worst_q
     assert worst_tau < 1e-9, worst_tau
+
+
+def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
+    import time
+
+    from test_loop import paper_params
+
+    ros = ["--ros-args", "--params-file", paper_params()]
+    sim = ["-p", "use_sim_time:=true"]
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                               [*ros, "-p", "lockstep:=true", "-p", "lockstep_timeout:=0.02"])
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim])
+    group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                       [*ros, *sim, "-p", "topics:=['/state']", "-p",
+                        f"output:={group.log_dir / 'x.mcap'}"])
+    assert plant.wait_for_log("plant ", 30) and smc.wait_for_log("SMC for", 30)
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, *sim, "-p", "wait_for_subscribers:=1"])
+    assert plant.wait_for_log("first torque received", 30), plant.log()
+    group.kill("smc_node")
+    assert plant.wait_for_log("zero torque for this step", 10), plant.log()
+    time.sleep(1.0)
+    assert plant.returncode is None and ref.returncode is None
+    codes = group.stop(["plant_node", "reference_node", "recorder"])
+    assert all(c == 0 for c in codes.values()), codes

@@ -38,8 +38,8 @@ def main() -> None:
                                                           ros_environment()) as group:
         out = Path(d) / "soak.mcap"
         for name, needle in NODES:
-            extra = ["-p", f"output:={out}", "-p",
-                     "topics:=['/state','/reference','/wheel_torques']"] if name == "recorder" else []
+            topics = "topics:=['/state','/reference','/wheel_torques']"
+            extra = ["-p", f"output:={out}", "-p", topics] if name == "recorder" else []
             proc = group.start_module(name, f"nhsmc_ros.nodes.{name}", [*ros, *extra])
             assert proc.wait_for_log(needle, 30), proc.log()
         ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",

@@ -8,7 +8,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -34,7 +34,6 @@ class NodeProcess:
     popen: subprocess.Popen
     log_path: Path
     stopped: bool = False
-    started: float = field(default_factory=time.monotonic)
 
     def log(self) -> str:
         try:

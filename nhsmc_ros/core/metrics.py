@@ -8,10 +8,6 @@ import numpy as np
 
 from .systems import Array
 
-METRIC_NAMES = ("reaching_time_s", "rms_e", "max_abs_e_after_settle",
-                "max_abs_edot_after_settle", "max_abs_tau", "chattering_tv_per_s", "x_drift_end")
-
-
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),

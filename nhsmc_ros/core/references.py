@@ -31,12 +31,6 @@ class Reference:
     def __call__(self, t: float) -> ReferenceSample:
         raise NotImplementedError
 
-    def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        """Vectorised evaluation at times t: three (len(t), p) arrays."""
-        rows = [self(float(ti)) for ti in np.asarray(t, float)]
-        return tuple(np.array([r[i] for r in rows]).reshape(len(rows), self.p)
-                     for i in range(3))  # type: ignore[return-value]
-
 
 @dataclass(frozen=True)
 class PaperReference(Reference):

@@ -1,4 +1,5 @@
-"""Offline closed loop: a digital controller (zero-order hold at the control period) on the plant."""
+"""Offline closed loop: a digital controller (zero-order hold at the control period) on the
+plant."""
 
 from __future__ import annotations
 

@@ -94,7 +94,8 @@ def message_definition(type_name: str) -> str:
         stack.extend(reversed([d for d in dependencies(dep[0], msg_text(*dep)) if d not in seen]))
     parts = [root.rstrip("\n")]
     for pkg, dep_name in seen:
-        parts.append(f"{SEPARATOR}\nMSG: {pkg}/{dep_name}\n{msg_text(pkg, dep_name).rstrip(chr(10))}")
+        text = msg_text(pkg, dep_name).rstrip("\n")
+        parts.append(f"{SEPARATOR}\nMSG: {pkg}/{dep_name}\n{text}")
     return "\n".join(parts) + "\n"
 
 

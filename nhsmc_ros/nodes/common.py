@@ -37,7 +37,8 @@ LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""reference publisher: latched, so a controller started later gets the current trajectory."""
+"""reference publisher: latched, so a late transient-local subscriber (the recorder) gets the
+current window."""
 
 REFERENCE_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                reliability=ReliabilityPolicy.RELIABLE,
@@ -169,7 +170,7 @@ def diagnostic_array(node: Node, level: int, message: str, values: Mapping[str, 
     return arr
 
 
-OK, WARN, ERROR, STALE = 0, 1, 2, 3
+OK, WARN, ERROR = 0, 1, 2
 
 
 def make_executor() -> rclpy.executors.Executor:

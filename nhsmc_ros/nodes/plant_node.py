@@ -41,6 +41,8 @@ NODE_PARAMS = (
     ParamSpec("command_timeout", 0.0, "s without a torque before zero torque (0 = hold)",
               min_value=0.0),
     ParamSpec("max_catch_up", 50, "most integration periods made up in one tick", min_value=1),
+    ParamSpec("max_torque", 1e6, "torques above this (N m) are refused as implausible",
+              min_value=0.0),
     ParamSpec("odom_rate", 50.0, "odom messages per second (<= rate)", min_value=0.1),
     ParamSpec("frame_id", "odom", "odometry frame (REP-105)"),
     ParamSpec("child_frame_id", "base_link", "body frame (REP-105)"),
@@ -101,7 +103,7 @@ class PlantNode(Node):
         self.get_logger().info(
             f"plant {kind} at {values['rate']:g} Hz, method {self.plant.method}, disturbance "
             f"{self.plant.disturbance.kind}, "
-            f"{'lockstep' if self.lockstep else 'sim time (/clock)' if self.pub_clock else 'wall time'}"
+            f"{'lockstep' if self.lockstep else 'sim time' if self.pub_clock else 'wall time'}"
             f"{', holding until the first torque' if self._holding else ''}")
 
     def _on_torque(self, msg: JointState) -> None:
@@ -124,6 +126,9 @@ class PlantNode(Node):
         tau = [msg.effort[i] for i in idx]
         if not all_finite(tau):
             self.drops.drop("non_finite")
+            return
+        if max(abs(v) for v in tau) > self.values["max_torque"]:
+            self.drops.drop("out_of_range", f"|tau| > max_torque {self.values['max_torque']:g}")
             return
         self.tau = np.array(tau)
         if self.lockstep:

@@ -8,7 +8,6 @@ optionally `effort_topic` (std_msgs/Float64MultiArray, for JointGroupEffortContr
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 

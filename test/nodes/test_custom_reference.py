@@ -24,7 +24,7 @@ def final_errors(path):
 def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):
     out = tmp_path / "setpoint.mcap"
     start_loop(group, out, reference=False)
-    proc = subprocess.run(probe_cmd("setpoint", "5"), capture_output=True, text=True,
+    proc = subprocess.run(probe_cmd("setpoint", "6"), capture_output=True, text=True,
                           timeout=60, env=ros_env)
     assert proc.returncode == 0, proc.stderr
     codes = stop_loop(group)
@@ -39,7 +39,8 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     out = tmp_path / "custom.mcap"
     start_loop(group, out, reference=False)
     pub = group.start("my_reference", [sys.executable, str(script)])
-    time.sleep(4.0)
+    assert group.procs["smc_node"].wait_for_log("tracking", 60), pub.log()
+    time.sleep(3.0)
     assert pub.returncode is None, pub.log()
     codes = stop_loop(group)
     assert all(c == 0 for n, c in codes.items() if n != "my_reference"), codes

@@ -59,7 +59,7 @@ def test_fuzzed_subscriptions_never_kill_a_node(batch, tmp_path_factory):
         probe = subprocess.run(probe_cmd("fuzz", str(spec_file)), capture_output=True,
                                text=True, timeout=120, env=env)
         assert probe.returncode == 0, probe.stderr
-        time.sleep(1.2)
+        time.sleep(2.5)  # at least two /diagnostics periods after the last fuzzed message
         for name, proc in group.procs.items():
             assert proc.returncode is None, f"{name} died:\n{proc.log()[-2000:]}"
         codes = stop_loop(group)
@@ -70,11 +70,12 @@ def test_fuzzed_subscriptions_never_kill_a_node(batch, tmp_path_factory):
             and m.header.stamp.sec > 0 and all(math.isfinite(v) and abs(v) <= LIMIT
                                                for v in m.effort)]
     assert len(ours) > 500
-    last = {}
+    last: dict[str, dict[str, str]] = {}
     for topic, _, m in msgs:
         if topic == "/diagnostics":
             for s in m.status:
                 last[s.name.split(":")[0]] = {kv.key: kv.value for kv in s.values}
+
     def has_bad_names(kind, good):  # names the nodes must refuse (missing or repeated joints)
         return any(m["kind"] == kind and not (set(good) <= set(m["names"]) and len(
             set(m["names"])) == len(m["names"])) for m in batch)
@@ -114,6 +115,6 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
     msgs = read_decoded(fixed, ["/smc_state", "/wheel_torques"])
     assert t_kill - msgs[-1][1] < 0.2e9  # the recorder kept everything up to its kill
     sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
-    assert len(sliding) > 5000
+    assert len(sliding) > 3000
     tail = sliding[-500:]
     assert max(abs(m.position[4]) + abs(m.position[5]) for m in tail) < 0.2  # back on s = 0

@@ -73,7 +73,8 @@ def test_lockstep_matches_offline_simulation(two_runs):
     for k in range(int(DURATION * 1000)):
         stamp = k * 1_000_000
         q = np.array(states[stamp])
-        worst_q = max(worst_q, np.abs(q[:3] - offline.q[k]).max(), np.abs(q[3:] - offline.qd[k]).max())
+        worst_q = max(worst_q, np.abs(q[:3] - offline.q[k]).max(),
+                      np.abs(q[3:] - offline.qd[k]).max())
         worst_tau = max(worst_tau, np.abs(np.array(torques[stamp]) - offline.tau[k]).max()
                         / (1.0 + np.abs(offline.tau[k]).max()))
     assert worst_q < 1e-9, worst_q

@@ -8,7 +8,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 
 from conftest import probe_cmd
 from rosbag_tools import read_decoded
@@ -35,7 +34,7 @@ def start_loop(group, out, smc_args=(), plant_args=(), reference=True):
 def start_reference(group, name="reference_node"):
     ros = ["--ros-args", "--params-file", paper_params()]
     ref = group.start_module(name, "nhsmc_ros.nodes.reference_node",
-                             [*ros, "-r", f"__node:=reference_node", "-p",
+                             [*ros, "-r", "__node:=reference_node", "-p",
                               "wait_for_subscribers:=2"])
     assert ref.wait_for_log("publishing from t = 0", 30.0), ref.log()
     return ref

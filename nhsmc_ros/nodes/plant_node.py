@@ -158,9 +158,11 @@ class PlantNode(Node):
                 self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp)))  # type: ignore[union-attr]
             self._publish_state(stamp)
             deadline = time.monotonic() + timeout
-            while stamp not in self._answers and not should_stop() and (
-                    time.monotonic() < deadline):
-                spin_once(0.0005)
+            while stamp not in self._answers and not should_stop():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                spin_once(min(remaining, 0.1))
             if should_stop():
                 return
             tau = self._answers.pop(stamp, None)

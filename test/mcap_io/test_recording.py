@@ -171,7 +171,8 @@ def test_killed_recorder_file_is_salvaged(tmp_path, group):
 def test_bad_files_give_one_clear_error(tmp_path, content, needle):
     path = tmp_path / "bad.mcap"
     path.write_bytes(content)
-    for cmd in (["analyze", str(path)], ["analyze", str(path), "--json"]):
+    for cmd in (["analyze", str(path)], ["analyze", str(path), "--json"],
+                ["replay", str(path)]):
         proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", *cmd],
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode != 0

@@ -64,6 +64,18 @@ def test_demo_tracks_as_well_as_the_offline_simulation(tmp_path, ros_env):
     assert out.stat().st_size > 10_000
 
 
+def test_demo_exits_non_zero_when_a_node_fails(tmp_path, ros_env):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(open(paper_params()).read().replace("k: [10.0, 10.0]", "k: [10.0, -1.0]"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "1", "--params", str(bad),
+         "--out", str(tmp_path / "x.mcap"), "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=120, env=ros_env)
+    assert proc.returncode == 1
+    assert "smc_node" in proc.stderr and "positive definite" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_reference_loss_gives_zero_torque_then_tracking_resumes(group, tmp_path):
     out = tmp_path / "run.mcap"
     start_loop(group, out, smc_args=["-p", "reference_timeout:=0.3"])

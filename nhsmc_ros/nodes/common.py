@@ -24,30 +24,24 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from ..core.config import ParamSpec, check_value
 from ..mcap_io.bag import BagError
 
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-"""state, odom, wheel_torques, smc_state: reliable, keep last 10, volatile."""
+def reliable_qos(depth: int, latched: bool = False) -> QoSProfile:
+    """Reliable, keep-last `depth`; transient-local when `latched`, else volatile."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
-LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+
+CONTROL_QOS = reliable_qos(10)
+"""state, odom, wheel_torques, smc_state, /clock; also the reference subscription, which so
+matches any reliable publisher (e.g. `ros2 topic pub`)."""
+
+LATEST_QOS = reliable_qos(1)
 """Subscriptions that only want the newest sample (the controller's state input)."""
 
-REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REFERENCE_QOS = reliable_qos(1, latched=True)
 """reference publisher: latched, so a late transient-local subscriber (the recorder) gets the
 current window."""
-
-REFERENCE_SUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.VOLATILE)
-"""reference subscription: matches any reliable publisher (e.g. `ros2 topic pub`)."""
-
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
 
 
 def clock_ns(node: Node) -> Callable[[], int]:

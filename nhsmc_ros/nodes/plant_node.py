@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.plant import Plant
-from .common import (CLOCK_QOS, CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite,
+from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite,
                      clock_ns, declare_specs, diagnostic_array, ns_to_stamp, reject, run_node,
                      stamp_to_ns)
 
@@ -83,7 +83,7 @@ class PlantNode(Node):
         self.pub_state = self.create_publisher(JointState, "state", CONTROL_QOS)
         self.pub_odom = self.create_publisher(Odometry, "odom", CONTROL_QOS)
         self.lockstep = bool(values["lockstep"])
-        self.pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_clock = (self.create_publisher(Clock, "/clock", CONTROL_QOS)
                           if values["publish_clock"] or self.lockstep else None)
         self._answers: dict[int, np.ndarray] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)

@@ -23,7 +23,7 @@ from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gain
                            resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
-from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, REFERENCE_SUB_QOS, WARN, DropCounter,
+from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter,
                      accept, all_finite, clock_ns, declare_specs, diagnostic_array, ns_to_stamp,
                      parameter_updates, reject, run_node, stamp_to_ns)
 
@@ -79,7 +79,7 @@ class SmcNode(Node):
         self._make_effort_publisher(self._values["effort_topic"])
         self.create_subscription(JointState, "state", self._on_state, LATEST_QOS)
         self.create_subscription(JointTrajectory, "reference", self._on_reference,
-                                 REFERENCE_SUB_QOS)
+                                 CONTROL_QOS)
         self.state_drops = DropCounter(self, "state")
         self.reference_drops = DropCounter(self, "reference")
 

@@ -39,25 +39,32 @@ class Run:
 
 
 class _Progress:
-    """A progress bar on stderr, shown only when the work takes more than a second."""
+    """A progress bar on a terminal's stderr, shown only once the work takes more than a
+    second, redrawn at most ten times a second."""
 
     def __init__(self, label: str) -> None:
         self.label = label
         self.t0 = time.monotonic()
+        self.last = 0.0
         self.shown = False
+        self.enabled = sys.stderr.isatty()
 
     def __call__(self, frac: float) -> None:
-        if time.monotonic() - self.t0 < 1.0:
+        now = time.monotonic()
+        if not self.enabled or now - self.t0 < 1.0 or now - self.last < 0.1:
             return
-        self.shown = True
-        frac = min(1.0, frac)
+        self.shown, self.last = True, now
+        self._draw(min(1.0, frac))
+
+    def _draw(self, frac: float) -> None:
         bar = "#" * int(30 * frac)
         print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%", end="", file=sys.stderr,
               flush=True)
 
     def close(self) -> None:
         if self.shown:
-            print(f"\r{self.label} [{'#' * 30}] 100.0%", file=sys.stderr, flush=True)
+            self._draw(1.0)
+            print(file=sys.stderr, flush=True)
 
 
 def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | None = None

@@ -146,6 +146,28 @@ class DropCounter:
                 f"{self.counts[reason]} dropped for this reason so far")
 
 
+def guarded(counter_attr: str, on_error: Callable[[Any], None] | None = None):
+    """Decorator for subscription callbacks: an unexpected exception is counted as
+    `internal_error` on the node's DropCounter `counter_attr` and logged; it never reaches
+    the executor (which would stop the node)."""
+    def wrap(callback):
+        def run(self, msg):
+            try:
+                return callback(self, msg)
+            except Exception as exc:  # noqa: BLE001 - the node must survive any message
+                getattr(self, counter_attr).drop("internal_error", f"{type(exc).__name__}: {exc}")
+                if on_error is not None:
+                    try:
+                        on_error(self)
+                    except Exception:  # noqa: BLE001 - best effort (e.g. zero torque)
+                        pass
+                return None
+        run.__name__ = callback.__name__
+        run.__doc__ = callback.__doc__
+        return run
+    return wrap
+
+
 def all_finite(values: Iterable[float]) -> bool:
     try:
         return all(math.isfinite(v) for v in values)

@@ -21,8 +21,8 @@ from sensor_msgs.msg import JointState
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.plant import Plant
-from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite,
-                     clock_ns, declare_specs, diagnostic_array, ns_to_stamp, reject, run_node,
+from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite, clock_ns,
+                     declare_specs, diagnostic_array, guarded, ns_to_stamp, reject, run_node,
                      stamp_to_ns)
 
 NODE_PARAMS = (
@@ -106,6 +106,7 @@ class PlantNode(Node):
             f"{'lockstep' if self.lockstep else 'sim time' if self.pub_clock else 'wall time'}"
             f"{', holding until the first torque' if self._holding else ''}")
 
+    @guarded("drops")
     def _on_torque(self, msg: JointState) -> None:
         names = tuple(msg.name)
         if not names:
@@ -135,7 +136,7 @@ class PlantNode(Node):
             self._answers[stamp_to_ns(msg.header.stamp)] = self.tau
         self._last_cmd_rx = self._now()
         self.counts["commands"] += 1
-        if self._holding:
+        if self._holding and not self.lockstep:  # lockstep starts on the answer to state 0
             self._holding = False
             self.get_logger().info("first torque received: integrating")
 
@@ -168,7 +169,9 @@ class PlantNode(Node):
             tau = self._answers.pop(stamp, None)
             if self._holding and tau is None:
                 continue  # repeat the first state until a controller answers it
-            self._holding = False
+            if self._holding:
+                self._holding = False
+                self.get_logger().info("first torque received: integrating")
             if tau is None:
                 tau = np.zeros(self.system.r)
                 self.counts["lockstep_timeouts"] += 1

@@ -23,8 +23,8 @@ from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gain
                            resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
-from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter,
-                     accept, all_finite, clock_ns, declare_specs, diagnostic_array, ns_to_stamp,
+from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter, accept, all_finite,
+                     clock_ns, declare_specs, diagnostic_array, guarded, ns_to_stamp,
                      parameter_updates, reject, run_node, stamp_to_ns)
 
 NODE_PARAMS = (
@@ -34,6 +34,8 @@ NODE_PARAMS = (
               "(0 = hold the last one forever)", min_value=0.0),
     ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
               min_value=0.0),
+    ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
+              "(0 = off)", min_value=0.0),
     ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
     ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
     ParamSpec("watchdog_period", 0.01, "s between staleness checks", min_value=0.001),
@@ -141,6 +143,7 @@ class SmcNode(Node):
                 cache.clear()
         return cache[names]
 
+    @guarded("reference_drops")
     def _on_reference(self, msg: JointTrajectory) -> None:
         drops = self.reference_drops
         try:
@@ -187,6 +190,7 @@ class SmcNode(Node):
         self._last_ref_rx = rx
         self.counts["references"] += 1
 
+    @guarded("state_drops", lambda self: self._publish_zero(self._now()))
     def _on_state(self, msg: JointState) -> None:
         drops = self.state_drops
         rx = self._now()
@@ -208,6 +212,10 @@ class SmcNode(Node):
             drops.drop("non_finite")
             return
         stamp = stamp_to_ns(msg.header.stamp)
+        ahead = self._values["max_future_stamp"]
+        if rx > 0 and ahead > 0.0 and stamp - rx > ahead * 1e9:
+            drops.drop("future", f"stamp {(stamp - rx) * 1e-9:.3f} s ahead of the clock")
+            return
         if self._last_state_stamp is not None and stamp <= self._last_state_stamp:
             drops.drop("out_of_order" if stamp < self._last_state_stamp else "duplicate")
             return

@@ -37,6 +37,7 @@ def bad_states(now_ns: int) -> list[JointState]:
         js([], [], []),
         js(good, [1e308, 1e308, 1e308], [1e308, 1e308, 1e308]),
         js(good, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], stamp=1),
+        js(good, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], stamp=now_ns + 5_000_000_000),
     ]
 
 

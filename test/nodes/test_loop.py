@@ -111,6 +111,7 @@ def test_malformed_messages_are_dropped_and_counted(group, tmp_path, ros_env):
     probe = subprocess.run(probe_cmd("malformed", "20"), capture_output=True, text=True,
                            timeout=60, env=ros_env)
     assert probe.returncode == 0, probe.stderr
+    probe_end = time.time_ns()
     time.sleep(1.5)
     for name in ("plant_node", "smc_node", "reference_node", "recorder"):
         assert group.procs[name].returncode is None, group.procs[name].log()
@@ -134,6 +135,9 @@ def test_malformed_messages_are_dropped_and_counted(group, tmp_path, ros_env):
         assert int(plant.get(f"torque_drop.{reason}", 0)) >= 1, plant
         assert int(smc.get(f"reference_drop.{reason}", 0)) >= 1, smc
     assert int(smc["state_drops"]) >= 40 and int(smc["reference_drops"]) >= 40, smc
+    assert int(smc.get("state_drop.future", 0)) >= 1, smc
+    after = [t for topic, t, m in msgs if topic == "/wheel_torques" and t > probe_end + 0.2e9]
+    assert len(after) > 500  # a state stamped in the future did not block the loop
     assert "Traceback" not in group.procs["smc_node"].log()
 
 

@@ -8,6 +8,7 @@ Subscribes `wheel_torques` (sensor_msgs/JointState, effort); publishes `state`
 from __future__ import annotations
 
 import math
+import struct
 import time
 from typing import Any
 
@@ -21,9 +22,9 @@ from sensor_msgs.msg import JointState
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.plant import Plant
+from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite, clock_ns,
-                     declare_specs, diagnostic_array, guarded, ns_to_stamp, reject, run_node,
-                     stamp_to_ns)
+                     declare_specs, diagnostic_array, guarded, ns_to_stamp, reject, run_node)
 
 NODE_PARAMS = (
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
@@ -87,10 +88,11 @@ class PlantNode(Node):
                           if values["publish_clock"] or self.lockstep else None)
         self._answers: dict[int, np.ndarray] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "wheel_torques", self._on_torque, CONTROL_QOS)
+        self.create_subscription(JointState, "wheel_torques", self._on_torque, CONTROL_QOS,
+                                 raw=True)
         self.drops = DropCounter(self, "wheel_torques")
-        self._state_msg = JointState()
-        self._state_msg.name = self._coords
+        self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
+        self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, sysm.r)
         self._odom = Odometry()
         self._odom.header.frame_id = values["frame_id"]
         self._odom.child_frame_id = values["child_frame_id"]
@@ -107,24 +109,34 @@ class PlantNode(Node):
             f"{', holding until the first torque' if self._holding else ''}")
 
     @guarded("drops")
-    def _on_torque(self, msg: JointState) -> None:
-        names = tuple(msg.name)
-        if not names:
-            self.drops.drop("empty")
-            return
-        if names not in self._index_cache:
-            pos = {n: i for i, n in enumerate(names)}
-            self._index_cache[names] = ([pos[n] for n in self._actuators]
-                                        if len(pos) == len(names) and
-                                        all(n in pos for n in self._actuators) else None)
-        idx = self._index_cache[names]
-        if idx is None:
-            self.drops.drop("wrong_names", f"got {list(names)}, need {list(self._actuators)}")
-            return
-        if len(msg.effort) != len(names):
-            self.drops.drop("wrong_size", f"{len(msg.effort)} efforts for {len(names)} names")
-            return
-        tau = [msg.effort[i] for i in idx]
+    def _on_torque(self, data: bytes) -> None:
+        """Raw CDR: the controller's own layout is unpacked in one step, anything else is
+        decoded and checked field by field."""
+        fast = self._torque_cdr.decode(data)
+        if fast is not None:
+            stamp, tau = fast[0], list(fast[1])
+        else:
+            try:
+                stamp, names, _, _, effort = decode_joint_state(data)
+            except (CdrError, UnicodeDecodeError, struct.error) as exc:
+                self.drops.drop("malformed", str(exc))
+                return
+            if not names:
+                self.drops.drop("empty")
+                return
+            if names not in self._index_cache:
+                pos = {n: i for i, n in enumerate(names)}
+                self._index_cache[names] = ([pos[n] for n in self._actuators]
+                                            if len(pos) == len(names) and
+                                            all(n in pos for n in self._actuators) else None)
+            idx = self._index_cache[names]
+            if idx is None:
+                self.drops.drop("wrong_names", f"got {list(names)}, need {list(self._actuators)}")
+                return
+            if len(effort) != len(names):
+                self.drops.drop("wrong_size", f"{len(effort)} efforts for {len(names)} names")
+                return
+            tau = [float(effort[i]) for i in idx]
         if not all_finite(tau):
             self.drops.drop("non_finite")
             return
@@ -133,7 +145,7 @@ class PlantNode(Node):
             return
         self.tau = np.array(tau)
         if self.lockstep:
-            self._answers[stamp_to_ns(msg.header.stamp)] = self.tau
+            self._answers[stamp] = self.tau
         self._last_cmd_rx = self._now()
         self.counts["commands"] += 1
         if self._holding and not self.lockstep:  # lockstep starts on the answer to state 0
@@ -228,14 +240,10 @@ class PlantNode(Node):
 
     def _publish_state(self, stamp_ns: int) -> None:
         q, qd = self.plant.q, self.plant.qd
-        stamp = ns_to_stamp(stamp_ns)
-        msg = self._state_msg
-        msg.header.stamp = stamp
-        msg.position = q.tolist()
-        msg.velocity = qd.tolist()
-        self.pub_state.publish(msg)
+        self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
         if stamp_ns < self._next_odom_ns:
             return
+        stamp = ns_to_stamp(stamp_ns)
         self._next_odom_ns = stamp_ns + self._odom_period_ns
         x, y, yaw = self.system.planar_pose(q)
         v, w = self.system.body_twist(q, qd)

@@ -3,11 +3,12 @@
 Subscribes `state` (sensor_msgs/JointState) and `reference` (trajectory_msgs/JointTrajectory);
 publishes `wheel_torques` (sensor_msgs/JointState, effort = tau, stamp = the state's stamp),
 optionally `effort_topic` (std_msgs/Float64MultiArray, for JointGroupEffortController),
-`smc_state` (sensor_msgs/JointState, layout in SLIDING_LAYOUT) and `/diagnostics`.
+`smc_state` (sensor_msgs/JointState, layout from `sliding_layout`) and `/diagnostics`.
 """
 
 from __future__ import annotations
 
+import struct
 import time
 from typing import Any
 
@@ -23,9 +24,10 @@ from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gain
                            resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
+from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter, accept, all_finite,
-                     clock_ns, declare_specs, diagnostic_array, guarded, ns_to_stamp,
-                     parameter_updates, reject, run_node, stamp_to_ns)
+                     clock_ns, declare_specs, diagnostic_array, guarded, parameter_updates,
+                     reject, run_node, stamp_to_ns)
 
 NODE_PARAMS = (
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
@@ -68,8 +70,10 @@ class SmcNode(Node):
         self._output_names = tuple(sysm.output_names)
         self._actuators = list(sysm.actuator_names)
         self._layout = sliding_layout(self._output_names)
-        self._torque_msg = JointState(name=self._actuators)
-        self._sliding_msg = JointState(name=self._layout)
+        self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, len(self._actuators))
+        n = len(self._coord_names)
+        self._state_cdr = JointStateEncoder(self._coord_names, n, n, 0)
+        self._sliding_cdr = JointStateEncoder(self._layout, len(self._layout), 0, 0)
         self._now = clock_ns(self)
         self._index_cache: dict[tuple[str, ...], list[int] | None] = {}
         self._ref_index_cache: dict[tuple[str, ...], list[int] | None] = {}
@@ -79,7 +83,7 @@ class SmcNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_effort = None
         self._make_effort_publisher(self._values["effort_topic"])
-        self.create_subscription(JointState, "state", self._on_state, LATEST_QOS)
+        self.create_subscription(JointState, "state", self._on_state, LATEST_QOS, raw=True)
         self.create_subscription(JointTrajectory, "reference", self._on_reference,
                                  CONTROL_QOS)
         self.state_drops = DropCounter(self, "state")
@@ -191,27 +195,38 @@ class SmcNode(Node):
         self.counts["references"] += 1
 
     @guarded("state_drops", lambda self: self._publish_zero(self._now()))
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
+        """Raw CDR: the plant's own layout is unpacked in one step, anything else is decoded
+        and checked field by field."""
         drops = self.state_drops
         rx = self._now()
-        names = tuple(msg.name)
-        if not names:
-            drops.drop("empty")
-            return
-        idx = self._indices(names, self._coord_names, self._index_cache)
-        if idx is None:
-            drops.drop("wrong_names", f"got {list(names)}, need {list(self._coord_names)}")
-            return
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            drops.drop("wrong_size", f"{len(msg.position)} positions, {len(msg.velocity)} "
-                       f"velocities for {len(names)} names")
-            return
-        q = [msg.position[i] for i in idx]
-        qd = [msg.velocity[i] for i in idx]
+        n = len(self._coord_names)
+        fast = self._state_cdr.decode(data)
+        if fast is not None:
+            stamp, values = fast
+            q, qd = list(values[:n]), list(values[n:])
+        else:
+            try:
+                stamp, names, position, velocity, _ = decode_joint_state(data)
+            except (CdrError, UnicodeDecodeError, struct.error) as exc:
+                drops.drop("malformed", str(exc))
+                return
+            if not names:
+                drops.drop("empty")
+                return
+            idx = self._indices(names, self._coord_names, self._index_cache)
+            if idx is None:
+                drops.drop("wrong_names", f"got {list(names)}, need {list(self._coord_names)}")
+                return
+            if len(position) != len(names) or len(velocity) != len(names):
+                drops.drop("wrong_size", f"{len(position)} positions, {len(velocity)} "
+                           f"velocities for {len(names)} names")
+                return
+            q = [float(position[i]) for i in idx]
+            qd = [float(velocity[i]) for i in idx]
         if not (all_finite(q) and all_finite(qd)):
             drops.drop("non_finite")
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         ahead = self._values["max_future_stamp"]
         if rx > 0 and ahead > 0.0 and stamp - rx > ahead * 1e9:
             drops.drop("future", f"stamp {(stamp - rx) * 1e-9:.3f} s ahead of the clock")
@@ -254,11 +269,9 @@ class SmcNode(Node):
         self._publish_torque(stamp, [float(v) for v in step.tau])
         if step.saturated:
             self.counts["saturated"] += 1
-        sliding = self._sliding_msg
-        sliding.header.stamp = ns_to_stamp(stamp)
-        sliding.position = [*step.e, *step.e_dot, *step.s, *step.u, step.eta,
-                            self.controller.epsilon(t), float(step.saturated)]
-        self.pub_sliding.publish(sliding)
+        self.pub_sliding.publish(self._sliding_cdr.encode(stamp, [
+            *step.e, *step.e_dot, *step.s, *step.u, step.eta, self.controller.epsilon(t),
+            float(step.saturated)]))
         return True
 
     def _enter(self, mode: str) -> None:
@@ -271,10 +284,7 @@ class SmcNode(Node):
             self.mode = mode
 
     def _publish_torque(self, stamp: int, tau: list[float]) -> None:
-        msg = self._torque_msg
-        msg.header.stamp = ns_to_stamp(stamp)
-        msg.effort = tau
-        self.pub_torque.publish(msg)
+        self.pub_torque.publish(self._torque_cdr.encode(stamp, tau))
         self.counts["torques"] += 1
         if self.pub_effort is not None:
             self.pub_effort.publish(Float64MultiArray(data=tau))

@@ -48,3 +48,27 @@ def test_trajectory_decode():
     assert tr.positions.tolist() == [[0.0, -0.0], [1.0, -1.0], [2.0, -2.0]]
     assert tr.velocities.shape == (3, 2) and tr.accelerations is None
     assert tr.time_from_start_ns.tolist() == [0, 20_000_000, 40_000_000]
+
+
+def test_joint_state_encoder_round_trips_through_rclpy_and_rosbags():
+    from rclpy.serialization import deserialize_message
+    from rosbags.typesys import Stores, get_typestore
+
+    from nhsmc_ros.mcap_io.cdr import JointStateEncoder
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    cases = [(["wheel_1", "wheel_2"], (0, 0, 2)), (["x", "y", "theta"], (3, 3, 0)),
+             (["x", "y", "theta", "phi_r", "phi_l"], (5, 5, 0)), (["e/y", "eta", "ab"], (3, 0, 0))]
+    for names, counts in cases:
+        enc = JointStateEncoder(names, *counts)
+        values = [0.25 * i - 1.0 for i in range(sum(counts))]
+        data = enc.encode(1_797_138_000_123_456_789, values)
+        msg = deserialize_message(data, JointState)
+        assert list(msg.name) == names
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_797_138_000, 123_456_789)
+        assert list(msg.position) + list(msg.velocity) + list(msg.effort) == values
+        strict = store.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+        assert list(strict.name) == names
+        assert enc.decode(data) == (1_797_138_000_123_456_789, tuple(values))
+        other = js(5, names, [1.0] * counts[0], [2.0] * counts[1], [3.0] * counts[2], "odom")
+        assert enc.decode(other) is None  # another layout: decoded generically instead

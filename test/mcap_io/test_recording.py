@@ -181,8 +181,11 @@ def test_bad_files_give_one_clear_error(tmp_path, content, needle):
 
 
 def test_corrupt_chunk_is_reported(recording, tmp_path):
+    with open(recording, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    chunk = max(chunks, key=lambda c: c.chunk_length)  # a chunk holding /state and torques
     data = bytearray(recording.read_bytes())
-    mid = len(data) // 2
+    mid = chunk.chunk_start_offset + chunk.chunk_length // 2
     data[mid:mid + 64] = b"\xff" * 64
     path = tmp_path / "corrupt.mcap"
     path.write_bytes(bytes(data))

@@ -120,8 +120,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         steps = [(recorder, "recording")]
         steps.append((group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
                                          [*ros, *plant_args]), "plant "))
-        steps.append((group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim]),
-                      "SMC for"))
+        smc_args = ["-p", "reference_wait:=true", "-p", "reference_timeout:=0.0"] \
+            if args.lockstep else []
+        steps.append((group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
+                                         [*ros, *sim, *smc_args]), "SMC for"))
         for proc, needle in steps:
             if not proc.wait_for_log(needle, 30.0):
                 group.stop()

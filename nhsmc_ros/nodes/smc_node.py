@@ -36,6 +36,8 @@ NODE_PARAMS = (
               "(0 = hold the last one forever)", min_value=0.0),
     ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
               min_value=0.0),
+    ParamSpec("reference_wait", False, "answer a state past the end of the current trajectory "
+              "only once a reference covering it arrives (lockstep); else hold its last point"),
     ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
               "(0 = off)", min_value=0.0),
     ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
@@ -90,6 +92,7 @@ class SmcNode(Node):
         self.reference_drops = DropCounter(self, "reference")
 
         self._trajectory: PointsTrajectory | None = None
+        self._pending: tuple[int, int, list[float], list[float]] | None = None
         self._origin_ns: int | None = None
         self._last_state_rx: int | None = None
         self._last_state_stamp: int | None = None
@@ -193,6 +196,10 @@ class SmcNode(Node):
         self._trajectory = trajectory
         self._last_ref_rx = rx
         self.counts["references"] += 1
+        pending = self._pending
+        if pending is not None and (pending[0] - self._origin_ns) * 1e-9 <= trajectory.t[-1]:
+            self._pending = None
+            self._control(*pending)
 
     @guarded("state_drops", lambda self: self._publish_zero(self._now()))
     def _on_state(self, data: bytes) -> None:
@@ -257,6 +264,10 @@ class SmcNode(Node):
             return True
         t0 = time.perf_counter()
         t = (stamp - self._origin_ns) * 1e-9  # type: ignore[operator]
+        if self._values["reference_wait"] and len(self._trajectory.t) > 1 and (
+                t > self._trajectory.t[-1]):
+            self._pending = (stamp, rx, q, qd)
+            return True
         ref = self._trajectory(t)
         try:
             step = self.controller.step(t, q, qd, ref.zd, ref.zd_dot, ref.zd_ddot)

@@ -9,7 +9,7 @@ import signal
 import sys
 import time
 from collections import Counter
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
@@ -166,6 +166,19 @@ def guarded(counter_attr: str, on_error: Callable[[Any], None] | None = None):
         run.__doc__ = callback.__doc__
         return run
     return wrap
+
+
+def name_indices(names: tuple[str, ...], wanted: Sequence[str],
+                 cache: dict[tuple[str, ...], list[int] | None]) -> list[int] | None:
+    """Positions of `wanted` in a message's `names` (any order, extra names allowed), or None
+    if one is missing or a name repeats; memoised per distinct `names`."""
+    if names not in cache:
+        if len(cache) >= 64:
+            cache.clear()
+        pos = {n: i for i, n in enumerate(names)}
+        cache[names] = ([pos[n] for n in wanted]
+                        if len(pos) == len(names) and all(n in pos for n in wanted) else None)
+    return cache[names]
 
 
 def all_finite(values: Iterable[float]) -> bool:

@@ -24,7 +24,8 @@ from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturban
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite, clock_ns,
-                     declare_specs, diagnostic_array, guarded, ns_to_stamp, reject, run_node)
+                     declare_specs, diagnostic_array, guarded, name_indices, ns_to_stamp, reject,
+                     run_node)
 
 NODE_PARAMS = (
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
@@ -124,12 +125,7 @@ class PlantNode(Node):
             if not names:
                 self.drops.drop("empty")
                 return
-            if names not in self._index_cache:
-                pos = {n: i for i, n in enumerate(names)}
-                self._index_cache[names] = ([pos[n] for n in self._actuators]
-                                            if len(pos) == len(names) and
-                                            all(n in pos for n in self._actuators) else None)
-            idx = self._index_cache[names]
+            idx = name_indices(names, self._actuators, self._index_cache)
             if idx is None:
                 self.drops.drop("wrong_names", f"got {list(names)}, need {list(self._actuators)}")
                 return

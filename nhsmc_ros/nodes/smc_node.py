@@ -26,8 +26,8 @@ from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter, accept, all_finite,
-                     clock_ns, declare_specs, diagnostic_array, guarded, parameter_updates,
-                     reject, run_node, stamp_to_ns)
+                     clock_ns, declare_specs, diagnostic_array, guarded, name_indices,
+                     parameter_updates, reject, run_node, stamp_to_ns)
 
 NODE_PARAMS = (
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
@@ -139,17 +139,6 @@ class SmcNode(Node):
             self.pub_effort = self.create_publisher(Float64MultiArray, topic, CONTROL_QOS)
 
     # -- inputs -----------------------------------------------------------------------------
-
-    def _indices(self, names: tuple[str, ...], wanted: tuple[str, ...],
-                 cache: dict[tuple[str, ...], list[int] | None]) -> list[int] | None:
-        if names not in cache:
-            pos = {n: i for i, n in enumerate(names)}
-            cache[names] = ([pos[n] for n in wanted]
-                            if len(pos) == len(names) and all(n in pos for n in wanted) else None)
-            if len(cache) > 64:
-                cache.clear()
-        return cache[names]
-
     @guarded("reference_drops")
     def _on_reference(self, msg: JointTrajectory) -> None:
         drops = self.reference_drops
@@ -158,7 +147,7 @@ class SmcNode(Node):
             if not names or not msg.points:
                 drops.drop("empty")
                 return
-            idx = self._indices(names, self._output_names, self._ref_index_cache)
+            idx = name_indices(names, self._output_names, self._ref_index_cache)
             if idx is None:
                 drops.drop("wrong_names", f"got {list(names)}, need {list(self._output_names)}")
                 return
@@ -221,7 +210,7 @@ class SmcNode(Node):
             if not names:
                 drops.drop("empty")
                 return
-            idx = self._indices(names, self._coord_names, self._index_cache)
+            idx = name_indices(names, self._coord_names, self._index_cache)
             if idx is None:
                 drops.drop("wrong_names", f"got {list(names)}, need {list(self._coord_names)}")
                 return

@@ -181,6 +181,19 @@ def name_indices(names: tuple[str, ...], wanted: Sequence[str],
     return cache[names]
 
 
+def match_names(names: tuple[str, ...], wanted: Sequence[str],
+                cache: dict[tuple[str, ...], list[int] | None],
+                drops: "DropCounter") -> list[int] | None:
+    """name_indices, counting an empty or unusable name list as a dropped message."""
+    if not names:
+        drops.drop("empty")
+        return None
+    idx = name_indices(names, wanted, cache)
+    if idx is None:
+        drops.drop("wrong_names", f"got {list(names)}, need {list(wanted)}")
+    return idx
+
+
 def all_finite(values: Iterable[float]) -> bool:
     try:
         return all(math.isfinite(v) for v in values)

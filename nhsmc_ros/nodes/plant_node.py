@@ -24,7 +24,7 @@ from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturban
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite, clock_ns,
-                     declare_specs, diagnostic_array, guarded, name_indices, ns_to_stamp, reject,
+                     declare_specs, diagnostic_array, guarded, match_names, ns_to_stamp, reject,
                      run_node)
 
 NODE_PARAMS = (
@@ -122,12 +122,8 @@ class PlantNode(Node):
             except (CdrError, UnicodeDecodeError, struct.error) as exc:
                 self.drops.drop("malformed", str(exc))
                 return
-            if not names:
-                self.drops.drop("empty")
-                return
-            idx = name_indices(names, self._actuators, self._index_cache)
+            idx = match_names(names, self._actuators, self._index_cache, self.drops)
             if idx is None:
-                self.drops.drop("wrong_names", f"got {list(names)}, need {list(self._actuators)}")
                 return
             if len(effort) != len(names):
                 self.drops.drop("wrong_size", f"{len(effort)} efforts for {len(names)} names")

@@ -26,7 +26,7 @@ from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter, accept, all_finite,
-                     clock_ns, declare_specs, diagnostic_array, guarded, name_indices,
+                     clock_ns, declare_specs, diagnostic_array, guarded, match_names,
                      parameter_updates, reject, run_node, stamp_to_ns)
 
 NODE_PARAMS = (
@@ -144,12 +144,11 @@ class SmcNode(Node):
         drops = self.reference_drops
         try:
             names = tuple(msg.joint_names)
-            if not names or not msg.points:
+            if names and not msg.points:
                 drops.drop("empty")
                 return
-            idx = name_indices(names, self._output_names, self._ref_index_cache)
+            idx = match_names(names, self._output_names, self._ref_index_cache, drops)
             if idx is None:
-                drops.drop("wrong_names", f"got {list(names)}, need {list(self._output_names)}")
                 return
             n = len(names)
             points = msg.points
@@ -207,12 +206,8 @@ class SmcNode(Node):
             except (CdrError, UnicodeDecodeError, struct.error) as exc:
                 drops.drop("malformed", str(exc))
                 return
-            if not names:
-                drops.drop("empty")
-                return
-            idx = name_indices(names, self._coord_names, self._index_cache)
+            idx = match_names(names, self._coord_names, self._index_cache, drops)
             if idx is None:
-                drops.drop("wrong_names", f"got {list(names)}, need {list(self._coord_names)}")
                 return
             if len(position) != len(names) or len(velocity) != len(names):
                 drops.drop("wrong_size", f"{len(position)} positions, {len(velocity)} "

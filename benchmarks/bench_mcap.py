@@ -19,15 +19,17 @@ from nhsmc_ros.mcap_io.cdr import decode_joint_states
 HERE = Path(__file__).resolve().parent
 
 
-def recorder_run(rate: float, seconds: float, tmp: Path, env: dict) -> tuple[float, int, int]:
-    out = tmp / f"bench_{int(rate)}.mcap"
+def recorder_run(rate: float, seconds: float, tmp: Path, env: dict,
+                 qos: str) -> tuple[float, int, int]:
+    out = tmp / f"bench_{qos}_{int(rate)}.mcap"
     count = int(rate * seconds)
-    with ProcessGroup(tmp / f"logs_{int(rate)}", env) as group:
+    with ProcessGroup(tmp / f"logs_{qos}_{int(rate)}", env) as group:
         rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                                  ["--ros-args", "-p", f"output:={out}", "-p",
                                   "topics:=['/bench']", "-p", "queue_depth:=10000"])
         assert rec.wait_for_log("recording", 30)
-        flood = subprocess.run([sys.executable, str(HERE / "flood.py"), str(count), str(rate)],
+        flood = subprocess.run([sys.executable, str(HERE / "flood.py"), str(count), str(rate),
+                                qos],
                                capture_output=True, text=True, timeout=seconds * 10 + 60,
                                env=env)
         achieved = float(flood.stdout.strip().splitlines()[-1])
@@ -41,17 +43,19 @@ def main() -> None:
     env = ros_environment()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        best = 0.0
-        for rate in (5_000, 10_000, 20_000, 30_000, 40_000, 60_000):
-            achieved, sent, got = recorder_run(rate, 3.0, tmp, env)
-            lossless = got == sent
-            print(f"recorder: offered {rate:>6} msgs/s (publisher achieved {achieved:>6.0f}), "
-                  f"recorded {got}/{sent} {'(no loss)' if lossless else '(LOSS)'}")
-            if not lossless:
-                break
-            best = achieved
-        print(f"recorder: highest sustained rate with zero loss: {best:.0f} msgs/s "
-              "(target >= 20000)")
+        for qos in ("reliable", "best_effort"):
+            best = 0.0
+            for rate in (5_000, 10_000, 20_000, 30_000, 40_000, 60_000):
+                achieved, sent, got = recorder_run(rate, 3.0, tmp, env, qos)
+                lossless = got == sent
+                print(f"recorder ({qos}): offered {rate:>6} msgs/s (publisher achieved "
+                      f"{achieved:>6.0f}), recorded {got}/{sent} "
+                      f"{'(no loss)' if lossless else '(LOSS)'}")
+                if not lossless:
+                    break
+                best = achieved
+            print(f"recorder ({qos}): highest sustained rate with zero loss: {best:.0f} msgs/s "
+                  "(target >= 20000)")
     bag_path = HERE.parent / "bags" / "paper_demo.mcap"
     rates = []
     for _ in range(5):

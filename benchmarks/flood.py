@@ -1,4 +1,5 @@
-"""Publisher for bench_mcap.py: N JointState messages at a target rate, sequence in the stamp."""
+"""Publisher for bench_mcap.py: N JointState messages at a target rate, sequence in the stamp,
+reliable or best effort (the QoS of the loop's streams)."""
 
 import sys
 import time
@@ -6,14 +7,15 @@ import time
 import rclpy
 from sensor_msgs.msg import JointState
 
-from nhsmc_ros.nodes.common import CONTROL_QOS
+from nhsmc_ros.nodes.common import CONTROL_QOS, STREAM_QOS
 
 
 def main() -> None:
     count, rate = int(sys.argv[1]), float(sys.argv[2])
+    qos = STREAM_QOS if sys.argv[3:] == ["best_effort"] else CONTROL_QOS
     rclpy.init()
     node = rclpy.create_node("flood")
-    pub = node.create_publisher(JointState, "/bench", CONTROL_QOS)
+    pub = node.create_publisher(JointState, "/bench", qos)
     deadline = time.monotonic() + 10
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.01)

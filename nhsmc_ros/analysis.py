@@ -16,7 +16,8 @@ from .core.metrics import compute_metrics, wmr_x_drift
 from .core.references import PointsTrajectory
 from .core.systems import NonholonomicSystem
 from .mcap_io.bag import Bag, BagError
-from .mcap_io.cdr import CdrError, decode_joint_states, decode_joint_trajectory
+from .mcap_io.cdr import (CdrError, JointTrajectoryEncoder, decode_joint_states,
+                          decode_joint_trajectory)
 
 
 @dataclass
@@ -101,9 +102,13 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
 
     trajectories = []
     origin = None
+    codec: JointTrajectoryEncoder | None = None
     for log_ns, data in zip(refs_raw.log_ns.tolist(), refs_raw.data):
         try:
-            tr = decode_joint_trajectory(data)
+            tr = codec.decode(data) if codec is not None else None
+            if tr is None:
+                tr = decode_joint_trajectory(data)
+                codec = JointTrajectoryEncoder.layout_of(tr)
             idx = [tr.joint_names.index(z) for z in system.output_names]
         except (CdrError, ValueError):
             continue

@@ -111,7 +111,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
     sim = ["-p", "use_sim_time:=true"] if args.lockstep else []
     plant_args = ["-p", "lockstep:=true", "-p", f"stop_after:={args.duration}",
-                  "-p", "clock_period:=0.01"] if args.lockstep else []
+                  "-p", "clock_period:=0.02"] if args.lockstep else []
     with ProcessGroup(log_dir, env) as group:
         topics = "[" + ",".join(f"'{t}'" for t in LOOP_TOPICS) + "]"
         recorder = group.start_module("recorder", "nhsmc_ros.nodes.recorder",

@@ -282,14 +282,14 @@ class PointsTrajectory(Reference):
         pos = np.asarray(positions, float).reshape(len(t), -1)
         if len(t) == 0:
             raise ValueError("trajectory has no points")
-        if len(t) > 1 and np.any(np.diff(t) <= 0.0):
+        if len(t) > 1 and (t[1:] <= t[:-1]).any():
             raise ValueError("trajectory point times must be strictly increasing")
         self.p = pos.shape[1]
         vel = None if velocities is None else np.asarray(velocities, float).reshape(pos.shape)
         acc = None if accelerations is None else np.asarray(accelerations, float).reshape(
             pos.shape)
         for arr in (t, pos, vel, acc):
-            if arr is not None and not np.all(np.isfinite(arr)):
+            if arr is not None and not np.isfinite(arr).all():
                 raise ValueError("trajectory values must be finite")
         self.t = t
         self.derived = (vel is None, acc is None)
@@ -300,23 +300,31 @@ class PointsTrajectory(Reference):
                                              acc[0] if acc is not None else np.zeros(self.p))
             return
         self._setpoint = None
-        h = np.diff(t)[:, None]
-        if vel is None:
-            spline = CubicSpline(t, pos)
-            c = spline.c  # (4, N-1, p), highest power first, in (t - t_i)
-            coef = np.zeros((len(h), 6, self.p))
-            coef[:, :4] = c[::-1].transpose(1, 0, 2)
-        else:
-            if acc is None:
-                acc_missing = True
-                acc = np.zeros_like(pos)
-            else:
-                acc_missing = False
-            coef = _hermite_coefficients(h, pos, vel, acc, cubic=acc_missing)
-        # per segment and output: ascending coefficients in (t - t_i), as floats (the
-        # controller evaluates one point per state: plain Horner beats numpy on 2 values)
-        self._coef = coef.transpose(0, 2, 1).tolist()
         self._times = t.tolist()
+        if vel is None:
+            c = CubicSpline(t, pos).c  # (4, N-1, p), highest power first, in (t - t_i)
+            coef = np.zeros((len(t) - 1, 6, self.p))
+            coef[:, :4] = c[::-1].transpose(1, 0, 2)
+            self._coef: list[list[list[float]] | None] = coef.transpose(0, 2, 1).tolist()
+            self._points = None
+        else:
+            # Hermite segments are local: each is computed when first evaluated (the
+            # controller uses one or two segments of a window before the next one arrives)
+            self._coef = [None] * (len(t) - 1)
+            self._points = (pos.tolist(), vel.tolist(),
+                            None if acc is None else acc.tolist())
+
+    def _segment(self, i: int) -> list[list[float]]:
+        """Ascending coefficients in (t - t_i) of segment i, per output."""
+        c = self._coef[i]
+        if c is None:
+            pos, vel, acc = self._points  # type: ignore[misc]
+            h = self._times[i + 1] - self._times[i]
+            c = self._coef[i] = [
+                _hermite_segment(h, pos[i][j], pos[i + 1][j], vel[i][j], vel[i + 1][j],
+                                 None if acc is None else (acc[i][j], acc[i + 1][j]))
+                for j in range(self.p)]
+        return c
 
     def __call__(self, t: float) -> ReferenceSample:
         if self._setpoint is not None:
@@ -327,35 +335,30 @@ class PointsTrajectory(Reference):
         i = bisect.bisect_right(times, t) - 1
         if i < 0:
             if times[0] - t > times[1] - times[0]:
-                start = np.array([c[0] for c in self._coef[0]])
+                start = np.array([c[0] for c in self._segment(0)])
                 return ReferenceSample(start, np.zeros(self.p), np.zeros(self.p))
             i = 0
         x = t - times[i]
         z, dz, ddz = [], [], []
-        for c0, c1, c2, c3, c4, c5 in self._coef[i]:
+        for c0, c1, c2, c3, c4, c5 in self._segment(i):
             z.append(((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0)
             dz.append((((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1)
             ddz.append(((20.0 * c5 * x + 12.0 * c4) * x + 6.0 * c3) * x + 2.0 * c2)
         return ReferenceSample(np.array(z), np.array(dz), np.array(ddz))
 
 
-def _hermite_coefficients(h: Array, pos: Array, vel: Array, acc: Array, cubic: bool) -> Array:
-    """Per-segment ascending coefficients of the quintic (or cubic) Hermite interpolant."""
-    p0, p1 = pos[:-1], pos[1:]
-    v0, v1 = vel[:-1], vel[1:]
-    coef = np.zeros((len(h), 6, pos.shape[1]))
-    coef[:, 0], coef[:, 1] = p0, v0
-    if cubic:
+def _hermite_segment(h: float, p0: float, p1: float, v0: float, v1: float,
+                     acc: tuple[float, float] | None) -> list[float]:
+    """Ascending coefficients of the quintic Hermite interpolant on one segment of length h
+    (the cubic one without accelerations)."""
+    if acc is None:
         dp = p1 - p0
-        coef[:, 2] = (3.0 * dp - (2.0 * v0 + v1) * h) / h ** 2
-        coef[:, 3] = (-2.0 * dp + (v0 + v1) * h) / h ** 3
-        return coef
-    a0, a1 = acc[:-1], acc[1:]
-    coef[:, 2] = 0.5 * a0
+        return [p0, v0, (3.0 * dp - (2.0 * v0 + v1) * h) / h ** 2,
+                (-2.0 * dp + (v0 + v1) * h) / h ** 3, 0.0, 0.0]
+    a0, a1 = acc
     dp = p1 - p0 - v0 * h - 0.5 * a0 * h ** 2
     dv = v1 - v0 - a0 * h
     da = a1 - a0
-    coef[:, 3] = (10.0 * dp - 4.0 * dv * h + 0.5 * da * h ** 2) / h ** 3
-    coef[:, 4] = (-15.0 * dp + 7.0 * dv * h - da * h ** 2) / h ** 4
-    coef[:, 5] = (6.0 * dp - 3.0 * dv * h + 0.5 * da * h ** 2) / h ** 5
-    return coef
+    return [p0, v0, 0.5 * a0, (10.0 * dp - 4.0 * dv * h + 0.5 * da * h ** 2) / h ** 3,
+            (-15.0 * dp + 7.0 * dv * h - da * h ** 2) / h ** 4,
+            (6.0 * dp - 3.0 * dv * h + 0.5 * da * h ** 2) / h ** 5]

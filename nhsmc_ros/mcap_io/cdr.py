@@ -186,33 +186,174 @@ def decode_joint_states(buffers: Sequence[bytes]) -> JointStates:
 
 @dataclass
 class Trajectory:
+    """Decoded trajectory_msgs/JointTrajectory. `sizes` holds each point's lengths of positions,
+    velocities, accelerations and effort; an array field is given only where every point has
+    one value per joint (positions: else shape (0, k))."""
+
     stamp_ns: int
     joint_names: tuple[str, ...]
     time_from_start_ns: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray | None
     accelerations: np.ndarray | None
+    sizes: np.ndarray
+    frame_id: str = ""
 
 
 def decode_joint_trajectory(data: bytes) -> Trajectory:
-    """trajectory_msgs/JointTrajectory (positions, velocities, accelerations, time_from_start)."""
+    """Any trajectory_msgs/JointTrajectory, field by field (see JointTrajectoryEncoder for the
+    one-step decoding of a known layout)."""
     r = CdrReader(data)
     stamp = r.time_ns()
-    r.string()
+    frame_id = r.string()
     names = tuple(r.strings())
     count = r.u32()
-    t, pos, vel, acc = [], [], [], []
+    t, pos, vel, acc, sizes = [], [], [], [], []
     for _ in range(count):
         pos.append(r.doubles())
         vel.append(r.doubles())
         acc.append(r.doubles())
-        r.doubles()  # effort
+        effort = r.doubles_at()[1]
         t.append(r.time_ns())
+        sizes.append((len(pos[-1]), len(vel[-1]), len(acc[-1]), effort))
     k = len(names)
     p = np.array(pos) if pos and all(len(x) == k for x in pos) else np.empty((0, k))
     v = np.array(vel) if vel and all(len(x) == k for x in vel) else None
     a = np.array(acc) if acc and all(len(x) == k for x in acc) else None
-    return Trajectory(stamp, names, np.array(t, dtype=np.int64), p, v, a)
+    return Trajectory(stamp, names, np.array(t, dtype=np.int64), p, v, a,
+                      np.array(sizes, dtype=np.int64).reshape(count, 4), frame_id)
+
+
+def _cdr_string(s: str, pos: int) -> tuple[bytes, int]:
+    """A CDR string starting at payload offset `pos` (padding first): (bytes, new offset)."""
+    pad = b"\0" * ((-(pos - 4)) % 4)
+    raw = s.encode() + b"\0"
+    return pad + struct.pack("<I", len(raw)) + raw, pos + len(pad) + 4 + len(raw)
+
+
+class _Names:
+    """The bytes after the stamp: frame_id and the name sequence. `matches` compares them with
+    a buffer, ignoring the padding (rclpy's serializer leaves junk there)."""
+
+    def __init__(self, frame_id: str, names: Sequence[str]) -> None:
+        self.bytes, self.end = _cdr_string(frame_id, 12)
+        pad = b"\0" * ((-(self.end - 4)) % 4)
+        self.bytes += pad + struct.pack("<I", len(names))
+        self.end += len(pad) + 4
+        for name in names:
+            part, self.end = _cdr_string(name, self.end)
+            self.bytes += part
+        self._segments = []
+        at = 12
+        for chunk in [frame_id, None, *names]:
+            at += (-(at - 4)) % 4
+            size = 4 if chunk is None else 5 + len(chunk.encode())
+            self._segments.append((at, at + size, self.bytes[at - 12:at - 12 + size]))
+            at += size
+
+    def matches(self, data: bytes) -> bool:
+        if data[12:self.end] == self.bytes:
+            return True
+        return all(data[a:b] == seg for a, b, seg in self._segments)
+
+
+_HEAD = b"\x00\x01\x00\x00"
+
+
+class JointTrajectoryEncoder:
+    """trajectory_msgs/JointTrajectory windows of one layout (names, number of points, with or
+    without velocities and accelerations, no effort) to and from CDR in one struct call: the
+    reference node's windows cost about 1/20 of building and serializing message objects."""
+
+    def __init__(self, names: Sequence[str], n_points: int, velocities: bool = True,
+                 accelerations: bool = True, frame_id: str = "") -> None:
+        self.names = tuple(names)
+        if not self.names or n_points < 1:
+            raise ValueError("a trajectory layout needs joint names and at least one point")
+        self.n_points = n_points
+        self.frame_id = frame_id
+        k = len(self.names)
+        self.counts = (k, k * bool(velocities), k * bool(accelerations))
+        self._names = _Names(frame_id, self.names)
+        mid, pos = self._names.bytes, self._names.end
+        fmt = ["<4siI", f"{len(mid)}s"]
+        pad = (-(pos - 4)) % 4
+        fmt.append(f"{pad}xI")
+        pos += pad + 4
+        index = 5  # fields before the first point: head, sec, nsec, mid, point count
+        count_at, value_at, time_at = [], [], []
+        for _ in range(n_points):
+            values = []
+            for count in (*self.counts, 0):
+                pad = (-(pos - 4)) % 4
+                fmt.append(f"{pad}xI")
+                pos += pad + 4
+                count_at.append(index)
+                index += 1
+                if count:
+                    pad = (-(pos - 4)) % 8
+                    fmt.append(f"{pad}x{count}d")
+                    pos += pad + 8 * count
+                    values.append(list(range(index, index + count)))
+                    index += count
+            pad = (-(pos - 4)) % 4
+            fmt.append(f"{pad}xiI")
+            pos += pad + 8
+            time_at.append((index, index + 1))
+            index += 2
+            value_at.append(values)
+        self._struct = struct.Struct("".join(fmt))
+        self._mid = mid
+        self._count_at = np.array(count_at, dtype=np.intp) - 4
+        self._expected = np.tile(np.array((*self.counts, 0), float), n_points)
+        self._time_at = np.array(time_at, dtype=np.intp).reshape(n_points, 2) - 4
+        self._value_at = [np.array([v[j] for v in value_at], dtype=np.intp) - 4
+                          for j in range(sum(1 for c in self.counts if c))]
+        self._sizes = np.tile(np.array((*self.counts, 0), dtype=np.int64), (n_points, 1))
+
+    @classmethod
+    def layout_of(cls, tr: Trajectory) -> "JointTrajectoryEncoder | None":
+        """The encoder of `tr`'s layout, or None if its points differ in shape or have effort."""
+        k = len(tr.joint_names)
+        if (not k or not len(tr.sizes) or tr.positions.shape[0] != len(tr.sizes)
+                or tr.sizes[:, 3].any()):
+            return None
+        has_v, has_a = tr.velocities is not None, tr.accelerations is not None
+        if (tr.sizes[:, 1:3] != (k * has_v, k * has_a)).any():
+            return None
+        return cls(tr.joint_names, len(tr.sizes), has_v, has_a, tr.frame_id)
+
+    def encode(self, stamp_ns: int, times_ns: Sequence[int], positions: Sequence[Sequence[float]],
+               velocities: Sequence[Sequence[float]] | None = None,
+               accelerations: Sequence[Sequence[float]] | None = None) -> bytes:
+        """One window: per point its time from start (ns) and its values per joint."""
+        k, kv, ka = self.counts
+        args: list = [_HEAD, *divmod(stamp_ns, 1_000_000_000), self._mid, self.n_points]
+        for i in range(self.n_points):
+            args += (k, *positions[i])
+            args += (kv, *velocities[i]) if kv else (0,)  # type: ignore[index]
+            args += (ka, *accelerations[i]) if ka else (0,)  # type: ignore[index]
+            args += (0, *divmod(int(times_ns[i]), 1_000_000_000))
+        return self._struct.pack(*args)
+
+    def decode(self, data: bytes) -> Trajectory | None:
+        """The trajectory if `data` has this layout, else None (decode it generically). Bytes
+        after the message (rclpy's serializer leaves some) are ignored, as CDR readers do."""
+        if (len(data) < self._struct.size or data[:2] != _HEAD[:2]
+                or not self._names.matches(data)):
+            return None
+        fields = self._struct.unpack_from(data)
+        if fields[4] != self.n_points:
+            return None
+        nums = np.array(fields[4:], dtype=float)
+        if (nums[self._count_at] != self._expected).any():
+            return None
+        times = nums[self._time_at].astype(np.int64)
+        arrays = [nums[at] for at in self._value_at]
+        return Trajectory(fields[1] * 1_000_000_000 + fields[2], self.names,
+                          times[:, 0] * 1_000_000_000 + times[:, 1], arrays[0],
+                          arrays[1] if self.counts[1] else None,
+                          arrays[-1] if self.counts[2] else None, self._sizes, self.frame_id)
 
 
 class JointStateEncoder:
@@ -221,19 +362,8 @@ class JointStateEncoder:
 
     def __init__(self, names: Sequence[str], n_position: int, n_velocity: int, n_effort: int,
                  frame_id: str = "") -> None:
-        def string(s: str, pos: int) -> tuple[bytes, int]:
-            pad = b"\0" * ((-(pos - 4)) % 4)
-            raw = s.encode() + b"\0"
-            return pad + struct.pack("<I", len(raw)) + raw, pos + len(pad) + 4 + len(raw)
-
-        pos = 12
-        mid, pos = string(frame_id, pos)
-        pad = b"\0" * ((-(pos - 4)) % 4)
-        mid += pad + struct.pack("<I", len(names))
-        pos += len(pad) + 4
-        for name in names:
-            part, pos = string(name, pos)
-            mid += part
+        self._names = _Names(frame_id, names)
+        mid, pos = self._names.bytes, self._names.end
         fmt = ["<4siI", f"{len(mid)}s"]
         self.counts = (n_position, n_velocity, n_effort)
         for count in self.counts:
@@ -245,15 +375,15 @@ class JointStateEncoder:
                 fmt.append(f"{pad8}x{count}d")
                 pos += pad8 + 8 * count
         self._struct = struct.Struct("".join(fmt))
-        self._head = b"\x00\x01\x00\x00"
+        self._head = _HEAD
         self._mid = mid
 
     def decode(self, data: bytes) -> tuple[int, tuple[float, ...]] | None:
-        """(stamp_ns, positions + velocities + efforts) if `data` has exactly this layout (same
-        names and lengths), else None (decode it generically)."""
-        if len(data) != self._struct.size or data[12:12 + len(self._mid)] != self._mid:
+        """(stamp_ns, positions + velocities + efforts) if `data` has this layout (same names
+        and lengths; trailing bytes ignored), else None (decode it generically)."""
+        if len(data) < self._struct.size or not self._names.matches(data):
             return None
-        fields = self._struct.unpack(data)
+        fields = self._struct.unpack_from(data)
         if fields[0][:2] != self._head[:2]:
             return None
         n_p, n_v, n_e = self.counts

@@ -3,6 +3,7 @@ time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import signal
@@ -19,7 +20,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..core.config import ParamSpec, check_value
 from ..mcap_io.bag import BagError
@@ -32,16 +34,38 @@ def reliable_qos(depth: int, latched: bool = False) -> QoSProfile:
                       else DurabilityPolicy.VOLATILE)
 
 
-CONTROL_QOS = reliable_qos(10)
-"""state, odom, wheel_torques, smc_state, /clock; also the reference subscription, which so
-matches any reliable publisher (e.g. `ros2 topic pub`)."""
+def stream_qos(depth: int) -> QoSProfile:
+    """Best effort, keep-last `depth`, volatile (REP-2003's sensor-data choice)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 
-LATEST_QOS = reliable_qos(1)
-"""Subscriptions that only want the newest sample (the controller's state input)."""
+
+STREAM_QOS = stream_qos(10)
+"""state, wheel_torques, smc_state, odom and /clock (as rclcpp's ClockQoS): 1 kHz streams where
+only the newest sample counts, so a late resend is worth nothing; a reliable writer costs about
+60 us more per message here. A best-effort subscription also matches reliable publishers."""
+
+LATEST_QOS = stream_qos(1)
+"""The controller's state input: only the newest sample."""
+
+CONTROL_QOS = reliable_qos(10)
+"""The reference subscription (matches any reliable publisher, e.g. `ros2 topic pub`), the
+optional effort_topic (JointGroupEffortController subscribes reliable) and test publishers."""
 
 REFERENCE_QOS = reliable_qos(1, latched=True)
 """reference publisher: latched, so a late transient-local subscriber (the recorder) gets the
 current window."""
+
+QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
+"""Lets users change history, depth and reliability per topic with ROS's standard read-only
+parameters, e.g. `qos_overrides./state.publisher.reliability: reliable`."""
+
+
+def overridable(profile: QoSProfile) -> QoSProfile:
+    """A copy of `profile` to create an entity with QOS_OVERRIDES: rclpy writes the overrides
+    into the profile object it is given."""
+    return copy.copy(profile)
 
 
 def clock_ns(node: Node) -> Callable[[], int]:

@@ -23,9 +23,9 @@ from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturban
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
-from .common import (CONTROL_QOS, ERROR, OK, WARN, DropCounter, all_finite, clock_ns,
-                     declare_specs, diagnostic_array, guarded, match_names, ns_to_stamp, reject,
-                     run_node)
+from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, accept,
+                     all_finite, clock_ns, declare_specs, diagnostic_array, guarded, match_names,
+                     ns_to_stamp, overridable, reject, run_node)
 
 NODE_PARAMS = (
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
@@ -39,6 +39,9 @@ NODE_PARAMS = (
               "(0 = run until stopped)", min_value=0.0),
     ParamSpec("lockstep_timeout", 0.5, "wall s to wait for that torque before stepping with "
               "zero torque", min_value=0.001),
+    ParamSpec("lockstep_retry", 0.02, "wall s after which an unanswered state is sent again "
+              "(best-effort streams may lose a sample; the controller re-sends its answer)",
+              min_value=0.0005),
     ParamSpec("wait_for_command", True, "hold the initial state until the first torque"),
     ParamSpec("command_timeout", 0.0, "s without a torque before zero torque (0 = hold)",
               min_value=0.0),
@@ -66,8 +69,10 @@ class PlantNode(Node):
                            values["plant.substeps"])
         q0, qd0 = initial_state(values, sysm.n)
         self.plant.reset(q0, qd0)
+        names = {spec.name for spec in specs} | {SYSTEM_TYPE.name}
         self.add_on_set_parameters_callback(
-            lambda params: reject("plant parameters are fixed at start-up; restart the node"))
+            lambda params: reject("plant parameters are fixed at start-up; restart the node")
+            if any(p.name in names for p in params) else accept())
         self.system = sysm
         self._coords = list(sysm.coordinate_names)
         self._actuators = tuple(sysm.actuator_names)
@@ -82,15 +87,17 @@ class PlantNode(Node):
         self._last_cmd_rx: int | None = None
         self.counts = {"steps": 0, "commands": 0, "skipped_periods": 0, "late_ticks": 0}
 
-        self.pub_state = self.create_publisher(JointState, "state", CONTROL_QOS)
-        self.pub_odom = self.create_publisher(Odometry, "odom", CONTROL_QOS)
+        opts = {"qos_overriding_options": QOS_OVERRIDES}
+        self.pub_state = self.create_publisher(JointState, "state", overridable(STREAM_QOS),
+                                               **opts)
+        self.pub_odom = self.create_publisher(Odometry, "odom", overridable(STREAM_QOS), **opts)
         self.lockstep = bool(values["lockstep"])
-        self.pub_clock = (self.create_publisher(Clock, "/clock", CONTROL_QOS)
+        self.pub_clock = (self.create_publisher(Clock, "/clock", STREAM_QOS)
                           if values["publish_clock"] or self.lockstep else None)
         self._answers: dict[int, np.ndarray] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "wheel_torques", self._on_torque, CONTROL_QOS,
-                                 raw=True)
+        self.create_subscription(JointState, "wheel_torques", self._on_torque,
+                                 overridable(STREAM_QOS), raw=True, **opts)
         self.drops = DropCounter(self, "wheel_torques")
         self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
         self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, sysm.r)
@@ -102,7 +109,7 @@ class PlantNode(Node):
         if not self.lockstep:
             self.create_timer(self._dt, self._tick)
             self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
-        self.counts["lockstep_timeouts"] = 0
+        self.counts["lockstep_timeouts"] = self.counts["lockstep_retries"] = 0
         self.get_logger().info(
             f"plant {kind} at {values['rate']:g} Hz, method {self.plant.method}, disturbance "
             f"{self.plant.disturbance.kind}, "
@@ -150,7 +157,7 @@ class PlantNode(Node):
             while not should_stop():
                 spin_once(0.1)
             return
-        timeout = self.values["lockstep_timeout"]
+        timeout, retry = self.values["lockstep_timeout"], self.values["lockstep_retry"]
         stop_ns = int(self.values["stop_after"] * 1e9)
         clock_ns = int(self.values["clock_period"] * 1e9)
         next_clock = 0
@@ -158,16 +165,21 @@ class PlantNode(Node):
         warned = 0.0
         while not should_stop():
             stamp = self._t_ns
-            if stamp >= next_clock or self._holding:
+            self._publish_state(stamp)
+            if stamp >= next_clock or self._holding:  # after the state: off the answer's path
                 next_clock = stamp + clock_ns
                 self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp)))  # type: ignore[union-attr]
-            self._publish_state(stamp)
-            deadline = time.monotonic() + timeout
+            now = time.monotonic()
+            deadline, resend = now + timeout, now + retry
             while stamp not in self._answers and not should_stop():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
+                now = time.monotonic()
+                if now >= deadline:
                     break
-                spin_once(min(remaining, 0.1))
+                if now >= resend and not self._holding:
+                    resend = now + retry
+                    self.counts["lockstep_retries"] += 1
+                    self._publish_state(stamp)
+                spin_once(min(deadline, resend) - now)
             if should_stop():
                 return
             tau = self._answers.pop(stamp, None)
@@ -184,13 +196,18 @@ class PlantNode(Node):
                     self.get_logger().warning(
                         f"no torque for the state at {stamp * 1e-9:.3f} s within {timeout} s: "
                         f"zero torque for this step ({self.counts['lockstep_timeouts']} so far)")
-            self._answers = {k: v for k, v in self._answers.items() if k > stamp}
+            if self._answers:
+                self._answers = {k: v for k, v in self._answers.items() if k > stamp}
             self.tau = tau
             self.plant.step(self._t_ns * 1e-9, self._dt, tau)
             self._t_ns += self._dt_ns
             self.counts["steps"] += 1
             if stop_ns and self._t_ns >= stop_ns:
-                self.get_logger().info(f"simulated {self._t_ns * 1e-9:g} s: done")
+                c = self.counts
+                self.get_logger().info(
+                    f"simulated {self._t_ns * 1e-9:g} s: done ({c['steps']} steps, "
+                    f"{c['lockstep_retries']} states sent again, {c['lockstep_timeouts']} "
+                    "steps with zero torque)")
                 return
             if time.monotonic() >= next_diag:
                 next_diag = time.monotonic() + self.values["diagnostics_period"]

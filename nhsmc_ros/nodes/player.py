@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock
 
 from ..core.config import ParamSpec
 from ..mcap_io.bag import Bag
-from .common import CONTROL_QOS, declare_specs, ns_to_stamp, run_node
+from .common import STREAM_QOS, declare_specs, ns_to_stamp, run_node
 from .recorder import message_class
 
 NODE_PARAMS = (
@@ -68,7 +68,7 @@ class Player(Node):
         self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
         if not self.messages:
             raise ValueError(f"{self.bag.path}: nothing to play on {chosen}")
-        self.pub_clock = (self.create_publisher(Clock, "/clock", CONTROL_QOS)
+        self.pub_clock = (self.create_publisher(Clock, "/clock", STREAM_QOS)
                           if self.values["clock"] else None)
         self.get_logger().info(f"playing {len(self.messages)} messages on {sorted(self.pubs)} "
                                f"from {self.bag.path} at x{self.values['rate']:g}")

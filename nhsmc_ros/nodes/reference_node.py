@@ -10,16 +10,16 @@ from __future__ import annotations
 
 from typing import Any
 
-from builtin_interfaces.msg import Duration
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core.config import REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec, build_reference, resolve
 from ..core.config import build_system
-from .common import (REFERENCE_QOS, accept, declare_specs, ns_to_stamp, parameter_updates,
-                     reject, run_node)
+from ..mcap_io.cdr import JointTrajectoryEncoder
+from .common import (REFERENCE_QOS, accept, declare_specs, parameter_updates, reject,
+                     run_node)
 
 NODE_PARAMS = (
     ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
@@ -49,10 +49,13 @@ class ReferenceNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
         self._t0_ns: int | None = None
+        self._encoder: JointTrajectoryEncoder | None = None
+        self._samples: dict[tuple[int, int], tuple[list[float], list[float], list[float]]] = {}
         self._timer = self.create_timer(1.0 / self.values["rate"], self._tick)
         # under use_sim_time a stalled clock (a lockstep plant waiting for its first torque)
         # must not keep late subscribers without a window: repeat it on the wall clock
         self._last_tick_ns: int | None = None
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.create_timer(0.05, self._keepalive, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
@@ -67,6 +70,7 @@ class ReferenceNode(Node):
         except ValueError as exc:
             return reject(str(exc))
         self.values, self.reference = candidate, reference
+        self._samples.clear()
         return accept()
 
     def _keepalive(self) -> None:
@@ -79,6 +83,8 @@ class ReferenceNode(Node):
         if self._t0_ns is None:
             if self.pub.get_subscription_count() < self.values["wait_for_subscribers"]:
                 return
+            if self._sim_time and not self.count_publishers("/clock"):
+                return  # z_d's time 0 on the simulation clock, not before it is heard
             self._t0_ns = now
             self.get_logger().info("publishing from t = 0")
         spacing_ns = int(round(self.values["point_spacing"] * 1e9))
@@ -88,21 +94,20 @@ class ReferenceNode(Node):
             return
         first = (elapsed // spacing_ns) * spacing_ns  # windows on one grid: bit-identical z_d
         count = int(self.values["horizon"] * 1e9) // spacing_ns + 1
-        msg = JointTrajectory()
-        msg.header.stamp = ns_to_stamp(self._t0_ns + first)
-        msg.joint_names = list(self.system.output_names)
-        points = []
-        for k in range(count):
-            sample = self.reference((first + k * spacing_ns) * 1e-9)
-            pt = JointTrajectoryPoint()
-            pt.positions = sample.zd.tolist()
-            pt.velocities = sample.zd_dot.tolist()
-            pt.accelerations = sample.zd_ddot.tolist()
-            sec, nsec = divmod(k * spacing_ns, 1_000_000_000)
-            pt.time_from_start = Duration(sec=sec, nanosec=nsec)
-            points.append(pt)
-        msg.points = points
-        self.pub.publish(msg)
+        times = [k * spacing_ns for k in range(count)]
+        cache = self._samples
+        samples = []
+        for t in times:
+            key = (spacing_ns, first + t)
+            if key not in cache:
+                z = self.reference((first + t) * 1e-9)
+                cache[key] = (z.zd.tolist(), z.zd_dot.tolist(), z.zd_ddot.tolist())
+            samples.append(cache[key])
+        for key in [k for k in cache if k[1] < first or k[0] != spacing_ns]:
+            del cache[key]  # consecutive windows share all but their newest points
+        if self._encoder is None or self._encoder.n_points != count:
+            self._encoder = JointTrajectoryEncoder(self.system.output_names, count)
+        self.pub.publish(self._encoder.encode(self._t0_ns + first, times, *zip(*samples)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,10 +24,11 @@ from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gain
                            resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
-from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
-from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, WARN, DropCounter, accept, all_finite,
-                     clock_ns, declare_specs, diagnostic_array, guarded, match_names,
-                     parameter_updates, reject, run_node, stamp_to_ns)
+from ..mcap_io.cdr import (CdrError, JointStateEncoder, JointTrajectoryEncoder,
+                            decode_joint_state, decode_joint_trajectory)
+from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
+                     DropCounter, accept, all_finite, clock_ns, declare_specs, diagnostic_array,
+                     guarded, match_names, overridable, parameter_updates, reject, run_node)
 
 NODE_PARAMS = (
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
@@ -36,8 +37,9 @@ NODE_PARAMS = (
               "(0 = hold the last one forever)", min_value=0.0),
     ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
               min_value=0.0),
-    ParamSpec("reference_wait", False, "answer a state past the end of the current trajectory "
-              "only once a reference covering it arrives (lockstep); else hold its last point"),
+    ParamSpec("reference_wait", False, "lockstep: answer a state past the end of the current "
+              "trajectory only once a reference covering it arrives (else hold its last point), "
+              "and take reference stamps as they are (else stamp 0 means: from receipt)"),
     ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
               "(0 = off)", min_value=0.0),
     ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
@@ -80,14 +82,20 @@ class SmcNode(Node):
         self._index_cache: dict[tuple[str, ...], list[int] | None] = {}
         self._ref_index_cache: dict[tuple[str, ...], list[int] | None] = {}
 
-        self.pub_torque = self.create_publisher(JointState, "wheel_torques", CONTROL_QOS)
-        self.pub_sliding = self.create_publisher(JointState, "smc_state", CONTROL_QOS)
+        opts = {"qos_overriding_options": QOS_OVERRIDES}
+        self.pub_torque = self.create_publisher(JointState, "wheel_torques",
+                                                overridable(STREAM_QOS), **opts)
+        self.pub_sliding = self.create_publisher(JointState, "smc_state",
+                                                 overridable(STREAM_QOS), **opts)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_effort = None
         self._make_effort_publisher(self._values["effort_topic"])
-        self.create_subscription(JointState, "state", self._on_state, LATEST_QOS, raw=True)
+        self.create_subscription(JointState, "state", self._on_state, overridable(LATEST_QOS),
+                                 raw=True, **opts)
         self.create_subscription(JointTrajectory, "reference", self._on_reference,
-                                 CONTROL_QOS)
+                                 overridable(CONTROL_QOS), raw=True, **opts)
+        self._ref_cdr: JointTrajectoryEncoder | None = None
+        self._valid_sizes: np.ndarray | None = None
         self.state_drops = DropCounter(self, "state")
         self.reference_drops = DropCounter(self, "reference")
 
@@ -96,11 +104,13 @@ class SmcNode(Node):
         self._origin_ns: int | None = None
         self._last_state_rx: int | None = None
         self._last_state_stamp: int | None = None
+        self._last_state_values: tuple[list[float], list[float]] = ([], [])
+        self._answer: tuple[int, bytes] = (-1, b"")
         self._last_ref_rx: int | None = None
         self._said_derived: set[tuple[bool, bool]] = set()
         self.mode = "waiting"
         self.counts = {"states": 0, "references": 0, "torques": 0, "zero_torques": 0,
-                       "saturated": 0}
+                       "saturated": 0, "repeated_answers": 0}
         self._compute_us = 0.0
         self._watchdog = self.create_timer(self._values["watchdog_period"], self._check_stale)
         self._diag_timer = self.create_timer(self._values["diagnostics_period"],
@@ -140,42 +150,51 @@ class SmcNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     @guarded("reference_drops")
-    def _on_reference(self, msg: JointTrajectory) -> None:
+    def _on_reference(self, data: bytes) -> None:
+        """Raw CDR: a window of the last layout seen (the reference node's) is unpacked in one
+        step, anything else is decoded and checked field by field."""
         drops = self.reference_drops
+        tr = self._ref_cdr.decode(data) if self._ref_cdr is not None else None
+        if tr is None:
+            try:
+                tr = decode_joint_trajectory(data)
+            except (CdrError, UnicodeDecodeError, struct.error) as exc:
+                drops.drop("malformed", str(exc))
+                return
+            self._ref_cdr = JointTrajectoryEncoder.layout_of(tr)
+        names = tr.joint_names
+        if names and not len(tr.sizes):
+            drops.drop("empty")
+            return
+        idx = match_names(names, self._output_names, self._ref_index_cache, drops)
+        if idx is None:
+            return
+        n, sizes = len(names), tr.sizes
+        if sizes is not self._valid_sizes:  # a known layout's windows share one sizes array
+            if ((sizes[:, 0] != n).any() or ((sizes[:, 1] != 0) & (sizes[:, 1] != n)).any()
+                    or ((sizes[:, 2] != 0) & (sizes[:, 2] != n)).any()):
+                drops.drop("wrong_size")
+                return
+            self._valid_sizes = sizes
+        pick = (lambda a: a) if idx == list(range(n)) else (lambda a: a[:, idx])
+        pos = pick(tr.positions)
+        vel = pick(tr.velocities) if tr.velocities is not None else None
+        acc = pick(tr.accelerations) if vel is not None and tr.accelerations is not None \
+            else None
+        if not all(a is None or np.isfinite(a).all() for a in (pos, vel, acc)):
+            drops.drop("non_finite")
+            return
+        rx = self._now()
+        base = tr.stamp_ns if tr.stamp_ns or self._values["reference_wait"] else rx
+        if self._origin_ns is None:
+            self._origin_ns = base
         try:
-            names = tuple(msg.joint_names)
-            if names and not msg.points:
-                drops.drop("empty")
-                return
-            idx = match_names(names, self._output_names, self._ref_index_cache, drops)
-            if idx is None:
-                return
-            n = len(names)
-            points = msg.points
-            has_v = all(len(pt.velocities) == n for pt in points)
-            has_a = has_v and all(len(pt.accelerations) == n for pt in points)
-            for pt in points:
-                if (len(pt.positions) != n or len(pt.velocities) not in (0, n)
-                        or len(pt.accelerations) not in (0, n)):
-                    drops.drop("wrong_size")
-                    return
-            pos = np.array([pt.positions for pt in points], float)[:, idx]
-            vel = np.array([pt.velocities for pt in points], float)[:, idx] if has_v else None
-            acc = np.array([pt.accelerations for pt in points], float)[:, idx] if has_a else None
-            if not all(a is None or np.all(np.isfinite(a)) for a in (pos, vel, acc)):
-                drops.drop("non_finite")
-                return
-            rx = self._now()
-            base = stamp_to_ns(msg.header.stamp) or rx
-            if self._origin_ns is None:
-                self._origin_ns = base
-            times = np.array([(base - self._origin_ns + stamp_to_ns(pt.time_from_start)) * 1e-9
-                              for pt in points])
-            trajectory = PointsTrajectory(times, pos, vel, acc)
+            trajectory = PointsTrajectory((base - self._origin_ns + tr.time_from_start_ns) * 1e-9,
+                                          pos, vel, acc)
         except ValueError as exc:
             drops.drop("invalid", str(exc))
             return
-        if len(points) > 1 and trajectory.derived not in self._said_derived and any(
+        if len(sizes) > 1 and trajectory.derived not in self._said_derived and any(
                 trajectory.derived):
             self._said_derived.add(trajectory.derived)
             missing = [k for k, d in zip(("velocities", "accelerations"), trajectory.derived) if d]
@@ -189,7 +208,7 @@ class SmcNode(Node):
             self._pending = None
             self._control(*pending)
 
-    @guarded("state_drops", lambda self: self._publish_zero(self._now()))
+    @guarded("state_drops", lambda self: self._publish_zero(self._now(), answer=False))
     def _on_state(self, data: bytes) -> None:
         """Raw CDR: the plant's own layout is unpacked in one step, anything else is decoded
         and checked field by field."""
@@ -223,6 +242,11 @@ class SmcNode(Node):
             drops.drop("future", f"stamp {(stamp - rx) * 1e-9:.3f} s ahead of the clock")
             return
         if self._last_state_stamp is not None and stamp <= self._last_state_stamp:
+            if (q, qd) == self._last_state_values:  # sent again: answer again unless pending
+                if self._answer[0] == stamp:
+                    self.pub_torque.publish(self._answer[1])
+                    self.counts["repeated_answers"] += 1
+                return
             drops.drop("out_of_order" if stamp < self._last_state_stamp else "duplicate")
             return
         max_age = self._values["max_state_age"]
@@ -233,6 +257,7 @@ class SmcNode(Node):
         self.counts["states"] += 1
         if self._control(stamp, rx, q, qd):
             self._last_state_stamp = stamp
+            self._last_state_values = (q, qd)
 
     # -- output -----------------------------------------------------------------------------
     def _control(self, stamp: int, rx: int, q: list[float], qd: list[float]) -> bool:
@@ -240,6 +265,9 @@ class SmcNode(Node):
         state may be answered once a reference is there (the lockstep plant repeats it)."""
         if self._trajectory is None:
             self.mode = "waiting"
+            if self._values["reference_wait"]:  # answered by the first reference
+                self._pending = (stamp, rx, q, qd)
+                return True
             return False
         ref_timeout = self._values["reference_timeout"]
         if ref_timeout > 0.0 and rx - (self._last_ref_rx or 0) > ref_timeout * 1e9:
@@ -278,15 +306,19 @@ class SmcNode(Node):
                 log.error(f"{mode.replace('_', ' ')}: publishing zero torque")
             self.mode = mode
 
-    def _publish_torque(self, stamp: int, tau: list[float]) -> None:
-        self.pub_torque.publish(self._torque_cdr.encode(stamp, tau))
+    def _publish_torque(self, stamp: int, tau: list[float], answer: bool = True) -> None:
+        """`answer`: tau answers the state stamped `stamp` (kept to answer it again)."""
+        data = self._torque_cdr.encode(stamp, tau)
+        self.pub_torque.publish(data)
+        if answer:
+            self._answer = (stamp, data)
         self.counts["torques"] += 1
         if self.pub_effort is not None:
             self.pub_effort.publish(Float64MultiArray(data=tau))
 
-    def _publish_zero(self, stamp: int) -> None:
+    def _publish_zero(self, stamp: int, answer: bool = True) -> None:
         self.counts["zero_torques"] += 1
-        self._publish_torque(stamp, [0.0] * len(self._actuators))
+        self._publish_torque(stamp, [0.0] * len(self._actuators), answer)
 
     def _check_stale(self) -> None:
         timeout = self._values["state_timeout"]
@@ -295,7 +327,7 @@ class SmcNode(Node):
         now = self._now()
         if now - self._last_state_rx > timeout * 1e9:
             self._enter("stale_state")
-            self._publish_zero(now)
+            self._publish_zero(now, answer=False)
 
     def _publish_diagnostics(self) -> None:
         now = self._now()

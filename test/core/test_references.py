@@ -98,3 +98,65 @@ def test_make_reference_errors():
         make_reference("circle", 3)
     with pytest.raises(ValueError, match="waypoint"):
         make_reference("spline", 2, times=[0.0, 1.0], waypoints=[1.0])
+
+
+def _poly(coefs, t):
+    """Value, first and second derivative of an ascending polynomial per output."""
+    c = np.asarray(coefs, float)
+    powers = np.arange(c.shape[1])
+    z = (c * t ** powers).sum(axis=1)
+    dz = (c[:, 1:] * powers[1:] * t ** (powers[1:] - 1)).sum(axis=1)
+    ddz = (c[:, 2:] * powers[2:] * (powers[2:] - 1) * t ** (powers[2:] - 2)).sum(axis=1)
+    return z, dz, ddz
+
+
+@pytest.mark.parametrize("degree,given", [(5, "pva"), (3, "pv"), (3, "p")])
+def test_points_trajectory_reproduces_polynomials_of_its_degree(degree, given):
+    from nhsmc_ros.core.references import PointsTrajectory
+
+    rng = np.random.default_rng(degree)
+    coefs = rng.normal(size=(2, degree + 1))
+    times = np.array([0.0, 0.02, 0.05, 0.07, 0.1, 0.16])
+    samples = [_poly(coefs, t) for t in times]
+    pos, vel, acc = (np.array([s[k] for s in samples]) for k in range(3))
+    traj = PointsTrajectory(times, pos, vel if "v" in given else None,
+                            acc if "a" in given else None)
+    assert traj.derived == ("v" not in given, "a" not in given)
+    for t in np.linspace(0.0, 0.159, 37):
+        want = _poly(coefs, t)
+        got = traj(t)
+        for k in range(3):
+            np.testing.assert_allclose(got[k], want[k], rtol=1e-9, atol=1e-9)
+
+
+def test_points_trajectory_ends_setpoint_and_bad_input():
+    from nhsmc_ros.core.references import PointsTrajectory
+
+    traj = PointsTrajectory([1.0, 1.5], [[0.0, 1.0], [2.0, 3.0]], [[1.0, 0.0], [0.0, 0.0]])
+    end = traj(7.0)
+    assert end.zd.tolist() == [2.0, 3.0] and not end.zd_dot.any() and not end.zd_ddot.any()
+    early = traj(1.0 - 1e-9)  # up to one segment before the first point: the first one extended
+    np.testing.assert_allclose(early.zd_dot, traj(1.0).zd_dot, atol=1e-6)
+    held = traj(-5.0)  # further before: the first point held
+    assert held.zd.tolist() == [0.0, 1.0] and not held.zd_dot.any()
+    single = PointsTrajectory([0.0], [[4.0, 5.0]], [[1.0, 2.0]])
+    assert single(3.0).zd.tolist() == [4.0, 5.0] and single(3.0).zd_dot.tolist() == [1.0, 2.0]
+    for times, pos in (([], []), ([0.0, 0.0], [[1.0], [2.0]]), ([0.0, 1.0], [[1.0], [np.nan]])):
+        with pytest.raises(ValueError):
+            PointsTrajectory(times, pos)
+
+
+def test_points_trajectory_windows_track_the_generator():
+    """20 ms windows of 26 points, as the reference node sends them, reproduce z_d."""
+    from nhsmc_ros.core.references import PointsTrajectory
+
+    ref = make_reference("paper", 2, ("y", "theta"))
+    worst = 0.0
+    for first in (0.0, 0.44, 3.0):
+        times = first + 0.02 * np.arange(26)
+        samples = [ref(t) for t in times]
+        traj = PointsTrajectory(times, *(np.array([s[k] for s in samples]) for k in range(3)))
+        for t in np.linspace(first, first + 0.02, 21):
+            for k in range(3):
+                worst = max(worst, np.abs(traj(t)[k] - ref(t)[k]).max())
+    assert worst < 1e-7, worst

@@ -12,8 +12,9 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.srv import GetParameters, SetParameters
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from diagnostic_msgs.msg import DiagnosticArray
 
-from nhsmc_ros.nodes.common import CONTROL_QOS, ns_to_stamp
+from nhsmc_ros.nodes.common import CONTROL_QOS, STREAM_QOS, ns_to_stamp
 
 NAN, INF = math.nan, math.inf
 
@@ -75,6 +76,61 @@ def bad_references() -> list[JointTrajectory]:
         traj([], []),
         traj(["y", "theta"], []),
     ]
+
+
+def stamp_of(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def lossy_controller(node, drop_every: int, steps: int) -> dict:
+    """A lockstep controller that answers every state with zero torque but ignores the first
+    copy of every `drop_every`-th one, as if the stream had lost it."""
+    pub = node.create_publisher(JointState, "wheel_torques", STREAM_QOS)
+    seen: set[int] = set()
+    ignored = []
+
+    def on_state(msg: JointState) -> None:
+        stamp = stamp_of(msg)
+        if (stamp // 1_000_000) % drop_every == 1 and stamp not in seen:
+            seen.add(stamp)
+            ignored.append(stamp)
+            return
+        seen.add(stamp)
+        pub.publish(JointState(header=msg.header, name=["wheel_1", "wheel_2"],
+                               effort=[0.0, 0.0]))
+
+    node.create_subscription(JointState, "state", on_state, STREAM_QOS)
+    end = time.monotonic() + 60.0
+    while len(seen) < steps and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return {"states": len(seen), "ignored": len(ignored)}
+
+
+def resend(node) -> dict:
+    """One state sent twice, then once more with the same stamp and other values: the torques
+    answering that stamp."""
+    answers = []
+    stamp = None
+    node.create_subscription(JointState, "wheel_torques",
+                             lambda m: answers.append(list(m.effort))
+                             if stamp_of(m) == stamp else None, STREAM_QOS)
+    pub = node.create_publisher(JointState, "state", STREAM_QOS)
+    end = time.monotonic() + 10.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(1.0)  # the controller has a reference by now
+    stamp = node.get_clock().now().nanoseconds
+    msg = JointState(name=["x", "y", "theta"], position=[0.0, 0.2, 0.1],
+                     velocity=[0.1, 0.0, 0.0])
+    msg.header.stamp = ns_to_stamp(stamp)
+    changed = JointState(header=msg.header, name=msg.name, position=[0.0, 0.3, 0.1],
+                         velocity=[0.1, 0.0, 0.0])
+    for m in (msg, msg, changed):
+        pub.publish(m)
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+    return {"answers": answers}
 
 
 def main() -> int:
@@ -147,6 +203,31 @@ def main() -> int:
                 pub.publish(msg)
                 time.sleep(0.5)
             print(json.dumps({"sent": True}))
+        elif cmd == "qos":  # the reliability offered on each topic by its publishers
+            end = time.monotonic() + 10.0
+            topics = sys.argv[2:]
+            while time.monotonic() < end and not all(
+                    node.get_publishers_info_by_topic(t) for t in topics):
+                rclpy.spin_once(node, timeout_sec=0.1)
+            print(json.dumps({t: sorted(i.qos_profile.reliability.name.lower()
+                                        for i in node.get_publishers_info_by_topic(t))
+                              for t in topics}))
+        elif cmd in ("lossy_controller", "resend"):
+            diagnostics: dict[str, dict[str, str]] = {}
+
+            def on_diag(msg: DiagnosticArray) -> None:
+                for st in msg.status:
+                    diagnostics[st.name.split(":")[0]] = {kv.key: kv.value for kv in st.values}
+
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+            if cmd == "lossy_controller":
+                result = lossy_controller(node, int(sys.argv[2]), int(sys.argv[3]))
+            else:
+                result = resend(node)
+            end = time.monotonic() + 2.5  # two diagnostics periods after the last answer
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            print(json.dumps({**result, "diagnostics": diagnostics}))
         elif cmd == "set":
             target, name, value = sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
             cli = node.create_client(SetParameters, f"/{target}/set_parameters")

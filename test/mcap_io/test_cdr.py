@@ -72,3 +72,71 @@ def test_joint_state_encoder_round_trips_through_rclpy_and_rosbags():
         assert enc.decode(data) == (1_797_138_000_123_456_789, tuple(values))
         other = js(5, names, [1.0] * counts[0], [2.0] * counts[1], [3.0] * counts[2], "odom")
         assert enc.decode(other) is None  # another layout: decoded generically instead
+        rclpy_bytes = js(7, names, [1.0] * counts[0], [2.0] * counts[1], [3.0] * counts[2])
+        assert enc.decode(rclpy_bytes) == (7, (1.0,) * counts[0] + (2.0,) * counts[1]
+                                           + (3.0,) * counts[2])  # junk padding ignored
+
+
+TRAJECTORY_LAYOUTS = [(["y", "theta"], 26, True, True, ""), (["y"], 1, False, False, "odom"),
+                      (["a", "bb", "ccc"], 5, True, False, "map1"), (["q"], 3, False, True, "")]
+
+
+def test_trajectory_encoder_round_trips_through_rclpy_and_rosbags():
+    from rclpy.serialization import deserialize_message
+    from rosbags.typesys import Stores, get_typestore
+
+    from nhsmc_ros.mcap_io.cdr import JointTrajectoryEncoder
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(1)
+    for names, count, with_v, with_a, frame in TRAJECTORY_LAYOUTS:
+        enc = JointTrajectoryEncoder(names, count, with_v, with_a, frame)
+        pos, vel, acc = (rng.normal(size=(count, len(names))).tolist() for _ in range(3))
+        times = sorted(int(x) for x in rng.integers(0, 5 * 10**9, count))
+        data = enc.encode(1_797_138_000_123_456_789, times, pos, vel if with_v else None,
+                          acc if with_a else None)
+        msg = deserialize_message(data, JointTrajectory)
+        assert list(msg.joint_names) == names and msg.header.frame_id == frame
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_797_138_000, 123_456_789)
+        assert [list(p.positions) for p in msg.points] == pos
+        assert [list(p.velocities) for p in msg.points] == (vel if with_v else [[]] * count)
+        assert [list(p.accelerations) for p in msg.points] == (acc if with_a else [[]] * count)
+        assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                for p in msg.points] == times
+        strict = store.deserialize_cdr(data, "trajectory_msgs/msg/JointTrajectory")
+        assert len(strict.points) == count and list(strict.joint_names) == names
+
+        rclpy_bytes = serialize_message(msg)  # same message, junk in the padding
+        generic = decode_joint_trajectory(rclpy_bytes)
+        fast = enc.decode(rclpy_bytes)
+        assert fast is not None
+        for field in ("stamp_ns", "joint_names", "frame_id"):
+            assert getattr(fast, field) == getattr(generic, field)
+        for field in ("time_from_start_ns", "positions", "velocities", "accelerations", "sizes"):
+            a, b = getattr(fast, field), getattr(generic, field)
+            assert (a is None and b is None) or np.array_equal(a, b), field
+        assert JointTrajectoryEncoder.layout_of(generic)._struct.format == enc._struct.format
+
+
+def test_trajectory_encoder_refuses_other_layouts():
+    from nhsmc_ros.mcap_io.cdr import JointTrajectoryEncoder
+
+    enc = JointTrajectoryEncoder(["y", "theta"], 3)
+    three = [[0.0, 1.0]] * 3
+    good = enc.encode(5, [0, 1, 2], three, three, three)
+    assert enc.decode(good) is not None
+    others = [JointTrajectoryEncoder(["y", "theta"], 4).encode(5, [0, 1, 2, 3], three + three[:1],
+                                                              three * 2, three * 2),
+              JointTrajectoryEncoder(["y", "thetb"], 3).encode(5, [0, 1, 2], three, three, three),
+              JointTrajectoryEncoder(["y", "theta"], 3, True, False).encode(5, [0, 1, 2], three,
+                                                                            three),
+              good[:-1], b"", b"\x00\x01\x00\x00"]
+    assert all(enc.decode(o) is None for o in others)
+    m = JointTrajectory(joint_names=["y", "theta"])
+    for k in range(3):
+        m.points.append(JointTrajectoryPoint(positions=[0.0, 1.0], velocities=[0.0, 1.0],
+                                             accelerations=[0.0] if k == 1 else [0.0, 1.0]))
+    mixed = decode_joint_trajectory(serialize_message(m))
+    assert mixed.sizes[:, 2].tolist() == [2, 1, 2] and mixed.accelerations is None
+    assert enc.decode(serialize_message(m)) is None
+    assert JointTrajectoryEncoder.layout_of(mixed) is None  # irregular: always field by field

@@ -118,3 +118,22 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
     assert len(sliding) > 3000
     tail = sliding[-500:]
     assert max(abs(m.position[4]) + abs(m.position[5]) for m in tail) < 0.2  # back on s = 0
+
+
+def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
+    """A lockstep plant sends a state again when its answer may have been lost: the controller
+    answers it with the same torque; the same stamp with other values is refused."""
+    ros = ["--ros-args", "--params-file", paper_params()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
+    assert smc.wait_for_log("SMC for", 30), smc.log()
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-p", "wait_for_subscribers:=1"])
+    assert ref.wait_for_log("publishing from t = 0", 30), ref.log()
+    probe = subprocess.run(probe_cmd("resend"), capture_output=True, text=True, timeout=60,
+                           env=group.env)
+    assert probe.returncode == 0, probe.stderr
+    out = json.loads(probe.stdout)
+    answers = out["answers"]
+    assert len(answers) == 2 and answers[0] == answers[1] and any(answers[0]), answers
+    smc_diag = out["diagnostics"]["smc_node"]
+    assert smc_diag["repeated_answers"] == "1" and smc_diag["state_drop.duplicate"] == "1"

@@ -104,3 +104,29 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     assert plant.returncode is None and ref.returncode is None
     codes = group.stop(["plant_node", "reference_node", "recorder"])
     assert all(c == 0 for c in codes.values()), codes
+
+
+def test_a_lost_sample_is_sent_again_not_replaced_by_zero_torque(group):
+    """The streams are best effort: a state (or its answer) may be lost. The plant sends an
+    unanswered state again after lockstep_retry and the step waits for the answer."""
+    import re
+
+    from conftest import probe_cmd
+    from test_loop import paper_params
+
+    ros = ["--ros-args", "--params-file", paper_params()]
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                               [*ros, "-p", "lockstep:=true", "-p", "lockstep_retry:=0.01",
+                                "-p", "stop_after:=0.5"])
+    assert plant.wait_for_log("plant ", 30), plant.log()
+    probe = subprocess.run(probe_cmd("lossy_controller", "25", "500"), capture_output=True,
+                           text=True, timeout=120, env=group.env)
+    assert probe.returncode == 0, probe.stderr
+    ignored = json.loads(probe.stdout)["ignored"]
+    assert ignored == 20
+    assert plant.wait_for_log("done", 30), plant.log()
+    done = re.search(r"\((\d+) steps, (\d+) states sent again, (\d+) steps with zero torque\)",
+                     plant.log())
+    assert done, plant.log()
+    steps, retries, zero = map(int, done.groups())
+    assert steps == 500 and retries >= ignored and zero == 0, done.group(0)

@@ -161,3 +161,16 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
     good = set_param("controller.k", [12.0, 12.0])
     assert good["successful"] and good["value"] == [12.0, 12.0]
     assert smc.returncode is None
+
+
+def test_streams_are_best_effort_and_ros_qos_overrides_apply(group):
+    ros = ["--ros-args", "--params-file", paper_params()]
+    group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                       [*ros, "-p", "qos_overrides./state.publisher.reliability:=reliable"])
+    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    probe = subprocess.run(probe_cmd("qos", "/state", "/odom", "/wheel_torques", "/smc_state"),
+                           capture_output=True, text=True, timeout=60, env=group.env)
+    assert probe.returncode == 0, probe.stderr
+    assert json.loads(probe.stdout) == {"/state": ["reliable"], "/odom": ["best_effort"],
+                                        "/wheel_torques": ["best_effort"],
+                                        "/smc_state": ["best_effort"]}

@@ -4,6 +4,7 @@ time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
 from __future__ import annotations
 
 import copy
+import gc
 import math
 import os
 import signal
@@ -252,6 +253,23 @@ def make_executor() -> rclpy.executors.Executor:
     return rclpy.executors.SingleThreadedExecutor()
 
 
+_PR_SET_TIMERSLACK = 29  # <linux/prctl.h>
+
+
+def tighten_timer_slack(slack_ns: int = 1000) -> bool:
+    """Linux delays a thread's timed wake-ups by up to its timer slack (50 us by default):
+    at 1 kHz that is most of a timer's lateness here (81 -> 32 us median with 1 us). Set
+    before rclpy starts its threads, which inherit it. False where prctl is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
@@ -259,6 +277,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     input file is unusable with code 1. A node with a `play(should_stop, spin_once)` method
     runs it instead of spinning (the player, the lockstep plant).
     """
+    tighten_timer_slack()
     rclpy.init(args=argv if argv is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     stop = {"flag": False}
@@ -280,6 +299,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             return 1
         executor = make_executor()
         executor.add_node(node)
+        gc.freeze()  # start-up objects leave the collector: a full collection took 20-30 ms here
         play = getattr(node, "play", None)
         if play is not None:
             play(lambda: stop["flag"] or not rclpy.ok(),

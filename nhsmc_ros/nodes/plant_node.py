@@ -107,7 +107,7 @@ class PlantNode(Node):
         self._odom_period_ns = int(1e9 / values["odom_rate"])
         self._next_odom_ns = 0
         if not self.lockstep:
-            self.create_timer(self._dt, self._tick)
+            self._timer = self.create_timer(self._dt, self._tick)
             self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
         self.counts["lockstep_timeouts"] = self.counts["lockstep_retries"] = 0
         self.get_logger().info(
@@ -222,10 +222,13 @@ class PlantNode(Node):
             self.pub_clock.publish(Clock(clock=ns_to_stamp(self._t_ns)))
             return
         if self._start_ns is None or self._holding:
-            self._start_ns = now - self._t_ns
-            self._publish_state(now)
+            # the time grid of the states is the timer's own: a state is never published
+            # before its stamp, and the stamp-to-torque latency includes the timer's lateness
+            scheduled = now + (self._timer.time_until_next_call() or 0) - self._dt_ns
+            self._start_ns = min(scheduled, now) - self._t_ns
+            self._publish_state(self._start_ns + self._t_ns)
             return
-        due = (now - self._start_ns - self._t_ns + self._dt_ns // 2) // self._dt_ns
+        due = (now - self._start_ns - self._t_ns) // self._dt_ns
         limit = self.values["max_catch_up"]
         if due > limit:
             self.counts["skipped_periods"] += due - limit

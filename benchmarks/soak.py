@@ -1,5 +1,6 @@
 """Soak run (not in CI): the 1 kHz loop for `--duration` s (600 by default) in separate
-processes; prints each process's memory growth and the on-time share per minute.
+processes; prints each process's memory growth and, per minute, the states, the on-time share
+(torque received within one period of the state's stamp) and the tracking error.
 
     ROS_DOMAIN_ID=46 python benchmarks/soak.py [--duration 600]
 """
@@ -13,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from nhsmc_ros.analysis import load_run
+from nhsmc_ros.analysis import answer_latency, load_run
 from nhsmc_ros.core.config import load_params_file
 from nhsmc_ros.launcher import ProcessGroup, ros_environment
+from nhsmc_ros.mcap_io.bag import Bag
+from nhsmc_ros.mcap_io.cdr import decode_joint_states
 from nhsmc_ros.resources import package_file
 
 NODES = (("recorder", "recording"), ("plant_node", "plant "), ("smc_node", "SMC for"))
@@ -60,11 +63,18 @@ def main() -> None:
             print(f"{name:15s} RSS {first[name] / 1024:7.1f} MB -> {last[name] / 1024:7.1f} MB "
                   f"(growth {(last[name] - first[name]) / 1024:+.1f} MB; target <= 5 MB)")
         run = load_run(str(out), load_params_file(params))
-        stamps = run.t
-        minute = np.floor(stamps / 60.0).astype(int)
+        raw = Bag(out).read(["/state", "/wheel_torques"])
+        states = decode_joint_states(raw["/state"].data).stamp_ns
+        torques = decode_joint_states(raw["/wheel_torques"].data).stamp_ns
+        states = states[(states >= torques.min()) & (states <= torques.max())]
+        late = ~(answer_latency(states, torques, raw["/wheel_torques"].log_ns) <= 1e-3)
+        state_minute = (states - states[0]) // (60 * 1_000_000_000)
+        minute = np.floor(run.t / 60.0).astype(int)
         for m in np.unique(minute):
-            sel = (minute == m) & (stamps >= 1.0)
-            print(f"minute {m}: {sel.sum()} states, max |e| (t >= 1 s) "
+            sel = (minute == m) & (run.t >= 1.0)
+            in_minute = state_minute == m
+            print(f"minute {m}: {in_minute.sum()} states, on time "
+                  f"{100 * (1 - late[in_minute].mean()):.2f}%, max |e| (t >= 1 s) "
                   f"{np.abs(run.e[sel]).max():.4f}")
         print(f"on time overall: {100 * run.health['on_time_share']:.2f}%, answered "
               f"{100 * run.health['answered_share']:.2f}%")

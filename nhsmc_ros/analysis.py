@@ -3,6 +3,7 @@ metrics, and loop health from the stamps (latency, unanswered and late periods, 
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -16,8 +17,8 @@ from .core.metrics import compute_metrics, wmr_x_drift
 from .core.references import PointsTrajectory
 from .core.systems import NonholonomicSystem
 from .mcap_io.bag import Bag, BagError
-from .mcap_io.cdr import (CdrError, JointTrajectoryEncoder, decode_joint_states,
-                          decode_joint_trajectory)
+from .mcap_io.cdr import (CdrError, JointTrajectoryEncoder, decode_diagnostic_array,
+                          decode_joint_states, decode_joint_trajectory)
 
 
 @dataclass
@@ -82,7 +83,8 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     system = build_system(values)
     lam = as_gain_matrix(values["controller.lambda"], system.p, "controller.lambda")
     progress = _Progress(f"reading {path}")
-    raw = bag.read([names["state"], names["reference"], names["torque"]], progress)
+    raw = bag.read([names["state"], names["reference"], names["torque"], "/diagnostics"],
+                   progress)
     progress.close()
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
     if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
@@ -153,8 +155,44 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid])
+    health.update(plant_timing(raw.get("/diagnostics")))
     return Run(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s, t_tau,
                tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw))
+
+
+def plant_timing(diagnostics: Any) -> dict[str, Any]:
+    """The plant's own count of control periods whose state was answered before its next
+    tick (its last /diagnostics), where it was recorded."""
+    last: dict[str, str] = {}
+    for data in (diagnostics.data if diagnostics is not None else []):
+        try:
+            statuses = decode_diagnostic_array(data)
+        except (CdrError, UnicodeDecodeError, struct.error):
+            continue
+        for _, name, _, values in statuses:
+            if name.split(":")[0] == "plant_node" and "periods" in values:
+                last = values
+    try:
+        periods, in_time = int(last["periods"]), int(last["answered_in_time"])
+    except (KeyError, ValueError):
+        return {}
+    return {"plant_periods": periods,
+            "plant_on_time_share": in_time / periods if periods else None}
+
+
+def answer_latency(state_stamps: np.ndarray, torque_stamps: np.ndarray,
+                   torque_log: np.ndarray) -> np.ndarray:
+    """Per state: the receive time of the first torque answering it (same stamp) minus its
+    stamp, in s; NaN where no torque answers it."""
+    order = np.lexsort((torque_log, torque_stamps))
+    stamps, first = np.unique(torque_stamps[order], return_index=True)
+    rx = torque_log[order][first]
+    at = np.clip(np.searchsorted(stamps, state_stamps), 0, max(len(stamps) - 1, 0))
+    out = np.full(len(state_stamps), np.nan)
+    if len(stamps):
+        hit = stamps[at] == state_stamps
+        out[hit] = (rx[at[hit]] - state_stamps[hit]) * 1e-9
+    return out
 
 
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
@@ -162,10 +200,9 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
     and the time spent on zero torque (stale input) or without any torque."""
     period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
-    answered = np.isin(state_stamps, torque_stamps)
-    lat = (torque_log - torque_stamps) * 1e-9
-    answer = np.isin(torque_stamps, state_stamps)
-    lat_ans = lat[answer]
+    latency = answer_latency(state_stamps, torque_stamps, torque_log)
+    answered = ~np.isnan(latency)
+    lat_ans = latency[answered]
     zero = np.all(tau == 0.0, axis=1)
     gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
     big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)

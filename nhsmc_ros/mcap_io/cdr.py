@@ -45,6 +45,11 @@ class CdrReader:
         self.pos += 4
         return v
 
+    def u8(self) -> int:
+        self._need(1)
+        self.pos += 1
+        return self.data[self.pos - 1]
+
     def time_ns(self) -> int:
         self.align(4)
         self._need(8)
@@ -224,6 +229,24 @@ def decode_joint_trajectory(data: bytes) -> Trajectory:
                       np.array(sizes, dtype=np.int64).reshape(count, 4), frame_id)
 
 
+def decode_diagnostic_array(data: bytes) -> list[tuple[int, str, str, dict[str, str]]]:
+    """diagnostic_msgs/DiagnosticArray: (level, name, message, values) per status."""
+    r = CdrReader(data)
+    r.time_ns()
+    r.string()
+    out = []
+    for _ in range(r.u32()):
+        level = r.u8()
+        name, message = r.string(), r.string()
+        r.string()  # hardware_id
+        values = {}
+        for _ in range(r.u32()):
+            key = r.string()
+            values[key] = r.string()
+        out.append((level, name, message, values))
+    return out
+
+
 def _cdr_string(s: str, pos: int) -> tuple[bytes, int]:
     """A CDR string starting at payload offset `pos` (padding first): (bytes, new offset)."""
     pad = b"\0" * ((-(pos - 4)) % 4)
@@ -258,12 +281,14 @@ class _Names:
 
 
 _HEAD = b"\x00\x01\x00\x00"
+_DURATION = np.dtype([("sec", "<i4"), ("nanosec", "<u4")])
 
 
 class JointTrajectoryEncoder:
     """trajectory_msgs/JointTrajectory windows of one layout (names, number of points, with or
-    without velocities and accelerations, no effort) to and from CDR in one struct call: the
-    reference node's windows cost about 1/20 of building and serializing message objects."""
+    without velocities and accelerations, no effort): encoded with one struct call, decoded with
+    numpy gathers. A 26-point window took 340 us to build and serialize as message objects here
+    and 450 us to deserialize with rclpy; 40 us to encode and 30 us to decode this way."""
 
     def __init__(self, names: Sequence[str], n_points: int, velocities: bool = True,
                  accelerations: bool = True, frame_id: str = "") -> None:
@@ -277,38 +302,32 @@ class JointTrajectoryEncoder:
         self._names = _Names(frame_id, self.names)
         mid, pos = self._names.bytes, self._names.end
         fmt = ["<4siI", f"{len(mid)}s"]
-        pad = (-(pos - 4)) % 4
-        fmt.append(f"{pad}xI")
-        pos += pad + 4
-        index = 5  # fields before the first point: head, sec, nsec, mid, point count
-        count_at, value_at, time_at = [], [], []
-        for _ in range(n_points):
-            values = []
-            for count in (*self.counts, 0):
-                pad = (-(pos - 4)) % 4
-                fmt.append(f"{pad}xI")
-                pos += pad + 4
-                count_at.append(index)
-                index += 1
-                if count:
-                    pad = (-(pos - 4)) % 8
-                    fmt.append(f"{pad}x{count}d")
-                    pos += pad + 8 * count
-                    values.append(list(range(index, index + count)))
-                    index += count
+        count_at: list[int] = []  # byte offsets of the u32 lengths, the point count first
+        value_at: list[list[int]] = [[] for c in self.counts if c]  # of each array, per point
+        time_at: list[int] = []  # of each time_from_start
+        for count in (None, *(*self.counts, 0) * n_points):
             pad = (-(pos - 4)) % 4
-            fmt.append(f"{pad}xiI")
-            pos += pad + 8
-            time_at.append((index, index + 1))
-            index += 2
-            value_at.append(values)
+            fmt.append(f"{pad}xI")
+            count_at.append(pos + pad)
+            pos += pad + 4
+            if count:
+                pad = (-(pos - 4)) % 8
+                fmt.append(f"{pad}x{count}d")
+                filled = [len(v) for v in value_at]
+                value_at[filled.index(min(filled))].append(pos + pad)  # pos, vel, acc in turn
+                pos += pad + 8 * count
+            if count is not None and len(count_at) % 4 == 1:  # after effort: time_from_start
+                pad = (-(pos - 4)) % 4
+                fmt.append(f"{pad}xiI")
+                time_at.append(pos + pad)
+                pos += pad + 8
         self._struct = struct.Struct("".join(fmt))
         self._mid = mid
-        self._count_at = np.array(count_at, dtype=np.intp) - 4
-        self._expected = np.tile(np.array((*self.counts, 0), float), n_points)
-        self._time_at = np.array(time_at, dtype=np.intp).reshape(n_points, 2) - 4
-        self._value_at = [np.array([v[j] for v in value_at], dtype=np.intp) - 4
-                          for j in range(sum(1 for c in self.counts if c))]
+        self._count_bytes = (np.array(count_at)[:, None] + np.arange(4)).ravel()
+        self._expected = np.array([n_points, *((*self.counts, 0) * n_points)], "<u4")
+        self._value_bytes = [(np.array(at)[:, None] + np.arange(8 * k)).ravel()
+                             for at in value_at]
+        self._time_bytes = (np.array(time_at)[:, None] + np.arange(8)).ravel()
         self._sizes = np.tile(np.array((*self.counts, 0), dtype=np.int64), (n_points, 1))
 
     @classmethod
@@ -342,17 +361,16 @@ class JointTrajectoryEncoder:
         if (len(data) < self._struct.size or data[:2] != _HEAD[:2]
                 or not self._names.matches(data)):
             return None
-        fields = self._struct.unpack_from(data)
-        if fields[4] != self.n_points:
+        buf = np.frombuffer(data, np.uint8)
+        if not np.array_equal(buf[self._count_bytes].view("<u4"), self._expected):
             return None
-        nums = np.array(fields[4:], dtype=float)
-        if (nums[self._count_at] != self._expected).any():
-            return None
-        times = nums[self._time_at].astype(np.int64)
-        arrays = [nums[at] for at in self._value_at]
-        return Trajectory(fields[1] * 1_000_000_000 + fields[2], self.names,
-                          times[:, 0] * 1_000_000_000 + times[:, 1], arrays[0],
-                          arrays[1] if self.counts[1] else None,
+        n, k = self.n_points, len(self.names)
+        arrays = [buf[at].view("<f8").reshape(n, k) for at in self._value_bytes]
+        times = buf[self._time_bytes].view(_DURATION)
+        sec, nsec = _I32U32.unpack_from(data, 4)
+        return Trajectory(sec * 1_000_000_000 + nsec, self.names,
+                          times["sec"].astype(np.int64) * 1_000_000_000 + times["nanosec"],
+                          arrays[0], arrays[1] if self.counts[1] else None,
                           arrays[-1] if self.counts[2] else None, self._sizes, self.frame_id)
 
 

@@ -85,7 +85,10 @@ class PlantNode(Node):
         self._start_ns: int | None = None
         self._holding = bool(values["wait_for_command"])
         self._last_cmd_rx: int | None = None
-        self.counts = {"steps": 0, "commands": 0, "skipped_periods": 0, "late_ticks": 0}
+        self.counts = {"steps": 0, "commands": 0, "skipped_periods": 0, "late_ticks": 0,
+                       "periods": 0, "answered_in_time": 0}
+        self._awaiting: int | None = None  # stamp of the last state published on the timer
+        self._answered = False  # ... and whether its torque has arrived
 
         opts = {"qos_overriding_options": QOS_OVERRIDES}
         self.pub_state = self.create_publisher(JointState, "state", overridable(STREAM_QOS),
@@ -145,6 +148,8 @@ class PlantNode(Node):
         self.tau = np.array(tau)
         if self.lockstep:
             self._answers[stamp] = self.tau
+        elif stamp == self._awaiting:
+            self._answered = True
         self._last_cmd_rx = self._now()
         self.counts["commands"] += 1
         if self._holding and not self.lockstep:  # lockstep starts on the answer to state 0
@@ -237,8 +242,12 @@ class PlantNode(Node):
         if due > 1:
             self.counts["late_ticks"] += 1
         if due > 0:
+            if self._awaiting is not None:  # a period ends: was its state answered before?
+                self.counts["periods"] += int(due)
+                self.counts["answered_in_time"] += self._answered
             self._advance(int(due))
-            self._publish_state(self._start_ns + self._t_ns)
+            self._awaiting, self._answered = self._start_ns + self._t_ns, False
+            self._publish_state(self._awaiting)
 
     def _advance(self, periods: int) -> None:
         timeout = self.values["command_timeout"]
@@ -272,7 +281,10 @@ class PlantNode(Node):
         level = OK if residual < 1e-6 and not self.drops.total else WARN
         if not np.all(np.isfinite(self.plant.q)):
             level = ERROR
-        values: dict[str, Any] = {**self.counts, "sim_time_s": f"{self._t_ns * 1e-9:.3f}",
+        c = self.counts
+        values: dict[str, Any] = {**c, "sim_time_s": f"{self._t_ns * 1e-9:.3f}",
+                                  "on_time_share": f"{c['answered_in_time'] / c['periods']:.5f}"
+                                  if c["periods"] else "n/a",
                                   "constraint_residual": f"{residual:.3g}",
                                   "torque_drops": self.drops.total,
                                   "holding": self._holding}

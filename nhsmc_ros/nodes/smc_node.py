@@ -176,11 +176,10 @@ class SmcNode(Node):
                 drops.drop("wrong_size")
                 return
             self._valid_sizes = sizes
-        pick = (lambda a: a) if idx == list(range(n)) else (lambda a: a[:, idx])
-        pos = pick(tr.positions)
-        vel = pick(tr.velocities) if tr.velocities is not None else None
-        acc = pick(tr.accelerations) if vel is not None and tr.accelerations is not None \
-            else None
+        pos, vel = tr.positions, tr.velocities
+        acc = tr.accelerations if vel is not None else None
+        if idx != list(range(n)):
+            pos, vel, acc = (None if a is None else a[:, idx] for a in (pos, vel, acc))
         if not all(a is None or np.isfinite(a).all() for a in (pos, vel, acc)):
             drops.drop("non_finite")
             return
@@ -261,8 +260,8 @@ class SmcNode(Node):
 
     # -- output -----------------------------------------------------------------------------
     def _control(self, stamp: int, rx: int, q: list[float], qd: list[float]) -> bool:
-        """Answer one state; False if it was not answered (no reference yet), so that the same
-        state may be answered once a reference is there (the lockstep plant repeats it)."""
+        """Answer one state, or keep it pending (reference_wait) until a reference covers it;
+        False if it was not answered (no reference yet), so that a repeat of it is answered."""
         if self._trajectory is None:
             self.mode = "waiting"
             if self._values["reference_wait"]:  # answered by the first reference

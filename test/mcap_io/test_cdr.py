@@ -140,3 +140,19 @@ def test_trajectory_encoder_refuses_other_layouts():
     assert mixed.sizes[:, 2].tolist() == [2, 1, 2] and mixed.accelerations is None
     assert enc.decode(serialize_message(m)) is None
     assert JointTrajectoryEncoder.layout_of(mixed) is None  # irregular: always field by field
+
+
+def test_diagnostic_array_decode():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from nhsmc_ros.mcap_io.cdr import decode_diagnostic_array
+
+    arr = DiagnosticArray()
+    arr.status = [DiagnosticStatus(level=b"\x02", name="plant_node: status", message="m",
+                                   hardware_id="/plant_node",
+                                   values=[KeyValue(key="periods", value="10"),
+                                           KeyValue(key="answered_in_time", value="9")]),
+                  DiagnosticStatus(level=b"\x00", name="x")]
+    out = decode_diagnostic_array(serialize_message(arr))
+    assert out == [(2, "plant_node: status", "m", {"periods": "10", "answered_in_time": "9"}),
+                   (0, "x", "", {})]

@@ -58,6 +58,13 @@ class Plant:
         self._nu = np.linalg.lstsq(self.system.S(q0), qd0, rcond=None)[0]
         self._qd = qd0
 
+    def snapshot(self) -> tuple[Array, Array, Array]:
+        """The integrator's state (steps replace its arrays, never change them in place)."""
+        return self.q, self._nu, self._qd
+
+    def restore(self, state: tuple[Array, Array, Array]) -> None:
+        self.q, self._nu, self._qd = state
+
     @property
     def qd(self) -> Array:
         if self.method in ("constrained", "fast"):

@@ -89,6 +89,7 @@ class PlantNode(Node):
                        "periods": 0, "answered_in_time": 0}
         self._awaiting: int | None = None  # stamp of the last state published on the timer
         self._answered = False  # ... and whether its torque has arrived
+        self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
 
         opts = {"qos_overriding_options": QOS_OVERRIDES}
         self.pub_state = self.create_publisher(JointState, "state", overridable(STREAM_QOS),
@@ -150,6 +151,7 @@ class PlantNode(Node):
             self._answers[stamp] = self.tau
         elif stamp == self._awaiting:
             self._answered = True
+            self._step_ahead()
         self._last_cmd_rx = self._now()
         self.counts["commands"] += 1
         if self._holding and not self.lockstep:  # lockstep starts on the answer to state 0
@@ -254,10 +256,23 @@ class PlantNode(Node):
         if timeout > 0.0 and self._last_cmd_rx is not None and (
                 self._now() - self._last_cmd_rx > timeout * 1e9):
             self.tau = np.zeros(self.system.r)
-        for _ in range(periods):
-            self.plant.step(self._t_ns * 1e-9, self._dt, self.tau)
+        ahead, self._ahead = self._ahead, None
+        for i in range(periods):
+            if i == 0 and ahead is not None and ahead[0] is self.tau:
+                self.plant.restore(ahead[1])
+            else:
+                self.plant.step(self._t_ns * 1e-9, self._dt, self.tau)
             self._t_ns += self._dt_ns
             self.counts["steps"] += 1
+
+    def _step_ahead(self) -> None:
+        """Integrate the coming period as soon as the torque answering the last state is in,
+        so that the next tick only publishes; kept only if that torque is still the one held
+        (the same zero-order hold as integrating at the tick)."""
+        start = self.plant.snapshot()
+        self.plant.step(self._t_ns * 1e-9, self._dt, self.tau)
+        self._ahead = (self.tau, self.plant.snapshot())
+        self.plant.restore(start)
 
     def _publish_state(self, stamp_ns: int) -> None:
         q, qd = self.plant.q, self.plant.qd

@@ -106,3 +106,17 @@ def test_disturbances():
         Disturbance(3, "constant", value=(1.0,))
     with pytest.raises(ValueError, match="type"):
         Disturbance(3, "gust")
+
+
+def test_snapshot_and_restore_give_back_the_same_steps():
+    for method in ("fast", "reduced", "constrained"):
+        plant = Plant(WheeledMobileRobot(), Disturbance(3, "paper"), method)
+        plant.reset([0.1, 0.2, 0.3], [0.0, 0.0, 0.5])
+        start = plant.snapshot()
+        plant.step(0.0, 0.001, [1.0, -2.0])
+        ahead = plant.snapshot()
+        plant.restore(start)
+        plant.step(0.0, 0.001, [1.0, -2.0])
+        assert all(np.array_equal(a, b) for a, b in zip(ahead, plant.snapshot()))
+        plant.restore(start)
+        assert plant.q.tolist() == [0.1, 0.2, 0.3]

@@ -9,6 +9,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections import Counter
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -288,15 +289,19 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     node: Node | None = None
+    executor = None
+    code = 0
     try:
         try:
             node = factory()
         except ValueError as exc:
             print(f"[FATAL] invalid configuration: {exc}", file=sys.stderr, flush=True)
-            return 2
+            code = 2
+            return code
         except BagError as exc:
             print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
-            return 1
+            code = 1
+            return code
         executor = make_executor()
         executor.add_node(node)
         gc.freeze()  # start-up objects leave the collector: a full collection took 20-30 ms here
@@ -314,9 +319,32 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             finish()
     except rclpy.executors.ExternalShutdownException:
         pass
+    except Exception:
+        code = 1  # a crash stays a crash, also if the teardown then hangs
+        raise
     finally:
+        _exit_if_teardown_hangs(TEARDOWN_LIMIT_S, code)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+    return code
+
+
+TEARDOWN_LIMIT_S = 3.0
+
+
+def _exit_if_teardown_hangs(limit_s: float, code: int) -> None:
+    """Fast DDS can rarely hang while a node is destroyed. The node's work is done by then
+    (the recorder has closed its file), so after `limit_s` the process exits with `code` and
+    says so, instead of waiting for a SIGKILL."""
+    def leave() -> None:
+        print(f"[WARN] DDS teardown took more than {limit_s:g} s: exiting", file=sys.stderr,
+              flush=True)
+        os._exit(code)
+
+    timer = threading.Timer(limit_s, leave)
+    timer.daemon = True
+    timer.start()

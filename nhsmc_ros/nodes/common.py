@@ -222,7 +222,7 @@ def match_names(names: tuple[str, ...], wanted: Sequence[str],
 
 def all_finite(values: Iterable[float]) -> bool:
     try:
-        return all(math.isfinite(v) for v in values)
+        return all(map(math.isfinite, values))
     except TypeError:
         return False
 

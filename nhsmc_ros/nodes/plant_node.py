@@ -143,7 +143,7 @@ class PlantNode(Node):
         if not all_finite(tau):
             self.drops.drop("non_finite")
             return
-        if max(abs(v) for v in tau) > self.values["max_torque"]:
+        if max(map(abs, tau)) > self.values["max_torque"]:
             self.drops.drop("out_of_range", f"|tau| > max_torque {self.values['max_torque']:g}")
             return
         self.tau = np.array(tau)

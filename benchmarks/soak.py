@@ -40,10 +40,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d, ProcessGroup(Path(d) / "logs",
                                                           ros_environment()) as group:
         out = Path(d) / "soak.mcap"
-        for name, needle in NODES:
+        started = []
+        for name, needle in NODES:  # all at once, as nhsmc demo does: see BENCHMARKS.md
             topics = "topics:=['/state','/reference','/wheel_torques']"
             extra = ["-p", f"output:={out}", "-p", topics] if name == "recorder" else []
-            proc = group.start_module(name, f"nhsmc_ros.nodes.{name}", [*ros, *extra])
+            started.append((group.start_module(name, f"nhsmc_ros.nodes.{name}",
+                                               [*ros, *extra]), needle))
+        for proc, needle in started:
             assert proc.wait_for_log(needle, 30), proc.log()
         ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                                  [*ros, "-p", "wait_for_subscribers:=2"])

@@ -1,7 +1,8 @@
 """Real-time loop figures: the 1 kHz closed loop in separate processes for `--duration` s (60 by
 default), with the floor of a bare rclpy ping-pong between two processes measured in the same run.
 On time and latency come from the recording (the recorder's receive time of each torque); the
-plant also counts, in its /diagnostics, the periods whose torque arrived before its next tick.
+plant also counts, in its /diagnostics, the periods whose torque arrived before its next tick
+and the latency from each state's stamp to the arrival of its answer (10 us bins).
 
     ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py [--duration 60]
 """
@@ -54,12 +55,17 @@ def main() -> None:
     print(f"loop {args.duration:g} s at 1 kHz: {loop['states']} states, answered "
           f"{100 * loop['answered_share']:.2f}%, on time (before the next state) "
           f"{100 * loop['on_time_share']:.2f}% (target >= 99%)")
-    if loop.get("plant_on_time_share") is not None:
-        print(f"at the plant: {loop['plant_periods']} periods, answered before the next tick "
-              f"{100 * loop['plant_on_time_share']:.2f}%")
     print(f"state -> torque latency: p50 {loop['latency_p50_ms']:.3f} ms "
           f"({loop['latency_p50_ms'] / floor:.2f}x the floor; target <= 1.5x), "
           f"p99 {loop['latency_p99_ms']:.3f} ms, max {loop['latency_max_ms']:.3f} ms")
+    if loop.get("plant_on_time_share") is not None:
+        print(f"at the plant: {loop['plant_periods']} periods, answered before the next tick "
+              f"{100 * loop['plant_on_time_share']:.2f}%")
+    if loop.get("plant_latency_p50_ms") is not None:
+        print(f"at the plant: state -> torque latency p50 {loop['plant_latency_p50_ms']:.3f} ms "
+              f"({loop['plant_latency_p50_ms'] / floor:.2f}x the floor), "
+              f"p99 {loop['plant_latency_p99_ms']:.3f} ms, "
+              f"max {loop['plant_latency_max_ms']:.3f} ms")
 
 
 if __name__ == "__main__":

@@ -162,7 +162,8 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
 
 def plant_timing(diagnostics: Any) -> dict[str, Any]:
     """The plant's own count of control periods whose state was answered before its next
-    tick (its last /diagnostics), where it was recorded."""
+    tick, and its stamp-to-arrival latency of those answers (its last /diagnostics), where it
+    was recorded."""
     last: dict[str, str] = {}
     for data in (diagnostics.data if diagnostics is not None else []):
         try:
@@ -176,8 +177,12 @@ def plant_timing(diagnostics: Any) -> dict[str, Any]:
         periods, in_time = int(last["periods"]), int(last["answered_in_time"])
     except (KeyError, ValueError):
         return {}
-    return {"plant_periods": periods,
-            "plant_on_time_share": in_time / periods if periods else None}
+    out: dict[str, Any] = {"plant_periods": periods,
+                           "plant_on_time_share": in_time / periods if periods else None}
+    for key in ("latency_p50_ms", "latency_p99_ms", "latency_max_ms"):
+        if key in last:
+            out[f"plant_{key}"] = float(last[key])
+    return out
 
 
 def answer_latency(state_stamps: np.ndarray, torque_stamps: np.ndarray,

@@ -79,3 +79,35 @@ def result_metrics(result, threshold: float = 0.05, settle_s: float = 1.0,
     out["constraint_residual_max"] = result.constraint_residual
     return out
 
+
+class LatencyHistogram:
+    """State stamp -> arrival of the torque answering it, in 10 us bins up to 10 ms: exact
+    enough percentiles at any run length in constant memory."""
+
+    BIN_NS = 10_000
+
+    def __init__(self, bins: int = 1000) -> None:
+        self.counts = [0] * (bins + 1)
+        self.max_ns = 0
+
+    def add(self, latency_ns: int) -> None:
+        self.counts[min(max(latency_ns, 0) // self.BIN_NS, len(self.counts) - 1)] += 1
+        self.max_ns = max(self.max_ns, latency_ns)
+
+    def percentile_ms(self, q: float) -> float | None:
+        total = sum(self.counts)
+        if not total:
+            return None
+        seen = 0
+        for i, n in enumerate(self.counts):
+            seen += n
+            if seen >= q / 100.0 * total:
+                return (i + 0.5) * self.BIN_NS * 1e-6
+        return None
+
+    def summary(self) -> dict[str, str]:
+        if not sum(self.counts):
+            return {}
+        return {"latency_p50_ms": f"{self.percentile_ms(50):.3f}",
+                "latency_p99_ms": f"{self.percentile_ms(99):.3f}",
+                "latency_max_ms": f"{self.max_ns * 1e-6:.3f}"}

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
+from ..core.metrics import LatencyHistogram
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, accept,
@@ -90,6 +91,7 @@ class PlantNode(Node):
         self._awaiting: int | None = None  # stamp of the last state published on the timer
         self._answered = False  # ... and whether its torque has arrived
         self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
+        self._latency = LatencyHistogram()
 
         opts = {"qos_overriding_options": QOS_OVERRIDES}
         self.pub_state = self.create_publisher(JointState, "state", overridable(STREAM_QOS),
@@ -149,10 +151,12 @@ class PlantNode(Node):
         self.tau = np.array(tau)
         if self.lockstep:
             self._answers[stamp] = self.tau
-        elif stamp == self._awaiting:
+        rx = self._now()
+        if not self.lockstep and stamp == self._awaiting and not self._answered:
             self._answered = True
+            self._latency.add(rx - stamp)
             self._step_ahead()
-        self._last_cmd_rx = self._now()
+        self._last_cmd_rx = rx
         self.counts["commands"] += 1
         if self._holding and not self.lockstep:  # lockstep starts on the answer to state 0
             self._holding = False
@@ -299,7 +303,7 @@ class PlantNode(Node):
         c = self.counts
         values: dict[str, Any] = {**c, "sim_time_s": f"{self._t_ns * 1e-9:.3f}",
                                   "on_time_share": f"{c['answered_in_time'] / c['periods']:.5f}"
-                                  if c["periods"] else "n/a",
+                                  if c["periods"] else "n/a", **self._latency.summary(),
                                   "constraint_residual": f"{residual:.3g}",
                                   "torque_drops": self.drops.total,
                                   "holding": self._holding}

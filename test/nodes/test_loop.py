@@ -60,6 +60,8 @@ def test_demo_tracks_as_well_as_the_offline_simulation(tmp_path, ros_env):
         assert m["max_abs_e_after_settle"][z] < 0.02, m
         assert m["rms_e"][z] < 0.005, m
     assert m["loop"]["answered_share"] > 0.9, m["loop"]
+    assert m["loop"]["plant_periods"] > 2000 and m["loop"]["plant_on_time_share"] > 0.9
+    assert 0.0 < m["loop"]["plant_latency_p50_ms"] <= m["loop"]["plant_latency_max_ms"] < 1000
     assert m["duration_s"] > 3.5
     assert out.stat().st_size > 10_000
 

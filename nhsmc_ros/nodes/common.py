@@ -4,6 +4,7 @@ time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
 from __future__ import annotations
 
 import copy
+import ctypes
 import gc
 import math
 import os
@@ -264,8 +265,6 @@ def tighten_timer_slack(slack_ns: int = 1000) -> bool:
     if not sys.platform.startswith("linux"):
         return False
     try:
-        import ctypes
-
         return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False

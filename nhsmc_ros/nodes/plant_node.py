@@ -149,10 +149,10 @@ class PlantNode(Node):
             self.drops.drop("out_of_range", f"|tau| > max_torque {self.values['max_torque']:g}")
             return
         self.tau = np.array(tau)
+        rx = self._now()
         if self.lockstep:
             self._answers[stamp] = self.tau
-        rx = self._now()
-        if not self.lockstep and stamp == self._awaiting and not self._answered:
+        elif stamp == self._awaiting and not self._answered:
             self._answered = True
             self._latency.add(rx - stamp)
             self._step_ahead()

@@ -16,10 +16,11 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "zstandard"],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "mcap", "zstandard",
+                      "lz4"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "hypothesis", "mcap", "mcap-ros2-support", "rosbags",
+        "test": ["pytest", "hypothesis", "mcap-ros2-support", "rosbags",
                  "colcon-common-extensions"],
     },
     zip_safe=True,

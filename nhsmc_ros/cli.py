@@ -318,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     except Exception as exc:  # noqa: BLE001 - the bag errors and the rest: one line, no trace
-        from .mcap_io.bag import BagError
+        from .mcap_io.errors import BagError
 
         if isinstance(exc, BagError):
             print(f"nhsmc: {exc}", file=sys.stderr)

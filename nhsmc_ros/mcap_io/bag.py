@@ -15,11 +15,9 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
+from .errors import BagError
+
 MAGIC = b"\x89MCAP0\r\n"
-
-
-class BagError(Exception):
-    """A recording that cannot be read; the message names the file and what is wrong."""
 
 
 @dataclass(frozen=True)

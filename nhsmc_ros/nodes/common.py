@@ -27,7 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..core.config import ParamSpec, check_value
-from ..mcap_io.bag import BagError
+from ..mcap_io.errors import BagError
 
 def reliable_qos(depth: int, latched: bool = False) -> QoSProfile:
     """Reliable, keep-last `depth`; transient-local when `latched`, else volatile."""

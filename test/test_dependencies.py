@@ -1,0 +1,177 @@
+"""Every third-party import of the package is declared where a ROS user gets it (package.xml,
+rosdep keys) and a pip user gets it (setup.py), and each node starts with only those."""
+
+from __future__ import annotations
+
+import ast
+import importlib.metadata as md
+import json
+import re
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from conftest import HELPERS
+
+REPO = Path(__file__).resolve().parent.parent
+ROS_PREFIX = "ros-"  # the PyPI wheels: ros-<package> (ros-jazzy-rclpy is the meta-package)
+
+# rosdep key -> the PyPI distribution it installs (rosdistro rosdep/python.yaml, Ubuntu 24.04)
+KEY_DISTRIBUTIONS = {
+    "python3-numpy": "numpy", "python3-scipy": "scipy", "python3-yaml": "PyYAML",
+    "python3-matplotlib": "matplotlib", "mcap-ros2-support": "mcap-ros2-support",
+    "python3-pytest": "pytest", "python3-hypothesis": "hypothesis",
+    "python3-rosbags-pip": "rosbags", "python3-colcon-common-extensions":
+    "colcon-common-extensions",
+}
+RECORDING = {"recorder", "player"}
+STORAGE = ["mcap", "zstandard", "lz4", "nhsmc_ros.mcap_io.bag", "nhsmc_ros.mcap_io.writer",
+           "nhsmc_ros.mcap_io.recover", "nhsmc_ros.analysis"]
+
+
+def package_xml_keys(*tags: str) -> set[str]:
+    root = ET.parse(REPO / "package.xml").getroot()
+    return {e.text.strip() for e in root if e.tag in tags and e.text}
+
+
+def imported_modules(folder: Path) -> set[str]:
+    """Top-level names of the absolute imports in every .py file under `folder`."""
+    names: set[str] = set()
+    for path in folder.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split(".")[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return names - set(sys.stdlib_module_names) - {"nhsmc_ros", "__future__"}
+
+
+def _norm(dist: str) -> str:
+    return re.sub(r"[-_.]+", "-", dist).lower()
+
+
+def requirement_closure(dists: set[str]) -> set[str]:
+    """The distributions and everything they require (installed, without extras)."""
+    todo, seen = [_norm(d) for d in dists], set()
+    while todo:
+        d = todo.pop()
+        if d in seen:
+            continue
+        seen.add(d)
+        try:
+            reqs = md.requires(d) or []
+        except md.PackageNotFoundError:
+            continue
+        for r in reqs:
+            if "extra ==" in r:
+                continue
+            todo.append(_norm(re.split(r"[ ;<>=!~\[(]", r, maxsplit=1)[0]))
+    return seen
+
+
+def distributions_of(module: str) -> set[str]:
+    return {_norm(d) for d in md.packages_distributions().get(module, [])}
+
+
+def provided_modules(dists: set[str]) -> set[str]:
+    closure = requirement_closure(dists)
+    return {m for m, ds in md.packages_distributions().items()
+            if any(_norm(d) in closure for d in ds)}
+
+
+def ros_package(dists: set[str]) -> str | None:
+    ros = [d for d in dists if d.startswith(ROS_PREFIX)]
+    return ros[0][len(ROS_PREFIX):].replace("-", "_") if ros else None
+
+
+def check_declared(modules: set[str], keys: set[str]) -> list[str]:
+    problems = []
+    unknown = {k for k in keys if "-" in k and k not in KEY_DISTRIBUTIONS}
+    assert not unknown, f"system keys this test cannot map to a distribution: {unknown}"
+    provided = provided_modules({KEY_DISTRIBUTIONS[k] for k in keys if k in KEY_DISTRIBUTIONS})
+    for module in sorted(modules):
+        dists = distributions_of(module)
+        assert dists, f"{module} is not installed here: cannot check it"
+        pkg = ros_package(dists)
+        if pkg is not None:
+            if pkg not in keys:
+                problems.append(f"{module}: ROS package {pkg} not in package.xml")
+        elif module not in provided:
+            problems.append(f"{module} ({sorted(dists)}): no declared rosdep key provides it")
+    return problems
+
+
+def test_runtime_imports_are_declared_in_package_xml():
+    keys = package_xml_keys("exec_depend", "depend")
+    assert "python3-zstandard" not in keys  # no such rosdep key: rosdep install would fail
+    assert check_declared(imported_modules(REPO / "nhsmc_ros"), keys) == []
+    assert imported_modules(REPO / "launch") <= keys  # ROS packages, not installed here
+
+
+def test_test_imports_are_declared_in_package_xml():
+    keys = package_xml_keys("exec_depend", "depend", "test_depend")
+    modules = imported_modules(REPO / "test") - {"conftest", "rosbag_tools", "test_loop",
+                                                 "probe", "declared_only"}
+    assert check_declared(modules, keys) == []
+
+
+def test_the_check_finds_an_undeclared_dependency():
+    keys = package_xml_keys("exec_depend")
+    assert check_declared({"hypothesis", "rosbags"}, keys) == [
+        "hypothesis (['hypothesis']): no declared rosdep key provides it",
+        "rosbags (['rosbags']): no declared rosdep key provides it"]
+    assert check_declared({"rclpy", "lifecycle_msgs"}, keys - {"rclpy"}) != []
+
+
+def test_runtime_imports_are_install_requires():
+    tree = ast.parse((REPO / "setup.py").read_text())
+    call = next(n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", "") == "setup")
+    requires = next(ast.literal_eval(k.value) for k in call.keywords
+                    if k.arg == "install_requires")
+    provided = provided_modules(set(requires))
+    for module in imported_modules(REPO / "nhsmc_ros"):
+        if ros_package(distributions_of(module)) is None:
+            assert module in provided, f"{module} missing from install_requires"
+            assert distributions_of(module) & {_norm(r) for r in requires}, \
+                f"{module} is only installed by a dependency of a dependency"
+
+
+def declared_environment(recording: bool) -> tuple[list[str], list[str]]:
+    """(allowed top-level modules, forbidden modules) for a node on a ROS install that has
+    what package.xml declares."""
+    keys = package_xml_keys("exec_depend", "depend")
+    ros = {d.metadata["Name"] for d in md.distributions()
+           if _norm(d.metadata["Name"]).startswith(ROS_PREFIX)}
+    allowed = provided_modules(ros | {KEY_DISTRIBUTIONS[k] for k in keys
+                                      if k in KEY_DISTRIBUTIONS})
+    return sorted(allowed), ([] if recording else STORAGE)
+
+
+@pytest.mark.parametrize("node,needle", [("plant_node", "plant "), ("smc_node", "SMC for"),
+                                         ("reference_node", "reference "),
+                                         ("recorder", "recording")])
+def test_node_starts_with_only_declared_dependencies(group, tmp_path, node, needle):
+    allowed, forbidden = declared_environment(node in RECORDING)
+    assert "hypothesis" not in allowed and "rosbags" not in allowed
+    args = ["-p", f"output:={tmp_path / 'x.mcap'}"] if node == "recorder" else []
+    proc = group.start(node, [sys.executable, str(HELPERS / "declared_only.py"),
+                              json.dumps(allowed), json.dumps(forbidden),
+                              f"nhsmc_ros.nodes.{node}", "--ros-args", *args])
+    assert proc.wait_for_log(needle, 30.0), proc.log()
+    time.sleep(1.0)
+    assert proc.returncode is None, proc.log()
+    assert group.stop([node])[node] == 0, proc.log()
+    assert "Error" not in proc.log(), proc.log()
+
+
+def test_the_declared_environment_refuses_what_is_not_declared(group):
+    allowed, forbidden = declared_environment(False)
+    proc = group.start("x", [sys.executable, str(HELPERS / "declared_only.py"),
+                             json.dumps(allowed), json.dumps(forbidden), "nhsmc_ros.analysis"])
+    proc.popen.wait(timeout=60)
+    assert proc.returncode != 0
+    assert "must not be imported" in proc.log()

@@ -24,9 +24,10 @@ from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturban
 from ..core.metrics import LatencyHistogram
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
-from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, accept,
-                     all_finite, clock_ns, declare_specs, diagnostic_array, guarded, match_names,
-                     ns_to_stamp, overridable, reject, run_node)
+from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
+                     accept, all_finite, clock_ns, declare_specs, diagnostic_array, guarded,
+                     match_names, ns_to_stamp, overridable, publisher_count, reject, run_node,
+                     sim_clock_missing, steady_clock)
 
 NODE_PARAMS = (
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
@@ -112,15 +113,34 @@ class PlantNode(Node):
         self._odom.child_frame_id = values["child_frame_id"]
         self._odom_period_ns = int(1e9 / values["odom_rate"])
         self._next_odom_ns = 0
+        # a plant that publishes /clock owns time: its timers never wait for a /clock
+        owns_time = self.pub_clock is not None
+        timer_clock = steady_clock() if owns_time else None
         if not self.lockstep:
-            self._timer = self.create_timer(self._dt, self._tick)
-            self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
+            self._timer = self.create_timer(self._dt, self._tick, clock=timer_clock)
+            self.create_timer(values["diagnostics_period"], self._publish_diagnostics,
+                              clock=timer_clock)
         self.counts["lockstep_timeouts"] = self.counts["lockstep_retries"] = 0
+        self._torque_topic = self.resolve_topic_name("wheel_torques")
+        WaitReport(self, self._waiting_for)
+        follows = bool(self.get_parameter("use_sim_time").value)
         self.get_logger().info(
             f"plant {kind} at {values['rate']:g} Hz, method {self.plant.method}, disturbance "
             f"{self.plant.disturbance.kind}, "
-            f"{'lockstep' if self.lockstep else 'sim time' if self.pub_clock else 'wall time'}"
+            f"{'lockstep' if self.lockstep else 'sim time' if owns_time else 'wall time'}"
+            f"{' (on /clock)' if follows and not owns_time else ''}"
             f"{', holding until the first torque' if self._holding else ''}")
+        if follows and owns_time:
+            self.get_logger().info("use_sim_time: this plant publishes /clock itself, so its "
+                                   "timers run on steady time")
+
+    def _waiting_for(self) -> str | None:
+        if self.pub_clock is None and sim_clock_missing(self):
+            return "/clock (use_sim_time is true and this plant does not publish it: set " \
+                "publish_clock, or start the node that does)"
+        if self._holding:
+            return f"the first torque on {publisher_count(self, self._torque_topic)}"
+        return None
 
     @guarded("drops")
     def _on_torque(self, data: bytes) -> None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
@@ -18,8 +17,8 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.config import REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec, build_reference, resolve
 from ..core.config import build_system
 from ..mcap_io.cdr import JointTrajectoryEncoder
-from .common import (REFERENCE_QOS, accept, declare_specs, parameter_updates, reject,
-                     run_node)
+from .common import (REFERENCE_QOS, WaitReport, accept, declare_specs, parameter_updates,
+                     reject, run_node, steady_clock)
 
 NODE_PARAMS = (
     ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
@@ -56,9 +55,20 @@ class ReferenceNode(Node):
         # must not keep late subscribers without a window: repeat it on the wall clock
         self._last_tick_ns: int | None = None
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.create_timer(0.05, self._keepalive, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(0.05, self._keepalive, clock=steady_clock())
+        WaitReport(self, self._waiting_for)
         self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
+
+    def _waiting_for(self) -> str | None:
+        if self._t0_ns is not None:
+            return None
+        if self._sim_time and not self.count_publishers("/clock"):
+            return "a /clock publisher (use_sim_time is true): z_d starts with simulation time"
+        wanted = self.values["wait_for_subscribers"]
+        have = self.pub.get_subscription_count()
+        return f"{wanted} subscribers of {self.pub.topic_name} ({have} matched)" \
+            if have < wanted else None
 
     def _on_set_parameters(self, params: list[Parameter]):
         try:

@@ -27,8 +27,9 @@ from ..core.references import PointsTrajectory
 from ..mcap_io.cdr import (CdrError, JointStateEncoder, JointTrajectoryEncoder,
                             decode_joint_state, decode_joint_trajectory)
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
-                     DropCounter, accept, all_finite, clock_ns, declare_specs, diagnostic_array,
-                     guarded, match_names, overridable, parameter_updates, reject, run_node)
+                     DropCounter, WaitReport, accept, all_finite, clock_ns, declare_specs,
+                     diagnostic_array, guarded, match_names, overridable, parameter_updates,
+                     publisher_count, reject, run_node, sim_clock_missing)
 
 NODE_PARAMS = (
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
@@ -90,10 +91,11 @@ class SmcNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pub_effort = None
         self._make_effort_publisher(self._values["effort_topic"])
-        self.create_subscription(JointState, "state", self._on_state, overridable(LATEST_QOS),
-                                 raw=True, **opts)
-        self.create_subscription(JointTrajectory, "reference", self._on_reference,
-                                 overridable(CONTROL_QOS), raw=True, **opts)
+        self._state_sub = self.create_subscription(
+            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True, **opts)
+        self._reference_sub = self.create_subscription(
+            JointTrajectory, "reference", self._on_reference, overridable(CONTROL_QOS),
+            raw=True, **opts)
         self._ref_cdr: JointTrajectoryEncoder | None = None
         self._valid_sizes: np.ndarray | None = None
         self.state_drops = DropCounter(self, "state")
@@ -115,9 +117,23 @@ class SmcNode(Node):
         self._watchdog = self.create_timer(self._values["watchdog_period"], self._check_stale)
         self._diag_timer = self.create_timer(self._values["diagnostics_period"],
                                              self._publish_diagnostics)
+        WaitReport(self, self._waiting_for)
         self.get_logger().info(
             f"SMC for {kind}: outputs {list(self._output_names)}, actuators {self._actuators}, "
             f"switching {self.controller.gains.switching}, eta {self.controller.gains.eta_mode}")
+
+    def _waiting_for(self) -> str | None:
+        if self.mode != "waiting":
+            return None
+        missing = []
+        if sim_clock_missing(self):
+            missing.append("/clock (use_sim_time is true)")
+        if self._last_state_rx is None and not self.counts["states"]:
+            missing.append("a state on " + publisher_count(self, self._state_sub.topic_name))
+        if self._trajectory is None:
+            missing.append("a reference on " + publisher_count(self,
+                                                             self._reference_sub.topic_name))
+        return " and ".join(missing) or None
 
     # -- parameters -------------------------------------------------------------------------
     def _build(self, values: dict[str, Any]) -> SlidingModeController:

@@ -1,0 +1,94 @@
+"""What `ros2 launch nhsmc_ros nhsmc.launch.py` starts, decided without the launch package:
+the launch file, `nhsmc demo` and the tests share it.
+
+The plant owns time: with `use_sim_time:=true` it publishes `/clock` (publish_clock) and the
+other nodes run on it; the plant itself never waits for a `/clock`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .core.config import load_params_file
+
+LOOP_NODES = ("plant_node", "smc_node", "reference_node")
+
+
+def parse_bool(name: str, text: str | bool) -> bool:
+    """A launch argument's boolean ('true'/'false', as launch's conditions read them)."""
+    if isinstance(text, bool):
+        return text
+    value = str(text).strip().lower()
+    if value in ("true", "1", "yes", "on"):
+        return True
+    if value in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"{name}:={text!r} is not true or false")
+
+
+@dataclass(frozen=True)
+class NodePlan:
+    """One node: executable (= node name), namespace, parameter file and overrides."""
+
+    executable: str
+    namespace: str
+    params_file: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def parameters(self) -> list[Any]:
+        """launch_ros.actions.Node's `parameters`: the file, then the overrides."""
+        return [self.params_file, self.overrides] if self.overrides else [self.params_file]
+
+    def ros_args(self, extra: dict[str, Any] | None = None) -> list[str]:
+        """The same as command-line arguments of the executable."""
+        args = ["--ros-args"]
+        if self.namespace:
+            args += ["-r", f"__ns:={self.namespace}"]
+        args += ["--params-file", self.params_file]
+        for name, value in {**self.overrides, **(extra or {})}.items():
+            args += ["-p", f"{name}:={_ros_value(value)}"]
+        return args
+
+
+def _ros_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_ros_value(v) if not isinstance(v, str) else repr(v)
+                              for v in value) + "]"
+    return str(value)
+
+
+def normalize_namespace(namespace: str) -> str:
+    ns = namespace.strip().strip("/")
+    if not ns:
+        return ""
+    parts = ns.split("/")
+    if not all(p and (p[0].isalpha() or p[0] == "_") and p.replace("_", "").isalnum()
+               for p in parts):
+        raise ValueError(f"namespace:={namespace!r} is not a valid ROS namespace")
+    return "/" + ns
+
+
+def launch_plan(params: str, use_sim_time: str | bool = False, record: str | bool = True,
+                output: str = "", namespace: str = "") -> list[NodePlan]:
+    """The nodes of the launch file; ValueError (which launch reports) for a parameter file
+    that is missing or unusable, or a bad argument."""
+    path = Path(params).expanduser()
+    if not path.is_file():
+        raise ValueError(f"params:={params}: no such file")
+    load_params_file(path)
+    sim = parse_bool("use_sim_time", use_sim_time)
+    ns = normalize_namespace(namespace)
+    plans = [NodePlan("plant_node", ns, str(path), {"publish_clock": True} if sim else {})]
+    plans += [NodePlan(name, ns, str(path), {"use_sim_time": True} if sim else {})
+              for name in LOOP_NODES[1:]]
+    if parse_bool("record", record):
+        rec = {"use_sim_time": True} if sim else {}
+        if output:
+            rec["output"] = output
+        plans.insert(0, NodePlan("recorder", ns, str(path), rec))
+    return plans

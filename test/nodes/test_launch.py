@@ -1,0 +1,76 @@
+"""The launch file's plan run as real processes: sim time, namespaces, and what a waiting node
+says."""
+
+from __future__ import annotations
+
+import time
+
+from rosbag_tools import read_decoded, stamp_ns
+from test_loop import paper_params
+
+from nhsmc_ros.launch_plan import launch_plan
+from nhsmc_ros.resources import package_file
+
+STARTED = {"recorder": "recording", "plant_node": "plant ", "smc_node": "SMC for",
+           "reference_node": "reference "}
+
+
+def start_plan(group, plans, name_prefix="", extra=None):
+    procs = []
+    for p in plans:
+        name = name_prefix + p.executable
+        procs.append(group.start_module(name, f"nhsmc_ros.nodes.{p.executable}",
+                                        p.ros_args((extra or {}).get(p.executable))))
+    for proc, p in zip(procs, plans):
+        assert proc.wait_for_log(STARTED[p.executable], 30.0), proc.log()
+    return procs
+
+
+def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
+    out = tmp_path / "sim.mcap"
+    plans = launch_plan(paper_params(), use_sim_time="true", output=str(out))
+    plant = next(p for p in plans if p.executable == "plant_node")
+    assert "use_sim_time" not in plant.overrides and plant.overrides["publish_clock"] is True
+    assert all(p.overrides.get("use_sim_time") is True for p in plans if p is not plant)
+    # a user who sets use_sim_time on every node, the plant too, gets the same loop
+    start_plan(group, plans, extra={"plant_node": {"use_sim_time": True}})
+    smc = group.procs["smc_node"]
+    assert smc.wait_for_log("tracking", 30.0), smc.log() + group.procs["plant_node"].log()
+    time.sleep(3.0)
+    codes = group.stop(["reference_node", "smc_node", "plant_node"])
+    codes.update(group.stop(["recorder"], timeout=10.0))
+    assert all(c == 0 for c in codes.values()), codes
+    msgs = read_decoded(out, ["/state", "/clock", "/smc_state"])
+    states = [(t, m) for topic, t, m in msgs if topic == "/state"]
+    assert len(states) > 1000
+    assert stamp_ns(states[0][1]) < 1e9  # simulation time starts at 0, not the epoch
+    assert all(t < 1e12 for t, _ in states)  # the recorder's log time is the /clock too
+    assert any(topic == "/clock" for topic, _, _ in msgs)
+    sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
+    assert max(abs(v) for m in sliding[-500:] for v in m.position[:2]) < 0.05
+
+
+def test_waiting_nodes_say_what_they_wait_for(group):
+    ros = ["--ros-args", "--params-file", paper_params()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                               [*ros, "-r", "__ns:=/elsewhere", "-p", "use_sim_time:=true"])
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-r", "__ns:=/other", "-p", "wait_for_subscribers:=1"])
+    assert smc.wait_for_log("waiting", 20.0), smc.log()
+    assert plant.wait_for_log("waiting", 20.0), plant.log()
+    assert ref.wait_for_log("waiting", 20.0), ref.log()
+    assert "for a state on /state (0 publishers) and a reference on /reference (0 " \
+        "publishers)" in smc.log(), smc.log()
+    assert "for /clock (use_sim_time is true and this plant does not publish it" in plant.log()
+    assert "for 1 subscribers of /other/reference (0 matched)" in ref.log(), ref.log()
+    group.stop()
+
+
+def test_launch_plan_refuses_a_missing_parameter_file(tmp_path):
+    import pytest
+
+    with pytest.raises(ValueError, match="no such file"):
+        launch_plan(str(tmp_path / "missing.yaml"))
+    with pytest.raises(ValueError, match="not true or false"):
+        launch_plan(str(package_file("config/paper.yaml")), use_sim_time="ture")

@@ -1,13 +1,14 @@
 # The differential-drive robot with wheel angles (q = [x, y, theta, phi_r, phi_l], 3 constraints),
 # outputs z = [phi_r, phi_l] (the wheel angles, as Sarkar, Yun and Kumar). Same law (14).
-plant_node:
+# `/**/<node>` matches the node in any namespace (ros2 run ... -r __ns:=/robot1).
+/**/plant_node:
   ros__parameters:
     system: {type: diffdrive}
     rate: 1000.0
     odom_rate: 50.0
     plant: {disturbance: {type: paper}}
 
-reference_node:
+/**/reference_node:
   ros__parameters:
     system: {type: diffdrive}
     rate: 50.0
@@ -18,7 +19,7 @@ reference_node:
       amplitude: [6.0, 3.0]
       frequency: [0.25, 0.25]
 
-smc_node:
+/**/smc_node:
   ros__parameters:
     system: {type: diffdrive}
     controller:

@@ -1,7 +1,8 @@
 # Section IV of the paper: the wheeled mobile robot, z = [y, theta], z_d = [2 sin 2t, 2t],
 # m = I = 0.5, L = P = 1, d = [0, sin t, cos t], Lambda = 4I, K = 10I, K_d = 2I, eta = 5.
 # eps(t) = eps0 exp(-eps_decay t) (the paper leaves it open; NOTES.md). SI units throughout.
-plant_node:
+# `/**/<node>` matches the node in any namespace (ros2 run ... -r __ns:=/robot1).
+/**/plant_node:
   ros__parameters:
     system: {type: wmr, mass: 0.5, inertia: 0.5, half_axle: 1.0, wheel_radius: 1.0}
     rate: 1000.0
@@ -16,7 +17,7 @@ plant_node:
       qd0: [0.0, 0.0, 0.0]
       disturbance: {type: paper}
 
-reference_node:
+/**/reference_node:
   ros__parameters:
     system: {type: wmr}
     rate: 50.0
@@ -24,7 +25,7 @@ reference_node:
     point_spacing: 0.02
     reference: {type: paper}
 
-smc_node:
+/**/smc_node:
   ros__parameters:
     system: {type: wmr, mass: 0.5, inertia: 0.5, half_axle: 1.0, wheel_radius: 1.0}
     controller:

@@ -1,8 +1,8 @@
 """Parameters of a scenario: one flat table of dotted names shared by the CLI and the ROS nodes.
 
 A YAML file may hold the names flat (`controller.k: [10, 10]`), nested
-(`controller: {k: [10, 10]}`), or as a ROS 2 parameter file (`smc_node: {ros__parameters: ...}`);
-in the last form `system.*` of a node whose name contains "plant" is the true plant
+(`controller: {k: [10, 10]}`), or as a ROS 2 parameter file (`/**/smc_node: {ros__parameters:
+...}`, any namespace); in the last form `system.*` of the plant_node section is the true plant
 (`plant.system.*`), so `nhsmc simulate --params config/paper.yaml` reads the nodes' own file.
 """
 
@@ -147,6 +147,12 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def node_of_section(key: str) -> str:
+    """The node name of a ROS parameter-file section: `/**/smc_node`, `/robot1/smc_node` and
+    `smc_node` all name smc_node (`/**` alone: every node)."""
+    return key.rstrip("/").rsplit("/", 1)[-1]
+
+
 def load_params_file(path: str | Path) -> dict[str, Any]:
     """Flat parameters from a YAML file (flat, nested, or a ROS 2 parameter file)."""
     path = Path(path)
@@ -162,12 +168,12 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path}: top level must be a mapping, got {type(data).__name__}")
     if any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
         merged: dict[str, Any] = {}
-        for node, section in data.items():
+        for key, section in data.items():
             if not (isinstance(section, Mapping) and isinstance(section.get("ros__parameters"),
                                                                  Mapping)):
                 continue
             params = flatten(section["ros__parameters"])
-            if "plant" in str(node):
+            if node_of_section(str(key)) == "plant_node":
                 params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
                           for k, v in params.items()}
             merged.update({k: v for k, v in params.items() if k in _ALL_NAMES or

@@ -74,3 +74,35 @@ def test_launch_plan_refuses_a_missing_parameter_file(tmp_path):
         launch_plan(str(tmp_path / "missing.yaml"))
     with pytest.raises(ValueError, match="not true or false"):
         launch_plan(str(package_file("config/paper.yaml")), use_sim_time="ture")
+
+
+def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_path):
+    out = tmp_path / "two.mcap"
+    diffdrive = str(package_file("config/diffdrive.yaml"))
+    robot1 = launch_plan(diffdrive, record=False, namespace="robot1")
+    robot2 = launch_plan(paper_params(), record=False, namespace="/robot2/")
+    assert {p.namespace for p in robot1} == {"/robot1"}
+    assert {p.namespace for p in robot2} == {"/robot2"}
+    topics = "[" + ",".join(f"'/robot{i}/{t}'" for i in (1, 2)
+                            for t in ("wheel_torques", "smc_state")) + "]"
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             ["--ros-args", "-p", f"output:={out}", "-p", f"topics:={topics}"])
+    assert rec.wait_for_log("recording", 30.0), rec.log()
+    start_plan(group, robot1, "robot1_")
+    start_plan(group, robot2, "robot2_")
+    assert "SMC for diffdrive" in group.procs["robot1_smc_node"].log()
+    assert "SMC for wmr" in group.procs["robot2_smc_node"].log()
+    for name in ("robot1_smc_node", "robot2_smc_node"):
+        assert group.procs[name].wait_for_log("tracking", 30.0), group.procs[name].log()
+    time.sleep(3.0)
+    codes = group.stop([n for n in group.procs if n != "recorder"])
+    codes.update(group.stop(["recorder"], timeout=10.0))
+    assert all(c == 0 for c in codes.values()), codes
+    msgs = read_decoded(out)
+    names = {topic: list(m.name) for topic, _, m in msgs if topic.endswith("wheel_torques")}
+    assert names == {"/robot1/wheel_torques": ["wheel_right", "wheel_left"],
+                     "/robot2/wheel_torques": ["wheel_1", "wheel_2"]}
+    for robot in ("robot1", "robot2"):
+        sliding = [m for topic, _, m in msgs if topic == f"/{robot}/smc_state"]
+        assert len(sliding) > 500
+        assert max(abs(v) for m in sliding[-300:] for v in m.position[:2]) < 0.1, robot

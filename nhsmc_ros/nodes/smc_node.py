@@ -111,6 +111,7 @@ class SmcNode(Node):
         self._last_ref_rx: int | None = None
         self._said_derived: set[tuple[bool, bool]] = set()
         self.mode = "waiting"
+        self._started = False  # tracking has begun: the first torque of law (14) went out
         self.counts = {"states": 0, "references": 0, "torques": 0, "zero_torques": 0,
                        "saturated": 0, "repeated_answers": 0}
         self._compute_us = 0.0
@@ -304,6 +305,7 @@ class SmcNode(Node):
             return True
         self._compute_us = (time.perf_counter() - t0) * 1e6
         self._enter("tracking")
+        self._started = True
         self._publish_torque(stamp, [float(v) for v in step.tau])
         if step.saturated:
             self.counts["saturated"] += 1
@@ -317,8 +319,11 @@ class SmcNode(Node):
             log = self.get_logger()
             if mode == "tracking":
                 log.info("tracking")
-            else:
+            elif self._started:
                 log.error(f"{mode.replace('_', ' ')}: publishing zero torque")
+            else:
+                log.warning(f"{mode.replace('_', ' ')} before tracking began: publishing "
+                            "nothing (the plant keeps holding)")
             self.mode = mode
 
     def _publish_torque(self, stamp: int, tau: list[float], answer: bool = True) -> None:
@@ -332,12 +337,16 @@ class SmcNode(Node):
             self.pub_effort.publish(Float64MultiArray(data=tau))
 
     def _publish_zero(self, stamp: int, answer: bool = True) -> None:
+        """Zero torque once tracking has begun; before, nothing (a torque would release a
+        holding plant with nothing to track)."""
+        if not self._started:
+            return
         self.counts["zero_torques"] += 1
         self._publish_torque(stamp, [0.0] * len(self._actuators), answer)
 
     def _check_stale(self) -> None:
         timeout = self._values["state_timeout"]
-        if timeout <= 0.0 or self._last_state_rx is None:
+        if timeout <= 0.0 or self._last_state_rx is None or not self._started:
             return
         now = self._now()
         if now - self._last_state_rx > timeout * 1e9:

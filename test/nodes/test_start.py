@@ -1,0 +1,42 @@
+"""Start-up: before tracking has begun nothing releases the plant's hold, and a one-point
+setpoint is held until it is replaced."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+from conftest import probe_cmd
+from rosbag_tools import read_decoded
+from test_loop import paper_params, start_reference
+
+
+def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
+    """The SMC's stale-state watchdog fires constantly here (0.5 ms timeout) while it waits
+    for a reference: it must not publish the zero torque that would start the plant."""
+    ros = ["--ros-args", "--params-file", paper_params()]
+    for start in range(3):
+        out = tmp_path / f"start{start}.mcap"
+        rec = group.start_module(f"recorder{start}", "nhsmc_ros.nodes.recorder", [
+            *ros, "-p", f"output:={out}",
+            "-p", "topics:=['/state','/wheel_torques','/reference']"])
+        plant = group.start_module(f"plant{start}", "nhsmc_ros.nodes.plant_node", ros)
+        smc = group.start_module(f"smc{start}", "nhsmc_ros.nodes.smc_node", [
+            *ros, "-p", "state_timeout:=0.0005", "-p", "watchdog_period:=0.001"])
+        for proc, needle in ((rec, "recording"), (plant, "plant "), (smc, "SMC for")):
+            assert proc.wait_for_log(needle, 30.0), proc.log()
+        assert smc.wait_for_log("waiting", 20.0), smc.log()
+        time.sleep(0.5)
+        ref = start_reference(group, f"reference{start}")
+        assert smc.wait_for_log("tracking", 20.0), smc.log()
+        time.sleep(1.0)
+        codes = group.stop([ref.name, smc.name, plant.name])
+        codes.update(group.stop([rec.name], timeout=10.0))
+        assert all(c == 0 for c in codes.values()), codes
+        msgs = read_decoded(out)
+        first_ref = min(t for topic, t, _ in msgs if topic == "/reference")
+        torques = [t for topic, t, _ in msgs if topic == "/wheel_torques"]
+        assert torques and min(torques) >= first_ref - 5_000_000, (start, min(torques) - first_ref)
+        held = [m for topic, t, m in msgs if topic == "/state" and t < min(torques)]
+        assert len(held) > 1000  # the plant published its initial state for > 1 s ...
+        assert all(not any(m.position) and not any(m.velocity) for m in held)  # ... unmoved

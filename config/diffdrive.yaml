@@ -33,4 +33,4 @@
       eps0: 2.0
       torque_limit: [20.0, 20.0]
     state_timeout: 0.05
-    reference_timeout: 0.5
+    reference_timeout: 1.5

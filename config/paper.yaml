@@ -42,5 +42,5 @@
       boundary_layer: 0.05
       torque_limit: [.inf, .inf]
     state_timeout: 0.05
-    reference_timeout: 0.5
+    reference_timeout: 1.5
     effort_topic: ""

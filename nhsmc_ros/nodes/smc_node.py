@@ -34,8 +34,9 @@ from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_Q
 NODE_PARAMS = (
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
               min_value=0.0),
-    ParamSpec("reference_timeout", 1.5, "s without a reference message before zero torque "
-              "(0 = hold the last one forever)", min_value=0.0),
+    ParamSpec("reference_timeout", 1.5, "s past the last point of a multi-point reference "
+              "(a streamed trajectory that ran out) before zero torque; a one-point setpoint "
+              "is held until replaced (0 = hold every reference's last point)", min_value=0.0),
     ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
               min_value=0.0),
     ParamSpec("reference_wait", False, "lockstep: answer a state past the end of the current "
@@ -285,13 +286,14 @@ class SmcNode(Node):
                 self._pending = (stamp, rx, q, qd)
                 return True
             return False
-        ref_timeout = self._values["reference_timeout"]
-        if ref_timeout > 0.0 and rx - (self._last_ref_rx or 0) > ref_timeout * 1e9:
-            self._enter("stale_reference")
-            self._publish_zero(stamp)
-            return True
         t0 = time.perf_counter()
         t = (stamp - self._origin_ns) * 1e-9  # type: ignore[operator]
+        ref_timeout = self._values["reference_timeout"]
+        end = self._trajectory.t[-1]
+        if ref_timeout > 0.0 and len(self._trajectory.t) > 1 and t > end + ref_timeout:
+            self._enter("stale_reference")  # a streamed trajectory ran out
+            self._publish_zero(stamp)
+            return True
         if self._values["reference_wait"] and len(self._trajectory.t) > 1 and (
                 t > self._trajectory.t[-1]):
             self._pending = (stamp, rx, q, qd)

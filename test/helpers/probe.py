@@ -198,10 +198,14 @@ def main() -> int:
             pub = node.create_publisher(JointTrajectory, "reference", 10)
             msg = JointTrajectory(joint_names=["y", "theta"])
             msg.points = [JointTrajectoryPoint(positions=[1.0, 0.5])]
+            end = time.monotonic() + 10.0
+            while pub.get_subscription_count() < 1 and time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 pub.publish(msg)
                 time.sleep(0.5)
+            time.sleep(0.5)  # a reliable sample sent just before exiting may not be delivered
             print(json.dumps({"sent": True}))
         elif cmd == "qos":  # the reliability offered on each topic by its publishers
             end = time.monotonic() + 10.0

@@ -30,6 +30,20 @@ def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
     assert max(final_errors(out)) < 0.02  # y -> 1.0, theta -> 0.5
+    assert "stale reference" not in group.procs["smc_node"].log()
+
+
+def test_a_setpoint_sent_once_is_held_until_replaced(group, tmp_path, ros_env):
+    out = tmp_path / "once.mcap"
+    start_loop(group, out, reference=False)
+    proc = subprocess.run(probe_cmd("setpoint", "0.1"), capture_output=True, text=True,
+                          timeout=60, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    time.sleep(4.0)  # well past reference_timeout (1.5 s)
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    assert "stale reference" not in group.procs["smc_node"].log()
+    assert max(final_errors(out)) < 0.02
 
 
 def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):

@@ -84,7 +84,7 @@ def test_reference_loss_gives_zero_torque_then_tracking_resumes(group, tmp_path)
     time.sleep(2.0)
     t_kill = time.time_ns()
     group.kill("reference_node")
-    time.sleep(1.5)
+    time.sleep(2.0)  # its last window reaches 0.5 s ahead: stale 0.8 s after the kill
     t_restart = time.time_ns()
     start_reference(group, "reference_node_2")
     time.sleep(3.5)
@@ -93,7 +93,7 @@ def test_reference_loss_gives_zero_torque_then_tracking_resumes(group, tmp_path)
     msgs = read_decoded(out, ["/wheel_torques", "/smc_state", "/diagnostics"])
     torques = [(t, m) for topic, t, m in msgs if topic == "/wheel_torques"]
     assert torques
-    stale = [m for t, m in torques if t_kill + 0.45e9 < t < t_restart]
+    stale = [m for t, m in torques if t_kill + 0.95e9 < t < t_restart]
     assert len(stale) > 100
     assert all(list(m.effort) == [0.0, 0.0] for m in stale)
     resumed = [m for t, m in torques if t > t_restart + 1.0e9]

@@ -20,7 +20,7 @@ $(VENV)/.installed: setup.py setup.cfg package.xml
 	@touch $@
 
 demo: $(VENV)/.installed
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(VENV)/bin/nhsmc demo --duration 10 --out demo.mcap
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(VENV)/bin/nhsmc demo --duration 10 --out demo.mcap --overwrite
 
 simulate: $(VENV)/.installed
 	$(VENV)/bin/nhsmc simulate --plot figures.png
@@ -33,7 +33,7 @@ bench: $(VENV)/.installed
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-43} $(PY) benchmarks/bench_mcap.py
 
 bag: $(VENV)/.installed
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-44} $(VENV)/bin/nhsmc demo --duration 10 --out bags/paper_demo.mcap
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-44} $(VENV)/bin/nhsmc demo --duration 10 --out bags/paper_demo.mcap --overwrite
 
 clean:
 	rm -rf $(VENV) .ros_log build install log

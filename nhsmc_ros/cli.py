@@ -104,6 +104,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     params = Path(args.params) if args.params else package_file("config/paper.yaml")
     load_params_file(params)
     out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise UsageError(f"nhsmc demo: {out} exists: refusing to overwrite it (--overwrite)")
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix="nhsmc_demo_"))
     env = ros_environment(log_dir=log_dir / "ros")
     ros = ["--ros-args", "--params-file", str(params)]
@@ -114,9 +116,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
                   "-p", "clock_period:=0.02"] if args.lockstep else []
     with ProcessGroup(log_dir, env) as group:
         topics = "[" + ",".join(f"'{t}'" for t in LOOP_TOPICS) + "]"
+        overwrite = f"overwrite:={str(args.overwrite).lower()}"
         recorder = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                                       [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}",
-                                       *sim])
+                                       "-p", overwrite, *sim])
         steps = [(recorder, "recording")]
         steps.append((group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
                                          [*ros, *plant_args]), "plant "))
@@ -266,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="the closed loop over ROS 2 (separate processes), recorded")
     demo.add_argument("--duration", type=float, default=10.0, metavar="S")
     demo.add_argument("--out", default="demo.mcap", metavar="FILE.mcap")
+    demo.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     demo.add_argument("--params", metavar="FILE.yaml", help="ROS parameter file of the nodes")
     demo.add_argument("--log-dir", metavar="DIR")
     demo.add_argument("--lockstep", action="store_true",

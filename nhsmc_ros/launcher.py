@@ -66,14 +66,16 @@ class ProcessGroup:
         self.env = dict(env)
         self.procs: dict[str, NodeProcess] = {}
 
-    def start_module(self, name: str, module: str, args: Sequence[str] = ()) -> NodeProcess:
-        return self.start(name, [sys.executable, "-m", module, *args])
+    def start_module(self, name: str, module: str, args: Sequence[str] = (),
+                     cwd: str | Path | None = None) -> NodeProcess:
+        return self.start(name, [sys.executable, "-m", module, *args], cwd)
 
-    def start(self, name: str, argv: Sequence[str]) -> NodeProcess:
+    def start(self, name: str, argv: Sequence[str], cwd: str | Path | None = None
+              ) -> NodeProcess:
         log_path = self.log_dir / f"{name}.log"
         fh = open(log_path, "ab")
         popen = subprocess.Popen(list(argv), stdout=fh, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, env=self.env,
+                                 stdin=subprocess.DEVNULL, env=self.env, cwd=cwd,
                                  start_new_session=True)
         fh.close()
         proc = NodeProcess(name, popen, log_path)

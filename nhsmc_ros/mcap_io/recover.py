@@ -26,7 +26,7 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, int]:
     pending: dict[int, Channel] = {}
     counts = {"messages": 0, "channels": 0, "metadata": 0}
     had_bag_metadata = False
-    out = BagWriter(dst)
+    out = BagWriter(dst, overwrite=True)
     for record in stream_records(src):
         if isinstance(record, Schema):
             schemas[record.id] = record

@@ -18,6 +18,7 @@ from typing import Any, Iterable
 import yaml
 import zstandard
 
+from .errors import BagError
 from .msgdefs import message_definition, qos_yaml, type_hash
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -55,12 +56,17 @@ class BagWriter:
     flushed is readable after a crash by a streaming reader (`nhsmc recover`)."""
 
     def __init__(self, path: str | Path, compression: str = "zstd",
-                 chunk_size: int = 4 * 1024 * 1024) -> None:
+                 chunk_size: int = 4 * 1024 * 1024, overwrite: bool = False) -> None:
+        """BagError if `path` exists and not `overwrite` (checked and created atomically)."""
         if compression not in ("zstd", "none"):
             raise ValueError(f"compression must be zstd or none, got {compression!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
+        try:
+            self._file = open(self.path, "wb" if overwrite else "xb")
+        except FileExistsError:
+            raise BagError(f"{self.path} exists: refusing to overwrite it (set overwrite, or "
+                           "choose another output)") from None
         self._compression = "" if compression == "none" else "zstd"
         self._zstd = zstandard.ZstdCompressor(level=3) if self._compression else None
         self._chunk_size = chunk_size

@@ -25,7 +25,9 @@ from ..mcap_io.writer import BagWriter
 from .common import clock_ns, declare_specs, run_node
 
 NODE_PARAMS = (
-    ParamSpec("output", "recording.mcap", "MCAP file to write"),
+    ParamSpec("output", "", "MCAP file to write ('' = nhsmc_<date>-<time>.mcap, as rosbag2 "
+              "names its bags)"),
+    ParamSpec("overwrite", False, "replace an existing output file (else it is refused)"),
     ParamSpec("flush_period", 0.1, "s between flushes to disk (bounds loss on a crash)",
               min_value=0.001),
     ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
@@ -66,6 +68,11 @@ def message_class(type_name: str) -> type:
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
+def default_output_name(now: float | None = None) -> str:
+    """nhsmc_YYYY_MM_DD-HH_MM_SS.mcap in local time (rosbag2: rosbag2_YYYY_MM_DD-HH_MM_SS)."""
+    return time.strftime("nhsmc_%Y_%m_%d-%H_%M_%S.mcap", time.localtime(now))
+
+
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
@@ -73,7 +80,9 @@ class Recorder(Node):
         self._wanted = self._topic_list("topics", [], "topics to record (empty = all)")
         self._exclude = self._topic_list("exclude", ["/parameter_events"],
                                          "topics never recorded")
-        self.bag = BagWriter(self.values["output"], self.values["compression"])
+        output = self.values["output"] or default_output_name()
+        self.bag = BagWriter(output, self.values["compression"],
+                             overwrite=self.values["overwrite"])
         self._subs: dict[str, Any] = {}
         self._failed: set[str] = set()
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # also under use_sim_time
@@ -82,7 +91,7 @@ class Recorder(Node):
         self._discover()
         self.get_logger().info(
             f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
-            f"{self.values['output']}")
+            f"{self.bag.path}")
 
     def _topic_list(self, name: str, default: list[str], description: str) -> set[str]:
         value = self.declare_parameter(

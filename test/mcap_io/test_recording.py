@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -224,3 +225,39 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
     diff = np.array([np.abs(np.subtract(original[k], replayed[k])).max() for k in common])
     scale = np.array([np.abs(original[k]).max() for k in common]) + 1.0
     assert np.mean(diff <= 1e-9 * scale) > 0.99, np.sort(diff)[-10:]
+
+
+def test_recorder_names_its_file_by_time_and_never_overwrites(tmp_path, group):
+    work = tmp_path / "work"
+    work.mkdir()
+    ros = ["--ros-args", "-p", "topics:=['/state']"]
+    rec = group.start_module("rec1", "nhsmc_ros.nodes.recorder", ros, cwd=work)
+    assert rec.wait_for_log("recording", 30), rec.log()
+    assert group.stop(["rec1"], timeout=10)["rec1"] == 0
+    made = list(work.glob("nhsmc_*.mcap"))
+    assert len(made) == 1 and re.fullmatch(r"nhsmc_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d\.mcap",
+                                           made[0].name), made
+    existing = work / "keep.mcap"
+    existing.write_bytes(b"an earlier recording")
+    rec = group.start_module("rec2", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", "output:=keep.mcap"], cwd=work)
+    rec.popen.wait(timeout=30)
+    assert rec.returncode == 1, rec.log()
+    assert "keep.mcap exists: refusing to overwrite it" in rec.log()
+    assert "Traceback" not in rec.log()
+    assert existing.read_bytes() == b"an earlier recording"
+    rec = group.start_module("rec3", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", "output:=keep.mcap", "-p", "overwrite:=true"], cwd=work)
+    assert rec.wait_for_log("recording", 30), rec.log()
+    assert group.stop(["rec3"], timeout=10)["rec3"] == 0
+    assert existing.read_bytes().startswith(b"\x89MCAP0\r\n")
+
+
+def test_demo_refuses_an_existing_output(tmp_path, ros_env):
+    out = tmp_path / "demo.mcap"
+    out.write_bytes(b"keep me")
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "1",
+                           "--out", str(out)], capture_output=True, text=True, timeout=60,
+                          env=ros_env)
+    assert proc.returncode == 2 and "refusing to overwrite" in proc.stderr, proc.stderr
+    assert out.read_bytes() == b"keep me"

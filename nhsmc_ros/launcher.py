@@ -3,6 +3,7 @@ stop by SIGINT with a timeout, then SIGTERM and SIGKILL to the whole group."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -76,7 +77,7 @@ class ProcessGroup:
         fh = open(log_path, "ab")
         popen = subprocess.Popen(list(argv), stdout=fh, stderr=subprocess.STDOUT,
                                  stdin=subprocess.DEVNULL, env=self.env, cwd=cwd,
-                                 start_new_session=True)
+                                 start_new_session=True, preexec_fn=_end_with_parent)
         fh.close()
         proc = NodeProcess(name, popen, log_path)
         self.procs[name] = proc
@@ -123,6 +124,19 @@ class ProcessGroup:
         alive = [n for n, p in self.procs.items() if p.popen.poll() is None]
         if alive:
             self.stop(alive, timeout=3.0)
+
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _end_with_parent() -> None:
+    """In the child before exec: SIGTERM (a clean stop) when the starting process dies, however
+    it dies (SIGKILL included), so no node outlives the demo or the test session."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
 
 
 def _signal_group(popen: subprocess.Popen, sig: int) -> None:

@@ -4,6 +4,7 @@ ROS_LOG_DIR in a temporary folder and a hard timeout (signalled as a process gro
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -13,6 +14,15 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("HOME", "/tmp")
 
 HELPERS = Path(__file__).parent / "helpers"
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+# SIGTERM ends the session like Ctrl-C: fixtures stop their processes; and a node started by
+# nhsmc_ros.launcher gets SIGTERM itself if this process dies any other way (SIGKILL)
+signal.signal(signal.SIGTERM, _interrupt)
 _counter = [0]
 
 

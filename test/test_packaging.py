@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -102,3 +103,19 @@ def test_executables_resolve_through_ament_index_like_ros2_run(install, ros_env)
         if proc.poll() is None:
             os.killpg(proc.pid, 9)
             proc.wait()
+
+
+def test_colcon_test_collects_every_test(install):
+    """`colcon test` runs pytest on the package: collection needs every test dependency,
+    which package.xml declares (test_dependencies.py checks the declaration)."""
+    base = install.parent
+    proc = subprocess.run([colcon(), "test", "--base-paths", str(base / "src"),
+                           "--build-base", str(base / "build"),
+                           "--install-base", str(base / "install"),
+                           "--event-handlers", "console_direct+",
+                           "--pytest-args", "--collect-only", "-q"],
+                          cwd=base, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "errors during collection" not in proc.stdout, proc.stdout
+    counted = [int(n) for n in re.findall(r"^(\d+) tests? collected", proc.stdout, re.M)]
+    assert counted and counted[0] > 100, proc.stdout[-2000:]

@@ -23,7 +23,7 @@ from .disturbances import Disturbance
 from .plant import METHODS
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
-from .systems import SYSTEMS, NonholonomicSystem, make_system
+from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system
 
 
 @dataclass(frozen=True)
@@ -264,9 +264,22 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
 
 
 def build_system(values: Mapping[str, Any], prefix: str = "system.") -> NonholonomicSystem:
+    """The system; a bad value is a ParameterError naming its parameter (`system.mass`)."""
     kind = values["system.type"]
     fields = {s.name[len(prefix):]: values[s.name] for s in system_param_specs(kind, prefix)}
-    return make_system(kind, **fields)
+    try:
+        return make_system(kind, **fields)
+    except ParameterError as exc:
+        raise exc.renamed(prefix) from None
+
+
+def build_controller_gains(values: Mapping[str, Any], system: NonholonomicSystem
+                           ) -> ControllerGains:
+    """Validated gains for `system`; a ParameterError names the parameter (`controller.k`)."""
+    try:
+        return build_gains(values).validated(system.p, system.r)
+    except ParameterError as exc:
+        raise exc.renamed("controller.") from None
 
 
 def build_gains(values: Mapping[str, Any]) -> ControllerGains:
@@ -320,7 +333,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
         if name.startswith("system.") and "plant." + name not in params:
             values["plant." + name] = values[name]
     truth = build_system(values, "plant.system.")
-    gains = build_gains(values).validated(model.p, model.r)
+    gains = build_controller_gains(values, model)
     q0, qd0 = initial_state(values, model.n)
     return Scenario(model, truth, gains, build_disturbance(values, model.n),
                     values["plant.method"], values["plant.substeps"], q0, qd0,

@@ -15,7 +15,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .systems import Array, NonholonomicSystem, WheeledMobileRobot
+from .systems import Array, NonholonomicSystem, ParameterError, WheeledMobileRobot
 
 SWITCHING = ("sign", "saturation", "tanh")
 ETA_MODES = ("constant", "lemma1")
@@ -49,15 +49,15 @@ def as_gain_matrix(value, p: int, name: str) -> Array:
     elif arr.size == p * p:
         mat = arr.reshape(p, p)
     else:
-        raise ValueError(f"{name} needs 1, {p} (diagonal) or {p * p} (row-major) values, "
-                         f"got {arr.size}")
+        raise ParameterError(name, f"needs 1 (times the identity), {p} (diagonal) or {p * p} "
+                             f"(row-major) values, got {arr.size}")
     if not np.all(np.isfinite(mat)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise ParameterError(name, f"must be finite, got {arr.tolist()}")
     if not np.allclose(mat, mat.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(mat).max())):
-        raise ValueError(f"{name} must be symmetric, got {mat.tolist()}")
+        raise ParameterError(name, f"must be symmetric, got {mat.tolist()}")
     eig = np.linalg.eigvalsh(mat)
     if eig.min() <= 0.0:
-        raise ValueError(f"{name} must be positive definite (eigenvalues {eig.tolist()})")
+        raise ParameterError(name, f"must be positive definite (eigenvalues {eig.tolist()})")
     return mat
 
 
@@ -80,36 +80,42 @@ class ControllerGains:
 
     def validated(self, p: int, r: int) -> "ControllerGains":
         """Checked copy with gains as p x p matrices and torque limits as r values."""
-        lam = as_gain_matrix(self.lambda_, p, "lambda_")
+        lam = as_gain_matrix(self.lambda_, p, "lambda")
         k = as_gain_matrix(self.k, p, "k")
         k_d = as_gain_matrix(self.k_d, p, "k_d")
         if self.eta_mode not in ETA_MODES:
-            raise ValueError(f"eta_mode must be one of {ETA_MODES}, got {self.eta_mode!r}")
+            raise ParameterError("eta_mode", f"must be one of {ETA_MODES}, got {self.eta_mode!r}")
         _finite_nonneg("eta", self.eta)
         bbar = tuple(float(b) for b in self.bbar)
         if len(bbar) != 4:
-            raise ValueError(f"bbar needs 4 values (bbar1..bbar4 of Lemma 1), got {len(bbar)}")
-        for i, b in enumerate(bbar, 1):
-            _finite_nonneg(f"bbar{i}", b)
+            raise ParameterError("bbar", f"needs 4 values (bbar1..bbar4 of Lemma 1), got "
+                                 f"{len(bbar)}")
+        for b in bbar:
+            _finite_nonneg("bbar", b)
         if self.eps_mode not in EPS_MODES:
-            raise ValueError(f"eps_mode must be one of {EPS_MODES}, got {self.eps_mode!r}")
+            raise ParameterError("eps_mode", f"must be one of {EPS_MODES}, got {self.eps_mode!r}")
         if not (math.isfinite(self.eps0) and self.eps0 > 0.0):
-            raise ValueError(f"eps0 must be positive and finite (law (14)), got {self.eps0!r}")
+            raise ParameterError("eps0", f"must be positive and finite (law (14)), got "
+                                 f"{self.eps0!r}")
         _finite_nonneg("eps_decay", self.eps_decay)
         if self.eps_mode == "exponential" and self.eps_decay <= 0.0:
-            raise ValueError("eps_decay must be > 0 for an exponential eps (finite integral)")
+            raise ParameterError("eps_decay", "must be > 0 for an exponential eps (finite "
+                                 "integral)")
         if self.switching not in SWITCHING:
-            raise ValueError(f"switching must be one of {SWITCHING}, got {self.switching!r}")
+            raise ParameterError("switching", f"must be one of {SWITCHING}, got "
+                                 f"{self.switching!r}")
         if self.switching != "sign" and not (math.isfinite(self.boundary_layer)
                                              and self.boundary_layer > 0.0):
-            raise ValueError(f"boundary_layer must be positive, got {self.boundary_layer!r}")
+            raise ParameterError("boundary_layer", f"must be positive, got "
+                                 f"{self.boundary_layer!r}")
         limit = np.asarray(self.torque_limit, dtype=float).ravel()
         if limit.size == 1:
             limit = np.full(r, limit[0])
         if limit.size != r:
-            raise ValueError(f"torque_limit needs 1 or {r} values, got {limit.size}")
+            raise ParameterError("torque_limit", f"needs 1 or {r} values, got {limit.size}")
         if np.any(np.isnan(limit)) or np.any(limit <= 0.0):
-            raise ValueError(f"torque_limit must be positive (inf = none), got {limit.tolist()}")
+            raise ParameterError("torque_limit", f"must be positive (inf = none), got "
+                                 f"{limit.tolist()}")
         return ControllerGains(lam, k, k_d, self.eta_mode, float(self.eta), bbar,  # type: ignore[arg-type]
                                self.eps_mode, float(self.eps0), float(self.eps_decay),
                                self.switching, float(self.boundary_layer), limit)
@@ -117,7 +123,7 @@ class ControllerGains:
 
 def _finite_nonneg(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        raise ParameterError(name, f"must be a finite number >= 0, got {value!r}")
 
 
 class SlidingModeController:

@@ -16,6 +16,18 @@ import numpy as np
 Array = np.ndarray
 
 
+class ParameterError(ValueError):
+    """A bad parameter value: `name` is the parameter (as the caller knows it), `problem` what
+    is wrong with it."""
+
+    def __init__(self, name: str, problem: str) -> None:
+        super().__init__(f"{name} {problem}")
+        self.name, self.problem = name, problem
+
+    def renamed(self, prefix: str) -> "ParameterError":
+        return ParameterError(prefix + self.name, self.problem)
+
+
 class NonholonomicSystem(ABC):
     """Interface of the general class: M q'' + C q' + G + d = E tau + A^T lambda, A q' = 0."""
 
@@ -236,7 +248,7 @@ class DifferentialDriveRobot(NonholonomicSystem):
              "half_axle", "wheel_radius"),
         )
         if not math.isfinite(self.com_offset):
-            raise ValueError("com_offset must be finite")
+            raise ParameterError("com_offset", "must be finite")
 
     @property
     def total_mass(self) -> float:
@@ -319,8 +331,7 @@ def _require_positive(obj: object, fields: tuple[str, ...]) -> None:
     for field in fields:
         value = getattr(obj, field)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{type(obj).__name__}.{field} must be a positive finite number, "
-                             f"got {value!r}")
+            raise ParameterError(field, f"must be a positive finite number, got {value!r}")
 
 
 SYSTEMS: dict[str, type[NonholonomicSystem]] = {

@@ -323,8 +323,16 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     runs it instead of spinning (the player, the lockstep plant).
     """
     tighten_timer_slack()
-    rclpy.init(args=argv if argv is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    args = list(argv if argv is not None else sys.argv)
+    problem = ros_args_problem(args)
+    if problem is not None:
+        print(f"[FATAL] {problem}", file=sys.stderr, flush=True)
+        return 2
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad ROS arguments or file
+        print(f"[FATAL] invalid ROS arguments {args[1:]}: {exc}", file=sys.stderr, flush=True)
+        return 2
     stop = {"flag": False}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -375,6 +383,17 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def ros_args_problem(args: Sequence[str]) -> str | None:
+    """A `--params-file` that is not a readable file (rcl would fail without naming it)."""
+    for flag, value in zip(args, args[1:]):
+        if flag == "--params-file":
+            if not os.path.isfile(value):
+                return f"parameter file {value}: no such file"
+            if not os.access(value, os.R_OK):
+                return f"parameter file {value}: not readable"
+    return None
 
 
 TEARDOWN_LIMIT_S = 3.0

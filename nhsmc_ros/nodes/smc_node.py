@@ -20,8 +20,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_gains, build_system,
-                           resolve, system_param_specs)
+from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_controller_gains,
+                           build_system, resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
 from ..mcap_io.cdr import (CdrError, JointStateEncoder, JointTrajectoryEncoder,
@@ -139,7 +139,8 @@ class SmcNode(Node):
 
     # -- parameters -------------------------------------------------------------------------
     def _build(self, values: dict[str, Any]) -> SlidingModeController:
-        return SlidingModeController(build_system(values), build_gains(values))
+        system = build_system(values)
+        return SlidingModeController(system, build_controller_gains(values, system))
 
     def _on_set_parameters(self, params: list[Parameter]):
         try:

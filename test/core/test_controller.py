@@ -54,7 +54,7 @@ def test_gains_validation_gives_clear_errors():
     robot = WheeledMobileRobot()
     for bad, match in [
         (dict(k=[10.0, -1.0]), "k must be positive definite"),
-        (dict(lambda_=[1.0, 2.0, 3.0]), "lambda_ needs"),
+        (dict(lambda_=[1.0, 2.0, 3.0]), "lambda needs"),
         (dict(k_d=[1.0, 5.0, 0.0, 1.0]), "k_d must be symmetric"),
         (dict(k=[1.0, float("nan")]), "k must be finite"),
         (dict(eps0=0.0), "eps0"),

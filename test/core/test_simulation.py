@@ -116,7 +116,14 @@ plant_node:
     ({"plant.substeps": 0.5}, "must be an integer"),
     ({"system.type": "boat"}, "unknown system"),
     ({"plant.q0": [0.0, 1.0]}, "plant.q0"),
-    ({"controller.k": [1.0, -1.0]}, "positive definite"),
+    ({"controller.k": [1.0, -1.0]}, "^controller.k must be positive definite"),
+    ({"controller.lambda": [1.0, 2.0, 3.0]}, "^controller.lambda needs 1 "),
+    ({"controller.k_d": [1.0, 5.0, 0.0, 1.0]}, "^controller.k_d must be symmetric"),
+    ({"controller.eps_decay": 0.0}, "^controller.eps_decay must be > 0"),
+    ({"controller.bbar": [0.0, 1.0]}, "^controller.bbar needs 4 values"),
+    ({"controller.torque_limit": [1.0, 2.0, 3.0]}, "^controller.torque_limit needs 1 or 2"),
+    ({"system.mass": -1.0}, "^system.mass must be a positive finite number"),
+    ({"plant.system.inertia": 0.0}, "^plant.system.inertia must be a positive"),
 ])
 def test_bad_parameters_rejected_with_reason(params, match):
     with pytest.raises(ValueError, match=match):

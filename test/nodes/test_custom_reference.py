@@ -57,7 +57,8 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     time.sleep(3.0)
     assert pub.returncode is None, pub.log()
     codes = stop_loop(group)
-    assert all(c == 0 for n, c in codes.items() if n != "my_reference"), codes
+    assert all(c == 0 for c in codes.values()), codes  # Ctrl-C ends the snippet cleanly too
+    assert "Traceback" not in pub.log(), pub.log()
     logs = group.procs["smc_node"].log()
     assert "tracking" in logs
     assert max(final_errors(out)) < 0.02

@@ -106,3 +106,16 @@ def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_p
         sliding = [m for topic, _, m in msgs if topic == f"/{robot}/smc_state"]
         assert len(sliding) > 500
         assert max(abs(v) for m in sliding[-300:] for v in m.position[:2]) < 0.1, robot
+
+
+def test_a_node_refuses_a_missing_or_broken_parameter_file(group, tmp_path):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("a: [\n")
+    for name, path, says in (("missing", tmp_path / "missing.yaml", "no such file"),
+                             ("broken", broken, "Couldn't parse params file")):
+        proc = group.start_module(name, "nhsmc_ros.nodes.smc_node",
+                                  ["--ros-args", "--params-file", str(path)])
+        proc.popen.wait(timeout=30)
+        assert proc.returncode == 2, proc.log()
+        assert "[FATAL]" in proc.log() and says in proc.log() and str(path) in proc.log()
+        assert "Traceback" not in proc.log()

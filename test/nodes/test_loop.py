@@ -155,7 +155,8 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
         return json.loads(proc.stdout.strip().splitlines()[-1])
 
     bad = set_param("controller.k", [-1.0, 10.0])
-    assert not bad["successful"] and "positive definite" in bad["reason"]
+    assert not bad["successful"] and bad["reason"].startswith(
+        "controller.k must be positive definite"), bad
     assert bad["value"] == [10.0, 10.0]
     assert not set_param("controller.switching", "bang")["successful"]
     assert not set_param("controller.eta", float("nan"))["successful"]

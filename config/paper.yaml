@@ -1,6 +1,6 @@
 # Section IV of the paper: the wheeled mobile robot, z = [y, theta], z_d = [2 sin 2t, 2t],
 # m = I = 0.5, L = P = 1, d = [0, sin t, cos t], Lambda = 4I, K = 10I, K_d = 2I, eta = 5.
-# eps(t) = eps0 exp(-eps_decay t) (the paper leaves it open; NOTES.md). SI units throughout.
+# eps(t) = eps0 exp(-eps_decay t) (the paper leaves it open; docs/paper-notes.md). SI units throughout.
 # `/**/<node>` matches the node in any namespace (ros2 run ... -r __ns:=/robot1).
 /**/plant_node:
   ros__parameters:

@@ -123,7 +123,9 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
     units = {"mass": "kg", "inertia": "kg m^2", "wheel_mass": "kg", "wheel_inertia": "kg m^2",
              "wheel_inertia_diameter": "kg m^2", "half_axle": "m", "wheel_radius": "m",
              "com_offset": "m"}
-    return tuple(ParamSpec(prefix + f.name, float(f.default), f"{kind} {f.name} in {units[f.name]}")
+    docs = getattr(cls, "parameter_docs", {})
+    return tuple(ParamSpec(prefix + f.name, float(f.default),
+                           f"{kind}: {docs.get(f.name, f'{f.name} in {units[f.name]}')}")
                  for f in dataclasses.fields(cls))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -138,7 +139,7 @@ class WheeledMobileRobot(NonholonomicSystem):
 
     m x'' = lambda cos(theta) - (tau1 + tau2) sin(theta) / P, m y'' = lambda sin(theta) +
     (tau1 + tau2) cos(theta) / P, I theta'' = L (tau1 - tau2) / P; constraint
-    x' cos(theta) + y' sin(theta) = 0. R(q) is singular at theta = +-pi/2 (NOTES.md), so the
+    x' cos(theta) + y' sin(theta) = 0. R(q) is singular at theta = +-pi/2 (docs/paper-notes.md), so the
     plant integrates in S = [[-sin, 0], [cos, 0], [0, 1]] and tau uses the closed form of
     Ebar^-1, finite everywhere.
     """
@@ -199,7 +200,7 @@ class WheeledMobileRobot(NonholonomicSystem):
         return np.array([[1.0 / (P * c), 1.0 / (P * c)], [L / P, -L / P]])
 
     def solve_input(self, q: Array, u: Array) -> Array:
-        """Closed form of Ebar^-1 u, finite at theta = +-pi/2 (NOTES.md)."""
+        """Closed form of Ebar^-1 u, finite at theta = +-pi/2 (docs/paper-notes.md)."""
         a = 0.5 * self.wheel_radius * math.cos(q[2]) * u[0]
         b = 0.5 * self.wheel_radius / self.half_axle * u[1]
         return np.array([a + b, a - b])
@@ -237,6 +238,17 @@ class DifferentialDriveRobot(NonholonomicSystem):
     com_offset: float = 0.05
 
     name = "diffdrive"
+    parameter_docs: ClassVar[dict[str, str]] = {
+        "mass": "chassis mass in kg, without the wheels (the robot's is mass + 2 wheel_mass)",
+        "inertia": "chassis yaw inertia in kg m^2 about its own centre of mass, without the "
+                   "wheels",
+        "com_offset": "m from the axle midpoint forward to the chassis's centre of mass",
+        "wheel_mass": "mass of one wheel in kg",
+        "wheel_inertia": "inertia of one wheel about its axle in kg m^2",
+        "wheel_inertia_diameter": "inertia of one wheel about a diameter in kg m^2",
+        "half_axle": "half the distance between the wheels in m",
+        "wheel_radius": "wheel radius in m",
+    }
     coordinate_names = ("x", "y", "theta", "phi_r", "phi_l")
     output_names = ("phi_r", "phi_l")
     actuator_names = ("wheel_right", "wheel_left")

@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
-from ..core.metrics import LatencyHistogram
+from ..core.metrics import LatencyHistogram, LoopHealth
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
@@ -54,6 +54,11 @@ NODE_PARAMS = (
     ParamSpec("frame_id", "odom", "odometry frame (REP-105)"),
     ParamSpec("child_frame_id", "base_link", "body frame (REP-105)"),
     ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
+    ParamSpec("on_time_warn", 0.95, "warn (log and diagnostics) when fewer periods of a "
+              "diagnostics period are answered before the next tick (0 = off)", min_value=0.0,
+              max_value=1.0),
+    ParamSpec("latency_warn", 0.0, "warn when the p99 stamp-to-torque latency of a diagnostics "
+              "period exceeds this many s (0 = one integration period)", min_value=0.0),
 )
 
 
@@ -93,6 +98,9 @@ class PlantNode(Node):
         self._answered = False  # ... and whether its torque has arrived
         self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
         self._latency = LatencyHistogram()
+        self._health = LoopHealth(values["on_time_warn"], values["latency_warn"] or self._dt)
+        self._degraded: list[str] = []
+        self._degraded_said = 0.0
 
         opts = {"qos_overriding_options": QOS_OVERRIDES}
         self.pub_state = self.create_publisher(JointState, "state", overridable(STREAM_QOS),
@@ -175,6 +183,7 @@ class PlantNode(Node):
         elif stamp == self._awaiting and not self._answered:
             self._answered = True
             self._latency.add(rx - stamp)
+            self._health.add_latency(rx - stamp)
             self._step_ahead()
         self._last_cmd_rx = rx
         self.counts["commands"] += 1
@@ -271,6 +280,7 @@ class PlantNode(Node):
             if self._awaiting is not None:  # a period ends: was its state answered before?
                 self.counts["periods"] += int(due)
                 self.counts["answered_in_time"] += self._answered
+                self._health.add_periods(int(due), self._answered)
             self._advance(int(due))
             self._awaiting, self._answered = self._start_ns + self._t_ns, False
             self._publish_state(self._awaiting)
@@ -329,6 +339,21 @@ class PlantNode(Node):
                                   "holding": self._holding}
         values.update({f"torque_drop.{k}": v for k, v in sorted(self.drops.counts.items())})
         message = "holding for the first torque" if self._holding else "integrating"
+        degraded = self._health.close_window()
+        if degraded:
+            level = max(level, WARN)
+            message = "loop degraded: " + "; ".join(degraded)
+            values["loop_degraded"] = "; ".join(degraded)
+            now = time.monotonic()
+            if not self._degraded or now - self._degraded_said >= 10.0:
+                self._degraded_said = now
+                self.get_logger().warning(
+                    f"{message} over the last {self.values['diagnostics_period']:g} s: the "
+                    "controller's answers come late (CPU load? see the README on the CPU a "
+                    f"{self.values['rate']:g} Hz loop needs)")
+        elif self._degraded:
+            self.get_logger().info("loop healthy again")
+        self._degraded = degraded
         self.pub_diag.publish(diagnostic_array(self, level, message, values))
 
 

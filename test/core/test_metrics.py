@@ -24,3 +24,32 @@ def test_histogram_clamps_and_empty():
     hist.add(-5)
     hist.add(10**9)
     assert hist.counts[0] == 1 and hist.counts[-1] == 1 and hist.max_ns == 10**9
+
+
+def test_loop_health_judges_each_window_alone():
+    from nhsmc_ros.core.metrics import LoopHealth
+
+    health = LoopHealth(0.95, 0.001)
+    for _ in range(1000):
+        health.add_periods(1, True)
+        health.add_latency(400_000)
+    assert health.close_window() == []
+    for k in range(1000):
+        health.add_periods(1, k % 10 != 0)  # 90 % in time
+        health.add_latency(400_000 if k % 10 else 3_000_000)
+    problems = health.close_window()
+    assert len(problems) == 2
+    assert problems[0].startswith("90.0% of 1000 periods answered in time (< 95%)")
+    assert problems[1].startswith("p99 latency 3.00 ms (> 1.00 ms)")
+    assert health.close_window() == []  # an empty window judges nothing
+    health.add_periods(336, False)  # one stall of 336 periods
+    health.add_periods(664, True)
+    assert health.close_window() == ["0.1% of 1000 periods answered in time (< 95%)"]
+
+
+def test_loop_health_threshold_zero_share_is_off():
+    from nhsmc_ros.core.metrics import LoopHealth
+
+    health = LoopHealth(0.0, 1.0)
+    health.add_periods(100, False)
+    assert health.close_window() == []

@@ -177,3 +177,21 @@ def test_streams_are_best_effort_and_ros_qos_overrides_apply(group):
     assert json.loads(probe.stdout) == {"/state": ["reliable"], "/odom": ["best_effort"],
                                         "/wheel_torques": ["best_effort"],
                                         "/smc_state": ["best_effort"]}
+
+
+def test_a_degraded_loop_is_said_in_the_log_and_diagnostics(group, tmp_path):
+    """Thresholds no real loop meets (p99 latency under 1 us) stand in for a loaded machine."""
+    out = tmp_path / "degraded.mcap"
+    start_loop(group, out, plant_args=["-p", "latency_warn:=0.000001"])
+    plant = group.procs["plant_node"]
+    assert plant.wait_for_log("loop degraded", 30.0), plant.log()
+    assert "p99 latency" in plant.log()
+    time.sleep(1.5)
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    assert "CPU" in plant.log()
+    statuses = [s for _, _, m in read_decoded(out, ["/diagnostics"]) for s in m.status
+                if s.name.startswith("plant_node")]
+    degraded = [s for s in statuses if s.message.startswith("loop degraded")]
+    assert degraded and all(s.level in (1, b"\x01") for s in degraded)
+    assert any(kv.key == "loop_degraded" for kv in degraded[-1].values)

@@ -195,11 +195,12 @@ def main() -> int:
             print(json.dumps({"sent": len(specs)}))
         elif cmd == "setpoint":  # what the README's `ros2 topic pub --rate 2` line sends
             seconds = float(sys.argv[2])
+            subscribers = int(sys.argv[3]) if len(sys.argv) > 3 else 1
             pub = node.create_publisher(JointTrajectory, "reference", 10)
             msg = JointTrajectory(joint_names=["y", "theta"])
             msg.points = [JointTrajectoryPoint(positions=[1.0, 0.5])]
             end = time.monotonic() + 10.0
-            while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            while pub.get_subscription_count() < subscribers and time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.05)
             end = time.monotonic() + seconds
             while time.monotonic() < end:

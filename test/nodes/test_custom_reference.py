@@ -35,8 +35,8 @@ def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):
 
 def test_a_setpoint_sent_once_is_held_until_replaced(group, tmp_path, ros_env):
     out = tmp_path / "once.mcap"
-    start_loop(group, out, reference=False)
-    proc = subprocess.run(probe_cmd("setpoint", "0.1"), capture_output=True, text=True,
+    start_loop(group, out, reference=False)  # sent once the SMC and the recorder listen
+    proc = subprocess.run(probe_cmd("setpoint", "0.1", "2"), capture_output=True, text=True,
                           timeout=60, env=ros_env)
     assert proc.returncode == 0, proc.stderr
     time.sleep(4.0)  # well past reference_timeout (1.5 s)

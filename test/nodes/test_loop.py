@@ -10,7 +10,7 @@ import time
 
 
 from conftest import probe_cmd
-from rosbag_tools import read_decoded
+from rosbag_tools import read_decoded, stamp_ns
 
 def paper_params():
     from nhsmc_ros.resources import package_file
@@ -99,7 +99,8 @@ def test_reference_loss_gives_zero_torque_then_tracking_resumes(group, tmp_path)
     resumed = [m for t, m in torques if t > t_restart + 1.0e9]
     assert len(resumed) > 500 and any(abs(v) > 0.0 for m in resumed for v in m.effort)
     sliding = [m for topic, t, m in msgs if topic == "/smc_state"][-800:]
-    assert max(abs(m.position[4]) + abs(m.position[5]) for m in sliding) < 0.2  # s back to ~0
+    norms = sorted(abs(m.position[4]) + abs(m.position[5]) for m in sliding)
+    assert norms[int(0.95 * len(norms))] < 0.1  # s back to ~0 (a late answer may spike it)
     errors = [m for topic, t, m in msgs if topic == "/diagnostics"
               and t_kill < t < t_restart + 0.2e9
               for s in m.status if s.name.startswith("smc_node") and s.level in (2, b"\x02")]
@@ -195,3 +196,29 @@ def test_a_degraded_loop_is_said_in_the_log_and_diagnostics(group, tmp_path):
     degraded = [s for s in statuses if s.message.startswith("loop degraded")]
     assert degraded and all(s.level in (1, b"\x01") for s in degraded)
     assert any(kv.key == "loop_degraded" for kv in degraded[-1].values)
+
+
+def test_the_readme_lower_rate_runs_the_loop(group, tmp_path):
+    """The README's parameters for a slower loop, as a second parameter file."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme[readme.index("### The CPU a 1 kHz loop needs"):]
+    slower = tmp_path / "slower.yaml"
+    slower.write_text(re.search(r"```yaml\n(.*?)```", section, re.S).group(1))
+    out = tmp_path / "slower.mcap"
+    extra = ["--params-file", str(slower)]
+    start_loop(group, out, smc_args=extra, plant_args=extra)
+    assert group.procs["smc_node"].wait_for_log("tracking", 30.0)
+    time.sleep(3.0)
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    assert "at 250 Hz" in group.procs["plant_node"].log()
+    msgs = read_decoded(out, ["/state", "/smc_state"])
+    states = [m for topic, _, m in msgs if topic == "/state"]
+    sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
+    periods = sorted(stamp_ns(b) - stamp_ns(a) for a, b in zip(states, states[1:]))
+    assert periods[len(periods) // 2] == 4_000_000
+    assert "stale state" not in group.procs["smc_node"].log()
+    assert max(abs(v) for m in sliding[-200:] for v in m.position[:2]) < 0.05

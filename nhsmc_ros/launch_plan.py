@@ -87,7 +87,7 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     plans += [NodePlan(name, ns, str(path), {"use_sim_time": True} if sim else {})
               for name in LOOP_NODES[1:]]
     if parse_bool("record", record):
-        rec = {"use_sim_time": True} if sim else {}
+        rec: dict[str, Any] = {"use_sim_time": True} if sim else {}
         if output:
             rec["output"] = output
         plans.insert(0, NodePlan("recorder", ns, str(path), rec))

@@ -9,7 +9,8 @@ from pathlib import Path
 import yaml
 
 from nhsmc_ros.core.config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS,
-                                   SYSTEM_TYPE, ParamSpec, flatten, node_of_section, system_param_specs)
+                                   SYSTEM_TYPE, ParamSpec, flatten, node_of_section,
+                                   system_param_specs)
 from nhsmc_ros.nodes import plant_node, recorder, reference_node, smc_node
 
 REPO = Path(__file__).resolve().parent.parent

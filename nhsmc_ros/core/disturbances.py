@@ -14,8 +14,8 @@ KINDS = ("none", "paper", "constant", "sinusoid", "random")
 
 @dataclass(frozen=True)
 class Disturbance:
-    """d(t): none; the paper's d = [0, sin t, cos t, 0, ...] (docs/paper-notes.md); constant `value`;
-    sinusoid `amplitude` * sin(2 pi `frequency` t + `phase`); or band-limited random noise
+    """d(t): none; the paper's d = [0, sin t, cos t, 0, ...] (docs/paper-notes.md); constant
+    `value`; sinusoid `amplitude` * sin(2 pi `frequency` t + `phase`); or band-limited random noise
     (a seeded sum of `components` sinusoids below `cutoff` Hz with RMS `std` per coordinate).
     """
 

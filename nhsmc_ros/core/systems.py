@@ -139,9 +139,9 @@ class WheeledMobileRobot(NonholonomicSystem):
 
     m x'' = lambda cos(theta) - (tau1 + tau2) sin(theta) / P, m y'' = lambda sin(theta) +
     (tau1 + tau2) cos(theta) / P, I theta'' = L (tau1 - tau2) / P; constraint
-    x' cos(theta) + y' sin(theta) = 0. R(q) is singular at theta = +-pi/2 (docs/paper-notes.md), so the
-    plant integrates in S = [[-sin, 0], [cos, 0], [0, 1]] and tau uses the closed form of
-    Ebar^-1, finite everywhere.
+    x' cos(theta) + y' sin(theta) = 0. R(q) is singular at theta = +-pi/2
+    (docs/paper-notes.md), so the plant integrates in S = [[-sin, 0], [cos, 0], [0, 1]] and tau
+    uses the closed form of Ebar^-1, finite everywhere.
     """
 
     mass: float = 0.5

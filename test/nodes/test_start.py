@@ -3,10 +3,8 @@ setpoint is held until it is replaced."""
 
 from __future__ import annotations
 
-import subprocess
 import time
 
-from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_reference
 

@@ -116,12 +116,14 @@ class LatencyHistogram:
 class LoopHealth:
     """Judges a real-time loop over windows (one per diagnostics period): the share of periods
     answered before the next tick and the p99 stamp-to-torque latency of the window, against
-    `min_on_time_share` (0 = not judged) and `max_latency_p99_s`."""
+    `min_on_time_share` (0 = not judged) and `max_latency_p99_s`. The first window with periods
+    holds the loop's start (discovery, first allocations) and is not judged."""
 
     def __init__(self, min_on_time_share: float, max_latency_p99_s: float) -> None:
         self.min_share, self.max_p99_s = min_on_time_share, max_latency_p99_s
         self._latency = LatencyHistogram()
         self._periods = self._answered = 0
+        self._started = False
 
     def add_periods(self, periods: int, answered: bool) -> None:
         """`periods` ended; the first was answered in time or not (the others were not)."""
@@ -133,15 +135,17 @@ class LoopHealth:
 
     def close_window(self) -> list[str]:
         """What was degraded in the window now closed (empty: healthy or nothing to judge)."""
-        problems = []
-        if self._periods and self.min_share > 0.0:
-            share = self._answered / self._periods
-            if share < self.min_share:
-                problems.append(f"{share:.1%} of {self._periods} periods answered in time "
-                                f"(< {self.min_share:.0%})")
-        p99 = self._latency.percentile_ms(99)
-        if p99 is not None and p99 * 1e-3 > self.max_p99_s:
-            problems.append(f"p99 latency {p99:.2f} ms (> {self.max_p99_s * 1e3:.3g} ms)")
+        problems: list[str] = []
+        if self._started:
+            if self._periods and self.min_share > 0.0:
+                share = self._answered / self._periods
+                if share < self.min_share:
+                    problems.append(f"{share:.1%} of {self._periods} periods answered in time "
+                                    f"(< {self.min_share:.0%})")
+            p99 = self._latency.percentile_ms(99)
+            if p99 is not None and p99 * 1e-3 > self.max_p99_s:
+                problems.append(f"p99 latency {p99:.2f} ms (> {self.max_p99_s * 1e3:.3g} ms)")
+        self._started = self._started or self._periods > 0
         self._latency = LatencyHistogram()
         self._periods = self._answered = 0
         return problems

@@ -30,6 +30,8 @@ def test_loop_health_judges_each_window_alone():
     from nhsmc_ros.core.metrics import LoopHealth
 
     health = LoopHealth(0.95, 0.001)
+    health.add_periods(100, False)  # the start: not judged
+    assert health.close_window() == []
     for _ in range(1000):
         health.add_periods(1, True)
         health.add_latency(400_000)
@@ -51,5 +53,8 @@ def test_loop_health_threshold_zero_share_is_off():
     from nhsmc_ros.core.metrics import LoopHealth
 
     health = LoopHealth(0.0, 1.0)
+    health.close_window()
+    health.add_periods(1, True)
+    health.close_window()
     health.add_periods(100, False)
     assert health.close_window() == []

@@ -119,3 +119,22 @@ def test_a_node_refuses_a_missing_or_broken_parameter_file(group, tmp_path):
         assert proc.returncode == 2, proc.log()
         assert "[FATAL]" in proc.log() and says in proc.log() and str(path) in proc.log()
         assert "Traceback" not in proc.log()
+
+
+def test_ctrl_c_twice_as_under_ros2_launch_is_a_clean_exit(group):
+    """In a terminal Ctrl-C reaches each node from the terminal and again from launch, a few ms
+    apart: the second one must not turn a clean stop into a death by SIGINT (exit -2)."""
+    import os
+    import signal
+
+    for k, gap in enumerate((0.0, 0.005, 0.01, 0.02, 0.04, 0.08)):
+        proc = group.start_module(f"smc{k}", "nhsmc_ros.nodes.smc_node")
+        assert proc.wait_for_log("SMC for", 30.0), proc.log()
+        time.sleep(0.5)
+        os.kill(proc.popen.pid, signal.SIGINT)
+        time.sleep(gap)
+        try:
+            os.kill(proc.popen.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+        assert proc.popen.wait(timeout=10) == 0, (gap, proc.log())

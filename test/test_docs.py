@@ -102,3 +102,20 @@ def test_readme_reference_timeout_sentence_matches():
     timeout = smc_node.NODE_PARAMS[[s.name for s in smc_node.NODE_PARAMS].index(
         "reference_timeout")].default
     assert f"default {timeout:g} s" in README
+
+
+def test_documents_cite_only_files_the_repository_has():
+    """The steering notes (NOTES.md) are not the user's: the package's own account is
+    docs/paper-notes.md, and every relative link of the README resolves."""
+    files = [REPO / "README.md", REPO / "BENCHMARKS.md", REPO / "package.xml"]
+    for folder in ("nhsmc_ros", "config", "launch", "docs", "benchmarks", "test", "bags"):
+        files += [p for p in (REPO / folder).rglob("*") if p.suffix in (".py", ".md", ".yaml")]
+    for path in files:
+        if path.name != "test_docs.py":
+            assert "NOTES.md" not in path.read_text(errors="replace"), path
+    for target in re.findall(r"\]\(([^)#:]+)\)", README):
+        assert (REPO / target).exists(), target
+    notes = (REPO / "docs" / "paper-notes.md").read_text()
+    for needed in ("Ebar(q) tau", "-omega V + eps(t)", "beta6 (beta1 beta7 + beta3 beta6)",
+                   "d = [0, sin t, cos t]", "without the wheels"):
+        assert needed in notes, needed

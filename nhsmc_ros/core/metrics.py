@@ -144,7 +144,7 @@ class LoopHealth:
                                     f"(< {self.min_share:.0%})")
             p99 = self._latency.percentile_ms(99)
             if p99 is not None and p99 * 1e-3 > self.max_p99_s:
-                problems.append(f"p99 latency {p99:.2f} ms (> {self.max_p99_s * 1e3:.3g} ms)")
+                problems.append(f"p99 latency {p99:.3f} ms (> {self.max_p99_s * 1e3:.3g} ms)")
         self._started = self._started or self._periods > 0
         self._latency = LatencyHistogram()
         self._periods = self._answered = 0

@@ -42,7 +42,7 @@ def test_loop_health_judges_each_window_alone():
     problems = health.close_window()
     assert len(problems) == 2
     assert problems[0].startswith("90.0% of 1000 periods answered in time (< 95%)")
-    assert problems[1] == "p99 latency 3.00 ms (> 1 ms)"
+    assert problems[1] == "p99 latency 3.005 ms (> 1 ms)"  # 10 us bins: the bin centre
     assert health.close_window() == []  # an empty window judges nothing
     health.add_periods(336, False)  # one stall of 336 periods
     health.add_periods(664, True)

@@ -153,11 +153,13 @@ def declared_environment(recording: bool) -> tuple[list[str], list[str]]:
 
 @pytest.mark.parametrize("node,needle", [("plant_node", "plant "), ("smc_node", "SMC for"),
                                          ("reference_node", "reference "),
-                                         ("recorder", "recording")])
+                                         ("recorder", "recording"), ("player", "playing")])
 def test_node_starts_with_only_declared_dependencies(group, tmp_path, node, needle):
     allowed, forbidden = declared_environment(node in RECORDING)
     assert "hypothesis" not in allowed and "rosbags" not in allowed
-    args = ["-p", f"output:={tmp_path / 'x.mcap'}"] if node == "recorder" else []
+    args = {"recorder": ["-p", f"output:={tmp_path / 'x.mcap'}"],
+            "player": ["-p", f"bag:={REPO / 'bags' / 'paper_demo.mcap'}", "-p", "loop:=true",
+                       "-p", "wait_for_subscribers:=0.0"]}.get(node, [])
     proc = group.start(node, [sys.executable, str(HELPERS / "declared_only.py"),
                               json.dumps(allowed), json.dumps(forbidden),
                               f"nhsmc_ros.nodes.{node}", "--ros-args", *args])

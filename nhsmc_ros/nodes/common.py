@@ -384,9 +384,9 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             rclpy.shutdown()
         # Ctrl-C reaches a node twice under `ros2 launch` (the terminal's and launch's own):
         # Python's finalization would restore the default action and turn that second signal
-        # into a death by SIGINT (exit -2) after a clean stop
+        # into a death by SIGINT (exit -2) after a clean stop. SIGTERM keeps its default, so
+        # launch's escalation still ends a process whose DDS teardown hangs.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     return code
 
 

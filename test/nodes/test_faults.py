@@ -116,8 +116,8 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
     assert t_kill - msgs[-1][1] < 0.2e9  # the recorder kept everything up to its kill
     sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
     assert len(sliding) > 3000
-    tail = sliding[-500:]
-    assert max(abs(m.position[4]) + abs(m.position[5]) for m in tail) < 0.2  # back on s = 0
+    norms = sorted(abs(m.position[4]) + abs(m.position[5]) for m in sliding[-500:])
+    assert norms[int(0.95 * len(norms))] < 0.1  # back on s = 0 (a late answer may spike it)
 
 
 def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):

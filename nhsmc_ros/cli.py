@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .core.config import load_params_file, scenario_from_params
+from .launch_plan import launch_plan
 
 
 class UsageError(Exception):
@@ -108,34 +109,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise UsageError(f"nhsmc demo: {out} exists: refusing to overwrite it (--overwrite)")
     log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix="nhsmc_demo_"))
     env = ros_environment(log_dir=log_dir / "ros")
-    ros = ["--ros-args", "--params-file", str(params)]
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
-    sim = ["-p", "use_sim_time:=true"] if args.lockstep else []
-    plant_args = ["-p", "lockstep:=true", "-p", f"stop_after:={args.duration}",
-                  "-p", "clock_period:=0.02"] if args.lockstep else []
+    plans = {p.executable: p for p in launch_plan(str(params), use_sim_time=args.lockstep,
+                                                  output=str(out))}
+    extra: dict[str, dict[str, Any]] = {
+        "recorder": {"topics": LOOP_TOPICS, "overwrite": args.overwrite},
+        "plant_node": {"lockstep": True, "stop_after": args.duration, "clock_period": 0.02}
+        if args.lockstep else {},
+        "smc_node": {"reference_wait": True, "reference_timeout": 0.0} if args.lockstep else {},
+    }
+    started = {"recorder": "recording", "plant_node": "plant ", "smc_node": "SMC for",
+               "reference_node": "publishing from t = 0"}
     with ProcessGroup(log_dir, env) as group:
-        topics = "[" + ",".join(f"'{t}'" for t in LOOP_TOPICS) + "]"
-        overwrite = f"overwrite:={str(args.overwrite).lower()}"
-        recorder = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
-                                      [*ros, "-p", f"output:={out}", "-p", f"topics:={topics}",
-                                       "-p", overwrite, *sim])
-        steps = [(recorder, "recording")]
-        steps.append((group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
-                                         [*ros, *plant_args]), "plant "))
-        smc_args = ["-p", "reference_wait:=true", "-p", "reference_timeout:=0.0"] \
-            if args.lockstep else []
-        steps.append((group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
-                                         [*ros, *sim, *smc_args]), "SMC for"))
-        for proc, needle in steps:
-            if not proc.wait_for_log(needle, 30.0):
-                group.stop()
-                return _demo_failure(group, f"{proc.name} did not start")
-        reference = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
-                                       [*ros, "-p", "wait_for_subscribers:=2", *sim])
-        if not reference.wait_for_log("publishing from t = 0", 30.0):
-            group.stop()
-            return _demo_failure(group, "reference_node did not start publishing")
+        for batch in (("recorder", "plant_node", "smc_node"), ("reference_node",)):
+            procs = [group.start_module(name, f"nhsmc_ros.nodes.{name}",
+                                        plans[name].ros_args(extra.get(name)))
+                     for name in batch]
+            for proc in procs:
+                if not proc.wait_for_log(started[proc.name], 30.0):
+                    group.stop()
+                    return _demo_failure(group, f"{proc.name} did not start")
         t_start = time.monotonic()
         plant = group.procs["plant_node"]
         deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)

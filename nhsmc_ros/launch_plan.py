@@ -13,8 +13,6 @@ from typing import Any
 
 from .core.config import load_params_file
 
-LOOP_NODES = ("plant_node", "smc_node", "reference_node")
-
 
 def parse_bool(name: str, text: str | bool) -> bool:
     """A launch argument's boolean ('true'/'false', as launch's conditions read them)."""
@@ -83,10 +81,14 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     load_params_file(path)
     sim = parse_bool("use_sim_time", use_sim_time)
     ns = normalize_namespace(namespace)
-    plans = [NodePlan("plant_node", ns, str(path), {"publish_clock": True} if sim else {})]
-    plans += [NodePlan(name, ns, str(path), {"use_sim_time": True} if sim else {})
-              for name in LOOP_NODES[1:]]
-    if parse_bool("record", record):
+    recording = parse_bool("record", record)
+    follow = {"use_sim_time": True} if sim else {}
+    # z_d starts once the SMC (and the recorder) listen: the recording holds the start
+    plans = [NodePlan("plant_node", ns, str(path), {"publish_clock": True} if sim else {}),
+             NodePlan("smc_node", ns, str(path), dict(follow)),
+             NodePlan("reference_node", ns, str(path),
+                      {**follow, "wait_for_subscribers": 2 if recording else 1})]
+    if recording:
         rec: dict[str, Any] = {"use_sim_time": True} if sim else {}
         if output:
             rec["output"] = output

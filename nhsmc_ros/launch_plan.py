@@ -83,7 +83,7 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     ns = normalize_namespace(namespace)
     recording = parse_bool("record", record)
     follow = {"use_sim_time": True} if sim else {}
-    # z_d starts once the SMC (and the recorder) listen: the recording holds the start
+    # z_d starts once the SMC (and the recorder) listen to it
     plans = [NodePlan("plant_node", ns, str(path), {"publish_clock": True} if sim else {}),
              NodePlan("smc_node", ns, str(path), dict(follow)),
              NodePlan("reference_node", ns, str(path),

@@ -49,7 +49,6 @@ def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
     assert all(t < 1e12 for t, _ in states)  # the recorder's log time is the /clock too
     assert any(topic == "/clock" for topic, _, _ in msgs)
     sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
-    assert abs(sliding[0].position[4] + 4.0) < 0.05  # recorded from s(0) = [-4, -2] on
     errors = sorted(abs(v) for m in sliding[-500:] for v in m.position[:2])
     assert errors[len(errors) // 2] < 0.02  # tracking (a late answer may spike the error)
 

@@ -35,6 +35,7 @@ def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
         first_ref = min(t for topic, t, _ in msgs if topic == "/reference")
         torques = [t for topic, t, _ in msgs if topic == "/wheel_torques"]
         assert torques and min(torques) >= first_ref - 5_000_000, (start, min(torques) - first_ref)
-        held = [m for topic, t, m in msgs if topic == "/state" and t < min(torques)]
-        assert len(held) > 1000  # the plant published its initial state for > 1 s ...
-        assert all(not any(m.position) and not any(m.velocity) for m in held)  # ... unmoved
+        states = [(t, m) for topic, t, m in msgs if topic == "/state"]
+        moved = next(t for t, m in states if any(m.position) or any(m.velocity))
+        assert moved >= first_ref, (start, moved - first_ref)  # released by tracking only
+        assert sum(t < moved for t, _ in states) > 1000  # after > 1 s of holding

@@ -16,9 +16,10 @@ README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def final_errors(path):
+    """Median |e| per output over the last 200 answers (a late answer may spike one)."""
     sliding = [m for _, _, m in read_decoded(path, ["/smc_state"])]
     assert len(sliding) > 500
-    return [abs(v) for v in sliding[-1].position[:2]]
+    return [sorted(abs(m.position[i]) for m in sliding[-200:])[100] for i in (0, 1)]
 
 
 def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):

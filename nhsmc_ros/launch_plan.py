@@ -89,8 +89,6 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
              NodePlan("reference_node", ns, str(path),
                       {**follow, "wait_for_subscribers": 2 if recording else 1})]
     if recording:
-        rec: dict[str, Any] = {"use_sim_time": True} if sim else {}
-        if output:
-            rec["output"] = output
-        plans.insert(0, NodePlan("recorder", ns, str(path), rec))
+        plans.insert(0, NodePlan("recorder", ns, str(path),
+                                 {**follow, **({"output": output} if output else {})}))
     return plans

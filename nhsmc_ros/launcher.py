@@ -126,17 +126,23 @@ class ProcessGroup:
             self.stop(alive, timeout=3.0)
 
 
-_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+PR_SET_PDEATHSIG, PR_SET_TIMERSLACK = 1, 29  # <linux/prctl.h>
+
+
+def prctl(option: int, value: int) -> bool:
+    """Linux prctl(2) on the calling thread; False where it is not available or fails."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl(option, value, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _end_with_parent() -> None:
     """In the child before exec: SIGTERM (a clean stop) when the starting process dies, however
     it dies (SIGKILL included), so no node outlives the demo or the test session."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        except (OSError, AttributeError):
-            pass
+    prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _signal_group(popen: subprocess.Popen, sig: int) -> None:

@@ -94,6 +94,10 @@ class LatencyHistogram:
         self.counts[min(max(latency_ns, 0) // self.BIN_NS, len(self.counts) - 1)] += 1
         self.max_ns = max(self.max_ns, latency_ns)
 
+    def merge(self, other: "LatencyHistogram") -> None:
+        self.counts = [a + b for a, b in zip(self.counts, other.counts)]
+        self.max_ns = max(self.max_ns, other.max_ns)
+
     def percentile_ms(self, q: float) -> float | None:
         total = sum(self.counts)
         if not total:
@@ -114,14 +118,17 @@ class LatencyHistogram:
 
 
 class LoopHealth:
-    """Judges a real-time loop over windows (one per diagnostics period): the share of periods
-    answered before the next tick and the p99 stamp-to-torque latency of the window, against
-    `min_on_time_share` (0 = not judged) and `max_latency_p99_s`. The first window with periods
-    holds the loop's start (discovery, first allocations) and is not judged."""
+    """The real-time loop's timing, recorded once per event: the periods that ended and whether
+    each was answered before the next tick, and the stamp-to-torque latency of the answers.
+    Each window (one per diagnostics period) is judged against `min_on_time_share` (0 = not
+    judged) and `max_latency_p99_s`, then added to the run's totals. The first window with
+    periods holds the loop's start (discovery, first allocations) and is not judged."""
 
     def __init__(self, min_on_time_share: float, max_latency_p99_s: float) -> None:
         self.min_share, self.max_p99_s = min_on_time_share, max_latency_p99_s
-        self._latency = LatencyHistogram()
+        self.latency = LatencyHistogram()  # the run's, up to the last closed window
+        self.periods = self.answered = 0
+        self._window = LatencyHistogram()
         self._periods = self._answered = 0
         self._started = False
 
@@ -131,7 +138,7 @@ class LoopHealth:
         self._answered += int(answered)
 
     def add_latency(self, latency_ns: int) -> None:
-        self._latency.add(latency_ns)
+        self._window.add(latency_ns)
 
     def close_window(self) -> list[str]:
         """What was degraded in the window now closed (empty: healthy or nothing to judge)."""
@@ -142,10 +149,19 @@ class LoopHealth:
                 if share < self.min_share:
                     problems.append(f"{share:.1%} of {self._periods} periods answered in time "
                                     f"(< {self.min_share:.0%})")
-            p99 = self._latency.percentile_ms(99)
+            p99 = self._window.percentile_ms(99)
             if p99 is not None and p99 * 1e-3 > self.max_p99_s:
                 problems.append(f"p99 latency {p99:.3f} ms (> {self.max_p99_s * 1e3:.3g} ms)")
         self._started = self._started or self._periods > 0
-        self._latency = LatencyHistogram()
+        self.latency.merge(self._window)
+        self.periods += self._periods
+        self.answered += self._answered
+        self._window = LatencyHistogram()
         self._periods = self._answered = 0
         return problems
+
+    def summary(self) -> dict[str, Any]:
+        """The run's totals up to the last closed window (the plant's diagnostics keys)."""
+        return {"periods": self.periods, "answered_in_time": self.answered,
+                "on_time_share": f"{self.answered / self.periods:.5f}" if self.periods
+                else "n/a", **self.latency.summary()}

@@ -4,7 +4,6 @@ time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
 from __future__ import annotations
 
 import copy
-import ctypes
 import gc
 import math
 import os
@@ -28,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..core.config import ParamSpec, check_value
+from ..launcher import PR_SET_TIMERSLACK, prctl
 from ..mcap_io.errors import BagError
 
 def reliable_qos(depth: int, latched: bool = False) -> QoSProfile:
@@ -300,19 +300,11 @@ def make_executor() -> rclpy.executors.Executor:
     return rclpy.executors.SingleThreadedExecutor()
 
 
-_PR_SET_TIMERSLACK = 29  # <linux/prctl.h>
-
-
 def tighten_timer_slack(slack_ns: int = 1000) -> bool:
     """Linux delays a thread's timed wake-ups by up to its timer slack (50 us by default):
     at 1 kHz that is most of a timer's lateness here (81 -> 32 us median with 1 us). Set
     before rclpy starts its threads, which inherit it. False where prctl is not available."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, slack_ns, 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
+    return prctl(PR_SET_TIMERSLACK, slack_ns)
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:

@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
-from ..core.metrics import LatencyHistogram, LoopHealth
+from ..core.metrics import LoopHealth
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
@@ -92,12 +92,10 @@ class PlantNode(Node):
         self._start_ns: int | None = None
         self._holding = bool(values["wait_for_command"])
         self._last_cmd_rx: int | None = None
-        self.counts = {"steps": 0, "commands": 0, "skipped_periods": 0, "late_ticks": 0,
-                       "periods": 0, "answered_in_time": 0}
+        self.counts = {"steps": 0, "commands": 0, "skipped_periods": 0, "late_ticks": 0}
         self._awaiting: int | None = None  # stamp of the last state published on the timer
         self._answered = False  # ... and whether its torque has arrived
         self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
-        self._latency = LatencyHistogram()
         self._health = LoopHealth(values["on_time_warn"], values["latency_warn"] or self._dt)
         self._degraded: list[str] = []
         self._degraded_said = 0.0
@@ -182,7 +180,6 @@ class PlantNode(Node):
             self._answers[stamp] = self.tau
         elif stamp == self._awaiting and not self._answered:
             self._answered = True
-            self._latency.add(rx - stamp)
             self._health.add_latency(rx - stamp)
             self._step_ahead()
         self._last_cmd_rx = rx
@@ -278,8 +275,6 @@ class PlantNode(Node):
             self.counts["late_ticks"] += 1
         if due > 0:
             if self._awaiting is not None:  # a period ends: was its state answered before?
-                self.counts["periods"] += int(due)
-                self.counts["answered_in_time"] += self._answered
                 self._health.add_periods(int(due), self._answered)
             self._advance(int(due))
             self._awaiting, self._answered = self._start_ns + self._t_ns, False
@@ -330,16 +325,14 @@ class PlantNode(Node):
         level = OK if residual < 1e-6 and not self.drops.total else WARN
         if not np.all(np.isfinite(self.plant.q)):
             level = ERROR
-        c = self.counts
-        values: dict[str, Any] = {**c, "sim_time_s": f"{self._t_ns * 1e-9:.3f}",
-                                  "on_time_share": f"{c['answered_in_time'] / c['periods']:.5f}"
-                                  if c["periods"] else "n/a", **self._latency.summary(),
+        degraded = self._health.close_window()
+        values: dict[str, Any] = {**self.counts, "sim_time_s": f"{self._t_ns * 1e-9:.3f}",
+                                  **self._health.summary(),
                                   "constraint_residual": f"{residual:.3g}",
                                   "torque_drops": self.drops.total,
                                   "holding": self._holding}
         values.update({f"torque_drop.{k}": v for k, v in sorted(self.drops.counts.items())})
         message = "holding for the first torque" if self._holding else "integrating"
-        degraded = self._health.close_window()
         if degraded:
             level = max(level, WARN)
             message = "loop degraded: " + "; ".join(degraded)

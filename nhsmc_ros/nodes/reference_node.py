@@ -61,9 +61,10 @@ class ReferenceNode(Node):
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
 
     def _waiting_for(self) -> str | None:
+        """What keeps z_d's time 0 from starting (None: nothing)."""
         if self._t0_ns is not None:
             return None
-        if self._sim_time and not self.count_publishers("/clock"):
+        if self._sim_time and not self.count_publishers("/clock"):  # time 0 on the sim clock
             return "a /clock publisher (use_sim_time is true): z_d starts with simulation time"
         wanted = self.values["wait_for_subscribers"]
         have = self.pub.get_subscription_count()
@@ -91,10 +92,8 @@ class ReferenceNode(Node):
         now = self.get_clock().now().nanoseconds
         self._last_tick_ns = now
         if self._t0_ns is None:
-            if self.pub.get_subscription_count() < self.values["wait_for_subscribers"]:
+            if self._waiting_for() is not None:
                 return
-            if self._sim_time and not self.count_publishers("/clock"):
-                return  # z_d's time 0 on the simulation clock, not before it is heard
             self._t0_ns = now
             self.get_logger().info("publishing from t = 0")
         spacing_ns = int(round(self.values["point_spacing"] * 1e9))

@@ -289,17 +289,18 @@ class SmcNode(Node):
             return False
         t0 = time.perf_counter()
         t = (stamp - self._origin_ns) * 1e-9  # type: ignore[operator]
-        ref_timeout = self._values["reference_timeout"]
-        end = self._trajectory.t[-1]
-        if ref_timeout > 0.0 and len(self._trajectory.t) > 1 and t > end + ref_timeout:
-            self._enter("stale_reference")  # a streamed trajectory ran out
-            self._publish_zero(stamp)
-            return True
-        if self._values["reference_wait"] and len(self._trajectory.t) > 1 and (
-                t > self._trajectory.t[-1]):
-            self._pending = (stamp, rx, q, qd)
-            return True
-        ref = self._trajectory(t)
+        trajectory = self._trajectory
+        past_end = len(trajectory.t) > 1 and t > trajectory.t[-1]  # a setpoint never ends
+        if past_end:
+            ref_timeout = self._values["reference_timeout"]
+            if ref_timeout > 0.0 and t > trajectory.t[-1] + ref_timeout:
+                self._enter("stale_reference")  # a streamed trajectory ran out
+                self._publish_zero(stamp)
+                return True
+            if self._values["reference_wait"]:
+                self._pending = (stamp, rx, q, qd)
+                return True
+        ref = trajectory(t)
         try:
             step = self.controller.step(t, q, qd, ref.zd, ref.zd_dot, ref.zd_ddot)
         except NonFiniteInput as exc:

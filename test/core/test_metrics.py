@@ -58,3 +58,19 @@ def test_loop_health_threshold_zero_share_is_off():
     health.close_window()
     health.add_periods(100, False)
     assert health.close_window() == []
+
+
+def test_loop_health_adds_every_window_to_the_run_totals():
+    from nhsmc_ros.core.metrics import LoopHealth
+
+    health = LoopHealth(0.95, 0.001)
+    assert health.summary() == {"periods": 0, "answered_in_time": 0, "on_time_share": "n/a"}
+    for window in range(3):
+        for k in range(100):
+            health.add_periods(1, k % 4 != 0)
+            health.add_latency(500_000 + 1_000_000 * window)
+        health.close_window()
+    summary = health.summary()
+    assert (summary["periods"], summary["answered_in_time"]) == (300, 225)
+    assert summary["on_time_share"] == "0.75000"
+    assert summary["latency_p50_ms"] == "1.505" and summary["latency_max_ms"] == "2.500"

@@ -89,6 +89,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+RECORDED_BEFORE_START = ("/state", "/wheel_torques", "/smc_state")
+"""DDS discovery can show the recorder a publisher seconds late on a loaded machine."""
+
 LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
                "/rosout"]
 
@@ -126,10 +129,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
             procs = [group.start_module(name, f"nhsmc_ros.nodes.{name}",
                                         plans[name].ros_args(extra.get(name)))
                      for name in batch]
-            for proc in procs:
-                if not proc.wait_for_log(started[proc.name], 30.0):
+            needles = [(p, started[p.name]) for p in procs]
+            if batch[0] == "recorder":  # z_d starts only once the loop's streams are recorded
+                needles += [(procs[0], f"subscribed {t} ") for t in RECORDED_BEFORE_START]
+            for proc, needle in needles:
+                if not proc.wait_for_log(needle, 30.0):
                     group.stop()
-                    return _demo_failure(group, f"{proc.name} did not start")
+                    return _demo_failure(group, f"{proc.name} did not start ({needle!r})")
         t_start = time.monotonic()
         plant = group.procs["plant_node"]
         deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)

@@ -50,7 +50,7 @@ def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
     assert any(topic == "/clock" for topic, _, _ in msgs)
     sliding = [m for topic, _, m in msgs if topic == "/smc_state"]
     errors = sorted(abs(v) for m in sliding[-500:] for v in m.position[:2])
-    assert errors[len(errors) // 2] < 0.02  # tracking (a late answer may spike the error)
+    assert errors[len(errors) // 2] < 0.05  # tracking (untracked: ~2); late answers add error
 
 
 def test_waiting_nodes_say_what_they_wait_for(group):

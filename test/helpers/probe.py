@@ -144,7 +144,7 @@ def main() -> int:
             refs = node.create_publisher(JointTrajectory, "reference", 10)
             torques = node.create_publisher(JointState, "wheel_torques", CONTROL_QOS)
             deadline = time.monotonic() + 10.0
-            while (states.get_subscription_count() < 1 or refs.get_subscription_count() < 1) \
+            while any(p.get_subscription_count() < 1 for p in (states, refs, torques)) \
                     and time.monotonic() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.05)
             sent = 0

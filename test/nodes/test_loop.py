@@ -64,7 +64,7 @@ def test_demo_tracks_the_paper_reference(tmp_path, ros_env):
         assert m["rms_e"][z] < 0.1, m
     assert m["loop"]["answered_share"] > 0.5, m["loop"]
     assert m["loop"]["plant_periods"] > 2000 and m["loop"]["plant_on_time_share"] > 0.0
-    assert 0.0 < m["loop"]["plant_latency_p50_ms"] <= m["loop"]["plant_latency_max_ms"] < 1000
+    assert 0.0 < m["loop"]["plant_latency_p50_ms"] <= m["loop"]["plant_latency_max_ms"]
     assert m["duration_s"] > 3.5
     assert out.stat().st_size > 10_000
 

@@ -17,6 +17,7 @@ from .core.metrics import compute_metrics, wmr_x_drift
 from .core.references import PointsTrajectory
 from .core.systems import NonholonomicSystem
 from .mcap_io.bag import Bag, BagError
+from .mcap_io.integrity import Integrity
 from .mcap_io.cdr import (CdrError, JointTrajectoryEncoder, decode_diagnostic_array,
                           decode_joint_states, decode_joint_trajectory)
 
@@ -38,6 +39,7 @@ class Run:
     tau: np.ndarray
     health: dict[str, Any]
     messages: int
+    integrity: Integrity
 
 
 class _Progress:
@@ -89,15 +91,17 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
     if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
         raise BagError(f"{path}: state, reference or torque stream is empty")
+    integrity = bag.integrity
     states = decode_joint_states(states_raw.data)
     torques = decode_joint_states(torques_raw.data)
     st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
     q = states.matrix("position", system.coordinate_names)
     qd = states.matrix("velocity", system.coordinate_names)
     tau = torques.matrix("effort", system.actuator_names)
-    valid = (states.stamp_ns >= 0) & np.all(np.isfinite(q), axis=1) & np.all(
-        np.isfinite(qd), axis=1)
-    tq_valid = (torques.stamp_ns >= 0) & np.all(np.isfinite(tau), axis=1)
+    _match_names(path, names["state"], states, system.coordinate_names, system.name)
+    _match_names(path, names["torque"], torques, system.actuator_names, system.name)
+    valid = _usable(integrity, names["state"], states.stamp_ns, st_log, np.hstack([q, qd]))
+    tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)
     if not tq_valid.any():
         raise BagError(f"{path}: no valid torque message")
     start_ns = int(torques.stamp_ns[tq_valid][0])
@@ -113,6 +117,9 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
                 codec = JointTrajectoryEncoder.layout_of(tr)
             idx = [tr.joint_names.index(z) for z in system.output_names]
         except (CdrError, ValueError):
+            integrity.lose(names["reference"], 1, log_ns, log_ns)
+            integrity.problem(f"{names['reference']}: a message is not a trajectory of "
+                              f"{list(system.output_names)}")
             continue
         base = tr.stamp_ns or log_ns
         origin = base if origin is None else origin
@@ -122,7 +129,9 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
                                     None if tr.velocities is None else tr.velocities[:, idx],
                                     None if tr.accelerations is None
                                     else tr.accelerations[:, idx])
-        except ValueError:
+        except ValueError as exc:
+            integrity.lose(names["reference"], 1, log_ns, log_ns)
+            integrity.problem(f"{names['reference']}: a trajectory is unusable ({exc})")
             continue
         trajectories.append((log_ns, traj))
     if not trajectories:
@@ -155,20 +164,46 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid])
-    health.update(plant_timing(raw.get("/diagnostics")))
+    health.update(plant_timing(raw.get("/diagnostics"), integrity))
     return Run(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s, t_tau,
-               tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw))
+               tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw),
+               integrity)
 
 
-def plant_timing(diagnostics: Any) -> dict[str, Any]:
+def _match_names(path: str, topic: str, stream: Any, wanted: Any, system: str) -> None:
+    """BagError when no decoded message of `topic` carries the system's joint names."""
+    decoded = [g for g in stream.groups if len(g.rows)]
+    if decoded and not any(set(wanted) <= set(g.names) for g in decoded):
+        raise BagError(f"{path}: {topic} carries joints {list(decoded[0].names)}, not the "
+                       f"{list(wanted)} of system {system!r}: give the run's parameters "
+                       "(--params)")
+
+
+def _usable(integrity: Integrity, topic: str, stamps: np.ndarray, log: np.ndarray,
+            values: np.ndarray) -> np.ndarray:
+    """Messages that decoded, with every wanted joint and finite values; the rest are lost."""
+    decoded = stamps >= 0
+    complete = decoded & np.all(np.isfinite(values), axis=1)
+    for mask, why in ((~decoded, "do not decode as sensor_msgs/JointState"),
+                      (decoded & ~complete, "lack a joint or carry a non-finite value")):
+        if mask.any():
+            integrity.problem(f"{int(mask.sum())} {topic} message(s) {why}")
+            integrity.lose(topic, int(mask.sum()), int(log[mask].min()), int(log[mask].max()))
+    return complete
+
+
+def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
     """The plant's own count of control periods whose state was answered before its next
     tick, and its stamp-to-arrival latency of those answers (its last /diagnostics), where it
     was recorded."""
     last: dict[str, str] = {}
-    for data in (diagnostics.data if diagnostics is not None else []):
+    for log_ns, data in (zip(diagnostics.log_ns.tolist(), diagnostics.data)
+                         if diagnostics is not None else []):
         try:
             statuses = decode_diagnostic_array(data)
         except (CdrError, UnicodeDecodeError, struct.error):
+            integrity.problem("a /diagnostics message does not decode")
+            integrity.lose("/diagnostics", 1, log_ns, log_ns)
             continue
         for _, name, _, values in statuses:
             if name.split(":")[0] == "plant_node" and "periods" in values:
@@ -247,4 +282,5 @@ def run_metrics(run: Run, threshold: float = 0.05, settle_s: float = 1.0) -> dic
                               t_tau=run.t_tau)
     metrics["system"] = sysm.name
     metrics["loop"] = run.health
+    metrics["damage"] = run.integrity.as_dict()
     return metrics

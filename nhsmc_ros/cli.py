@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 import time
 from pathlib import Path
@@ -12,6 +11,7 @@ from typing import Any, Sequence
 
 from .core.config import load_params_file, scenario_from_params
 from .launch_plan import launch_plan
+from .outputs import OutputError, atomic_output, dumps
 
 
 class UsageError(Exception):
@@ -71,19 +71,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                              sc.model.actuator_names)
     metrics["system"] = sc.model.name
     if args.csv:
-        cols = result.as_columns()
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(cols)
-            w.writerows(zip(*(c.tolist() for c in cols.values())))
+        _write_csv(args.csv, result.as_columns())
     if args.plot:
-        from .plotting import plot_figures
-
-        plot_figures(args.plot, [("simulate", {"t": result.t, "e": result.e,
-                                               "e_dot": result.e_dot, "s": result.s})],
-                     sc.model.output_names)
+        _plot(args.plot, [("simulate", {"t": result.t, "e": result.e, "e_dot": result.e_dot,
+                                        "s": result.s})], sc.model.output_names)
     if args.json:
-        print(json.dumps(metrics))
+        print(dumps(metrics))
     else:
         print(_metrics_table(metrics))
     return 0
@@ -161,11 +154,36 @@ def cmd_demo(args: argparse.Namespace) -> int:
     metrics = run_metrics(load_run(str(out), load_params_file(params)))
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
+    _warn_damage(str(out), metrics)
     if args.json:
-        print(json.dumps(metrics))
+        print(dumps(metrics))
     else:
         print(_metrics_table(metrics))
     return 0
+
+
+def _write_csv(path: str | Path, cols: dict[str, Any]) -> None:
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        w.writerows(zip(*(c.tolist() for c in cols.values())))
+
+
+def _plot(path: str, runs, output_names) -> None:
+    from .plotting import plot_figures
+
+    with atomic_output(path) as tmp:
+        plot_figures(tmp, runs, output_names)
+
+
+def _warn_damage(label: str, metrics: dict[str, Any]) -> None:
+    damage = metrics.get("damage")
+    if damage:
+        print(f"nhsmc: warning: {label} is damaged; these results use only what is intact: "
+              f"{damage['problems'][0]} (lost messages: "
+              f"{'unknown' if damage['lost_messages'] is None else damage['lost_messages']}; "
+              f"{len(damage['problems'])} problem(s), all in the JSON 'damage')",
+              file=sys.stderr)
 
 
 def _demo_failure(group, reason: str) -> int:
@@ -185,26 +203,35 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     runs = [(Path(args.bag).name, load_run(args.bag, params))]
     if args.compare:
         runs.append((Path(args.compare).name, load_run(args.compare, params)))
-    results = [(label, run_metrics(run)) for label, run in runs]
-    if args.plot:
-        from .plotting import plot_figures
+    results = [(label, run_metrics(run, *_metric_window(params))) for label, run in runs]
+    for (label, m), path in zip(results, (args.bag, args.compare)):
+        if m["damage"] and args.strict:
+            from .mcap_io.errors import BagError
 
-        plot_figures(args.plot, [(label, {"t": r.t, "e": r.e, "e_dot": r.e_dot, "s": r.s})
-                                 for label, r in runs], runs[0][1].system.output_names)
+            raise BagError(f"{path} is damaged (--strict): {m['damage']['problems'][0]}")
+        _warn_damage(str(path), m)
+    if args.plot:
+        _plot(args.plot, [(label, {"t": r.t, "e": r.e, "e_dot": r.e_dot, "s": r.s})
+                          for label, r in runs], runs[0][1].system.output_names)
     if args.csv:
         _write_run_csv(Path(args.csv), runs)
     if args.json:
         out = results[0][1] if len(results) == 1 else {label: m for label, m in results}
-        print(json.dumps(out))
+        print(dumps(out))
     else:
-        flat = [(label, {**{k: v for k, v in m.items() if k != "loop"}, **m["loop"]})
-                for label, m in results]
+        flat = [(label, {**{k: v for k, v in m.items() if k not in ("loop", "damage")},
+                         **m["loop"]}) for label, m in results]
         print(_metrics_table(flat[0][1], flat))
     return 0
 
 
 def _write_run_csv(folder: Path, runs) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"cannot write CSV files into {folder}: not a directory")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {folder}: {exc.strerror}") from None
     for label, run in runs:
         stem = Path(label).stem
         cols = {"t": run.t}
@@ -212,14 +239,10 @@ def _write_run_csv(folder: Path, runs) -> None:
             arr = getattr(run, key)
             for i, z in enumerate(run.system.output_names):
                 cols[f"{key}_{z}" if key != "s" else f"s{i + 1}"] = arr[:, i]
-        with open(folder / f"{stem}_tracking.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(cols)
-            w.writerows(zip(*(c.tolist() for c in cols.values())))
-        with open(folder / f"{stem}_torques.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t", *run.system.actuator_names])
-            w.writerows([[t, *row] for t, row in zip(run.t_tau.tolist(), run.tau.tolist())])
+        _write_csv(folder / f"{stem}_tracking.csv", cols)
+        tau = {"t": run.t_tau, **{a: run.tau[:, i]
+                                  for i, a in enumerate(run.system.actuator_names)}}
+        _write_csv(folder / f"{stem}_torques.csv", tau)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -245,12 +268,46 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from .mcap_io.recover import recover
+    from .mcap_io.errors import BagError
+    from .mcap_io.recover import recover, same_file
 
-    counts = recover(args.src, args.dst)
-    print(f"recovered {counts['messages']} messages on {counts['channels']} topics "
-          f"into {args.dst}")
+    src, dst = Path(args.src), Path(args.dst)
+    if same_file(src, dst):
+        raise UsageError(f"nhsmc recover: OUT {dst} is IN {src}: recover writes a new file")
+    if dst.exists() and not args.overwrite:
+        raise UsageError(f"nhsmc recover: {dst} exists: refusing to overwrite it (--overwrite)")
+    salvage = recover(src, dst, overwrite=True)
+    if not salvage.messages:
+        dst.unlink(missing_ok=True)
+        raise BagError(f"{src}: no intact message to recover "
+                       f"({'; '.join(salvage.integrity.problems[:2]) or 'no messages'})")
+    report = salvage.as_dict()
+    if args.json:
+        print(dumps(report))
+        return 0
+    say = print
+    say(f"recovered {salvage.messages} messages on {len(salvage.kept)} topics into {dst}")
+    t0 = min(k.first_ns for k in salvage.kept.values() if k.first_ns is not None)
+
+    def span(a: int | None, b: int | None) -> str:
+        return "" if a is None or b is None else \
+            f", log time {(a - t0) * 1e-9:.3f}-{(b - t0) * 1e-9:.3f} s"
+    for topic, k in sorted(salvage.kept.items()):
+        say(f"  kept {topic}: {k.messages} messages{span(k.first_ns, k.last_ns)}")
+    damage = salvage.integrity
+    for topic, loss in sorted(damage.lost.items()):
+        n = "an unknown number of" if loss.messages is None else loss.messages
+        say(f"  dropped {topic}: {n} messages{span(loss.first_ns, loss.last_ns)}")
+    for problem in damage.problems + ([f"... and {damage.more} more"] if damage.more else []):
+        say(f"  damage: {problem}")
     return 0
+
+
+def _metric_window(params: dict[str, Any]) -> tuple[float, float]:
+    from .core.config import resolve
+
+    values = resolve(params)
+    return values["metrics.threshold"], values["metrics.settle_s"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -286,6 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--plot", metavar="FILE.png")
     ana.add_argument("--csv", metavar="DIR")
     ana.add_argument("--compare", metavar="OTHER.mcap")
+    ana.add_argument("--strict", action="store_true",
+                     help="refuse a damaged file (exit 1) instead of analysing what is intact")
     ana.set_defaults(func=cmd_analyze)
 
     rep = sub.add_parser("replay", help="republish a recording with its original timing")
@@ -298,9 +357,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--remap", action="append", metavar="FROM:=TO")
     rep.set_defaults(func=cmd_replay)
 
-    rec = sub.add_parser("recover", help="rewrite a truncated or crashed MCAP file")
+    rec = sub.add_parser("recover", help="salvage every intact message of a damaged, truncated "
+                         "or crashed MCAP file into a new one")
     rec.add_argument("src", metavar="IN.mcap")
     rec.add_argument("dst", metavar="OUT.mcap")
+    rec.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
+    rec.add_argument("--json", action="store_true", help="print what was kept and dropped")
     rec.set_defaults(func=cmd_recover)
     return parser
 
@@ -317,8 +379,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"nhsmc: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"nhsmc: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
-        return 2
+        print(f"nhsmc: {exc.filename or 'I/O error'}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except OutputError as exc:
+        print(f"nhsmc: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except Exception as exc:  # noqa: BLE001 - the bag errors and the rest: one line, no trace

@@ -102,8 +102,8 @@ def message_definition(type_name: str) -> str:
 @functools.lru_cache(maxsize=None)
 def type_hash(type_name: str) -> str:
     """The RIHS01 type hash from the installed type description (empty when unknown)."""
-    package, name = split_type(type_name)
     try:
+        package, name = split_type(type_name)
         data = json.loads((share_dir(package) / "msg" / f"{name}.json").read_text())
     except (OSError, ValueError, DefinitionNotFound):
         return ""
@@ -112,6 +112,19 @@ def type_hash(type_name: str) -> str:
         if entry.get("type_name") == full:
             return str(entry.get("hash_string", ""))
     return ""
+
+
+def type_of_hash(rihs: str) -> str | None:
+    """The installed message type whose RIHS01 hash is `rihs` (None if none is)."""
+    if not rihs.startswith("RIHS01_"):
+        return None
+    for prefix in _prefixes():
+        for path in sorted((prefix / "share").glob("*/msg/*.json")):
+            if rihs in path.read_text(errors="replace"):
+                name = f"{path.parent.parent.name}/msg/{path.stem}"
+                if type_hash(name) == rihs:
+                    return name
+    return None
 
 
 def _duration(ns: int) -> dict[str, int]:

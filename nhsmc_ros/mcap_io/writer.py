@@ -52,15 +52,19 @@ class TopicInfo:
 
 class BagWriter:
     """Writes CDR messages with `ros2msg` schemas, `cdr` channels, QoS and type-hash metadata,
-    zstd chunks with message indexes, and a `rosbag2` metadata record on close. Whatever was
+    zstd chunks with CRCs and message indexes, a `rosbag2` metadata record and the data-section
+    and summary CRCs on close. Whatever was
     flushed is readable after a crash by a streaming reader (`nhsmc recover`)."""
 
     def __init__(self, path: str | Path, compression: str = "zstd",
-                 chunk_size: int = 4 * 1024 * 1024, overwrite: bool = False) -> None:
-        """BagError if `path` exists and not `overwrite` (checked and created atomically)."""
+                 chunk_size: int = 4 * 1024 * 1024, overwrite: bool = False,
+                 file_name: str | None = None) -> None:
+        """BagError if `path` exists and not `overwrite` (checked and created atomically);
+        `file_name` is the name the rosbag2 metadata gives the file (default: its own)."""
         if compression not in ("zstd", "none"):
             raise ValueError(f"compression must be zstd or none, got {compression!r}")
         self.path = Path(path)
+        self.file_name = file_name or self.path.name
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._file = open(self.path, "wb" if overwrite else "xb")
@@ -87,12 +91,15 @@ class BagWriter:
         self._last_ns = 0
         self._chunks = 0
         self._closed = False
+        self._data_crc = 0
         self._emit(MAGIC + _record("header", _str("ros2") + _str("nhsmc_ros")))
 
     def _emit(self, data: bytes) -> int:
         start = self._offset
         self._file.write(data)
         self._offset += len(data)
+        if not self._closed:
+            self._data_crc = zlib.crc32(data, self._data_crc)
         return start
 
     def add_topic(self, topic: str, type_name: str,
@@ -200,7 +207,7 @@ class BagWriter:
         if bag_metadata:
             self.add_metadata("rosbag2", {"serialized_metadata": self._bag_metadata()})
         self._closed = True
-        self._emit(_record("data_end", struct.pack("<I", 0)))
+        self._emit(_record("data_end", struct.pack("<I", self._data_crc)))
         summary_start = self._offset
         parts, groups, pos = [], [], summary_start
         for op, recs in (("schema", self._summary_schemas), ("channel", self._summary_channels),
@@ -245,8 +252,8 @@ class BagWriter:
                 for t in self.topics.values()],
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [self.path.name],
-            "files": [{"path": self.path.name,
+            "relative_file_paths": [self.file_name],
+            "files": [{"path": self.file_name,
                        "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": duration, "message_count": self.message_count}],
             "custom_data": {"recorded_by": "nhsmc_ros"},

@@ -68,6 +68,9 @@ class Player(Node):
         self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
         if not self.messages:
             raise ValueError(f"{self.bag.path}: nothing to play on {chosen}")
+        if not self.bag.integrity.whole:
+            self.get_logger().warning(f"{self.bag.path} is damaged, playing what is intact: "
+                                      f"{self.bag.integrity.describe()}")
         self.pub_clock = (self.create_publisher(Clock, "/clock", STREAM_QOS)
                           if self.values["clock"] else None)
         self.get_logger().info(f"playing {len(self.messages)} messages on {sorted(self.pubs)} "

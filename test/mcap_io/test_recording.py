@@ -181,7 +181,7 @@ def test_bad_files_give_one_clear_error(tmp_path, content, needle):
         assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_corrupt_chunk_is_reported(recording, tmp_path):
+def test_corrupt_chunk_is_dropped_and_reported(recording, tmp_path):
     with open(recording, "rb") as fh:
         chunks = make_reader(fh).get_summary().chunk_indexes
     chunk = max(chunks, key=lambda c: c.chunk_length)  # a chunk holding /state and torques
@@ -190,10 +190,16 @@ def test_corrupt_chunk_is_reported(recording, tmp_path):
     data[mid:mid + 64] = b"\xff" * 64
     path = tmp_path / "corrupt.mcap"
     path.write_bytes(bytes(data))
-    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(path)],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode != 0 and "Traceback" not in proc.stderr
-    assert str(path) in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(path),
+                           "--json"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr
+    assert f"warning: {path} is damaged" in proc.stderr
+    damage = json.loads(proc.stdout)["damage"]
+    assert f"chunk at offset {chunk.chunk_start_offset} dropped" in damage["problems"][0]
+    assert damage["lost"]["/state"]["messages"] > 0
+    strict = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(path),
+                             "--strict"], capture_output=True, text=True, timeout=60)
+    assert strict.returncode == 1 and len(strict.stderr.strip().splitlines()) == 1
 
 
 def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_path, group):

@@ -113,8 +113,8 @@ def test_runtime_imports_are_declared_in_package_xml():
 
 def test_test_imports_are_declared_in_package_xml():
     keys = package_xml_keys("exec_depend", "depend", "test_depend")
-    modules = imported_modules(REPO / "test") - {"conftest", "rosbag_tools", "test_loop",
-                                                 "probe", "declared_only"}
+    local = {p.stem for p in (REPO / "test").rglob("*.py")}
+    modules = imported_modules(REPO / "test") - local
     assert check_declared(modules, keys) == []
 
 

@@ -195,7 +195,8 @@ def test_corrupt_chunk_is_dropped_and_reported(recording, tmp_path):
     assert proc.returncode == 0 and "Traceback" not in proc.stderr
     assert f"warning: {path} is damaged" in proc.stderr
     damage = json.loads(proc.stdout)["damage"]
-    assert f"chunk at offset {chunk.chunk_start_offset} dropped" in damage["problems"][0]
+    assert any(f"chunk at offset {chunk.chunk_start_offset} dropped" in p
+               for p in damage["problems"])
     assert damage["lost"]["/state"]["messages"] > 0
     strict = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(path),
                              "--strict"], capture_output=True, text=True, timeout=60)

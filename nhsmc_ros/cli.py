@@ -28,6 +28,8 @@ def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[st
     runs = list(columns) or [("value", metrics)]
     lines = [f"{'metric':<34}" + "".join(f"{name:>18}" for name, _ in runs)]
     for key, value in runs[0][1].items():
+        if key == "unavailable" and all(m.get(key) is None for _, m in runs):
+            continue
         if isinstance(value, dict):
             for sub in value:
                 row = [m.get(key, {}).get(sub) if isinstance(m.get(key), dict) else None
@@ -169,9 +171,15 @@ def _write_csv(path: str | Path, cols: dict[str, Any]) -> None:
         w.writerows(zip(*(c.tolist() for c in cols.values())))
 
 
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
+
 def _plot(path: str, runs, output_names) -> None:
     from .plotting import plot_figures
 
+    if Path(path).suffix.lower() not in PLOT_FORMATS and not Path(path).is_dir():
+        raise UsageError(f"nhsmc: --plot {path}: give a file name ending in "
+                         f"{', '.join(PLOT_FORMATS)}")
     with atomic_output(path) as tmp:
         plot_figures(tmp, runs, output_names)
 
@@ -227,7 +235,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def _write_run_csv(folder: Path, runs) -> None:
     if folder.exists() and not folder.is_dir():
-        raise OutputError(f"cannot write CSV files into {folder}: not a directory")
+        raise OutputError(f"cannot write CSV files into {folder}: not a directory", True)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -383,7 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except OutputError as exc:
         print(f"nhsmc: {exc}", file=sys.stderr)
-        return 1
+        return 2 if exc.bad_argument else 1
     except KeyboardInterrupt:
         return 130
     except Exception as exc:  # noqa: BLE001 - the bag errors and the rest: one line, no trace

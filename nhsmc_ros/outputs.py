@@ -13,7 +13,12 @@ from typing import Any, Iterator
 
 
 class OutputError(Exception):
-    """An output that cannot be written; the message names the file and the reason."""
+    """An output that cannot be written; the message names the file and the reason.
+    `bad_argument`: the path itself is unusable (a directory), not the writing."""
+
+    def __init__(self, message: str, bad_argument: bool = False) -> None:
+        super().__init__(message)
+        self.bad_argument = bad_argument
 
 
 @contextlib.contextmanager
@@ -28,7 +33,7 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror}") from None
     if mode is not None and stat.S_ISDIR(mode):
-        raise OutputError(f"cannot write {path}: it is a directory (give a file name)")
+        raise OutputError(f"cannot write {path}: it is a directory (give a file name)", True)
     if mode is not None and not stat.S_ISREG(mode):
         try:
             yield path

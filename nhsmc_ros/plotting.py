@@ -52,5 +52,5 @@ def plot_figures(path: str | Path, runs: Sequence[tuple[str, dict[str, np.ndarra
                 ax.legend(fontsize=7, loc="lower right")
             number += 1
     fig.tight_layout()
-    fig.savefig(str(path), dpi=110)
+    fig.savefig(str(path), dpi=110, format=Path(path).suffix.lstrip(".").lower() or "png")
     plt.close(fig)

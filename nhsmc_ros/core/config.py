@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -34,6 +35,10 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     min_value: float | None = None
     max_value: float | None = None
+    allow_inf: bool = False
+    """A list entry may be inf (a limit that is off)."""
+    max_len: int = 10_000
+    """Most entries of a list parameter."""
 
 
 INF = math.inf
@@ -56,7 +61,8 @@ CONTROLLER_PARAMS = (
     ParamSpec("controller.boundary_layer", 0.05,
               "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
     ParamSpec("controller.torque_limit", [INF, INF],
-              "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator"),
+              "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
+              allow_inf=True),
 )
 
 PLANT_PARAMS = (
@@ -92,7 +98,8 @@ REFERENCE_PARAMS = (
 
 RUN_PARAMS = (
     ParamSpec("simulation.duration", 10.0, "run length in s", min_value=1e-6),
-    ParamSpec("simulation.rate", 1000.0, "control rate in Hz (zero-order hold)", min_value=1e-3),
+    ParamSpec("simulation.rate", 1000.0, "control rate in Hz (zero-order hold)", min_value=1e-3,
+              max_value=1e6),
     ParamSpec("metrics.threshold", 0.05, "||s|| threshold of reaching_time_s", min_value=0.0),
     ParamSpec("metrics.settle_s", 1.0, "start of the after-settle window in s", min_value=0.0),
 )
@@ -155,33 +162,156 @@ def node_of_section(key: str) -> str:
     return key.rstrip("/").rsplit("/", 1)[-1]
 
 
-def load_params_file(path: str | Path) -> dict[str, Any]:
-    """Flat parameters from a YAML file (flat, nested, or a ROS 2 parameter file)."""
+MAX_FILE_BYTES = 1 << 20
+MAX_YAML_NODES = 100_000
+MAX_YAML_DEPTH = 32
+NODES = ("plant_node", "smc_node", "reference_node", "recorder", "player")
+
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """Safe YAML that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"unhashable key {key!r}", key_node.start_mark) from None
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} is given twice (line {key_node.start_mark.line + 1})",
+                    key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:map", _Loader.construct_mapping)
+
+
+def _check_graph(root: yaml.Node) -> None:
+    """ValueError if the document nests deeper than MAX_YAML_DEPTH, refers to itself, or
+    expands (through aliases) to more than MAX_YAML_NODES values; linear in distinct nodes."""
+    size: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, int, bool]] = [(root, 0, False)]
+    active: set[int] = set()
+    while stack:
+        node, depth, done = stack.pop()
+        key = id(node)
+        children = ([c for kv in node.value for c in kv] if isinstance(node, yaml.MappingNode)
+                    else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
+        if done:
+            active.discard(key)
+            size[key] = 1 + sum(size[id(c)] for c in children)
+            if size[key] > MAX_YAML_NODES:
+                raise ValueError(f"expands to more than {MAX_YAML_NODES} values (aliases?)")
+            continue
+        if key in size:
+            continue
+        if key in active:
+            raise ValueError("refers to itself (a recursive alias)")
+        if depth > MAX_YAML_DEPTH:
+            raise ValueError(f"nests deeper than {MAX_YAML_DEPTH} levels")
+        active.add(key)
+        stack.append((node, depth, True))
+        stack.extend((c, depth + 1, False) for c in children if id(c) not in size)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """A small YAML document of plain data (a parameter file), or ValueError saying why not:
+    not a regular file, over MAX_FILE_BYTES, invalid, a key twice, recursive or explosive."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"cannot read {path}: not a regular file")
+        if st.st_size > MAX_FILE_BYTES:
+            raise ValueError(f"{path} is {st.st_size} bytes: a parameter file is at most "
+                             f"{MAX_FILE_BYTES}")
+        text = path.read_bytes()
     except OSError as exc:
         raise ValueError(f"cannot read {path}: {exc.strerror}") from None
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        try:
+            _check_graph(node)
+        except ValueError as exc:
+            raise ValueError(f"{path}: the YAML {exc}") from None
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         raise ValueError(f"{path} is not valid YAML: {exc}".replace("\n", " ")) from None
+    except RecursionError:
+        raise ValueError(f"{path}: the YAML nests too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def load_params_file(path: str | Path) -> dict[str, Any]:
+    """Flat scenario parameters from a YAML file (flat, nested, or a ROS 2 parameter file).
+
+    A ROS parameter file is checked as the nodes will read it: every section names a node of
+    this package (or `/**`) and holds only `ros__parameters`; every parameter is one its node
+    declares, with a valid value; plant_node, smc_node and reference_node agree on
+    system.type. Anything else is a ValueError."""
+    path = Path(path)
+    data = read_yaml(path)
     if data is None:
         return {}
     if not isinstance(data, Mapping):
         raise ValueError(f"{path}: top level must be a mapping, got {type(data).__name__}")
-    if any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
-        merged: dict[str, Any] = {}
-        for key, section in data.items():
-            if not (isinstance(section, Mapping) and isinstance(section.get("ros__parameters"),
-                                                                 Mapping)):
-                continue
-            params = flatten(section["ros__parameters"])
-            if node_of_section(str(key)) == "plant_node":
-                params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
-                          for k, v in params.items()}
-            merged.update({k: v for k, v in params.items() if k in _ALL_NAMES or
-                           k.startswith(("system.", "plant.system."))})
-        return merged
-    return flatten(data)
+    if not any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
+        return flatten(data)
+    return _ros_file_params(path, data)
+
+
+def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
+    from .node_params import declared_names, node_specs
+
+    sections: list[tuple[str, dict[str, Any]]] = []
+    for key, section in data.items():
+        node = node_of_section(str(key))
+        if not (isinstance(section, Mapping) and list(section) == ["ros__parameters"]
+                and isinstance(section["ros__parameters"], Mapping)):
+            raise ValueError(f"{path}: section {key!r} must hold one ros__parameters mapping")
+        if node not in (*NODES, "**"):
+            raise ValueError(f"{path}: section {key!r} names no node of nhsmc_ros "
+                             f"(one of {', '.join(NODES)}, or /**)")
+        sections.append((node, flatten(section["ros__parameters"])))
+    kinds = {node: str(params["system.type"]) for node, params in sections
+             if "system.type" in params}
+    common = kinds.get("**", SYSTEM_TYPE.default)
+    for node in ("plant_node", "smc_node", "reference_node"):
+        kinds.setdefault(node, common)
+    plant_kind = kinds["plant_node"]
+    for node in ("smc_node", "reference_node"):
+        if kinds[node] != plant_kind:
+            raise ValueError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
+                             f"{plant_kind!r} of plant_node")
+    merged: dict[str, Any] = {}
+    for node, params in sections:
+        targets = NODES if node == "**" else (node,)
+        for name, value in params.items():
+            owners = [t for t in targets if name in declared_names(t, kinds.get(t, common))]
+            if not owners:
+                raise ValueError(f"{path}: {name!r} is not a parameter of "
+                                 f"{node if node != '**' else 'any node'} (a typo?)")
+            for t in owners:
+                spec = node_specs(t, kinds.get(t, common)).get(name)
+                if spec is not None:
+                    check_value(spec, value)
+        if node == "plant_node":
+            params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
+                      for k, v in params.items()}
+        merged.update({k: v for k, v in params.items() if k in _ALL_NAMES or
+                       k.startswith(("system.", "plant.system."))})
+    return merged
 
 
 @dataclass(frozen=True)
@@ -228,16 +358,20 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if isinstance(default, list):
         if not isinstance(value, (list, tuple, np.ndarray)):
             value = [value]
+        if len(value) > spec.max_len:
+            raise ValueError(f"{name} has {len(value)} entries, at most {spec.max_len}")
         try:
             out = [float(v) for v in value]
         except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a list of numbers, got {value!r}") from None
+            raise ValueError(f"{name} must be a list of numbers, got {_short(value)}") from None
         if any(math.isnan(v) for v in out):
-            raise ValueError(f"{name} must not contain NaN, got {out}")
+            raise ValueError(f"{name} must not contain NaN, got {_short(out)}")
+        if not spec.allow_inf and not all(math.isfinite(v) for v in out):
+            raise ValueError(f"{name} must be finite, got {_short(out)}")
         return out
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ValueError(f"{name} must be a string, got {value!r}")
+            raise ValueError(f"{name} must be a string, got {_short(value)}")
         if spec.choices and value not in spec.choices:
             raise ValueError(f"{name} must be one of {spec.choices}, got {value!r}")
         return value
@@ -263,6 +397,11 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if spec.max_value is not None and value > spec.max_value:
         raise ValueError(f"{name} must be <= {spec.max_value}, got {value!r}")
     return value
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 5] + " ...]"
 
 
 def build_system(values: Mapping[str, Any], prefix: str = "system.") -> NonholonomicSystem:
@@ -319,12 +458,24 @@ def build_reference(values: Mapping[str, Any], system: NonholonomicSystem) -> Re
     return make_reference(kind, system.p, system.output_names, **kw)
 
 
-def initial_state(values: Mapping[str, Any], n: int) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(values: Mapping[str, Any], system: NonholonomicSystem
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """q(0), q'(0); ValueError unless q'(0) satisfies the constraints A(q0) q' = 0 of (1)."""
+    n = system.n
     q0 = np.array(values["plant.q0"] or [0.0] * n, float)
     qd0 = np.array(values["plant.qd0"] or [0.0] * n, float)
     if q0.size != n or qd0.size != n:
         raise ValueError(f"plant.q0 and plant.qd0 need {n} values (got {q0.size}, {qd0.size})")
+    with np.errstate(all="ignore"):
+        residual = float(np.abs(system.A(q0) @ qd0).max()) if system.m else 0.0
+    if not residual <= 1e-9 * (1.0 + float(np.abs(qd0).max())):
+        raise ValueError(f"plant.qd0 violates the constraints A(q0) q' = 0 (residual "
+                         f"{residual:.3g})")
     return q0, qd0
+
+
+MAX_STEPS = 10_000_000
+"""Most control periods of one offline run (its record takes about 160 bytes per period)."""
 
 
 def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> Scenario:
@@ -336,7 +487,11 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
             values["plant." + name] = values[name]
     truth = build_system(values, "plant.system.")
     gains = build_controller_gains(values, model)
-    q0, qd0 = initial_state(values, model.n)
+    q0, qd0 = initial_state(values, truth)
+    steps = values["simulation.duration"] * values["simulation.rate"]
+    if steps > MAX_STEPS:
+        raise ValueError(f"simulation.duration x simulation.rate = {steps:.3g} control periods, "
+                         f"at most {MAX_STEPS:.0e}: shorten the run or lower the rate")
     return Scenario(model, truth, gains, build_disturbance(values, model.n),
                     values["plant.method"], values["plant.substeps"], q0, qd0,
                     build_reference(values, model), values["simulation.duration"],

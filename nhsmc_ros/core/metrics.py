@@ -8,14 +8,20 @@ import numpy as np
 
 from .systems import Array
 
-def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
+def compute_metrics(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json` (see
+    `_compute_metrics`); a metric that cannot be computed is None, its reason in
+    `unavailable`."""
+    with np.errstate(all="ignore"):
+        return _compute_metrics(*args, **kwargs)
+
+
+def _compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
                     x_drift_end: float | None = None, t_tau: Array | None = None
                     ) -> dict[str, Any]:
-    """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`.
-
-    reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
+    """reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
     max_abs_e_after_settle, max_abs_edot_after_settle: per output over t >= t0 + settle_s;
     max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second.
     tau may have its own time axis `t_tau` (a recording); by default it is sampled at t.
@@ -24,21 +30,25 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
     e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1) for a in (e, e_dot, s))
     t_tau = t if t_tau is None else np.asarray(t_tau, float)
     tau = np.asarray(tau, float).reshape(len(t_tau), -1)
+    if not len(t):
+        raise ValueError("no tracking sample: nothing to compute metrics from")
     t_rel = t - t[0]
     norm_s = np.linalg.norm(s, axis=1)
     reached = np.flatnonzero(norm_s < threshold)
     after = t_rel >= settle_s
-    if not after.any():
-        after = np.ones_like(t_rel, dtype=bool)
     span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     tau_span = float(t_tau[-1] - t_tau[0]) if len(t_tau) > 1 else 0.0
     tv = (np.abs(np.diff(tau, axis=0)).sum(axis=0) / tau_span if tau_span > 0
           else np.zeros(tau.shape[1]))
+    settled = after.any()
     metrics: dict[str, Any] = {
         "reaching_time_s": float(t_rel[reached[0]]) if reached.size else None,
-        "rms_e": _per(np.sqrt(np.mean(e[after] ** 2, axis=0)), output_names),
-        "max_abs_e_after_settle": _per(np.abs(e[after]).max(axis=0), output_names),
-        "max_abs_edot_after_settle": _per(np.abs(e_dot[after]).max(axis=0), output_names),
+        "rms_e": _per(np.sqrt(np.mean(e[after] ** 2, axis=0)) if settled else None,
+                      output_names, e.shape[1]),
+        "max_abs_e_after_settle": _per(np.abs(e[after]).max(axis=0) if settled else None,
+                                       output_names, e.shape[1]),
+        "max_abs_edot_after_settle": _per(np.abs(e_dot[after]).max(axis=0) if settled
+                                          else None, output_names, e.shape[1]),
         "max_abs_tau": _per(np.abs(tau).max(axis=0), actuator_names),
         "chattering_tv_per_s": _per(tv, actuator_names),
         "threshold": threshold,
@@ -46,14 +56,34 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
         "duration_s": span,
         "samples": int(len(t)),
     }
+    unavailable = {}
+    if not settled:
+        why = f"the run ({span:g} s) is not longer than settle_s ({settle_s:g} s)"
+        unavailable = {k: why for k in ("rms_e", "max_abs_e_after_settle",
+                                        "max_abs_edot_after_settle")}
+    if reached.size == 0:
+        unavailable["reaching_time_s"] = f"||s|| never fell below threshold {threshold:g}"
+    bad = ~(np.isfinite(e).all(axis=1) & np.isfinite(e_dot).all(axis=1))
+    if bad.any():
+        metrics["diverged_at_s"] = float(t_rel[np.argmax(bad)])
+    for key, value in metrics.items():
+        if isinstance(value, dict) and None in value.values() and key not in unavailable:
+            unavailable[key] = "not finite: the run diverged" + (
+                f" (the state at t = {metrics['diverged_at_s']:g} s)" if bad.any() else "")
+    metrics["unavailable"] = unavailable or None
     if x_drift_end is not None:
         metrics["x_drift_end"] = float(x_drift_end)
     return metrics
 
 
-def _per(values: Array, names: Sequence[str]) -> dict[str, float]:
-    names = list(names) or [str(i + 1) for i in range(len(values))]
-    return {n: float(v) for n, v in zip(names, values)}
+def _per(values: Array | None, names: Sequence[str], count: int | None = None
+         ) -> dict[str, float | None]:
+    """Per name; None where a value is missing or not finite (no NaN/inf in a metric)."""
+    n = len(values) if values is not None else count or 0
+    names = list(names) or [str(i + 1) for i in range(n)]
+    if values is None:
+        return {name: None for name in names}
+    return {name: float(v) if np.isfinite(v) else None for name, v in zip(names, values)}
 
 
 def wmr_x_drift(t: Array, x: Array, theta_d: Array, y_d_dot: Array) -> float:

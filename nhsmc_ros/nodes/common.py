@@ -307,6 +307,15 @@ def tighten_timer_slack(slack_ns: int = 1000) -> bool:
     return prctl(PR_SET_TIMERSLACK, slack_ns)
 
 
+def warn_undeclared(node: Node) -> None:
+    """A warning for every parameter given to `node` (parameter file, -p) that it does not
+    declare: rclpy ignores those silently, and a typo in a gain must never pass unnoticed."""
+    given = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public list of these
+    for name in sorted(n for n in given if not node.has_parameter(n)):
+        node.get_logger().warning(f"parameter {name!r} is not a parameter of "
+                                  f"{node.get_name()}: ignored (a typo?)")
+
+
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
@@ -346,6 +355,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
             code = 1
             return code
+        warn_undeclared(node)
         executor = make_executor()
         executor.add_node(node)
         gc.freeze()  # start-up objects leave the collector: a full collection took 20-30 ms here

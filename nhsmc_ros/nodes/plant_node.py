@@ -19,47 +19,16 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, ParamSpec, build_disturbance,
+from ..core.config import (PLANT_PARAMS, SYSTEM_TYPE, build_disturbance,
                            build_system, initial_state, resolve, system_param_specs)
 from ..core.metrics import LoopHealth
 from ..core.plant import Plant
 from ..mcap_io.cdr import CdrError, JointStateEncoder, decode_joint_state
+from ..core.node_params import PLANT_NODE_PARAMS as NODE_PARAMS
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
                      accept, all_finite, clock_ns, declare_specs, diagnostic_array, guarded,
                      match_names, ns_to_stamp, overridable, publisher_count, reject, run_node,
                      sim_clock_missing, steady_clock)
-
-NODE_PARAMS = (
-    ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
-              max_value=100000.0),
-    ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
-    ParamSpec("lockstep", False, "own time: publish /clock and the state, wait for the torque "
-              "answering it (matched by stamp), then step"),
-    ParamSpec("clock_period", 0.001, "s of simulated time between /clock messages",
-              min_value=0.0),
-    ParamSpec("stop_after", 0.0, "lockstep: exit after this many s of simulated time "
-              "(0 = run until stopped)", min_value=0.0),
-    ParamSpec("lockstep_timeout", 0.5, "wall s to wait for that torque before stepping with "
-              "zero torque", min_value=0.001),
-    ParamSpec("lockstep_retry", 0.02, "wall s after which an unanswered state is sent again "
-              "(best-effort streams may lose a sample; the controller re-sends its answer)",
-              min_value=0.0005),
-    ParamSpec("wait_for_command", True, "hold the initial state until the first torque"),
-    ParamSpec("command_timeout", 0.0, "s without a torque before zero torque (0 = hold)",
-              min_value=0.0),
-    ParamSpec("max_catch_up", 50, "most integration periods made up in one tick", min_value=1),
-    ParamSpec("max_torque", 1e6, "torques above this (N m) are refused as implausible",
-              min_value=0.0),
-    ParamSpec("odom_rate", 50.0, "odom messages per second (<= rate)", min_value=0.1),
-    ParamSpec("frame_id", "odom", "odometry frame (REP-105)"),
-    ParamSpec("child_frame_id", "base_link", "body frame (REP-105)"),
-    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
-    ParamSpec("on_time_warn", 0.95, "warn (log and diagnostics) when fewer periods of a "
-              "diagnostics period are answered before the next tick (0 = off)", min_value=0.0,
-              max_value=1.0),
-    ParamSpec("latency_warn", 0.0, "warn when the p99 stamp-to-torque latency of a diagnostics "
-              "period exceeds this many s (0 = one integration period)", min_value=0.0),
-)
 
 
 class PlantNode(Node):
@@ -74,7 +43,7 @@ class PlantNode(Node):
         sysm = build_system(values)
         self.plant = Plant(sysm, build_disturbance(values, sysm.n), values["plant.method"],
                            values["plant.substeps"])
-        q0, qd0 = initial_state(values, sysm.n)
+        q0, qd0 = initial_state(values, sysm)
         self.plant.reset(q0, qd0)
         names = {spec.name for spec in specs} | {SYSTEM_TYPE.name}
         self.add_on_set_parameters_callback(

@@ -14,20 +14,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from ..core.config import ParamSpec
 from ..mcap_io.bag import Bag
+from ..core.node_params import PLAYER_PARAMS as NODE_PARAMS
 from .common import STREAM_QOS, declare_specs, ns_to_stamp, run_node
 from .recorder import message_class
-
-NODE_PARAMS = (
-    ParamSpec("bag", "", "MCAP file to play"),
-    ParamSpec("rate", 1.0, "playback speed factor", min_value=1e-3, max_value=1000.0),
-    ParamSpec("start", 0.0, "skip this many s from the start of the recording", min_value=0.0),
-    ParamSpec("loop", False, "play again from the start when done"),
-    ParamSpec("clock", False, "publish /clock from the log times"),
-    ParamSpec("wait_for_subscribers", 2.0, "s to wait for a subscriber on each topic",
-              min_value=0.0),
-)
 
 
 def _recorded_qos(metadata: dict[str, str]) -> QoSProfile:

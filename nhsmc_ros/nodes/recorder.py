@@ -19,21 +19,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.config import ParamSpec
 from ..mcap_io.msgdefs import message_definition
 from ..mcap_io.writer import BagWriter
+from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
 from .common import clock_ns, declare_specs, run_node
-
-NODE_PARAMS = (
-    ParamSpec("output", "", "MCAP file to write ('' = nhsmc_<date>-<time>.mcap, as rosbag2 "
-              "names its bags)"),
-    ParamSpec("overwrite", False, "replace an existing output file (else it is refused)"),
-    ParamSpec("flush_period", 0.1, "s between flushes to disk (bounds loss on a crash)",
-              min_value=0.001),
-    ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
-    ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
-    ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
-)
 
 
 def _enum_name(value: Any) -> str:

@@ -17,18 +17,9 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.config import REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec, build_reference, resolve
 from ..core.config import build_system
 from ..mcap_io.cdr import JointTrajectoryEncoder
+from ..core.node_params import REFERENCE_NODE_PARAMS as NODE_PARAMS
 from .common import (REFERENCE_QOS, WaitReport, accept, declare_specs, parameter_updates,
                      reject, run_node, steady_clock)
-
-NODE_PARAMS = (
-    ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
-    ParamSpec("horizon", 0.5, "s of trajectory per message (0 = one point)", min_value=0.0),
-    ParamSpec("point_spacing", 0.02, "s between points", min_value=1e-4),
-    ParamSpec("wait_for_subscribers", 0, "start z_d's time only once this many subscribers "
-              "are matched", min_value=0),
-    ParamSpec("duration", 0.0, "stop after this many s of trajectory (0 = run forever)",
-              min_value=0.0),
-)
 
 
 class ReferenceNode(Node):

@@ -20,34 +20,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, ParamSpec, build_controller_gains,
+from ..core.config import (CONTROLLER_PARAMS, SYSTEM_TYPE, build_controller_gains,
                            build_system, resolve, system_param_specs)
 from ..core.controller import NonFiniteInput, SlidingModeController
 from ..core.references import PointsTrajectory
 from ..mcap_io.cdr import (CdrError, JointStateEncoder, JointTrajectoryEncoder,
                             decode_joint_state, decode_joint_trajectory)
+from ..core.node_params import SMC_NODE_PARAMS as NODE_PARAMS
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
                      DropCounter, WaitReport, accept, all_finite, clock_ns, declare_specs,
                      diagnostic_array, guarded, match_names, overridable, parameter_updates,
                      publisher_count, reject, run_node, sim_clock_missing)
-
-NODE_PARAMS = (
-    ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
-              min_value=0.0),
-    ParamSpec("reference_timeout", 1.5, "s past the last point of a multi-point reference "
-              "(a streamed trajectory that ran out) before zero torque; a one-point setpoint "
-              "is held until replaced (0 = hold every reference's last point)", min_value=0.0),
-    ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
-              min_value=0.0),
-    ParamSpec("reference_wait", False, "lockstep: answer a state past the end of the current "
-              "trajectory only once a reference covering it arrives (else hold its last point), "
-              "and take reference stamps as they are (else stamp 0 means: from receipt)"),
-    ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
-              "(0 = off)", min_value=0.0),
-    ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
-    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
-    ParamSpec("watchdog_period", 0.01, "s between staleness checks", min_value=0.001),
-)
 
 
 def sliding_layout(output_names: tuple[str, ...]) -> list[str]:

@@ -39,3 +39,18 @@ def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
         moved = next(t for t, m in states if any(m.position) or any(m.velocity))
         assert moved >= first_ref, (start, moved - first_ref)  # released by tracking only
         assert sum(t < moved for t, _ in states) > 1000  # after > 1 s of holding
+
+
+def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path):
+    """rclpy ignores an override of an undeclared parameter: a typo'd gain would pass."""
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("/**/smc_node:\n  ros__parameters:\n    controller:\n      kk: [1.0, 1.0]\n")
+    smc = group.start_module("smc", "nhsmc_ros.nodes.smc_node", [
+        "--ros-args", "--params-file", paper_params(), "--params-file", str(typo),
+        "-p", "state_timout:=0.1", "-p", "state_timeout:=0.1"])
+    assert smc.wait_for_log("SMC for", 30.0), smc.log()
+    assert smc.wait_for_log("'controller.kk' is not a parameter of smc_node", 10.0), smc.log()
+    assert smc.wait_for_log("'state_timout' is not a parameter of smc_node", 10.0), smc.log()
+    assert "'state_timeout' is not" not in smc.log()
+    assert "'controller.k' is not" not in smc.log()
+    assert group.stop([smc.name]) == {smc.name: 0}

@@ -1,0 +1,111 @@
+"""Parameters of each node beyond the scenario's (config.py): declared here once, so the
+command line checks a ROS parameter file exactly as the nodes will read it."""
+
+from __future__ import annotations
+
+from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec,
+                     system_param_specs)
+
+PLANT_NODE_PARAMS = (
+    ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
+              max_value=100000.0),
+    ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
+    ParamSpec("lockstep", False, "own time: publish /clock and the state, wait for the torque "
+              "answering it (matched by stamp), then step"),
+    ParamSpec("clock_period", 0.001, "s of simulated time between /clock messages",
+              min_value=0.0),
+    ParamSpec("stop_after", 0.0, "lockstep: exit after this many s of simulated time "
+              "(0 = run until stopped)", min_value=0.0),
+    ParamSpec("lockstep_timeout", 0.5, "wall s to wait for that torque before stepping with "
+              "zero torque", min_value=0.001),
+    ParamSpec("lockstep_retry", 0.02, "wall s after which an unanswered state is sent again "
+              "(best-effort streams may lose a sample; the controller re-sends its answer)",
+              min_value=0.0005),
+    ParamSpec("wait_for_command", True, "hold the initial state until the first torque"),
+    ParamSpec("command_timeout", 0.0, "s without a torque before zero torque (0 = hold)",
+              min_value=0.0),
+    ParamSpec("max_catch_up", 50, "most integration periods made up in one tick", min_value=1),
+    ParamSpec("max_torque", 1e6, "torques above this (N m) are refused as implausible",
+              min_value=0.0),
+    ParamSpec("odom_rate", 50.0, "odom messages per second (<= rate)", min_value=0.1),
+    ParamSpec("frame_id", "odom", "odometry frame (REP-105)"),
+    ParamSpec("child_frame_id", "base_link", "body frame (REP-105)"),
+    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
+    ParamSpec("on_time_warn", 0.95, "warn (log and diagnostics) when fewer periods of a "
+              "diagnostics period are answered before the next tick (0 = off)", min_value=0.0,
+              max_value=1.0),
+    ParamSpec("latency_warn", 0.0, "warn when the p99 stamp-to-torque latency of a diagnostics "
+              "period exceeds this many s (0 = one integration period)", min_value=0.0),
+)
+
+SMC_NODE_PARAMS = (
+    ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
+              min_value=0.0),
+    ParamSpec("reference_timeout", 1.5, "s past the last point of a multi-point reference "
+              "(a streamed trajectory that ran out) before zero torque; a one-point setpoint "
+              "is held until replaced (0 = hold every reference's last point)", min_value=0.0),
+    ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
+              min_value=0.0),
+    ParamSpec("reference_wait", False, "lockstep: answer a state past the end of the current "
+              "trajectory only once a reference covering it arrives (else hold its last point), "
+              "and take reference stamps as they are (else stamp 0 means: from receipt)"),
+    ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
+              "(0 = off)", min_value=0.0),
+    ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
+    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
+    ParamSpec("watchdog_period", 0.01, "s between staleness checks", min_value=0.001),
+)
+
+REFERENCE_NODE_PARAMS = (
+    ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
+    ParamSpec("horizon", 0.5, "s of trajectory per message (0 = one point)", min_value=0.0),
+    ParamSpec("point_spacing", 0.02, "s between points", min_value=1e-4),
+    ParamSpec("wait_for_subscribers", 0, "start z_d's time only once this many subscribers "
+              "are matched", min_value=0),
+    ParamSpec("duration", 0.0, "stop after this many s of trajectory (0 = run forever)",
+              min_value=0.0),
+)
+
+RECORDER_PARAMS = (
+    ParamSpec("output", "", "MCAP file to write ('' = nhsmc_<date>-<time>.mcap, as rosbag2 "
+              "names its bags)"),
+    ParamSpec("overwrite", False, "replace an existing output file (else it is refused)"),
+    ParamSpec("flush_period", 0.1, "s between flushes to disk (bounds loss on a crash)",
+              min_value=0.001),
+    ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
+    ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
+    ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
+)
+
+PLAYER_PARAMS = (
+    ParamSpec("bag", "", "MCAP file to play"),
+    ParamSpec("rate", 1.0, "playback speed factor", min_value=1e-3, max_value=1000.0),
+    ParamSpec("start", 0.0, "skip this many s from the start of the recording", min_value=0.0),
+    ParamSpec("loop", False, "play again from the start when done"),
+    ParamSpec("clock", False, "publish /clock from the log times"),
+    ParamSpec("wait_for_subscribers", 2.0, "s to wait for a subscriber on each topic",
+              min_value=0.0),
+)
+
+
+NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
+    "plant_node": PLANT_NODE_PARAMS, "smc_node": SMC_NODE_PARAMS,
+    "reference_node": REFERENCE_NODE_PARAMS, "recorder": RECORDER_PARAMS, "player": PLAYER_PARAMS}
+TOPIC_LISTS = {"recorder": ("topics", "exclude"), "player": ("topics",)}
+"""String-array parameters (topic names), declared by the nodes themselves."""
+ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
+
+
+def node_specs(node: str, kind: str) -> dict[str, ParamSpec]:
+    """Every ParamSpec `node` declares for a system of `kind`."""
+    scenario: tuple[ParamSpec, ...] = {
+        "plant_node": (SYSTEM_TYPE, *system_param_specs(kind), *PLANT_PARAMS),
+        "smc_node": (SYSTEM_TYPE, *system_param_specs(kind), *CONTROLLER_PARAMS),
+        "reference_node": (SYSTEM_TYPE, *REFERENCE_PARAMS),
+    }.get(node, ())
+    return {s.name: s for s in (*scenario, *NODE_PARAMS[node])}
+
+
+def declared_names(node: str, kind: str) -> set[str]:
+    """The names `node` declares (a parameter given to it under any other name is unknown)."""
+    return set(node_specs(node, kind)) | set(TOPIC_LISTS.get(node, ())) | set(ROS_BUILTIN)

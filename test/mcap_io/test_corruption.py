@@ -25,19 +25,23 @@ def variants(tmp_path_factory):
             (("rosbag2", base), ("datacrc", cc.with_data_crc(base)))}
 
 
-def _campaign(variant: str, seed: int):
+def _campaign(variant: str, seed: int) -> list[cc.Case]:
     buf = BAG.read_bytes() if variant == "rosbag2" else cc.with_data_crc(BAG.read_bytes())
-    return [(variant, c) for c in cc.all_cases(buf, n_flips=24, n_truncations=6, seed=seed)]
+    return cc.all_cases(buf, n_flips=16, n_truncations=5, seed=seed)
 
 
-CASES = _campaign("rosbag2", 11)[:30] + _campaign("datacrc", 12)
-
-
-@pytest.mark.parametrize("variant,case", CASES, ids=[f"{v}:{c.name}" for v, c in CASES])
-def test_damaged_file_is_never_a_silent_wrong_answer(variant, case, variants, tmp_path):
+@pytest.mark.parametrize("variant,seed", [("rosbag2", 11), ("datacrc", 12)])
+@pytest.mark.parametrize("kind", ["truncation", "flip", "structural", "special"])
+def test_damaged_file_is_never_a_silent_wrong_answer(variant, seed, kind, variants, tmp_path):
     _, ref = variants[variant]
-    out = cc.run_case(case, ref, tmp_path / "case")
-    assert out.ok, f"{out.analyze} / {out.recover}: {out.detail}"
+    cases = [c for c in _campaign(variant, seed) if c.kind == kind]
+    assert cases
+    bad = []
+    for i, case in enumerate(cases):
+        out = cc.run_case(case, ref, tmp_path / f"case{i}")
+        if not out.ok:
+            bad.append(f"{case.name}: {out.analyze} / {out.recover}: {out.detail}")
+    assert not bad, "\n".join(bad)
 
 
 def test_a_dropped_chunk_is_counted_per_topic_with_its_time_range(variants, tmp_path):

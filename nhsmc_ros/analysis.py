@@ -90,7 +90,8 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     progress.close()
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
     if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
-        raise BagError(f"{path}: state, reference or torque stream is empty")
+        raise BagError(f"{path}: state, reference or torque stream is empty"
+                       + _damage_note(bag.integrity))
     integrity = bag.integrity
     states = decode_joint_states(states_raw.data)
     torques = decode_joint_states(torques_raw.data)
@@ -103,7 +104,7 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     valid = _usable(integrity, names["state"], states.stamp_ns, st_log, np.hstack([q, qd]))
     tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)
     if not tq_valid.any():
-        raise BagError(f"{path}: no valid torque message")
+        raise BagError(f"{path}: no valid torque message" + _damage_note(integrity))
     start_ns = int(torques.stamp_ns[tq_valid][0])
 
     trajectories = []
@@ -135,7 +136,7 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
             continue
         trajectories.append((log_ns, traj))
     if not trajectories:
-        raise BagError(f"{path}: no usable reference message")
+        raise BagError(f"{path}: no usable reference message" + _damage_note(integrity))
     ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)
 
     end_ns = int(torques.stamp_ns[tq_valid].max())
@@ -147,6 +148,9 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     ends = np.array([tr.t[-1] for _, tr in trajectories])
     sel &= (states.stamp_ns - origin) * 1e-9 <= ends[np.maximum(which, 0)]
     idx_states = np.flatnonzero(sel)
+    if not len(idx_states):
+        raise BagError(f"{path}: no tracking sample (no valid state between the first and the "
+                       "last torque that a reference covers)" + _damage_note(integrity))
     p = system.p
     zd = np.empty((len(idx_states), p))
     zd_dot = np.empty_like(zd)
@@ -168,6 +172,10 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     return Run(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s, t_tau,
                tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw),
                integrity)
+
+
+def _damage_note(integrity: Integrity) -> str:
+    return "" if integrity.whole else f" (the file is damaged: {integrity.describe()})"
 
 
 def _match_names(path: str, topic: str, stream: Any, wanted: Any, system: str) -> None:

@@ -105,8 +105,9 @@ def check_file(path: str | Path) -> Path:
                 if tail == MAGIC else "")
         raise BagError(f"{path} is not an MCAP file (no MCAP magic at the start){hint}")
     if st.st_size < 16 + 9 + rec.FOOTER_SIZE or tail != MAGIC:
-        raise BagError(f"{path} is truncated or was not closed (no MCAP footer); "
-                       f"salvage it with: nhsmc recover {path} FIXED.mcap")
+        raise BagError(f"{path} is truncated, was not closed or is damaged at its end (no "
+                       f"MCAP magic after a footer); salvage it with: nhsmc recover {path} "
+                       "FIXED.mcap")
     return path
 
 

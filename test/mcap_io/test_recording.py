@@ -64,6 +64,13 @@ def test_layout_is_rosbag2_mcap(recording):
     assert info["message_count"] == summary.statistics.message_count
     topics = {c.topic for c in summary.channels.values()}
     assert {"/state", "/wheel_torques", "/reference", "/smc_state"} <= topics
+    from mcap.records import DataEnd
+    from mcap.stream_reader import StreamReader
+
+    with open(recording, "rb") as fh:  # the mcap library checks every CRC on the way
+        ends = [r for r in StreamReader(fh, validate_crcs=True).records
+                if isinstance(r, DataEnd)]
+    assert len(ends) == 1 and ends[0].data_section_crc != 0
 
 
 def _rclpy_class(type_name):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from nhsmc_ros.analysis import answer_latency, load_run
-from nhsmc_ros.core.config import load_params_file
+from nhsmc_ros.core.param_files import load_params_file
 from nhsmc_ros.launcher import ProcessGroup, ros_environment
 from nhsmc_ros.mcap_io.bag import Bag
 from nhsmc_ros.mcap_io.cdr import decode_joint_states

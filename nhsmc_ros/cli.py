@@ -9,7 +9,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from .core.config import load_params_file, scenario_from_params
+from .core.config import scenario_from_params
+from .core.param_files import load_params_file
 from .launch_plan import launch_plan
 from .outputs import OutputError, atomic_output, dumps
 

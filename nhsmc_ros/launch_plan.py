@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .core.config import load_params_file
+from .core.param_files import load_params_file
 
 
 def parse_bool(name: str, text: str | bool) -> bool:

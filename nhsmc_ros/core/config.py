@@ -1,22 +1,15 @@
-"""Parameters of a scenario: one flat table of dotted names shared by the CLI and the ROS nodes.
-
-A YAML file may hold the names flat (`controller.k: [10, 10]`), nested
-(`controller: {k: [10, 10]}`), or as a ROS 2 parameter file (`/**/smc_node: {ros__parameters:
-...}`, any namespace); in the last form `system.*` of the plant_node section is the true plant
-(`plant.system.*`), so `nhsmc simulate --params config/paper.yaml` reads the nodes' own file.
+"""Parameters of a scenario: one flat table of dotted names shared by the CLI and the ROS nodes
+(files: param_files.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import stat
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from .controller import EPS_MODES, ETA_MODES, SWITCHING, ControllerGains
 from .disturbances import KINDS as DISTURBANCE_KINDS
@@ -160,158 +153,6 @@ def node_of_section(key: str) -> str:
     """The node name of a ROS parameter-file section: `/**/smc_node`, `/robot1/smc_node` and
     `smc_node` all name smc_node (`/**` alone: every node)."""
     return key.rstrip("/").rsplit("/", 1)[-1]
-
-
-MAX_FILE_BYTES = 1 << 20
-MAX_YAML_NODES = 100_000
-MAX_YAML_DEPTH = 32
-NODES = ("plant_node", "smc_node", "reference_node", "recorder", "player")
-
-
-class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
-    """Safe YAML that refuses a key given twice in one mapping."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen = set()
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            key = self.construct_object(key_node, deep=True)
-            try:
-                duplicate = key in seen
-                seen.add(key)
-            except TypeError:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"unhashable key {key!r}", key_node.start_mark) from None
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"key {key!r} is given twice (line {key_node.start_mark.line + 1})",
-                    key_node.start_mark)
-        return super().construct_mapping(node, deep)
-
-
-_Loader.add_constructor("tag:yaml.org,2002:map", _Loader.construct_mapping)
-
-
-def _check_graph(root: yaml.Node) -> None:
-    """ValueError if the document nests deeper than MAX_YAML_DEPTH, refers to itself, or
-    expands (through aliases) to more than MAX_YAML_NODES values; linear in distinct nodes."""
-    size: dict[int, int] = {}
-    stack: list[tuple[yaml.Node, int, bool]] = [(root, 0, False)]
-    active: set[int] = set()
-    while stack:
-        node, depth, done = stack.pop()
-        key = id(node)
-        children = ([c for kv in node.value for c in kv] if isinstance(node, yaml.MappingNode)
-                    else list(node.value) if isinstance(node, yaml.SequenceNode) else [])
-        if done:
-            active.discard(key)
-            size[key] = 1 + sum(size[id(c)] for c in children)
-            if size[key] > MAX_YAML_NODES:
-                raise ValueError(f"expands to more than {MAX_YAML_NODES} values (aliases?)")
-            continue
-        if key in size:
-            continue
-        if key in active:
-            raise ValueError("refers to itself (a recursive alias)")
-        if depth > MAX_YAML_DEPTH:
-            raise ValueError(f"nests deeper than {MAX_YAML_DEPTH} levels")
-        active.add(key)
-        stack.append((node, depth, True))
-        stack.extend((c, depth + 1, False) for c in children if id(c) not in size)
-
-
-def read_yaml(path: str | Path) -> Any:
-    """A small YAML document of plain data (a parameter file), or ValueError saying why not:
-    not a regular file, over MAX_FILE_BYTES, invalid, a key twice, recursive or explosive."""
-    path = Path(path)
-    try:
-        st = path.stat()
-        if not stat.S_ISREG(st.st_mode):
-            raise ValueError(f"cannot read {path}: not a regular file")
-        if st.st_size > MAX_FILE_BYTES:
-            raise ValueError(f"{path} is {st.st_size} bytes: a parameter file is at most "
-                             f"{MAX_FILE_BYTES}")
-        text = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"cannot read {path}: {exc.strerror}") from None
-    loader = _Loader(text)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        try:
-            _check_graph(node)
-        except ValueError as exc:
-            raise ValueError(f"{path}: the YAML {exc}") from None
-        return loader.construct_document(node)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not valid YAML: {exc}".replace("\n", " ")) from None
-    except RecursionError:
-        raise ValueError(f"{path}: the YAML nests too deeply") from None
-    finally:
-        loader.dispose()
-
-
-def load_params_file(path: str | Path) -> dict[str, Any]:
-    """Flat scenario parameters from a YAML file (flat, nested, or a ROS 2 parameter file).
-
-    A ROS parameter file is checked as the nodes will read it: every section names a node of
-    this package (or `/**`) and holds only `ros__parameters`; every parameter is one its node
-    declares, with a valid value; plant_node, smc_node and reference_node agree on
-    system.type. Anything else is a ValueError."""
-    path = Path(path)
-    data = read_yaml(path)
-    if data is None:
-        return {}
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{path}: top level must be a mapping, got {type(data).__name__}")
-    if not any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
-        return flatten(data)
-    return _ros_file_params(path, data)
-
-
-def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
-    from .node_params import declared_names, node_specs
-
-    sections: list[tuple[str, dict[str, Any]]] = []
-    for key, section in data.items():
-        node = node_of_section(str(key))
-        if not (isinstance(section, Mapping) and list(section) == ["ros__parameters"]
-                and isinstance(section["ros__parameters"], Mapping)):
-            raise ValueError(f"{path}: section {key!r} must hold one ros__parameters mapping")
-        if node not in (*NODES, "**"):
-            raise ValueError(f"{path}: section {key!r} names no node of nhsmc_ros "
-                             f"(one of {', '.join(NODES)}, or /**)")
-        sections.append((node, flatten(section["ros__parameters"])))
-    kinds = {node: str(params["system.type"]) for node, params in sections
-             if "system.type" in params}
-    common = kinds.get("**", SYSTEM_TYPE.default)
-    for node in ("plant_node", "smc_node", "reference_node"):
-        kinds.setdefault(node, common)
-    plant_kind = kinds["plant_node"]
-    for node in ("smc_node", "reference_node"):
-        if kinds[node] != plant_kind:
-            raise ValueError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
-                             f"{plant_kind!r} of plant_node")
-    merged: dict[str, Any] = {}
-    for node, params in sections:
-        targets = NODES if node == "**" else (node,)
-        for name, value in params.items():
-            owners = [t for t in targets if name in declared_names(t, kinds.get(t, common))]
-            if not owners:
-                raise ValueError(f"{path}: {name!r} is not a parameter of "
-                                 f"{node if node != '**' else 'any node'} (a typo?)")
-            for t in owners:
-                spec = node_specs(t, kinds.get(t, common)).get(name)
-                if spec is not None:
-                    check_value(spec, value)
-        if node == "plant_node":
-            params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
-                      for k, v in params.items()}
-        merged.update({k: v for k, v in params.items() if k in _ALL_NAMES or
-                       k.startswith(("system.", "plant.system."))})
-    return merged
 
 
 @dataclass(frozen=True)
@@ -499,4 +340,5 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     values["metrics.settle_s"])
 
 
-_ALL_NAMES = set(all_specs("wmr")) | set(all_specs("diffdrive"))
+SCENARIO_NAMES = set(all_specs("wmr")) | set(all_specs("diffdrive"))
+"""Every scenario parameter name, of any built-in system."""

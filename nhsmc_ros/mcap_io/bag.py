@@ -175,6 +175,33 @@ def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Sectio
     return sec
 
 
+def index_counts(buf, frames: list[Frame]) -> dict[int, int] | None:
+    """Messages per channel by a chunk's message index records (None if they are unusable)."""
+    if not frames:
+        return None
+    try:
+        return dict(rec.parse_message_index(m, buf) for m in frames)
+    except (RecordError, struct.error):
+        return None
+
+
+def lose_chunk(buf, f: Frame, index_frames: list[Frame], topic_name: Callable[[int], str],
+               integrity: Integrity) -> None:
+    """Count a dropped chunk's messages per topic from its message index records (else as an
+    unknown number), over the time range its header states where it is readable."""
+    try:
+        h = rec.parse_chunk(f, buf)
+        t0, t1 = h.start_ns, h.end_ns
+    except (RecordError, struct.error):
+        t0 = t1 = None
+    counts = index_counts(buf, index_frames)
+    if not counts:
+        integrity.lose("(unknown topics)", None, t0, t1)
+        return
+    for cid, n in counts.items():
+        integrity.lose(topic_name(cid), n, t0, t1)
+
+
 class Bag:
     """A complete MCAP recording: topics, types, and messages in log-time order. Damage that
     leaves the rest usable is described in `integrity`."""
@@ -315,34 +342,17 @@ class Bag:
         return out
 
     def _read_chunk(self, f: Frame) -> tuple[bytes, ChunkMessages] | None:
-        header = None
         try:
-            header = rec.parse_chunk(f, self._buf)
-            records = rec.chunk_records(header, f.offset)
+            records = rec.chunk_records(rec.parse_chunk(f, self._buf), f.offset)
             return records, chunk_messages(records)
         except (RecordError, struct.error) as exc:
             self.integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
-            self._lose_chunk(f, header)
+            lose_chunk(self._buf, f, self.section.message_indexes.get(f.offset, []),
+                       self._topic_name, self.integrity)
             return None
-
-    def _lose_chunk(self, f: Frame, header: rec.ChunkHeader | None) -> None:
-        """Count what a dropped chunk held from its message index records (else: unknown)."""
-        t0, t1 = (header.start_ns, header.end_ns) if header else (None, None)
-        counts = self._index_counts(f)
-        if counts is None:
-            self.integrity.lose("(unknown topics)", None, t0, t1)
-            return
-        for cid, n in counts.items():
-            self.integrity.lose(self._topic_name(cid), n, t0, t1)
 
     def _index_counts(self, f: Frame) -> dict[int, int] | None:
-        frames = self.section.message_indexes.get(f.offset)
-        if not frames:
-            return None
-        try:
-            return dict(rec.parse_message_index(m, self._buf) for m in frames)
-        except (RecordError, struct.error):
-            return None
+        return index_counts(self._buf, self.section.message_indexes.get(f.offset, []))
 
     def _topic_name(self, cid: int) -> str:
         ch = self.channels.get(cid)

@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from . import records as rec
-from .bag import chunk_messages, map_file, walk
+from .bag import chunk_messages, lose_chunk, map_file, walk
 from .errors import BagError
 from .integrity import Integrity, Loss
 from .msgdefs import DefinitionNotFound, message_definition, type_of_hash
@@ -79,7 +79,9 @@ def recover(src: str | Path, dst: str | Path, overwrite: bool = False) -> Salvag
             msgs = chunk_messages(records)
         except (RecordError, struct.error) as exc:
             integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
-            _lose_chunk(buf, sec.message_indexes.get(f.offset, []), f, channels, integrity)
+            lose_chunk(buf, f, sec.message_indexes.get(f.offset, []),
+                       lambda c: channels[c].topic if c in channels else f"(channel {c})",
+                       integrity)
             continue
         for o in msgs.others:
             try:
@@ -138,22 +140,6 @@ def _open(src: Path):
 
 def _near_magic(head: bytes) -> bool:
     return sum(a == b for a, b in zip(head, MAGIC)) >= 6
-
-
-def _lose_chunk(buf, index_frames, f, channels, integrity: Integrity) -> None:
-    try:
-        h = rec.parse_chunk(f, buf)
-        t0, t1 = h.start_ns, h.end_ns
-    except RecordError:
-        t0 = t1 = None
-    try:
-        counts = dict(rec.parse_message_index(m, buf) for m in index_frames)
-    except (RecordError, struct.error):
-        counts = {}
-    if not counts:
-        integrity.lose("(unknown topics)", None, t0, t1)
-    for cid, n in counts.items():
-        integrity.lose(channels[cid].topic if cid in channels else f"(channel {cid})", n, t0, t1)
 
 
 def _types(schemas: dict[int, Schema], channels: dict[int, Channel],

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from nhsmc_ros.core.config import load_params_file, scenario_from_params
+from nhsmc_ros.core.config import scenario_from_params
+from nhsmc_ros.core.param_files import load_params_file
 from nhsmc_ros.core.controller import SlidingModeController
 from nhsmc_ros.core.metrics import compute_metrics, result_metrics
 from nhsmc_ros.core.plant import Plant

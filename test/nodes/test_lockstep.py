@@ -55,7 +55,8 @@ def test_two_lockstep_runs_are_bit_identical(two_runs):
 
 
 def test_lockstep_matches_offline_simulation(two_runs):
-    from nhsmc_ros.core.config import load_params_file, scenario_from_params
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.core.controller import SlidingModeController
     from nhsmc_ros.core.plant import Plant
     from nhsmc_ros.core.simulation import simulate

@@ -318,17 +318,24 @@ class Bag:
         parts: dict[str, list[tuple[np.ndarray, np.ndarray, list[bytes]]]] = {
             t: [] for t in wanted}
         counted: dict[int, int] = {}
+        dropped: dict[int, int] | None = {}
         chunks = self.section.chunks
         for n, f in enumerate(chunks):
             got = self._read_chunk(f)
             if got is not None:
                 records, msgs = got
                 self._take(records, msgs, topic_of, wanted, parts, counted, f)
+            else:
+                lost = self._index_counts(f)
+                dropped = None if lost is None or dropped is None else {
+                    c: dropped.get(c, 0) + lost.get(c, 0) for c in dropped.keys() | lost.keys()}
             if progress is not None:
                 progress((n + 1) / len(chunks))
         for f in self.section.messages:
             self._loose_message(f, topic_of, wanted, parts, counted)
-        self._check_counts(counted)
+        if dropped is not None:
+            self._check_counts({c: counted.get(c, 0) + dropped.get(c, 0)
+                                for c in counted.keys() | dropped.keys()})
         out = {}
         for t in wanted:
             got_parts = parts[t]
@@ -402,16 +409,17 @@ class Bag:
                                  [bytes(self._buf[f.start + 22:f.end])]))
 
     def _check_counts(self, counted: dict[int, int]) -> None:
+        """The statistics against the messages found (and counted in dropped chunks)."""
         st = self.statistics
         if st is None:
             return
         if st.message_count != sum(counted.values()):
             self.integrity.problem(f"the statistics count {st.message_count} messages, the "
-                                   f"chunks hold {sum(counted.values())}")
+                                   f"chunks {sum(counted.values())}")
         for cid, n in st.channel_message_counts.items():
             if counted.get(cid, 0) != n:
                 self.integrity.problem(f"the statistics count {n} messages on "
-                                       f"{self._topic_name(cid)}, the chunks hold "
+                                       f"{self._topic_name(cid)}, the chunks "
                                        f"{counted.get(cid, 0)}")
 
     def messages(self, topics: Sequence[str] | None = None) -> Iterator[RawMessage]:

@@ -323,8 +323,7 @@ class Bag:
         for n, f in enumerate(chunks):
             got = self._read_chunk(f)
             if got is not None:
-                records, msgs = got
-                self._take(records, msgs, topic_of, wanted, parts, counted, f)
+                self._take(*got, topic_of, wanted, parts, counted, f)
             else:
                 lost = self._index_counts(f)
                 dropped = None if lost is None or dropped is None else {
@@ -348,10 +347,11 @@ class Bag:
             out[t] = TopicData(log, pub, data)
         return out
 
-    def _read_chunk(self, f: Frame) -> tuple[bytes, ChunkMessages] | None:
+    def _read_chunk(self, f: Frame) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | None:
         try:
-            records = rec.chunk_records(rec.parse_chunk(f, self._buf), f.offset)
-            return records, chunk_messages(records)
+            header = rec.parse_chunk(f, self._buf)
+            records = rec.chunk_records(header, f.offset)
+            return header, records, chunk_messages(records)
         except (RecordError, struct.error) as exc:
             self.integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
             lose_chunk(self._buf, f, self.section.message_indexes.get(f.offset, []),
@@ -365,11 +365,11 @@ class Bag:
         ch = self.channels.get(cid)
         return ch.topic if ch else f"(channel {cid})"
 
-    def _take(self, records: bytes, msgs: ChunkMessages, topic_of: dict[int, str],
-              wanted: set[str], parts, counted: dict[int, int], f: Frame) -> None:
+    def _take(self, header: rec.ChunkHeader, records: bytes, msgs: ChunkMessages,
+              topic_of: dict[int, str], wanted: set[str], parts, counted: dict[int, int],
+              f: Frame) -> None:
         cids, counts = np.unique(msgs.cid, return_counts=True)
         index = self._index_counts(f)
-        header = rec.parse_chunk(f, self._buf)
         if len(msgs.log_ns) and (msgs.log_ns.min() < header.start_ns
                                  or msgs.log_ns.max() > header.end_ns):
             self.integrity.problem(f"chunk at offset {f.offset}: its message times lie outside "

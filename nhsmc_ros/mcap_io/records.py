@@ -354,15 +354,15 @@ def decompress(compression: str, data, size: int) -> bytes:
         raise RecordError(f"a chunk claims {size} uncompressed bytes (limit {MAX_CHUNK_BYTES})")
     try:
         if compression == "zstd":
-            reader = zstandard.ZstdDecompressor().stream_reader(bytes(data))
-            parts, got = [], 0
-            while got <= size:
-                part = reader.read(size + 1 - got)
-                if not part:
-                    break
-                parts.append(part)
-                got += len(part)
-            out = b"".join(parts)
+            data = bytes(data)
+            try:
+                declared = zstandard.frame_content_size(data)
+            except zstandard.ZstdError:
+                declared = -2
+            if declared == size:  # one allocation of the size already bounded above
+                out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            else:
+                out = _bounded_zstd(data, size)
         elif compression == "lz4":
             import lz4.frame
 
@@ -379,6 +379,19 @@ def decompress(compression: str, data, size: int) -> bytes:
         raise RecordError(f"chunk decompresses to {len(out)}{'+' if len(out) > size else ''} "
                           f"bytes, not the {size} it declares")
     return out
+
+
+def _bounded_zstd(data: bytes, size: int) -> bytes:
+    """At most size + 1 bytes of a zstd stream whose header does not state `size`."""
+    reader = zstandard.ZstdDecompressor().stream_reader(data)
+    parts, got = [], 0
+    while got <= size:
+        part = reader.read(size + 1 - got)
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return b"".join(parts)
 
 
 def chunk_records(header: ChunkHeader, offset: int) -> bytes:

@@ -25,6 +25,10 @@ OPCODES = frozenset(range(0x01, 0x10))
 MAX_CHUNK_BYTES = 1 << 31
 """Largest uncompressed chunk accepted (2 GiB); rosbag2 writes 768 KiB to 4 MiB chunks."""
 
+ONE_SHOT_BYTES = 1 << 24
+"""Output allocated at once at most (16 MiB): beyond it, or beyond 64x its compressed size, a
+chunk is decompressed piece by piece, so a lying size costs only the bytes really produced."""
+
 FOOTER_SIZE = 1 + 8 + 20
 _HEAD = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
@@ -325,6 +329,7 @@ def frames(buf, start: int, end: int) -> Iterator[Frame]:
 
 
 _CANDIDATE = re.compile(rb"[\x01-\x0f][\x00-\xff]{4}\x00\x00\x00\x00", re.DOTALL)
+"""Where a record header may start."""
 
 
 def plausible(buf, pos: int, end: int) -> Frame | None:
@@ -341,10 +346,12 @@ def plausible(buf, pos: int, end: int) -> Frame | None:
 def resync(buf, pos: int, end: int) -> Frame | None:
     """The first plausible frame after `pos` (a record shorter than 4 GiB, its successor framing
     too), found by a compiled scan: linear in the bytes skipped."""
-    for m in _CANDIDATE.finditer(buf, pos + 1, end):
+    at = pos + 1
+    while (m := _CANDIDATE.search(buf, at, end)) is not None:
         f = plausible(buf, m.start(), end)
         if f is not None:
             return f
+        at = m.start() + 1  # candidates may overlap
     return None
 
 
@@ -359,14 +366,12 @@ def decompress(compression: str, data, size: int) -> bytes:
                 declared = zstandard.frame_content_size(data)
             except zstandard.ZstdError:
                 declared = -2
-            if declared == size:  # one allocation of the size already bounded above
+            if declared == size and size <= max(ONE_SHOT_BYTES, 64 * len(data)):
                 out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
             else:
                 out = _bounded_zstd(data, size)
         elif compression == "lz4":
-            import lz4.frame
-
-            out = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+            out = _bounded_lz4(bytes(data), size)
         elif compression == "":
             out = bytes(data)
         else:
@@ -386,8 +391,24 @@ def _bounded_zstd(data: bytes, size: int) -> bytes:
     reader = zstandard.ZstdDecompressor().stream_reader(data)
     parts, got = [], 0
     while got <= size:
-        part = reader.read(size + 1 - got)
+        part = reader.read(min(size + 1 - got, ONE_SHOT_BYTES))
         if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return b"".join(parts)
+
+
+def _bounded_lz4(data: bytes, size: int) -> bytes:
+    """At most size + 1 bytes of an lz4 frame, produced piece by piece."""
+    import lz4.frame
+
+    d = lz4.frame.LZ4FrameDecompressor()
+    parts, got, pending = [], 0, data
+    while got <= size and not d.eof:
+        part = d.decompress(pending, max_length=min(size + 1 - got, ONE_SHOT_BYTES))
+        pending = b""
+        if not part and d.needs_input:
             break
         parts.append(part)
         got += len(part)

@@ -4,6 +4,7 @@ cross-checked against the records it points at, and whatever cannot be used is r
 
 from __future__ import annotations
 
+import copy
 import mmap
 import stat
 import struct
@@ -222,12 +223,13 @@ class Bag:
             self._cross_check(summary)
         self.statistics = summary.statistics if summary else None
         for c in self.channels.values():
-            if c.schema_id not in self.schemas:
+            if c.schema_id and c.schema_id not in self.schemas:
                 self.integrity.problem(f"topic {c.topic} refers to schema {c.schema_id}, which "
                                        "the file lacks")
         self.topics = {c.topic: self.schemas[c.schema_id].name if c.schema_id in self.schemas
                        else "" for c in self.channels.values()}
         self.message_count = self.statistics.message_count if self.statistics else 0
+        self._opened = copy.deepcopy(self.integrity)
 
     def _header(self) -> str:
         try:
@@ -235,8 +237,7 @@ class Bag:
             if f.op != rec.OP_HEADER:
                 raise RecordError("no header record after the magic")
             self._data_start = f.end
-            b = rec._Body(self._buf, f.start, f.end)
-            return b.string()
+            return rec.parse_header(f, self._buf)
         except RecordError as exc:
             self.integrity.problem(f"header: {exc}")
             self._data_start = 8
@@ -313,6 +314,7 @@ class Bag:
              progress: Callable[[float], None] | None = None) -> dict[str, TopicData]:
         """All messages of `topics` (default all) in bulk, from every chunk the data section
         holds, in log-time order per topic; `progress(done_fraction)` is called per chunk."""
+        self.integrity = copy.deepcopy(self._opened)  # what this read finds, once
         wanted = set(self.topics) if topics is None else set(topics)
         topic_of = {cid: c.topic for cid, c in self.channels.items()}
         parts: dict[str, list[tuple[np.ndarray, np.ndarray, list[bytes]]]] = {
@@ -457,12 +459,6 @@ class Summary:
                               rec.OP_ATTACHMENT_INDEX):
                 raise RecordError(f"unexpected record 0x{f.op:02x} in the summary")
         return out
-
-
-def topic_sizes(path: str | Path) -> dict[str, int]:
-    """Messages per topic, counted from the records (for tests and tools)."""
-    bag = Bag(path)
-    return {t: len(d) for t, d in bag.read().items()}
 
 
 __all__ = ["Bag", "BagError", "RawMessage", "TopicData", "check_file", "chunk_messages",

@@ -159,6 +159,14 @@ class Statistics:
     channel_message_counts: dict[int, int] = field(default_factory=dict)
 
 
+def parse_header(f: Frame, buf) -> str:
+    """The profile of a header record."""
+    b = _Body(buf, f.start, f.end)
+    profile = b.string()
+    b.string()
+    return profile
+
+
 def parse_schema(f: Frame, buf) -> Schema:
     b = _Body(buf, f.start, f.end)
     sid = b.u16()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
 from pathlib import Path
@@ -17,6 +18,13 @@ from .outputs import OutputError, atomic_output, dumps
 
 class UsageError(Exception):
     """A bad argument or input file: reported in one line, exit code 2."""
+
+
+def _file_name(text: str) -> str:
+    """A path argument: never empty (an empty one would silently mean 'not given')."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("needs a file name, got an empty string")
+    return text
 
 
 class _Parser(argparse.ArgumentParser):
@@ -99,8 +107,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .launcher import ProcessGroup, ros_environment
     from .resources import package_file
 
-    if args.duration <= 0:
-        raise UsageError(f"nhsmc demo: --duration must be positive, got {args.duration}")
+    if not 0 < args.duration < math.inf:
+        raise UsageError(f"nhsmc demo: --duration must be positive and finite, got "
+                         f"{args.duration}")
     params = Path(args.params) if args.params else package_file("config/paper.yaml")
     load_params_file(params)
     out = Path(args.out)
@@ -283,6 +292,10 @@ def cmd_recover(args: argparse.Namespace) -> int:
     src, dst = Path(args.src), Path(args.dst)
     if same_file(src, dst):
         raise UsageError(f"nhsmc recover: OUT {dst} is IN {src}: recover writes a new file")
+    if dst.exists() and not dst.is_file():
+        raise UsageError(f"nhsmc recover: OUT {dst} is not a regular file")
+    if not dst.parent.is_dir():
+        raise UsageError(f"nhsmc recover: {dst.parent} (OUT's folder) is not a directory")
     if dst.exists() and not args.overwrite:
         raise UsageError(f"nhsmc recover: {dst} exists: refusing to overwrite it (--overwrite)")
     salvage = recover(src, dst, overwrite=True)
@@ -326,18 +339,20 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--system", choices=("wmr", "diffdrive"))
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--rate", type=float, metavar="HZ")
-    sim.add_argument("--params", metavar="FILE.yaml")
+    sim.add_argument("--params", type=_file_name, metavar="FILE.yaml")
     sim.add_argument("--json", action="store_true", help="print one JSON object of metrics")
-    sim.add_argument("--plot", metavar="FILE.png", help="draw the paper's Figures 1-6")
-    sim.add_argument("--csv", metavar="FILE.csv", help="write the time series")
+    sim.add_argument("--plot", type=_file_name, metavar="FILE.png",
+                     help="draw the paper's Figures 1-6")
+    sim.add_argument("--csv", type=_file_name, metavar="FILE.csv", help="write the time series")
     sim.set_defaults(func=cmd_simulate)
 
     demo = sub.add_parser("demo", help="the closed loop over ROS 2 (separate processes), recorded")
     demo.add_argument("--duration", type=float, default=10.0, metavar="S")
-    demo.add_argument("--out", default="demo.mcap", metavar="FILE.mcap")
+    demo.add_argument("--out", default="demo.mcap", type=_file_name, metavar="FILE.mcap")
     demo.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    demo.add_argument("--params", metavar="FILE.yaml", help="ROS parameter file of the nodes")
-    demo.add_argument("--log-dir", metavar="DIR")
+    demo.add_argument("--params", type=_file_name, metavar="FILE.yaml",
+                      help="ROS parameter file of the nodes")
+    demo.add_argument("--log-dir", type=_file_name, metavar="DIR")
     demo.add_argument("--lockstep", action="store_true",
                       help="the plant owns time (/clock, use_sim_time): deterministic, and as "
                            "fast as the loop can go")
@@ -345,19 +360,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=cmd_demo)
 
     ana = sub.add_parser("analyze", help="metrics, loop health and figures of a recording")
-    ana.add_argument("bag", metavar="BAG.mcap")
-    ana.add_argument("--params", metavar="FILE.yaml", help="parameters of the run (Lambda, "
-                     "system); default: the package's paper config")
+    ana.add_argument("bag", type=_file_name, metavar="BAG.mcap")
+    ana.add_argument("--params", type=_file_name, metavar="FILE.yaml",
+                     help="parameters of the run (Lambda, system); default: the package's "
+                     "paper config")
     ana.add_argument("--json", action="store_true")
-    ana.add_argument("--plot", metavar="FILE.png")
-    ana.add_argument("--csv", metavar="DIR")
-    ana.add_argument("--compare", metavar="OTHER.mcap")
+    ana.add_argument("--plot", type=_file_name, metavar="FILE.png")
+    ana.add_argument("--csv", type=_file_name, metavar="DIR")
+    ana.add_argument("--compare", type=_file_name, metavar="OTHER.mcap")
     ana.add_argument("--strict", action="store_true",
                      help="refuse a damaged file (exit 1) instead of analysing what is intact")
     ana.set_defaults(func=cmd_analyze)
 
     rep = sub.add_parser("replay", help="republish a recording with its original timing")
-    rep.add_argument("bag", metavar="BAG.mcap")
+    rep.add_argument("bag", type=_file_name, metavar="BAG.mcap")
     rep.add_argument("--rate", type=float, default=1.0, metavar="X")
     rep.add_argument("--start", type=float, default=0.0, metavar="S")
     rep.add_argument("--loop", action="store_true")
@@ -368,8 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = sub.add_parser("recover", help="salvage every intact message of a damaged, truncated "
                          "or crashed MCAP file into a new one")
-    rec.add_argument("src", metavar="IN.mcap")
-    rec.add_argument("dst", metavar="OUT.mcap")
+    rec.add_argument("src", type=_file_name, metavar="IN.mcap")
+    rec.add_argument("dst", type=_file_name, metavar="OUT.mcap")
     rec.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
     rec.add_argument("--json", action="store_true", help="print what was kept and dropped")
     rec.set_defaults(func=cmd_recover)

@@ -148,3 +148,32 @@ def test_an_output_is_renamed_into_place_only_when_complete(tmp_path):
     with atomic_output(target) as tmp:
         tmp.write_text("new\n")
     assert target.read_text() == "new\n" and sorted(tmp_path.iterdir()) == [target]
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["simulate", "--params", ""], "needs a file name"),
+    (["simulate", "--csv", ""], "needs a file name"),
+    (["analyze", ""], "needs a file name"),
+    (["demo", "--duration", "nan"], "positive and finite"),
+    (["demo", "--duration", "inf"], "positive and finite"),
+    (["recover", str(BAG), "/dev/full", "--overwrite"], "not a regular file"),
+    (["recover", str(BAG), "/nonexistent-folder/x.mcap"], "is not a directory"),
+])
+def test_empty_paths_non_finite_durations_and_device_outputs_are_refused(argv, needle):
+    code, _, err = run_cli(argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert Path("/dev/full").is_char_device() and not Path("/nonexistent-folder").exists()
+
+
+@pytest.mark.parametrize("module,args", [
+    ("plant_node", ["-p", "rate:=-5.0"]),
+    ("plant_node", ["-p", "rate:=fast"]),
+    ("player", ["-p", f"bag:={BAG}", "-p", "rate:=.nan"]),
+])
+def test_a_node_given_an_out_of_range_parameter_exits_with_one_line(module, args, ros_env):
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", f"nhsmc_ros.nodes.{module}", "--ros-args",
+                           *args], capture_output=True, text=True, timeout=60, env=ros_env)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "[FATAL]" in proc.stderr, proc.stderr

@@ -57,6 +57,8 @@ def recover(src: str | Path, dst: str | Path, overwrite: bool = False) -> Salvag
     src, dst = Path(src), Path(dst)
     if same_file(src, dst):
         raise ValueError(f"recover writes a new file: OUT {dst} is IN {src}")
+    if dst.exists() and not dst.is_file():
+        raise ValueError(f"{dst} is not a regular file")
     if dst.exists() and not overwrite:
         raise ValueError(f"{dst} exists: refusing to overwrite it (--overwrite)")
     buf = _open(src)

@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -347,7 +348,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     try:
         try:
             node = factory()
-        except ValueError as exc:
+        except (ValueError, ParameterException, NameValidationException) as exc:
             print(f"[FATAL] invalid configuration: {exc}", file=sys.stderr, flush=True)
             code = 2
             return code

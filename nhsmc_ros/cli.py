@@ -37,7 +37,7 @@ def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[st
     runs = list(columns) or [("value", metrics)]
     lines = [f"{'metric':<34}" + "".join(f"{name:>18}" for name, _ in runs)]
     for key, value in runs[0][1].items():
-        if key == "unavailable" and all(m.get(key) is None for _, m in runs):
+        if key in ("unavailable", "damage") and all(m.get(key) is None for _, m in runs):
             continue
         if isinstance(value, dict):
             for sub in value:

@@ -37,7 +37,8 @@ def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[st
     runs = list(columns) or [("value", metrics)]
     lines = [f"{'metric':<34}" + "".join(f"{name:>18}" for name, _ in runs)]
     for key, value in runs[0][1].items():
-        if key in ("unavailable", "damage") and all(m.get(key) is None for _, m in runs):
+        if key == "unavailable" or (key == "damage" and all(m.get(key) is None
+                                                            for _, m in runs)):
             continue
         if isinstance(value, dict):
             for sub in value:
@@ -46,6 +47,9 @@ def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[st
                 lines.append(f"{key + '[' + sub + ']':<34}" + "".join(_fmt(v) for v in row))
         else:
             lines.append(f"{key:<34}" + "".join(_fmt(m.get(key)) for _, m in runs))
+    for name, m in runs:
+        for key, why in (m.get("unavailable") or {}).items():
+            lines.append(f"{key}{f' ({name})' if len(runs) > 1 else ''}: not computed, {why}")
     return "\n".join(lines)
 
 

@@ -190,11 +190,13 @@ def lose_chunk(buf, f: Frame, index_frames: list[Frame], topic_name: Callable[[i
                integrity: Integrity) -> None:
     """Count a dropped chunk's messages per topic from its message index records (else as an
     unknown number), over the time range its header states where it is readable."""
+    t0: int | None = None
+    t1: int | None = None
     try:
         h = rec.parse_chunk(f, buf)
         t0, t1 = h.start_ns, h.end_ns
     except (RecordError, struct.error):
-        t0 = t1 = None
+        pass
     counts = index_counts(buf, index_frames)
     if not counts:
         integrity.lose("(unknown topics)", None, t0, t1)

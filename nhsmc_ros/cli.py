@@ -167,10 +167,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
             f"{n} (exit {c})" for n, c in sorted(bad.items())))
     from .analysis import load_run, run_metrics
 
-    metrics = run_metrics(load_run(str(out), load_params_file(params)))
+    run = load_run(str(out), load_params_file(params))
+    metrics = run_metrics(run)
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
-    _warn_damage(str(out), metrics)
+    _warn_damage(str(out), run.integrity)
     if args.json:
         print(dumps(metrics))
     else:
@@ -198,14 +199,10 @@ def _plot(path: str, runs, output_names) -> None:
         plot_figures(tmp, runs, output_names)
 
 
-def _warn_damage(label: str, metrics: dict[str, Any]) -> None:
-    damage = metrics.get("damage")
-    if damage:
+def _warn_damage(label: str, integrity) -> None:
+    if not integrity.whole:
         print(f"nhsmc: warning: {label} is damaged; these results use only what is intact: "
-              f"{damage['problems'][0]} (lost messages: "
-              f"{'unknown' if damage['lost_messages'] is None else damage['lost_messages']}; "
-              f"{len(damage['problems'])} problem(s), all in the JSON 'damage')",
-              file=sys.stderr)
+              f"{integrity.describe()} (all in the JSON 'damage')", file=sys.stderr)
 
 
 def _demo_failure(group, reason: str) -> int:
@@ -226,12 +223,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if args.compare:
         runs.append((Path(args.compare).name, load_run(args.compare, params)))
     results = [(label, run_metrics(run, *_metric_window(params))) for label, run in runs]
-    for (label, m), path in zip(results, (args.bag, args.compare)):
-        if m["damage"] and args.strict:
+    for (_, run), path in zip(runs, (args.bag, args.compare)):
+        if args.strict and not run.integrity.whole:
             from .mcap_io.errors import BagError
 
-            raise BagError(f"{path} is damaged (--strict): {m['damage']['problems'][0]}")
-        _warn_damage(str(path), m)
+            raise BagError(f"{path} is damaged (--strict): {run.integrity.describe()}")
+        _warn_damage(str(path), run.integrity)
     if args.plot:
         _plot(args.plot, [(label, {"t": r.t, "e": r.e, "e_dot": r.e_dot, "s": r.s})
                           for label, r in runs], runs[0][1].system.output_names)
@@ -302,11 +299,11 @@ def cmd_recover(args: argparse.Namespace) -> int:
         raise UsageError(f"nhsmc recover: {dst.parent} (OUT's folder) is not a directory")
     if dst.exists() and not args.overwrite:
         raise UsageError(f"nhsmc recover: {dst} exists: refusing to overwrite it (--overwrite)")
-    salvage = recover(src, dst, overwrite=True)
-    if not salvage.messages:
-        dst.unlink(missing_ok=True)
-        raise BagError(f"{src}: no intact message to recover "
-                       f"({'; '.join(salvage.integrity.problems[:2]) or 'no messages'})")
+    with atomic_output(dst) as tmp:
+        salvage = recover(src, tmp, file_name=dst.name)
+        if not salvage.messages:
+            raise BagError(f"{src}: no intact message to recover "
+                           f"({'; '.join(salvage.integrity.problems[:2]) or 'no messages'})")
     report = salvage.as_dict()
     if args.json:
         print(dumps(report))

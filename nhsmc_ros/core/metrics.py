@@ -8,20 +8,16 @@ import numpy as np
 
 from .systems import Array
 
-def compute_metrics(*args: Any, **kwargs: Any) -> dict[str, Any]:
-    """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json` (see
-    `_compute_metrics`); a metric that cannot be computed is None, its reason in
-    `unavailable`."""
-    with np.errstate(all="ignore"):
-        return _compute_metrics(*args, **kwargs)
-
-
-def _compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
+@np.errstate(all="ignore")
+def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
                     x_drift_end: float | None = None, t_tau: Array | None = None
                     ) -> dict[str, Any]:
-    """reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
+    """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`; a metric that
+    cannot be computed (or is not finite) is None, its reason in `unavailable`.
+
+    reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
     max_abs_e_after_settle, max_abs_edot_after_settle: per output over t >= t0 + settle_s;
     max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second.
     tau may have its own time axis `t_tau` (a recording); by default it is sampled at t.

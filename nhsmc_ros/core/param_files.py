@@ -16,12 +16,12 @@ from typing import Any, Mapping
 import yaml
 
 from .config import SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section
-from .node_params import declared_names, node_specs
+from .node_params import NODE_PARAMS, declared_names, node_specs
 
 MAX_FILE_BYTES = 1 << 20
 MAX_YAML_NODES = 100_000
 MAX_YAML_DEPTH = 32
-NODES = ("plant_node", "smc_node", "reference_node", "recorder", "player")
+NODES = tuple(NODE_PARAMS)
 
 
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
@@ -148,18 +148,19 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
         if kinds[node] != plant_kind:
             raise ValueError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
                              f"{plant_kind!r} of plant_node")
+    specs = {t: node_specs(t, kinds.get(t, common)) for t in NODES}
+    names = {t: declared_names(t, kinds.get(t, common)) for t in NODES}
     merged: dict[str, Any] = {}
     for node, params in sections:
         targets = NODES if node == "**" else (node,)
         for name, value in params.items():
-            owners = [t for t in targets if name in declared_names(t, kinds.get(t, common))]
+            owners = [t for t in targets if name in names[t]]
             if not owners:
                 raise ValueError(f"{path}: {name!r} is not a parameter of "
                                  f"{node if node != '**' else 'any node'} (a typo?)")
             for t in owners:
-                spec = node_specs(t, kinds.get(t, common)).get(name)
-                if spec is not None:
-                    check_value(spec, value)
+                if name in specs[t]:
+                    check_value(specs[t][name], value)
         if node == "plant_node":
             params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
                       for k, v in params.items()}

@@ -134,6 +134,20 @@ class Section:
     data_end: Frame | None
 
 
+def _adopt(sec: Section, f: Frame, buf) -> bool:
+    """Whether `f` is a schema or channel record; if so it is added to `sec` (the first record
+    of an id wins)."""
+    if f.op == rec.OP_SCHEMA:
+        schema = rec.parse_schema(f, buf)
+        sec.schemas.setdefault(schema.id, schema)
+    elif f.op == rec.OP_CHANNEL:
+        channel = rec.parse_channel(f, buf)
+        sec.channels.setdefault(channel.id, channel)
+    else:
+        return False
+    return True
+
+
 def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Section:
     """Every record in [start, stop); after damage, on from the next plausible record (the
     skipped bytes are a problem)."""
@@ -153,12 +167,8 @@ def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Sectio
             f = nxt
         pos = f.end
         try:
-            if f.op == rec.OP_SCHEMA:
-                s = rec.parse_schema(f, buf)
-                sec.schemas.setdefault(s.id, s)
-            elif f.op == rec.OP_CHANNEL:
-                c = rec.parse_channel(f, buf)
-                sec.channels.setdefault(c.id, c)
+            if _adopt(sec, f, buf):
+                pass
             elif f.op == rec.OP_CHUNK:
                 sec.chunks.append(f)
                 last_chunk = f.offset
@@ -176,6 +186,28 @@ def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Sectio
     return sec
 
 
+def sort_chunks(buf, sec: Section, integrity: Integrity
+                ) -> tuple[list[Frame], list[tuple[Frame, str]]]:
+    """The chunks of `sec` that decompress to their declared size and pass their CRC, and the
+    others with the reason; schemas and channels written inside chunks (as mcap's C++ writer,
+    so rosbag2's, writes them) are added to `sec`."""
+    good, bad = [], []
+    for f in sec.chunks:
+        try:
+            records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
+            others = chunk_messages(records).others
+        except (RecordError, struct.error) as exc:
+            bad.append((f, str(exc)))
+            continue
+        good.append(f)
+        for o in others:
+            try:
+                _adopt(sec, o, records)
+            except RecordError as exc:
+                integrity.problem(f"chunk at offset {f.offset}: a record is unreadable ({exc})")
+    return good, bad
+
+
 def index_counts(buf, frames: list[Frame]) -> dict[int, int] | None:
     """Messages per channel by a chunk's message index records (None if they are unusable)."""
     if not frames:
@@ -187,9 +219,10 @@ def index_counts(buf, frames: list[Frame]) -> dict[int, int] | None:
 
 
 def lose_chunk(buf, f: Frame, index_frames: list[Frame], topic_name: Callable[[int], str],
-               integrity: Integrity) -> None:
+               integrity: Integrity) -> dict[int, int] | None:
     """Count a dropped chunk's messages per topic from its message index records (else as an
-    unknown number), over the time range its header states where it is readable."""
+    unknown number), over the time range its header states where it is readable; returns the
+    counts per channel (None if unknown)."""
     t0: int | None = None
     t1: int | None = None
     try:
@@ -200,9 +233,10 @@ def lose_chunk(buf, f: Frame, index_frames: list[Frame], topic_name: Callable[[i
     counts = index_counts(buf, index_frames)
     if not counts:
         integrity.lose("(unknown topics)", None, t0, t1)
-        return
+        return None
     for cid, n in counts.items():
         integrity.lose(topic_name(cid), n, t0, t1)
+    return counts
 
 
 class Bag:
@@ -218,6 +252,8 @@ class Bag:
         summary = self._summary()
         self.section = walk(self._buf, self._data_start, self._data_stop, self.integrity,
                             "data section")
+        if summary is None:  # the schemas and channels may be only inside the chunks
+            sort_chunks(self._buf, self.section, self.integrity)
         self._check_data_crc()
         self.schemas = {**self.section.schemas, **(summary.schemas if summary else {})}
         self.channels = {**self.section.channels, **(summary.channels if summary else {})}
@@ -326,10 +362,10 @@ class Bag:
         chunks = self.section.chunks
         for n, f in enumerate(chunks):
             got = self._read_chunk(f)
-            if got is not None:
+            if isinstance(got, tuple):
                 self._take(*got, topic_of, wanted, parts, counted, f)
             else:
-                lost = self._index_counts(f)
+                lost = got
                 dropped = None if lost is None or dropped is None else {
                     c: dropped.get(c, 0) + lost.get(c, 0) for c in dropped.keys() | lost.keys()}
             if progress is not None:
@@ -351,16 +387,18 @@ class Bag:
             out[t] = TopicData(log, pub, data)
         return out
 
-    def _read_chunk(self, f: Frame) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | None:
+    def _read_chunk(self, f: Frame
+                    ) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | dict[int, int] | None:
+        """The chunk's header, records and messages; for a dropped chunk, what it held per
+        channel (None if unknown)."""
         try:
             header = rec.parse_chunk(f, self._buf)
             records = rec.chunk_records(header, f.offset)
             return header, records, chunk_messages(records)
         except (RecordError, struct.error) as exc:
             self.integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
-            lose_chunk(self._buf, f, self.section.message_indexes.get(f.offset, []),
-                       self._topic_name, self.integrity)
-            return None
+            return lose_chunk(self._buf, f, self.section.message_indexes.get(f.offset, []),
+                              self._topic_name, self.integrity)
 
     def _index_counts(self, f: Frame) -> dict[int, int] | None:
         return index_counts(self._buf, self.section.message_indexes.get(f.offset, []))
@@ -399,10 +437,11 @@ class Bag:
                                  [records[i:j] for i, j in zip(b, e)]))
 
     def _loose_message(self, f: Frame, topic_of, wanted, parts, counted) -> None:
-        if f.end - f.start < 22:
-            self.integrity.problem(f"message record at offset {f.offset} is too short")
+        try:
+            cid, log, pub, data = rec.message_header(f, self._buf)
+        except RecordError as exc:
+            self.integrity.problem(str(exc))
             return
-        cid, _seq, log, pub = struct.unpack_from("<HIQQ", self._buf, f.start)
         counted[cid] = counted.get(cid, 0) + 1
         topic = topic_of.get(cid)
         if topic is None:
@@ -410,7 +449,7 @@ class Bag:
             self.integrity.lose(f"(channel {cid})", 1, log, log)
         elif topic in wanted:
             parts[topic].append((np.array([log], np.int64), np.array([pub], np.int64),
-                                 [bytes(self._buf[f.start + 22:f.end])]))
+                                 [bytes(self._buf[data:f.end])]))
 
     def _check_counts(self, counted: dict[int, int]) -> None:
         """The statistics against the messages found (and counted in dropped chunks)."""

@@ -33,6 +33,7 @@ FOOTER_SIZE = 1 + 8 + 20
 _HEAD = struct.Struct("<BQ")
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _FOOTER = struct.Struct("<QQI")
+_MESSAGE = struct.Struct("<HIQQ")
 _CHUNK = struct.Struct("<QQQI")
 
 
@@ -197,13 +198,7 @@ def parse_chunk(f: Frame, buf) -> ChunkHeader:
 def parse_chunk_index(f: Frame, buf) -> ChunkIndex:
     b = _Body(buf, f.start, f.end)
     start, end, offset, length = b.u64(), b.u64(), b.u64(), b.u64()
-    size = b.u32()
-    if size % 10:
-        raise RecordError("a chunk index's message-index map is not a whole number of entries")
-    offsets = {}
-    for _ in range(size // 10):
-        cid = b.u16()
-        offsets[cid] = b.u64()
+    offsets = _channel_map(b, "a chunk index's message-index map")
     mi_length = b.u64()
     compression = b.string()
     return ChunkIndex(start, end, offset, length, offsets, mi_length, compression, b.u64(),
@@ -228,14 +223,28 @@ def parse_statistics(f: Frame, buf) -> Statistics:
     b.u32()
     chunks = b.u32()
     start, end = b.u64(), b.u64()
+    return Statistics(count, channels, chunks, start, end,
+                      _channel_map(b, "the statistics' channel count map"))
+
+
+def _channel_map(b: _Body, what: str) -> dict[int, int]:
+    """A map<uint16 channel id, uint64> field."""
     size = b.u32()
     if size % 10:
-        raise RecordError("statistics: the channel count map is not a whole number of entries")
-    per = {}
+        raise RecordError(f"{what} is not a whole number of entries")
+    out = {}
     for _ in range(size // 10):
         cid = b.u16()
-        per[cid] = b.u64()
-    return Statistics(count, channels, chunks, start, end, per)
+        out[cid] = b.u64()
+    return out
+
+
+def message_header(f: Frame, buf) -> tuple[int, int, int, int]:
+    """(channel id, log ns, publish ns, data start) of a message record."""
+    if f.end - f.start < _MESSAGE.size:
+        raise RecordError(f"message record at offset {f.offset} is too short")
+    cid, _seq, log, pub = _MESSAGE.unpack_from(buf, f.start)
+    return cid, log, pub, f.start + _MESSAGE.size
 
 
 def parse_metadata(f: Frame, buf) -> tuple[str, dict[str, str]]:

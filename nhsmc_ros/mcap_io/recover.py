@@ -4,13 +4,12 @@ Every record of the file is walked; after a damaged record the walk resynchronis
 plausible one, so one bad byte costs at most the record it is in. A chunk is kept whole when it
 decompresses to the size it declares and passes its CRC, else dropped and counted from its
 message index. A topic whose schema is lost keeps its messages when its type is known from its
-type hash or the rosbag2 metadata. The output is written under a temporary name and renamed.
+type hash or the rosbag2 metadata.
 """
 
 from __future__ import annotations
 
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,7 @@ from typing import Any
 import yaml
 
 from . import records as rec
-from .bag import chunk_messages, lose_chunk, map_file, walk
+from .bag import chunk_messages, lose_chunk, map_file, sort_chunks, walk
 from .errors import BagError
 from .integrity import Integrity, Loss
 from .msgdefs import DefinitionNotFound, message_definition, type_of_hash
@@ -51,16 +50,10 @@ def same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def recover(src: str | Path, dst: str | Path, overwrite: bool = False) -> Salvage:
-    """Rewrite every intact message of `src` into a complete file `dst` (BagError if `src` is
-    unusable, ValueError if `dst` is `src` or exists and not `overwrite`)."""
-    src, dst = Path(src), Path(dst)
-    if same_file(src, dst):
-        raise ValueError(f"recover writes a new file: OUT {dst} is IN {src}")
-    if dst.exists() and not dst.is_file():
-        raise ValueError(f"{dst} is not a regular file")
-    if dst.exists() and not overwrite:
-        raise ValueError(f"{dst} exists: refusing to overwrite it (--overwrite)")
+def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> Salvage:
+    """Write every intact message of `src` into a complete file `dst` (replaced if it exists;
+    `file_name`: the name its rosbag2 metadata gives it); BagError if `src` is unusable."""
+    src = Path(src)
     buf = _open(src)
     out = Salvage()
     integrity = out.integrity
@@ -73,53 +66,31 @@ def recover(src: str | Path, dst: str | Path, overwrite: bool = False) -> Salvag
     except RecordError:
         start = 8
     sec = walk(buf, start, stop, integrity, src.name)
-    schemas, channels = dict(sec.schemas), dict(sec.channels)
-    good = []
-    for f in sec.chunks:
-        try:
-            records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
-            msgs = chunk_messages(records)
-        except (RecordError, struct.error) as exc:
-            integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
-            lose_chunk(buf, f, sec.message_indexes.get(f.offset, []),
-                       lambda c: channels[c].topic if c in channels else f"(channel {c})",
-                       integrity)
-            continue
-        for o in msgs.others:
-            try:
-                if o.op == rec.OP_SCHEMA:
-                    s = rec.parse_schema(o, records)
-                    schemas.setdefault(s.id, s)
-                elif o.op == rec.OP_CHANNEL:
-                    c = rec.parse_channel(o, records)
-                    channels.setdefault(c.id, c)
-            except RecordError as exc:
-                integrity.problem(f"chunk at offset {f.offset}: a record is unreadable ({exc})")
-        good.append(f)
+    good, bad = sort_chunks(buf, sec, integrity)
+    schemas, channels = sec.schemas, sec.channels
+    for f, why in bad:
+        integrity.problem(f"chunk at offset {f.offset} dropped: {why}")
+        lose_chunk(buf, f, sec.message_indexes.get(f.offset, []),
+                   lambda c: channels[c].topic if c in channels else f"(channel {c})", integrity)
     types = _types(schemas, channels, sec.metadata, integrity)
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.part")
-    try:
-        writer = BagWriter(tmp, overwrite=True, file_name=dst.name)
-        for f in good:
+    with BagWriter(dst, overwrite=True, file_name=file_name) as writer:
+        for f in good:  # decompressed again: one chunk in memory at a time
             records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
             msgs = chunk_messages(records)
             for cid, log, pub, a, b in zip(msgs.cid.tolist(), msgs.log_ns.tolist(),
                                            msgs.publish_ns.tolist(), msgs.start.tolist(),
                                            msgs.stop.tolist()):
-                _write(writer, cid, log, pub, records[a:b], channels, schemas, types, out)
+                _write(writer, cid, log, pub, records[a:b], channels, types, out)
         for f in sec.messages:
-            if f.end - f.start >= 22:
-                cid, _seq, log, pub = struct.unpack_from("<HIQQ", buf, f.start)
-                _write(writer, cid, log, pub, bytes(buf[f.start + 22:f.end]), channels,
-                       schemas, types, out)
-        for name, data in sec.metadata:
+            try:
+                cid, log, pub, data = rec.message_header(f, buf)
+            except RecordError as exc:
+                integrity.problem(str(exc))
+                continue
+            _write(writer, cid, log, pub, bytes(buf[data:f.end]), channels, types, out)
+        for name, meta in sec.metadata:
             if name != "rosbag2":
-                writer.add_metadata(name, data)
-        writer.close()
-        os.replace(tmp, dst)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+                writer.add_metadata(name, meta)
     return out
 
 
@@ -182,8 +153,8 @@ def _types(schemas: dict[int, Schema], channels: dict[int, Channel],
 
 
 def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
-           channels: dict[int, Channel], schemas: dict[int, Schema],
-           types: dict[int, tuple[str, bytes] | None], out: Salvage) -> None:
+           channels: dict[int, Channel], types: dict[int, tuple[str, bytes] | None],
+           out: Salvage) -> None:
     ch = channels.get(cid)
     kind = types.get(cid)
     if ch is None or kind is None:

@@ -85,3 +85,34 @@ def test_recover_refuses_to_overwrite_its_input_or_an_existing_file(tmp_path):
     code, _, err = cc.run_cli(["recover", str(src), str(other)])
     assert code == 2 and "exists" in err and other.read_bytes() == b"keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.mcap", "link.mcap", "other.mcap"]
+
+
+def test_a_damaged_summary_of_a_file_with_schemas_inside_its_chunks_loses_nothing(tmp_path):
+    """mcap's writers (C++, so rosbag2; Python) put schemas and channels inside the chunks: with
+    the summary unusable they must be found there, by analysis and by recover alike."""
+    from mcap.writer import Writer
+
+    from nhsmc_ros.mcap_io.bag import Bag
+
+    path = tmp_path / "inside.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=2000)
+        w.start("ros2", "test")
+        sid = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        cids = [w.register_channel(f"/t{i}", "cdr", sid) for i in range(2)]
+        for k in range(300):
+            w.add_message(cids[k % 2], log_time=k, publish_time=k, data=bytes([k % 256]) * 12)
+        w.finish()
+    data = bytearray(path.read_bytes())
+    lay = cc.Layout.of(bytes(data))
+    assert not lay.of_op(0x04, summary=False)  # no channel record outside the chunks
+    data[lay.summary_start + 20] ^= 0xFF  # the summary no longer passes its CRC
+    path.write_bytes(bytes(data))
+    bag = Bag(path)
+    got = bag.read()
+    assert {t: len(d) for t, d in got.items()} == {"/t0": 150, "/t1": 150}
+    assert bag.topics == {"/t0": "std_msgs/msg/String", "/t1": "std_msgs/msg/String"}
+    assert any("summary section fails its CRC" in p for p in bag.integrity.problems)
+    code, out, err = cc.run_cli(["recover", str(path), str(tmp_path / "fixed.mcap"), "--json"])
+    assert code == 0, err
+    assert json.loads(out)["messages"] == 300

@@ -133,6 +133,15 @@ def resend(node) -> dict:
     return {"answers": answers}
 
 
+def wait_for_loop(node, pubs, subscribers: int = 2, timeout: float = 10.0) -> None:
+    """Until each topic has the loop's node and the recorder as subscribers: with only one of
+    them matched (DDS discovery can be seconds late) the other would miss every message."""
+    deadline = time.monotonic() + timeout
+    while any(p.get_subscription_count() < subscribers for p in pubs) \
+            and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def main() -> int:
     rclpy.init()
     node = rclpy.create_node("probe")
@@ -143,10 +152,7 @@ def main() -> int:
             states = node.create_publisher(JointState, "state", CONTROL_QOS)
             refs = node.create_publisher(JointTrajectory, "reference", 10)
             torques = node.create_publisher(JointState, "wheel_torques", CONTROL_QOS)
-            deadline = time.monotonic() + 10.0
-            while any(p.get_subscription_count() < 1 for p in (states, refs, torques)) \
-                    and time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.05)
+            wait_for_loop(node, (states, refs, torques))
             sent = 0
             for _ in range(repeat):  # paced: the controller keeps only the newest state
                 for pub, msgs in ((states, bad_states(node.get_clock().now().nanoseconds)),
@@ -162,10 +168,7 @@ def main() -> int:
             pubs = {"state": node.create_publisher(JointState, "state", CONTROL_QOS),
                     "torque": node.create_publisher(JointState, "wheel_torques", CONTROL_QOS),
                     "reference": node.create_publisher(JointTrajectory, "reference", 10)}
-            deadline = time.monotonic() + 10.0
-            while any(p.get_subscription_count() < 1 for p in pubs.values()) \
-                    and time.monotonic() < deadline:
-                rclpy.spin_once(node, timeout_sec=0.05)
+            wait_for_loop(node, pubs.values())
             last = node.get_clock().now().nanoseconds
             for spec in specs:
                 now = node.get_clock().now().nanoseconds

@@ -27,6 +27,9 @@ def start_loop(group, out, smc_args=(), plant_args=(), reference=True):
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *smc_args])
     for proc, needle in ((rec, "recording"), (plant, "plant "), (smc, "SMC for")):
         assert proc.wait_for_log(needle, 30.0), proc.log()
+    for topic in ("/state", "/wheel_torques", "/smc_state", "/diagnostics"):
+        # DDS can show the recorder a publisher seconds late: what is asserted must be recorded
+        assert rec.wait_for_log(f"subscribed {topic} ", 30.0), rec.log()
     if reference:
         start_reference(group)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from nhsmc_ros.launcher import ProcessGroup, ros_environment
 from nhsmc_ros.mcap_io.bag import Bag
-from nhsmc_ros.mcap_io.cdr import decode_joint_states
+from nhsmc_ros.wire.cdr import decode_joint_states
 
 HERE = Path(__file__).resolve().parent
 

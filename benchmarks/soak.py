@@ -18,7 +18,7 @@ from nhsmc_ros.analysis import answer_latency, load_run
 from nhsmc_ros.core.param_files import load_params_file
 from nhsmc_ros.launcher import ProcessGroup, ros_environment
 from nhsmc_ros.mcap_io.bag import Bag
-from nhsmc_ros.mcap_io.cdr import decode_joint_states
+from nhsmc_ros.wire.cdr import decode_joint_states
 from nhsmc_ros.resources import package_file
 
 NODES = (("recorder", "recording"), ("plant_node", "plant "), ("smc_node", "SMC for"))

@@ -40,7 +40,7 @@
       eps_decay: 0.1
       switching: sign
       boundary_layer: 0.05
-      torque_limit: [.inf, .inf]
+      torque_limit: [.inf]
     state_timeout: 0.05
     reference_timeout: 1.5
     effort_topic: ""

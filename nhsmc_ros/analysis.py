@@ -18,7 +18,7 @@ from .core.references import PointsTrajectory
 from .core.systems import NonholonomicSystem
 from .mcap_io.bag import Bag, BagError
 from .mcap_io.integrity import Integrity
-from .mcap_io.cdr import (CdrError, JointTrajectoryEncoder, decode_diagnostic_array,
+from .wire.cdr import (CdrError, JointTrajectoryEncoder, decode_diagnostic_array,
                           decode_joint_states, decode_joint_trajectory)
 
 

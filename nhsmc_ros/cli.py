@@ -12,7 +12,6 @@ from typing import Any, Sequence
 
 from .core.config import scenario_from_params
 from .core.param_files import load_params_file
-from .launch_plan import launch_plan
 from .outputs import OutputError, atomic_output, dumps
 
 
@@ -97,18 +96,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-RECORDED_BEFORE_START = ("/state", "/wheel_torques", "/smc_state")
-"""DDS discovery can show the recorder a publisher seconds late on a loaded machine."""
-
-LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
-               "/rosout"]
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
     """The whole closed loop: recorder, plant, SMC and reference as separate processes."""
     import tempfile
 
     from .launcher import ProcessGroup, ros_environment
+    from .loop import LOOP_TOPICS, Loop, LoopError
     from .resources import package_file
 
     if not 0 < args.duration < math.inf:
@@ -123,28 +116,19 @@ def cmd_demo(args: argparse.Namespace) -> int:
     env = ros_environment(log_dir=log_dir / "ros")
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
-    plans = {p.executable: p for p in launch_plan(str(params), use_sim_time=args.lockstep,
-                                                  output=str(out))}
     extra: dict[str, dict[str, Any]] = {
         "recorder": {"topics": LOOP_TOPICS, "overwrite": args.overwrite},
         "plant_node": {"lockstep": True, "stop_after": args.duration, "clock_period": 0.02}
         if args.lockstep else {},
         "smc_node": {"reference_wait": True, "reference_timeout": 0.0} if args.lockstep else {},
     }
-    started = {"recorder": "recording", "plant_node": "plant ", "smc_node": "SMC for",
-               "reference_node": "publishing from t = 0"}
     with ProcessGroup(log_dir, env) as group:
-        for batch in (("recorder", "plant_node", "smc_node"), ("reference_node",)):
-            procs = [group.start_module(name, f"nhsmc_ros.nodes.{name}",
-                                        plans[name].ros_args(extra.get(name)))
-                     for name in batch]
-            needles = [(p, started[p.name]) for p in procs]
-            if batch[0] == "recorder":  # z_d starts only once the loop's streams are recorded
-                needles += [(procs[0], f"subscribed {t} ") for t in RECORDED_BEFORE_START]
-            for proc, needle in needles:
-                if not proc.wait_for_log(needle, 30.0):
-                    group.stop()
-                    return _demo_failure(group, f"{proc.name} did not start ({needle!r})")
+        loop = Loop(group, str(params), lockstep=args.lockstep, output=str(out), extra=extra)
+        try:
+            loop.start()
+        except LoopError as exc:
+            group.stop()
+            return _demo_failure(group, f"the loop did not start: {exc}")
         t_start = time.monotonic()
         plant = group.procs["plant_node"]
         deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)
@@ -157,9 +141,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             time.sleep(0.02)
         wall = time.monotonic() - t_start
         crashed = group.crashed()
-        codes = group.stop(["reference_node", "smc_node", "plant_node"], timeout=5.0)
-        time.sleep(0.3)
-        codes.update(group.stop(["recorder"], timeout=10.0))
+        codes = loop.stop()
     bad = {n: c for n, c in codes.items() if c not in (0, None)} | {p.name: p.returncode
                                                                      for p in crashed}
     if bad:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from .core.param_files import load_params_file
+from .core.errors import ConfigError
 
 
 def parse_bool(name: str, text: str | bool) -> bool:
@@ -23,7 +24,7 @@ def parse_bool(name: str, text: str | bool) -> bool:
         return True
     if value in ("false", "0", "no", "off"):
         return False
-    raise ValueError(f"{name}:={text!r} is not true or false")
+    raise ConfigError(f"{name}:={text!r} is not true or false")
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ def normalize_namespace(namespace: str) -> str:
     parts = ns.split("/")
     if not all(p and (p[0].isalpha() or p[0] == "_") and p.replace("_", "").isalnum()
                for p in parts):
-        raise ValueError(f"namespace:={namespace!r} is not a valid ROS namespace")
+        raise ConfigError(f"namespace:={namespace!r} is not a valid ROS namespace")
     return "/" + ns
 
 
@@ -77,7 +78,7 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     that is missing or unusable, or a bad argument."""
     path = Path(params).expanduser()
     if not path.is_file():
-        raise ValueError(f"params:={params}: no such file")
+        raise ConfigError(f"params:={params}: no such file")
     load_params_file(path)
     sim = parse_bool("use_sim_time", use_sim_time)
     ns = normalize_namespace(namespace)

@@ -4,6 +4,7 @@ stop by SIGINT with a timeout, then SIGTERM and SIGKILL to the whole group."""
 from __future__ import annotations
 
 import ctypes
+import json
 import os
 import signal
 import subprocess
@@ -11,7 +12,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 
 def ros_environment(base: Mapping[str, str] | None = None, log_dir: str | Path | None = None,
@@ -157,3 +158,45 @@ def _wait(popen: subprocess.Popen, deadline: float) -> None:
         popen.wait(timeout=max(0.0, deadline - time.monotonic()))
     except subprocess.TimeoutExpired:
         pass
+
+
+@dataclass
+class Readiness:
+    ready: bool
+    states: dict[str, str]
+    missing: list[str]
+
+    def describe(self) -> str:
+        return "; ".join(self.missing) or "ready"
+
+
+def wait_until_ready(env: Mapping[str, str], states: Mapping[str, str] | None = None,
+                     subscribed: Mapping[str, Sequence[str]] | None = None,
+                     timeout: float = 30.0, abort: Callable[[], bool] | None = None
+                     ) -> Readiness:
+    """Wait (in a readiness process on the same ROS domain) until each node of `states` is in
+    its lifecycle state and each node of `subscribed` has subscribed its topics; `abort()`
+    True (a node ended) stops the wait."""
+    argv = [sys.executable, "-m", "nhsmc_ros.readiness", "--timeout", str(timeout)]
+    for node, state in (states or {}).items():
+        argv += ["--state", f"{node}={state}"]
+    for node, topics in (subscribed or {}).items():
+        if topics:
+            argv += ["--subscribed", f"{node}={','.join(topics)}"]
+    proc = subprocess.Popen(argv, env=dict(env), stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+    deadline = time.monotonic() + timeout + 30.0
+    while proc.poll() is None:
+        if (abort is not None and abort()) or time.monotonic() > deadline:
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+            return Readiness(False, {}, ["the readiness check was stopped"])
+        time.sleep(0.02)
+    try:
+        result = json.loads((proc.stdout.read() if proc.stdout else "").strip().splitlines()[-1])
+    except (ValueError, IndexError) as exc:
+        return Readiness(False, {}, [f"the readiness check failed: {exc}"])
+    finally:
+        if proc.stdout:
+            proc.stdout.close()
+    return Readiness(bool(result["ready"]), result["states"], result["missing"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .mcap_io.msgdefs import DefinitionNotFound, share_dir
+from .wire.msgdefs import DefinitionNotFound, share_dir
 
 
 def package_file(relative: str) -> Path:

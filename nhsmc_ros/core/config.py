@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from .plant import METHODS
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
 from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system
+from .errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -32,28 +33,35 @@ class ParamSpec:
     """A list entry may be inf (a limit that is off)."""
     max_len: int = 10_000
     """Most entries of a list parameter."""
+    read_only: bool = False
+    """Fixed once the node has started (ROS refuses a change)."""
+    item: type = float
+    """Type of a list parameter's entries: float, or str (topic names)."""
 
 
 INF = math.inf
 
+_PAPER = ControllerGains()
+"""Section IV's gains: the one home of the controller defaults."""
+
 CONTROLLER_PARAMS = (
-    ParamSpec("controller.lambda", [4.0, 4.0],
+    ParamSpec("controller.lambda", list(_PAPER.lambda_),
               "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
-    ParamSpec("controller.k", [10.0, 10.0], "K of (14): p diagonal or p*p row-major, pos. def."),
-    ParamSpec("controller.k_d", [2.0, 2.0], "K_d of (14): p diagonal or p*p, pos. def."),
-    ParamSpec("controller.eta_mode", "constant", "upper bound eta: constant or Lemma 1",
+    ParamSpec("controller.k", list(_PAPER.k), "K of (14): p diagonal or p*p row-major, pos. def."),
+    ParamSpec("controller.k_d", list(_PAPER.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
+    ParamSpec("controller.eta_mode", _PAPER.eta_mode, "upper bound eta: constant or Lemma 1",
               ETA_MODES),
-    ParamSpec("controller.eta", 5.0, "constant eta (Section IV: 5)", min_value=0.0),
-    ParamSpec("controller.bbar", [0.0, 0.0, 0.0, 0.0],
+    ParamSpec("controller.eta", _PAPER.eta, "constant eta (Section IV: 5)", min_value=0.0),
+    ParamSpec("controller.bbar", list(_PAPER.bbar),
               "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
-    ParamSpec("controller.eps_mode", "exponential", "eps(t): constant or eps0 exp(-decay t)",
+    ParamSpec("controller.eps_mode", _PAPER.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
               EPS_MODES),
-    ParamSpec("controller.eps0", 0.5, "eps(0) > 0 of (14)", min_value=1e-12),
-    ParamSpec("controller.eps_decay", 0.1, "decay rate of eps(t) in 1/s", min_value=0.0),
-    ParamSpec("controller.switching", "sign", "switching function of the K_d term", SWITCHING),
-    ParamSpec("controller.boundary_layer", 0.05,
+    ParamSpec("controller.eps0", _PAPER.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
+    ParamSpec("controller.eps_decay", _PAPER.eps_decay, "decay rate of eps(t) in 1/s", min_value=0.0),
+    ParamSpec("controller.switching", _PAPER.switching, "switching function of the K_d term", SWITCHING),
+    ParamSpec("controller.boundary_layer", _PAPER.boundary_layer,
               "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
-    ParamSpec("controller.torque_limit", [INF, INF],
+    ParamSpec("controller.torque_limit", list(_PAPER.torque_limit),
               "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
               allow_inf=True),
 )
@@ -119,7 +127,7 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
     """Physical parameters of a built-in system, with that system's defaults (SI units)."""
     cls = SYSTEMS.get(kind)
     if cls is None:
-        raise ValueError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}")
+        raise ConfigError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}")
     units = {"mass": "kg", "inertia": "kg m^2", "wheel_mass": "kg", "wheel_inertia": "kg m^2",
              "wheel_inertia_diameter": "kg m^2", "half_axle": "m", "wheel_radius": "m",
              "com_offset": "m"}
@@ -129,13 +137,22 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
                  for f in dataclasses.fields(cls))
 
 
-SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class", tuple(SYSTEMS))
+SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class (fixed at start-up)",
+                        tuple(SYSTEMS), read_only=True)
+
+
+def with_presets(specs: Iterable[ParamSpec], kind: str) -> tuple[ParamSpec, ...]:
+    """`specs` with the defaults of system `kind` (SYSTEM_PRESETS): every node, the CLI and
+    `simulate` see the same defaults."""
+    preset = SYSTEM_PRESETS.get(kind, {})
+    return tuple(dataclasses.replace(s, default=preset[s.name]) if s.name in preset else s
+                 for s in specs)
 
 
 def all_specs(kind: str) -> dict[str, ParamSpec]:
     specs = [SYSTEM_TYPE, *system_param_specs(kind), *system_param_specs(kind, "plant.system."),
              *CONTROLLER_PARAMS, *PLANT_PARAMS, *REFERENCE_PARAMS, *RUN_PARAMS]
-    return {s.name: s for s in specs}
+    return {s.name: s for s in with_presets(specs, kind)}
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -180,11 +197,10 @@ def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any
     specs = all_specs(kind)
     unknown = sorted(set(params) - set(specs))
     if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown} for system {kind!r}")
+        raise ConfigError(f"unknown parameter(s) {unknown} for system {kind!r}")
     if kind not in SYSTEMS:
-        raise ValueError(f"system.type must be one of {tuple(SYSTEMS)}, got {kind!r}")
+        raise ConfigError(f"system.type must be one of {tuple(SYSTEMS)}, got {kind!r}")
     values = {name: spec.default for name, spec in specs.items()}
-    values.update(SYSTEM_PRESETS[kind])
     values["system.type"] = kind
     for name, value in params.items():
         if name != "system.type":
@@ -200,43 +216,47 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
         if not isinstance(value, (list, tuple, np.ndarray)):
             value = [value]
         if len(value) > spec.max_len:
-            raise ValueError(f"{name} has {len(value)} entries, at most {spec.max_len}")
+            raise ConfigError(f"{name} has {len(value)} entries, at most {spec.max_len}")
+        if spec.item is str:
+            if not all(isinstance(v, str) for v in value):
+                raise ConfigError(f"{name} must be a list of strings, got {_short(value)}")
+            return list(value)
         try:
             out = [float(v) for v in value]
         except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a list of numbers, got {_short(value)}") from None
+            raise ConfigError(f"{name} must be a list of numbers, got {_short(value)}") from None
         if any(math.isnan(v) for v in out):
-            raise ValueError(f"{name} must not contain NaN, got {_short(out)}")
+            raise ConfigError(f"{name} must not contain NaN, got {_short(out)}")
         if not spec.allow_inf and not all(math.isfinite(v) for v in out):
-            raise ValueError(f"{name} must be finite, got {_short(out)}")
+            raise ConfigError(f"{name} must be finite, got {_short(out)}")
         return out
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ValueError(f"{name} must be a string, got {_short(value)}")
+            raise ConfigError(f"{name} must be a string, got {_short(value)}")
         if spec.choices and value not in spec.choices:
-            raise ValueError(f"{name} must be one of {spec.choices}, got {value!r}")
+            raise ConfigError(f"{name} must be one of {spec.choices}, got {value!r}")
         return value
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ValueError(f"{name} must be true or false, got {value!r}")
+            raise ConfigError(f"{name} must be true or false, got {value!r}")
         return value
     if isinstance(value, bool):
-        raise ValueError(f"{name} must be a number, got {value!r}")
+        raise ConfigError(f"{name} must be a number, got {value!r}")
     if isinstance(default, int):
         if not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
-            raise ValueError(f"{name} must be an integer, got {value!r}")
+            raise ConfigError(f"{name} must be an integer, got {value!r}")
         value = int(value)
     else:
         try:
             value = float(value)
         except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a number, got {value!r}") from None
+            raise ConfigError(f"{name} must be a number, got {value!r}") from None
         if not math.isfinite(value):
-            raise ValueError(f"{name} must be finite, got {value!r}")
+            raise ConfigError(f"{name} must be finite, got {value!r}")
     if spec.min_value is not None and value < spec.min_value:
-        raise ValueError(f"{name} must be >= {spec.min_value}, got {value!r}")
+        raise ConfigError(f"{name} must be >= {spec.min_value}, got {value!r}")
     if spec.max_value is not None and value > spec.max_value:
-        raise ValueError(f"{name} must be <= {spec.max_value}, got {value!r}")
+        raise ConfigError(f"{name} must be <= {spec.max_value}, got {value!r}")
     return value
 
 
@@ -306,11 +326,11 @@ def initial_state(values: Mapping[str, Any], system: NonholonomicSystem
     q0 = np.array(values["plant.q0"] or [0.0] * n, float)
     qd0 = np.array(values["plant.qd0"] or [0.0] * n, float)
     if q0.size != n or qd0.size != n:
-        raise ValueError(f"plant.q0 and plant.qd0 need {n} values (got {q0.size}, {qd0.size})")
+        raise ConfigError(f"plant.q0 and plant.qd0 need {n} values (got {q0.size}, {qd0.size})")
     with np.errstate(all="ignore"):
         residual = float(np.abs(system.A(q0) @ qd0).max()) if system.m else 0.0
     if not residual <= 1e-9 * (1.0 + float(np.abs(qd0).max())):
-        raise ValueError(f"plant.qd0 violates the constraints A(q0) q' = 0 (residual "
+        raise ConfigError(f"plant.qd0 violates the constraints A(q0) q' = 0 (residual "
                          f"{residual:.3g})")
     return q0, qd0
 
@@ -331,7 +351,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
     q0, qd0 = initial_state(values, truth)
     steps = values["simulation.duration"] * values["simulation.rate"]
     if steps > MAX_STEPS:
-        raise ValueError(f"simulation.duration x simulation.rate = {steps:.3g} control periods, "
+        raise ConfigError(f"simulation.duration x simulation.rate = {steps:.3g} control periods, "
                          f"at most {MAX_STEPS:.0e}: shorten the run or lower the rate")
     return Scenario(model, truth, gains, build_disturbance(values, model.n),
                     values["plant.method"], values["plant.substeps"], q0, qd0,

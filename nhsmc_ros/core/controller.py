@@ -76,7 +76,7 @@ class ControllerGains:
     eps_decay: float = 0.1
     switching: str = "sign"
     boundary_layer: float = 0.05
-    torque_limit: Array | list[float] | float = math.inf
+    torque_limit: Array | list[float] | float = field(default_factory=lambda: [math.inf])
 
     def validated(self, p: int, r: int) -> "ControllerGains":
         """Checked copy with gains as p x p matrices and torque limits as r values."""

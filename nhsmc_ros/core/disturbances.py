@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .systems import Array
+from .errors import ConfigError
 
 KINDS = ("none", "paper", "constant", "sinusoid", "random")
 
@@ -32,18 +33,18 @@ class Disturbance:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"disturbance type must be one of {KINDS}, got {self.kind!r}")
+            raise ConfigError(f"disturbance type must be one of {KINDS}, got {self.kind!r}")
         for name in ("value", "amplitude"):
             vec = getattr(self, name)
             if vec and len(vec) != self.n:
-                raise ValueError(f"disturbance {name} needs {self.n} values, got {len(vec)}")
+                raise ConfigError(f"disturbance {name} needs {self.n} values, got {len(vec)}")
             if not all(math.isfinite(v) for v in vec):
-                raise ValueError(f"disturbance {name} must be finite")
+                raise ConfigError(f"disturbance {name} must be finite")
         for name in ("frequency", "phase", "std", "cutoff"):
             if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"disturbance {name} must be finite")
+                raise ConfigError(f"disturbance {name} must be finite")
         if self.kind == "random" and (self.cutoff <= 0.0 or self.std < 0.0 or self.components < 1):
-            raise ValueError("random disturbance needs cutoff > 0, std >= 0 and components >= 1")
+            raise ConfigError("random disturbance needs cutoff > 0, std >= 0 and components >= 1")
         if self.kind == "random":
             rng = np.random.default_rng(self.seed)
             freqs = rng.uniform(0.0, self.cutoff, size=(self.n, self.components))

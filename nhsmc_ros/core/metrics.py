@@ -6,7 +6,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from . import diagnostic_keys as keys
 from .systems import Array
+
 
 @np.errstate(all="ignore")
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
@@ -138,9 +140,9 @@ class LatencyHistogram:
     def summary(self) -> dict[str, str]:
         if not sum(self.counts):
             return {}
-        return {"latency_p50_ms": f"{self.percentile_ms(50):.3f}",
-                "latency_p99_ms": f"{self.percentile_ms(99):.3f}",
-                "latency_max_ms": f"{self.max_ns * 1e-6:.3f}"}
+        p50, p99, top = keys.LATENCY_KEYS
+        return {p50: f"{self.percentile_ms(50):.3f}", p99: f"{self.percentile_ms(99):.3f}",
+                top: f"{self.max_ns * 1e-6:.3f}"}
 
 
 class LoopHealth:
@@ -188,6 +190,6 @@ class LoopHealth:
 
     def summary(self) -> dict[str, Any]:
         """The run's totals up to the last closed window (the plant's diagnostics keys)."""
-        return {"periods": self.periods, "answered_in_time": self.answered,
+        return {keys.PERIODS: self.periods, keys.ANSWERED_IN_TIME: self.answered,
                 "on_time_share": f"{self.answered / self.periods:.5f}" if self.periods
                 else "n/a", **self.latency.summary()}

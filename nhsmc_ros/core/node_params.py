@@ -4,9 +4,13 @@ command line checks a ROS parameter file exactly as the nodes will read it."""
 from __future__ import annotations
 
 from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec,
-                     system_param_specs)
+                     system_param_specs, with_presets)
+
+AUTOSTART = ParamSpec("autostart", True, "configure and activate at start-up (false: stay "
+                      "unconfigured until a lifecycle manager drives the node)", read_only=True)
 
 PLANT_NODE_PARAMS = (
+    AUTOSTART,
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
               max_value=100000.0),
     ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
@@ -39,6 +43,7 @@ PLANT_NODE_PARAMS = (
 )
 
 SMC_NODE_PARAMS = (
+    AUTOSTART,
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
               min_value=0.0),
     ParamSpec("reference_timeout", 1.5, "s past the last point of a multi-point reference "
@@ -57,6 +62,7 @@ SMC_NODE_PARAMS = (
 )
 
 REFERENCE_NODE_PARAMS = (
+    AUTOSTART,
     ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
     ParamSpec("horizon", 0.5, "s of trajectory per message (0 = one point)", min_value=0.0),
     ParamSpec("point_spacing", 0.02, "s between points", min_value=1e-4),
@@ -75,6 +81,9 @@ RECORDER_PARAMS = (
     ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
     ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
     ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
+    ParamSpec("topics", [], "topics to record (empty = all)", item=str, read_only=True),
+    ParamSpec("exclude", ["/parameter_events"], "topics never recorded", item=str,
+              read_only=True),
 )
 
 PLAYER_PARAMS = (
@@ -85,27 +94,27 @@ PLAYER_PARAMS = (
     ParamSpec("clock", False, "publish /clock from the log times"),
     ParamSpec("wait_for_subscribers", 2.0, "s to wait for a subscriber on each topic",
               min_value=0.0),
+    ParamSpec("topics", [], "topics to play (empty = all)", item=str, read_only=True),
 )
 
 
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
     "plant_node": PLANT_NODE_PARAMS, "smc_node": SMC_NODE_PARAMS,
     "reference_node": REFERENCE_NODE_PARAMS, "recorder": RECORDER_PARAMS, "player": PLAYER_PARAMS}
-TOPIC_LISTS = {"recorder": ("topics", "exclude"), "player": ("topics",)}
-"""String-array parameters (topic names), declared by the nodes themselves."""
 ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
 
 
 def node_specs(node: str, kind: str) -> dict[str, ParamSpec]:
-    """Every ParamSpec `node` declares for a system of `kind`."""
+    """Every ParamSpec `node` declares for a system of `kind`, with that system's defaults
+    (SYSTEM_PRESETS): the one list each node declares, the CLI checks and the docs show."""
     scenario: tuple[ParamSpec, ...] = {
         "plant_node": (SYSTEM_TYPE, *system_param_specs(kind), *PLANT_PARAMS),
         "smc_node": (SYSTEM_TYPE, *system_param_specs(kind), *CONTROLLER_PARAMS),
         "reference_node": (SYSTEM_TYPE, *REFERENCE_PARAMS),
     }.get(node, ())
-    return {s.name: s for s in (*scenario, *NODE_PARAMS[node])}
+    return {s.name: s for s in with_presets((*scenario, *NODE_PARAMS[node]), kind)}
 
 
 def declared_names(node: str, kind: str) -> set[str]:
     """The names `node` declares (a parameter given to it under any other name is unknown)."""
-    return set(node_specs(node, kind)) | set(TOPIC_LISTS.get(node, ())) | set(ROS_BUILTIN)
+    return set(node_specs(node, kind)) | set(ROS_BUILTIN)

@@ -17,6 +17,7 @@ import yaml
 
 from .config import SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section
 from .node_params import NODE_PARAMS, declared_names, node_specs
+from .errors import ConfigError
 
 MAX_FILE_BYTES = 1 << 20
 MAX_YAML_NODES = 100_000
@@ -64,14 +65,14 @@ def _check_graph(root: yaml.Node) -> None:
             active.discard(key)
             size[key] = 1 + sum(size[id(c)] for c in children)
             if size[key] > MAX_YAML_NODES:
-                raise ValueError(f"expands to more than {MAX_YAML_NODES} values (aliases?)")
+                raise ConfigError(f"expands to more than {MAX_YAML_NODES} values (aliases?)")
             continue
         if key in size:
             continue
         if key in active:
-            raise ValueError("refers to itself (a recursive alias)")
+            raise ConfigError("refers to itself (a recursive alias)")
         if depth > MAX_YAML_DEPTH:
-            raise ValueError(f"nests deeper than {MAX_YAML_DEPTH} levels")
+            raise ConfigError(f"nests deeper than {MAX_YAML_DEPTH} levels")
         active.add(key)
         stack.append((node, depth, True))
         stack.extend((c, depth + 1, False) for c in children if id(c) not in size)
@@ -84,13 +85,13 @@ def read_yaml(path: str | Path) -> Any:
     try:
         st = path.stat()
         if not stat.S_ISREG(st.st_mode):
-            raise ValueError(f"cannot read {path}: not a regular file")
+            raise ConfigError(f"cannot read {path}: not a regular file")
         if st.st_size > MAX_FILE_BYTES:
-            raise ValueError(f"{path} is {st.st_size} bytes: a parameter file is at most "
+            raise ConfigError(f"{path} is {st.st_size} bytes: a parameter file is at most "
                              f"{MAX_FILE_BYTES}")
         text = path.read_bytes()
     except OSError as exc:
-        raise ValueError(f"cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
     loader = _Loader(text)
     try:
         node = loader.get_single_node()
@@ -99,12 +100,12 @@ def read_yaml(path: str | Path) -> Any:
         try:
             _check_graph(node)
         except ValueError as exc:
-            raise ValueError(f"{path}: the YAML {exc}") from None
+            raise ConfigError(f"{path}: the YAML {exc}") from None
         return loader.construct_document(node)
     except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not valid YAML: {exc}".replace("\n", " ")) from None
+        raise ConfigError(f"{path} is not valid YAML: {exc}".replace("\n", " ")) from None
     except RecursionError:
-        raise ValueError(f"{path}: the YAML nests too deeply") from None
+        raise ConfigError(f"{path}: the YAML nests too deeply") from None
     finally:
         loader.dispose()
 
@@ -121,7 +122,7 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     if data is None:
         return {}
     if not isinstance(data, Mapping):
-        raise ValueError(f"{path}: top level must be a mapping, got {type(data).__name__}")
+        raise ConfigError(f"{path}: top level must be a mapping, got {type(data).__name__}")
     if not any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
         return flatten(data)
     return _ros_file_params(path, data)
@@ -133,9 +134,9 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
         node = node_of_section(str(key))
         if not (isinstance(section, Mapping) and list(section) == ["ros__parameters"]
                 and isinstance(section["ros__parameters"], Mapping)):
-            raise ValueError(f"{path}: section {key!r} must hold one ros__parameters mapping")
+            raise ConfigError(f"{path}: section {key!r} must hold one ros__parameters mapping")
         if node not in (*NODES, "**"):
-            raise ValueError(f"{path}: section {key!r} names no node of nhsmc_ros "
+            raise ConfigError(f"{path}: section {key!r} names no node of nhsmc_ros "
                              f"(one of {', '.join(NODES)}, or /**)")
         sections.append((node, flatten(section["ros__parameters"])))
     kinds = {node: str(params["system.type"]) for node, params in sections
@@ -146,7 +147,7 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
     plant_kind = kinds["plant_node"]
     for node in ("smc_node", "reference_node"):
         if kinds[node] != plant_kind:
-            raise ValueError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
+            raise ConfigError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
                              f"{plant_kind!r} of plant_node")
     specs = {t: node_specs(t, kinds.get(t, common)) for t in NODES}
     names = {t: declared_names(t, kinds.get(t, common)) for t in NODES}
@@ -156,7 +157,7 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
         for name, value in params.items():
             owners = [t for t in targets if name in names[t]]
             if not owners:
-                raise ValueError(f"{path}: {name!r} is not a parameter of "
+                raise ConfigError(f"{path}: {name!r} is not a parameter of "
                                  f"{node if node != '**' else 'any node'} (a typo?)")
             for t in owners:
                 if name in specs[t]:

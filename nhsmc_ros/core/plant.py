@@ -17,6 +17,7 @@ import numpy as np
 
 from .disturbances import Disturbance
 from .systems import Array, NonholonomicSystem, WheeledMobileRobot
+from .errors import ConfigError
 
 METHODS = ("auto", "reduced", "constrained", "fast")
 
@@ -27,17 +28,17 @@ class Plant:
     def __init__(self, system: NonholonomicSystem, disturbance: Disturbance | None = None,
                  method: str = "auto", substeps: int = 1) -> None:
         if method not in METHODS:
-            raise ValueError(f"plant method must be one of {METHODS}, got {method!r}")
+            raise ConfigError(f"plant method must be one of {METHODS}, got {method!r}")
         if method == "auto":
             method = "fast" if isinstance(system, WheeledMobileRobot) else "reduced"
         if method == "fast" and not isinstance(system, WheeledMobileRobot):
-            raise ValueError("the fast plant path exists only for the Section IV robot (wmr)")
+            raise ConfigError("the fast plant path exists only for the Section IV robot (wmr)")
         if not (isinstance(substeps, int) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+            raise ConfigError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.system = system
         self.disturbance = disturbance or Disturbance(system.n)
         if self.disturbance.n != system.n:
-            raise ValueError(f"disturbance has {self.disturbance.n} entries, system has {system.n}")
+            raise ConfigError(f"disturbance has {self.disturbance.n} entries, system has {system.n}")
         self.method = method
         self.substeps = substeps
         self.reset(np.zeros(system.n), np.zeros(system.n))
@@ -48,12 +49,12 @@ class Plant:
         qd0 = np.array(qd0, dtype=float).ravel()
         n = self.system.n
         if q0.size != n or qd0.size != n:
-            raise ValueError(f"q0 and qd0 need {n} values each, got {q0.size} and {qd0.size}")
+            raise ConfigError(f"q0 and qd0 need {n} values each, got {q0.size} and {qd0.size}")
         if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qd0))):
-            raise ValueError("q0 and qd0 must be finite")
+            raise ConfigError("q0 and qd0 must be finite")
         residual = float(np.abs(self.system.A(q0) @ qd0).max())
         if residual > 1e-9 * (1.0 + float(np.abs(qd0).max())):
-            raise ValueError(f"qd0 violates the constraint A(q0) qd0 = 0 (residual {residual:.3g})")
+            raise ConfigError(f"qd0 violates the constraint A(q0) qd0 = 0 (residual {residual:.3g})")
         self.q = q0
         self._nu = np.linalg.lstsq(self.system.S(q0), qd0, rcond=None)[0]
         self._qd = qd0

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 
 from .systems import Array
+from .errors import ConfigError
 
 KINDS = ("paper", "constant", "sinusoid", "circle", "figure8", "spline", "csv")
 
@@ -127,21 +128,21 @@ class SplineReference(Reference):
         if z.ndim == 1:
             z = z.reshape(len(t), -1) if len(t) and z.size % len(t) == 0 else z[:, None]
         if t.ndim != 1 or len(t) < 2 or z.shape[0] != len(t):
-            raise ValueError(f"spline needs >= 2 times and one waypoint row per time "
+            raise ConfigError(f"spline needs >= 2 times and one waypoint row per time "
                              f"(got {len(t)} times, waypoints shape {z.shape})")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
-            raise ValueError("spline times and waypoints must be finite")
+            raise ConfigError("spline times and waypoints must be finite")
         if np.any(np.diff(t) <= 0.0):
-            raise ValueError("spline times must be strictly increasing")
+            raise ConfigError("spline times must be strictly increasing")
         if degree == 5:
             if len(t) < 2:
-                raise ValueError("degree-5 spline needs >= 2 waypoints")
+                raise ConfigError("degree-5 spline needs >= 2 waypoints")
             zeros = [(1, np.zeros(z.shape[1])), (2, np.zeros(z.shape[1]))]
             self._spline = make_interp_spline(t, z, k=5, bc_type=(zeros, zeros))
         elif degree == 3:
             self._spline = CubicSpline(t, z, bc_type="clamped")
         else:
-            raise ValueError(f"spline degree must be 3 or 5, got {degree}")
+            raise ConfigError(f"spline degree must be 3 or 5, got {degree}")
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self.t0, self.t1 = float(t[0]), float(t[-1])
@@ -165,10 +166,10 @@ class TabulatedReference(Reference):
         t = np.asarray(t, float)
         zd = np.asarray(zd, float).reshape(len(t), -1)
         if len(t) < 2 or np.any(np.diff(t) <= 0.0):
-            raise ValueError("reference table needs >= 2 rows with strictly increasing t")
+            raise ConfigError("reference table needs >= 2 rows with strictly increasing t")
         for arr in (t, zd, zd_dot, zd_ddot):
             if arr is not None and not np.all(np.isfinite(arr)):
-                raise ValueError("reference table values must be finite")
+                raise ConfigError("reference table values must be finite")
         self.p = zd.shape[1]
         self._z = CubicSpline(t, zd)
         self._dz = CubicSpline(t, np.asarray(zd_dot, float).reshape(len(t), -1)) \
@@ -196,22 +197,22 @@ def load_csv_reference(path: str | Path, output_names: Sequence[str]) -> Tabulat
         with path.open(newline="") as fh:
             rows = list(csv.reader(fh))
     except OSError as exc:
-        raise ValueError(f"cannot read reference CSV {path}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read reference CSV {path}: {exc.strerror}") from None
     if len(rows) < 3:
-        raise ValueError(f"reference CSV {path} needs a header and >= 2 rows")
+        raise ConfigError(f"reference CSV {path} needs a header and >= 2 rows")
     header = [h.strip() for h in rows[0]]
     if header[0] != "t":
-        raise ValueError(f"reference CSV {path}: first column must be 't', got {header[0]!r}")
+        raise ConfigError(f"reference CSV {path}: first column must be 't', got {header[0]!r}")
     missing = [n for n in output_names if n not in header]
     if missing:
-        raise ValueError(f"reference CSV {path}: missing column(s) {missing} "
+        raise ConfigError(f"reference CSV {path}: missing column(s) {missing} "
                          f"(header {header})")
     try:
         data = np.array([[float(x) for x in row] for row in rows[1:] if row], dtype=float)
     except ValueError as exc:
-        raise ValueError(f"reference CSV {path}: {exc}") from None
+        raise ConfigError(f"reference CSV {path}: {exc}") from None
     if data.shape[1] != len(header):
-        raise ValueError(f"reference CSV {path}: rows and header differ in length")
+        raise ConfigError(f"reference CSV {path}: rows and header differ in length")
     col = {h: i for i, h in enumerate(header)}
 
     def cols(suffix: str) -> Array | None:
@@ -227,7 +228,7 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
     """Build a reference generator by name with its parameters (see config.py)."""
     if kind == "paper":
         if p != 2:
-            raise ValueError("the paper reference has 2 outputs")
+            raise ConfigError("the paper reference has 2 outputs")
         return PaperReference()
     if kind == "constant":
         ref: Reference = ConstantReference(tuple(kw.get("value") or (0.0,) * p))
@@ -241,7 +242,7 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
                                 vec("offset", 0.0))
     elif kind in ("circle", "figure8"):
         if p != 2:
-            raise ValueError(f"the {kind} reference needs 2 outputs, the system has {p}")
+            raise ConfigError(f"the {kind} reference needs 2 outputs, the system has {p}")
         cls = CircleReference if kind == "circle" else FigureEightReference
         center = tuple(kw.get("center") or (0.0, 0.0))
         ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)), center)  # type: ignore[arg-type]
@@ -249,20 +250,20 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
         times = kw.get("times") or []
         pts = np.asarray(kw.get("waypoints") or [], float)
         if len(times) == 0 or pts.size != len(times) * p:
-            raise ValueError(f"spline needs times and {p} waypoint values per time "
+            raise ConfigError(f"spline needs times and {p} waypoint values per time "
                              f"(got {len(times)} times and {pts.size} values)")
         ref = SplineReference(times, pts.reshape(len(times), p), int(kw.get("degree", 5)))
     elif kind == "csv":
         if not kw.get("file"):
-            raise ValueError("csv reference needs a file")
+            raise ConfigError("csv reference needs a file")
         ref = load_csv_reference(kw["file"], output_names)
     else:
-        raise ValueError(f"unknown reference type {kind!r}; choose one of {KINDS}")
+        raise ConfigError(f"unknown reference type {kind!r}; choose one of {KINDS}")
     if ref.p != p:
-        raise ValueError(f"reference has {ref.p} outputs, the system has {p}")
+        raise ConfigError(f"reference has {ref.p} outputs, the system has {p}")
     values = ref(0.0)
     if not all(np.all(np.isfinite(v)) for v in values):
-        raise ValueError("reference parameters give non-finite values")
+        raise ConfigError("reference parameters give non-finite values")
     return ref
 
 
@@ -281,16 +282,16 @@ class PointsTrajectory(Reference):
         t = np.asarray(times, float).ravel()
         pos = np.asarray(positions, float).reshape(len(t), -1)
         if len(t) == 0:
-            raise ValueError("trajectory has no points")
+            raise ConfigError("trajectory has no points")
         if len(t) > 1 and (t[1:] <= t[:-1]).any():
-            raise ValueError("trajectory point times must be strictly increasing")
+            raise ConfigError("trajectory point times must be strictly increasing")
         self.p = pos.shape[1]
         vel = None if velocities is None else np.asarray(velocities, float).reshape(pos.shape)
         acc = None if accelerations is None else np.asarray(accelerations, float).reshape(
             pos.shape)
         for arr in (t, pos, vel, acc):
             if arr is not None and not np.isfinite(arr).all():
-                raise ValueError("trajectory values must be finite")
+                raise ConfigError("trajectory values must be finite")
         self.t = t
         self.derived = (vel is None, acc is None)
         self._hold = (pos[-1].copy(), np.zeros(self.p))

@@ -11,6 +11,7 @@ from .controller import SlidingModeController
 from .plant import Plant
 from .references import Reference
 from .systems import Array
+from .errors import ConfigError
 
 
 @dataclass
@@ -49,9 +50,9 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
              duration: float, rate: float = 1000.0, t0: float = 0.0) -> SimulationResult:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state."""
     if not (duration > 0.0 and np.isfinite(duration)):
-        raise ValueError(f"duration must be positive, got {duration!r}")
+        raise ConfigError(f"duration must be positive, got {duration!r}")
     if not (rate > 0.0 and np.isfinite(rate)):
-        raise ValueError(f"rate must be positive, got {rate!r}")
+        raise ConfigError(f"rate must be positive, got {rate!r}")
     dt = 1.0 / rate
     steps = int(round(duration * rate)) + 1
     sysm = controller.system

@@ -13,11 +13,12 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from .errors import ConfigError
 
 Array = np.ndarray
 
 
-class ParameterError(ValueError):
+class ParameterError(ConfigError):
     """A bad parameter value: `name` is the parameter (as the caller knows it), `problem` what
     is wrong with it."""
 
@@ -357,9 +358,9 @@ def make_system(kind: str, **params: float) -> NonholonomicSystem:
     try:
         cls = SYSTEMS[kind]
     except KeyError:
-        raise ValueError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}") from None
+        raise ConfigError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}") from None
     known = cls.__dataclass_fields__  # type: ignore[attr-defined]
     unknown = sorted(set(params) - set(known))
     if unknown:
-        raise ValueError(f"system {kind!r} has no parameter(s) {unknown}; known: {sorted(known)}")
+        raise ConfigError(f"system {kind!r} has no parameter(s) {unknown}; known: {sorted(known)}")
     return cls(**{k: float(v) for k, v in params.items()})

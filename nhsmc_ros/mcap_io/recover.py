@@ -20,7 +20,7 @@ from . import records as rec
 from .bag import chunk_messages, lose_chunk, map_file, sort_chunks, walk
 from .errors import BagError
 from .integrity import Integrity, Loss
-from .msgdefs import DefinitionNotFound, message_definition, type_of_hash
+from ..wire.msgdefs import DefinitionNotFound, message_definition, type_of_hash
 from .records import MAGIC, Channel, RecordError, Schema
 from .writer import BagWriter
 

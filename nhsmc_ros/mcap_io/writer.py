@@ -19,7 +19,9 @@ import yaml
 import zstandard
 
 from .errors import BagError
-from .msgdefs import message_definition, qos_yaml, type_hash
+from ..wire.msgdefs import message_definition, type_hash
+from ..wire.qos import metadata_yaml
+from ..core.errors import ConfigError
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP = {"header": 0x01, "footer": 0x02, "schema": 0x03, "channel": 0x04, "message": 0x05,
@@ -62,7 +64,7 @@ class BagWriter:
         """BagError if `path` exists and not `overwrite` (checked and created atomically);
         `file_name` is the name the rosbag2 metadata gives the file (default: its own)."""
         if compression not in ("zstd", "none"):
-            raise ValueError(f"compression must be zstd or none, got {compression!r}")
+            raise ConfigError(f"compression must be zstd or none, got {compression!r}")
         self.path = Path(path)
         self.file_name = file_name or self.path.name
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -121,7 +123,7 @@ class BagWriter:
             self._emit(rec)
         channel_id = len(self.topics) + 1
         meta = metadata if metadata is not None else {
-            "offered_qos_profiles": qos_yaml(list(qos_profiles)),
+            "offered_qos_profiles": metadata_yaml(list(qos_profiles)),
             "topic_type_hash": type_hash(type_name)}
         rec = _record("channel", struct.pack("<HH", channel_id, schema_id) + _str(topic)
                       + _str("cdr") + _map(meta))

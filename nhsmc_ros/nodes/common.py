@@ -20,7 +20,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -29,7 +28,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..core.config import ParamSpec, check_value
 from ..launcher import PR_SET_TIMERSLACK, prctl
-from ..mcap_io.errors import BagError
+from ..exit_codes import USAGE, classify
 
 def reliable_qos(depth: int, latched: bool = False) -> QoSProfile:
     """Reliable, keep-last `depth`; transient-local when `latched`, else volatile."""
@@ -90,10 +89,10 @@ def ns_to_stamp(ns: int) -> TimeMsg:
     return msg
 
 
-def descriptor(spec: ParamSpec, read_only: bool = False) -> ParameterDescriptor:
-    """A ParameterDescriptor with the spec's description, choices and range."""
-    desc = ParameterDescriptor(description=spec.description, read_only=read_only,
-                               dynamic_typing=True)
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """A ParameterDescriptor with the spec's description, choices, range and read-only flag."""
+    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                               dynamic_typing=spec.item is not str)
     if spec.choices:
         desc.additional_constraints = "one of: " + ", ".join(spec.choices)
     if spec.min_value is not None or spec.max_value is not None:
@@ -111,17 +110,22 @@ def descriptor(spec: ParamSpec, read_only: bool = False) -> ParameterDescriptor:
     return desc
 
 
-def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: Iterable[str] = ()
-                  ) -> dict[str, Any]:
-    """Declare ROS parameters from core specs; return their checked values (ValueError if bad)."""
-    ro = set(read_only)
+def declare_specs(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare ROS parameters from core specs; return their checked values (ValueError naming
+    the parameter if one is bad)."""
     values: dict[str, Any] = {}
     for spec in specs:
-        default = None if spec.default == [] else spec.default
-        param = node.declare_parameter(spec.name, default, descriptor(spec, spec.name in ro))
-        value = param.value
-        values[spec.name] = spec.default if value is None else check_value(spec, _plain(value))
+        default: Any = spec.default
+        if spec.default == []:
+            default = Parameter.Type.STRING_ARRAY if spec.item is str else None
+        param = node.declare_parameter(spec.name, default, descriptor(spec))
+        values[spec.name] = read_value(spec, param.value)
     return values
+
+
+def read_value(spec: ParamSpec, value: Any) -> Any:
+    """A declared parameter's value, checked (None: unset, the default)."""
+    return spec.default if value is None else check_value(spec, _plain(value))
 
 
 def _plain(value: Any) -> Any:
@@ -197,30 +201,45 @@ def guarded(counter_attr: str, on_error: Callable[[Any], None] | None = None):
     return wrap
 
 
-def name_indices(names: tuple[str, ...], wanted: Sequence[str],
-                 cache: dict[tuple[str, ...], list[int] | None]) -> list[int] | None:
-    """Positions of `wanted` in a message's `names` (any order, extra names allowed), or None
-    if one is missing or a name repeats; memoised per distinct `names`."""
-    if names not in cache:
-        if len(cache) >= 64:
-            cache.clear()
-        pos = {n: i for i, n in enumerate(names)}
-        cache[names] = ([pos[n] for n in wanted]
-                        if len(pos) == len(names) and all(n in pos for n in wanted) else None)
-    return cache[names]
+class CallbackGuard:
+    """Timer and service callbacks that never stop the node: an unexpected exception is
+    counted, logged (at most once per `period_s` for each callback) and swallowed."""
 
+    def __init__(self, node: Node, period_s: float = 10.0) -> None:
+        self.node = node
+        self.errors: Counter[str] = Counter()
+        self._period = period_s
+        self._said: dict[str, float] = {}
 
-def match_names(names: tuple[str, ...], wanted: Sequence[str],
-                cache: dict[tuple[str, ...], list[int] | None],
-                drops: "DropCounter") -> list[int] | None:
-    """name_indices, counting an empty or unusable name list as a dropped message."""
-    if not names:
-        drops.drop("empty")
-        return None
-    idx = name_indices(names, wanted, cache)
-    if idx is None:
-        drops.drop("wrong_names", f"got {list(names)}, need {list(wanted)}")
-    return idx
+    def __call__(self, callback: Callable[..., Any], fallback: Callable[..., Any] | None = None
+                 ) -> Callable[..., Any]:
+        """`callback` guarded; on an exception, `fallback(*args)` is returned (a service's
+        response, a transition's failure) if given, else None."""
+        label = getattr(callback, "__name__", "callback").lstrip("_")
+
+        def run(*args: Any) -> Any:
+            try:
+                return callback(*args)
+            except Exception as exc:  # noqa: BLE001 - no callback may stop the node
+                self.errors[label] += 1
+                now = time.monotonic()
+                if now - self._said.get(label, -math.inf) >= self._period:
+                    self._said[label] = now
+                    self.node.get_logger().error(
+                        f"{label} failed ({type(exc).__name__}: {exc}); the node goes on "
+                        f"({self.errors[label]} failure(s) so far)")
+                return fallback(*args) if fallback is not None else None
+        run.__name__ = label
+        return run
+
+    @property
+    def total(self) -> int:
+        return sum(self.errors.values())
+
+    def timer(self, period_s: float, callback: Callable[[], None], clock: Clock | None = None
+              ) -> Any:
+        """node.create_timer with the callback guarded."""
+        return self.node.create_timer(period_s, self(callback), clock=clock)
 
 
 def all_finite(values: Iterable[float]) -> bool:
@@ -324,6 +343,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     input file is unusable with code 1. A node with a `play(should_stop, spin_once)` method
     runs it instead of spinning (the player, the lockstep plant).
     """
+    from .lifecycle import ManagedNode, start_managed
+
     tighten_timer_slack()
     args = list(argv if argv is not None else sys.argv)
     problem = ros_args_problem(args)
@@ -348,17 +369,23 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     try:
         try:
             node = factory()
-        except (ValueError, ParameterException, NameValidationException) as exc:
-            print(f"[FATAL] invalid configuration: {exc}", file=sys.stderr, flush=True)
-            code = 2
-            return code
-        except BagError as exc:
-            print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
-            code = 1
+        except Exception as exc:  # noqa: BLE001 - classified: a bug keeps its traceback
+            known = classify(exc)
+            if known is None:
+                raise
+            code, message = known
+            label = "invalid configuration: " if code == USAGE else ""
+            print(f"[FATAL] {label}{message}", file=sys.stderr, flush=True)
             return code
         warn_undeclared(node)
         executor = make_executor()
         executor.add_node(node)
+        if isinstance(node, ManagedNode) and node.autostart:
+            reason = start_managed(node)
+            if reason is not None:
+                print(f"[FATAL] invalid configuration: {reason}", file=sys.stderr, flush=True)
+                code = USAGE
+                return code
         gc.freeze()  # start-up objects leave the collector: a full collection took 20-30 ms here
         play = getattr(node, "play", None)
         if play is not None:
@@ -372,6 +399,9 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
+        if isinstance(node, ManagedNode) and node.state_label in ("unconfigured", "inactive",
+                                                                  "active"):
+            node.trigger_shutdown()  # an active node's deactivate: one zero torque
     except rclpy.executors.ExternalShutdownException:
         pass
     except Exception:

@@ -9,55 +9,40 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import yaml
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from ..mcap_io.bag import Bag
+from ..wire.qos import matching_profile, profiles_from_metadata
 from ..core.node_params import PLAYER_PARAMS as NODE_PARAMS
 from .common import STREAM_QOS, declare_specs, ns_to_stamp, run_node
 from .recorder import message_class
-
-
-def _recorded_qos(metadata: dict[str, str]) -> QoSProfile:
-    try:
-        offered = yaml.safe_load(metadata.get("offered_qos_profiles", "")) or []
-    except yaml.YAMLError:
-        offered = []
-    reliable = all(str(p.get("reliability", "reliable")) == "reliable" for p in offered)
-    latched = bool(offered) and all(str(p.get("durability")) == "transient_local"
-                                    for p in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable
-                      else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                      else DurabilityPolicy.VOLATILE)
+from ..core.errors import ConfigError
 
 
 class Player(Node):
     def __init__(self) -> None:
         super().__init__("player")
         self.values = declare_specs(self, NODE_PARAMS)
-        topics = self.declare_parameter("topics", [""]).value or []
-        wanted = {t if t.startswith("/") else "/" + t for t in topics if t}
+        wanted = {t if t.startswith("/") else "/" + t for t in self.values["topics"] if t}
         if not self.values["bag"]:
-            raise ValueError("parameter bag (the MCAP file) is required")
+            raise ConfigError("parameter bag (the MCAP file) is required")
         self.bag = Bag(self.values["bag"])
         chosen = [t for t in self.bag.topics if not wanted or t in wanted]
         unknown = sorted(wanted - set(self.bag.topics))
         if unknown:
-            raise ValueError(f"{self.bag.path} has no topic(s) {unknown}; it has "
+            raise ConfigError(f"{self.bag.path} has no topic(s) {unknown}; it has "
                              f"{sorted(self.bag.topics)}")
         self.pubs: dict[str, Any] = {}
         for channel in self.bag.channels.values():
             if channel.topic in chosen and channel.topic not in self.pubs:
                 cls = message_class(self.bag.topics[channel.topic])
                 self.pubs[channel.topic] = self.create_publisher(
-                    cls, channel.topic, _recorded_qos(dict(channel.metadata)))
+                    cls, channel.topic, matching_profile(profiles_from_metadata(
+                        dict(channel.metadata).get("offered_qos_profiles", "")), 100))
         self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
         if not self.messages:
-            raise ValueError(f"{self.bag.path}: nothing to play on {chosen}")
+            raise ConfigError(f"{self.bag.path}: nothing to play on {chosen}")
         if not self.bag.integrity.whole:
             self.get_logger().warning(f"{self.bag.path} is damaged, playing what is intact: "
                                       f"{self.bag.integrity.describe()}")

@@ -13,30 +13,14 @@ import struct
 import time
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..mcap_io.msgdefs import message_definition
+from ..wire.msgdefs import message_definition
+from ..wire.qos import matching_profile, plain_profile
 from ..mcap_io.writer import BagWriter
 from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
-from .common import clock_ns, declare_specs, run_node
-
-
-def _enum_name(value: Any) -> str:
-    return str(getattr(value, "name", value)).lower()
-
-
-def qos_dict(qos: QoSProfile) -> dict[str, Any]:
-    return {"history": _enum_name(qos.history), "depth": qos.depth,
-            "reliability": _enum_name(qos.reliability),
-            "durability": _enum_name(qos.durability),
-            "liveliness": _enum_name(qos.liveliness),
-            "deadline_ns": qos.deadline.nanoseconds or None,
-            "lifespan_ns": qos.lifespan.nanoseconds or None,
-            "liveliness_lease_ns": qos.liveliness_lease_duration.nanoseconds or None}
+from .common import CallbackGuard, clock_ns, declare_specs, run_node
 
 
 _STAMP = struct.Struct("<iI")
@@ -62,33 +46,29 @@ def default_output_name(now: float | None = None) -> str:
     return time.strftime("nhsmc_%Y_%m_%d-%H_%M_%S.mcap", time.localtime(now))
 
 
+def _absolute(topics: list[str]) -> set[str]:
+    return {t if t.startswith("/") else "/" + t for t in topics if t}
+
+
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         self.values = declare_specs(self, NODE_PARAMS)
-        self._wanted = self._topic_list("topics", [], "topics to record (empty = all)")
-        self._exclude = self._topic_list("exclude", ["/parameter_events"],
-                                         "topics never recorded")
+        self._wanted = _absolute(self.values["topics"])
+        self._exclude = _absolute(self.values["exclude"])
         output = self.values["output"] or default_output_name()
         self.bag = BagWriter(output, self.values["compression"],
                              overwrite=self.values["overwrite"])
         self._subs: dict[str, Any] = {}
         self._failed: set[str] = set()
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # also under use_sim_time
-        self.create_timer(self.values["discovery_period"], self._discover, clock=wall)
-        self.create_timer(self.values["flush_period"], self.bag.flush, clock=wall)
+        self.guard = CallbackGuard(self)
+        self.guard.timer(self.values["discovery_period"], self._discover, clock=wall)
+        self.guard.timer(self.values["flush_period"], self.bag.flush, clock=wall)
         self._discover()
         self.get_logger().info(
             f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
             f"{self.bag.path}")
-
-    def _topic_list(self, name: str, default: list[str], description: str) -> set[str]:
-        value = self.declare_parameter(
-            name, default or Parameter.Type.STRING_ARRAY,
-            ParameterDescriptor(description=description)).value or []
-        if not all(isinstance(t, str) for t in value):
-            raise ValueError(f"{name} must be a list of topic names")
-        return {t if t.startswith("/") else "/" + t for t in value if t}
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -102,21 +82,13 @@ class Recorder(Node):
                 continue
             try:
                 cls = message_class(type_name)
-                offered = [qos_dict(i.qos_profile) for i in infos]
+                offered = [plain_profile(i.qos_profile) for i in infos]
                 self.bag.add_topic(topic, type_name, offered)
             except (ImportError, AttributeError, LookupError, ValueError) as exc:
                 self._failed.add(topic)
                 self.get_logger().error(f"cannot record {topic} ({type_name}): {exc}")
                 continue
-            reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-                           for i in infos)
-            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                          for i in infos)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.values["queue_depth"],
-                             reliability=ReliabilityPolicy.RELIABLE if reliable
-                             else ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                             else DurabilityPolicy.VOLATILE)
+            qos = matching_profile(offered, self.values["queue_depth"])
             self._subs[topic] = self.create_subscription(
                 cls, topic, self._callback(topic, starts_with_stamp(type_name)), qos, raw=True)
             self.get_logger().info(f"subscribed {topic} [{type_name}]")

@@ -10,50 +10,76 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.config import REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec, build_reference, resolve
-from ..core.config import build_system
-from ..mcap_io.cdr import JointTrajectoryEncoder
-from ..core.node_params import REFERENCE_NODE_PARAMS as NODE_PARAMS
-from .common import (REFERENCE_QOS, WaitReport, accept, declare_specs, parameter_updates,
-                     reject, run_node, steady_clock)
+from ..core.config import SYSTEM_TYPE, build_reference, build_system, check_value, resolve
+from ..core.errors import ConfigError
+from ..core.node_params import node_specs
+from ..wire.cdr import JointTrajectoryEncoder
+from .common import (REFERENCE_QOS, WaitReport, accept, descriptor, parameter_updates, reject,
+                     run_node, steady_clock)
+from .lifecycle import ManagedNode
+
+NODE = "reference_node"
 
 
-class ReferenceNode(Node):
+class ReferenceNode(ManagedNode):
     def __init__(self) -> None:
-        super().__init__("reference_node")
-        kind = str(self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default).value)
-        defaults = resolve({}, kind)
-        specs = {s.name: s for s in (*REFERENCE_PARAMS, *NODE_PARAMS)}
-        for name in list(specs):
-            if name.startswith("reference.") and defaults[name] != specs[name].default:
-                specs[name] = ParamSpec(name, defaults[name], specs[name].description,
-                                        specs[name].choices)
-        self._specs = specs
-        self.values: dict[str, Any] = {**defaults, **declare_specs(self, specs.values())}
+        super().__init__(NODE)
+        kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
+                                      descriptor(SYSTEM_TYPE)).value
+        self.kind = check_value(SYSTEM_TYPE, kind)
+        self._specs = {name: spec for name, spec in node_specs(NODE, self.kind).items()
+                       if name != SYSTEM_TYPE.name}
+        self.declare(self._specs.values())
+        self.autostart = bool(self.get_parameter("autostart").value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.values: dict[str, Any] = {}
+        self.reference: Any = None
+        self._entities: list[Any] = []
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        WaitReport(self, self._waiting_for)
+
+    def configure(self) -> None:
+        self.values = {**resolve({}, self.kind), **self.read(self._specs)}
         self.system = build_system(self.values)
         self.reference = build_reference(self.values, self.system)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.pub = self.create_publisher(JointTrajectory, "reference", REFERENCE_QOS)
+        self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
+                                                   REFERENCE_QOS)
         self._t0_ns: int | None = None
         self._encoder: JointTrajectoryEncoder | None = None
         self._samples: dict[tuple[int, int], tuple[list[float], list[float], list[float]]] = {}
-        self._timer = self.create_timer(1.0 / self.values["rate"], self._tick)
         # under use_sim_time a stalled clock (a lockstep plant waiting for its first torque)
         # must not keep late subscribers without a window: repeat it on the wall clock
         self._last_tick_ns: int | None = None
-        self._sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.create_timer(0.05, self._keepalive, clock=steady_clock())
-        WaitReport(self, self._waiting_for)
         self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
 
+    def activate(self) -> None:
+        self._entities = [self.guard.timer(1.0 / self.values["rate"], self._tick),
+                          self.guard.timer(0.05, self._keepalive, clock=steady_clock())]
+        self.get_logger().info("active: z_d starts once its subscribers are matched")
+
+    def deactivate(self) -> None:
+        self._stop()
+        self.get_logger().info("inactive: no reference is published")
+
+    def _stop(self) -> None:
+        for timer in self._entities:
+            self.destroy_timer(timer)
+        self._entities = []
+
+    def release(self) -> None:
+        self._stop()
+        if getattr(self, "pub", None) is not None:
+            self.destroy_lifecycle_publisher(self.pub)
+            self.pub = None
+        self.reference = None
+
     def _waiting_for(self) -> str | None:
         """What keeps z_d's time 0 from starting (None: nothing)."""
-        if self._t0_ns is not None:
+        if self.state_label != "active" or self._t0_ns is not None:
             return None
         if self._sim_time and not self.count_publishers("/clock"):  # time 0 on the sim clock
             return "a /clock publisher (use_sim_time is true): z_d starts with simulation time"
@@ -64,12 +90,14 @@ class ReferenceNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]):
         try:
-            if any(p.name == "rate" for p in params):
-                raise ValueError("rate is fixed at start-up")
             changes = parameter_updates(params, self._specs)
+            if self.reference is None:
+                return accept()  # applied at configure
+            if "rate" in changes:
+                raise ConfigError("rate is read at configure")
             candidate = {**self.values, **changes}
             reference = build_reference(candidate, self.system)
-        except ValueError as exc:
+        except ConfigError as exc:
             return reject(str(exc))
         self.values, self.reference = candidate, reference
         self._samples.clear()

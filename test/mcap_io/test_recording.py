@@ -113,7 +113,7 @@ def test_three_independent_readers_agree(recording):
 
 def test_bulk_decoder_matches_reference_decoder(recording):
     from nhsmc_ros.mcap_io.bag import Bag
-    from nhsmc_ros.mcap_io.cdr import decode_joint_states
+    from nhsmc_ros.wire.cdr import decode_joint_states
 
     raw = Bag(recording).read(["/state"])["/state"]
     bulk = decode_joint_states(raw.data)

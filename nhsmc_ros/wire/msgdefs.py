@@ -1,4 +1,4 @@
-"""Message definitions, type hashes and QoS metadata as rosbag2 stores them in MCAP.
+"""Message definitions and type hashes as rosbag2 stores them in MCAP (QoS: qos.py).
 
 Definitions come from the installed `.msg` files (`share/<pkg>/msg/<Type>.msg`), found through
 AMENT_PREFIX_PATH, or through `sys.prefix` in a virtual environment with the PyPI wheels.
@@ -12,7 +12,6 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Iterable
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
               "int32", "uint32", "int64", "uint64", "string", "wstring"}
@@ -125,33 +124,3 @@ def type_of_hash(rihs: str) -> str | None:
                 if type_hash(name) == rihs:
                     return name
     return None
-
-
-def _duration(ns: int) -> dict[str, int]:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
-
-
-INFINITE_NS = 9223372036854775807
-
-
-def qos_yaml(profiles: Iterable[dict[str, Any]]) -> str:
-    """`offered_qos_profiles` metadata (rosbag2 Jazzy layout) from dicts with keys history,
-    depth, reliability, durability, liveliness (strings/ints; durations in ns)."""
-    import yaml
-
-    entries = []
-    for p in profiles:
-        entries.append({
-            "history": p.get("history", "keep_last"),
-            "depth": int(p.get("depth", 10)),
-            "reliability": p.get("reliability", "reliable"),
-            "durability": p.get("durability", "volatile"),
-            "deadline": _duration(p.get("deadline_ns", INFINITE_NS)),
-            "lifespan": _duration(p.get("lifespan_ns", INFINITE_NS)),
-            "liveliness": p.get("liveliness", "automatic"),
-            "liveliness_lease_duration": _duration(p.get("liveliness_lease_ns", INFINITE_NS)),
-            "avoid_ros_namespace_conventions": bool(p.get("avoid_ros_namespace_conventions",
-                                                          False)),
-        })
-    return yaml.safe_dump(entries, sort_keys=False)

@@ -5,7 +5,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from nhsmc_ros.mcap_io.cdr import decode_joint_states, decode_joint_trajectory
+from nhsmc_ros.wire.cdr import decode_joint_states, decode_joint_trajectory
 
 
 def js(stamp, names, pos, vel, eff=(), frame=""):
@@ -54,7 +54,7 @@ def test_joint_state_encoder_round_trips_through_rclpy_and_rosbags():
     from rclpy.serialization import deserialize_message
     from rosbags.typesys import Stores, get_typestore
 
-    from nhsmc_ros.mcap_io.cdr import JointStateEncoder
+    from nhsmc_ros.wire.cdr import JointStateEncoder
 
     store = get_typestore(Stores.ROS2_JAZZY)
     cases = [(["wheel_1", "wheel_2"], (0, 0, 2)), (["x", "y", "theta"], (3, 3, 0)),
@@ -85,7 +85,7 @@ def test_trajectory_encoder_round_trips_through_rclpy_and_rosbags():
     from rclpy.serialization import deserialize_message
     from rosbags.typesys import Stores, get_typestore
 
-    from nhsmc_ros.mcap_io.cdr import JointTrajectoryEncoder
+    from nhsmc_ros.wire.cdr import JointTrajectoryEncoder
 
     store = get_typestore(Stores.ROS2_JAZZY)
     rng = np.random.default_rng(1)
@@ -119,7 +119,7 @@ def test_trajectory_encoder_round_trips_through_rclpy_and_rosbags():
 
 
 def test_trajectory_encoder_refuses_other_layouts():
-    from nhsmc_ros.mcap_io.cdr import JointTrajectoryEncoder
+    from nhsmc_ros.wire.cdr import JointTrajectoryEncoder
 
     enc = JointTrajectoryEncoder(["y", "theta"], 3)
     three = [[0.0, 1.0]] * 3
@@ -145,7 +145,7 @@ def test_trajectory_encoder_refuses_other_layouts():
 def test_diagnostic_array_decode():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    from nhsmc_ros.mcap_io.cdr import decode_diagnostic_array
+    from nhsmc_ros.wire.cdr import decode_diagnostic_array
 
     arr = DiagnosticArray()
     arr.status = [DiagnosticStatus(level=b"\x02", name="plant_node: status", message="m",

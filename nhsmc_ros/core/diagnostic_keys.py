@@ -1,0 +1,19 @@
+"""What the nodes say on /diagnostics: one status per node, its keys named once here for the
+nodes that write them and the analysis that reads them."""
+
+ROLE = "role"
+"""Which node of the loop wrote the status (a node name can be remapped; its role cannot)."""
+PLANT, CONTROLLER, REFERENCE = "plant", "controller", "reference"
+
+LIFECYCLE = "lifecycle"
+"""The node's lifecycle state label (unconfigured, inactive, active)."""
+MODE = "mode"
+"""The controller's TrackingSession mode."""
+
+PERIODS = "periods"
+"""Plant: control periods so far (of closed diagnostics windows)."""
+ANSWERED_IN_TIME = "answered_in_time"
+"""Plant: periods whose state was answered before the next tick."""
+LATENCY_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms")
+"""Plant: stamp-to-torque latency of the answers."""
+LOOP_DEGRADED = "loop_degraded"

@@ -1,0 +1,122 @@
+"""Managed (lifecycle) nodes, as ros2_control controllers and Nav2 servers are: parameters are
+declared at construction, `configure` reads and validates them and creates the entities,
+`activate` starts the work, `deactivate` stops it, `cleanup` and `shutdown` release everything.
+The standard lifecycle_msgs services and `~/transition_event` come from rclpy.
+
+With `autostart` (the default) run_node configures and activates the node at start-up, so
+`ros2 run nhsmc_ros smc_node` works as an unmanaged node does.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+from rclpy.exceptions import ParameterException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+
+from ..core.config import ParamSpec
+from ..core.errors import ConfigError
+from .common import CallbackGuard, descriptor, read_value
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+
+
+class ManagedNode(LifecycleNode):
+    """A lifecycle node whose subclass gives `configure()`, `activate()`, `deactivate()` and
+    `release()`; a ConfigError in configure fails the transition (the node stays
+    unconfigured and says why), any other exception is logged and fails it too."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.guard = CallbackGuard(self)
+        self.configure_error: str | None = None
+
+    # -- parameters -------------------------------------------------------------------------
+    def declare(self, specs: Iterable[ParamSpec]) -> None:
+        """Declare every spec (values are read and checked by `read`, at configure)."""
+        for spec in specs:
+            default: Any = spec.default
+            if spec.default == []:
+                from rclpy.parameter import Parameter
+
+                default = Parameter.Type.STRING_ARRAY if spec.item is str else None
+            self.declare_parameter(spec.name, default, descriptor(spec))
+
+    def read(self, specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
+        """The checked values of the declared `specs` (ConfigError naming a bad one)."""
+        return {name: read_value(spec, self.get_parameter(name).value)
+                for name, spec in specs.items()}
+
+    @property
+    def state_label(self) -> str:
+        """unconfigured, inactive, active or finalized (or a transition's name)."""
+        return str(self._state_machine.current_state[1])
+
+    # -- to implement -----------------------------------------------------------------------
+    def configure(self) -> None:
+        raise NotImplementedError
+
+    def activate(self) -> None:
+        pass
+
+    def deactivate(self) -> None:
+        pass
+
+    def release(self) -> None:
+        pass
+
+    # -- transitions ------------------------------------------------------------------------
+    def _run(self, what: str, action: Any) -> bool:
+        try:
+            action()
+            return True
+        except (ConfigError, ParameterException) as exc:
+            self.configure_error = str(exc)
+            self.get_logger().error(f"{what} failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a failed transition, never a dead node
+            self.configure_error = f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"{what} failed with an internal error: "
+                                    f"{type(exc).__name__}: {exc}")
+        return False
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.configure_error = None
+        if not self._run("configure", self.configure):
+            self._run("cleanup after a failed configure", self.release)
+            return FAILURE
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        result = super().on_activate(state)  # enables the lifecycle publishers
+        if result != SUCCESS or not self._run("activate", self.activate):
+            return FAILURE
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._run("deactivate", self.deactivate)  # its last messages go out before the
+        return super().on_deactivate(state)       # lifecycle publishers are disabled
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._run("cleanup", self.release)
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if state.label == "active":
+            self._run("deactivate", self.deactivate)
+        self._run("shutdown", self.release)
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._run("cleanup after an error", self.release)
+        return SUCCESS  # back to unconfigured
+
+
+def start_managed(node: ManagedNode) -> str | None:
+    """Configure and activate (autostart); the reason if the node could not be configured."""
+    node.trigger_configure()
+    if node.state_label != "inactive":
+        return node.configure_error or f"configure left the node {node.state_label}"
+    node.trigger_activate()
+    if node.state_label != "active":
+        return node.configure_error or f"activate left the node {node.state_label}"
+    return None

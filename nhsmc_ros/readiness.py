@@ -1,0 +1,85 @@
+"""Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
+a lifecycle state (their `get_state` service) and nodes have subscribed topics (the ROS graph),
+then prints one JSON object and exits 0; 1 when the timeout passes first (the JSON says what
+is missing). It runs as its own process so that a DDS participant never lives in the caller
+(the CLI, pytest), whose teardown it could hang.
+
+    python -m nhsmc_ros.readiness --state /plant_node=active --state /smc_node=active \\
+        --subscribed /recorder=/state,/wheel_torques --timeout 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+LIFECYCLE_IDS = {"unconfigured": 1, "inactive": 2, "active": 3, "finalized": 4}
+
+
+def _split(node: str) -> tuple[str, str]:
+    """(namespace, name) of a fully qualified node name."""
+    ns, _, name = node.rpartition("/")
+    return ns or "/", name
+
+
+def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: float
+         ) -> dict[str, Any]:
+    import rclpy
+    from lifecycle_msgs.srv import GetState
+
+    rclpy.init(args=[], domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+    node = rclpy.create_node(f"nhsmc_readiness_{os.getpid()}")
+    clients = {n: node.create_client(GetState, f"{n}/get_state") for n in states}
+    pending: dict[str, Any] = {}
+    seen: dict[str, str] = {}
+    missing_subs = {n: set(t) for n, t in subscribed.items()}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for name, client in clients.items():
+            if seen.get(name) == states[name]:
+                continue
+            future = pending.get(name)
+            if future is None and client.service_is_ready():
+                pending[name] = client.call_async(GetState.Request())
+            elif future is not None and future.done():
+                pending.pop(name)
+                result = future.result()
+                if result is not None:
+                    seen[name] = result.current_state.label
+        for sub_node, topics in missing_subs.items():
+            ns, name = _split(sub_node)
+            for topic in list(topics):
+                if any(i.node_name == name and i.node_namespace == ns
+                       for i in node.get_subscriptions_info_by_topic(topic)):
+                    topics.discard(topic)
+        done = all(seen.get(n) == s for n, s in states.items()) and not any(
+            missing_subs.values())
+        if done:
+            break
+        rclpy.spin_once(node, timeout_sec=0.05)
+    missing = [f"{n} is {seen.get(n, 'not answering get_state')}, not {s}"
+               for n, s in states.items() if seen.get(n) != s]
+    missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
+                for t in sorted(ts)]
+    return {"ready": not missing, "states": seen, "missing": missing}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m nhsmc_ros.readiness")
+    parser.add_argument("--state", action="append", default=[], metavar="NODE=STATE")
+    parser.add_argument("--subscribed", action="append", default=[], metavar="NODE=T1,T2")
+    parser.add_argument("--timeout", type=float, default=30.0)
+    args = parser.parse_args(argv)
+    states = dict(item.split("=", 1) for item in args.state)
+    subscribed = {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)}
+    result = wait(states, subscribed, args.timeout)
+    print(json.dumps(result), flush=True)
+    os._exit(0 if result["ready"] else 1)  # never wait for a DDS teardown
+
+
+if __name__ == "__main__":
+    sys.exit(main())

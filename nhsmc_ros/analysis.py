@@ -11,35 +11,34 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .core.config import build_system, resolve
-from .core.controller import as_gain_matrix
-from .core.metrics import compute_metrics, wmr_x_drift
+from .core import diagnostic_keys as keys
+from .core.config import SCENARIO_NAMES, build_controller_gains, build_system, resolve
+from .core.controller import SlidingModeController
+from .core.record import RunRecord
 from .core.references import PointsTrajectory
-from .core.systems import NonholonomicSystem
+from .core.session import WindowClock
 from .mcap_io.bag import Bag, BagError
 from .mcap_io.integrity import Integrity
-from .wire.cdr import (CdrError, JointTrajectoryEncoder, decode_diagnostic_array,
-                          decode_joint_states, decode_joint_trajectory)
+from .wire.cdr import CdrError, decode_diagnostic_array, decode_joint_states
+from .wire.configuration import METADATA_NAME, TYPE_NAME, decode_string, parse_configuration
+from .wire.readers import Drop, WindowReader
 
 
 @dataclass
 class Run:
-    """Signals of one recorded run on the controller's time axis (t = 0 at the first torque)."""
+    """One recorded run: its record (t = 0 at the first torque), loop health, damage, and the
+    configuration it was analysed with (and where that came from)."""
 
-    system: NonholonomicSystem
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    zd: np.ndarray
-    zd_dot: np.ndarray
-    e: np.ndarray
-    e_dot: np.ndarray
-    s: np.ndarray
-    t_tau: np.ndarray
-    tau: np.ndarray
+    record: RunRecord
     health: dict[str, Any]
     messages: int
     integrity: Integrity
+    values: dict[str, Any]
+    configuration_source: str
+
+    @property
+    def system(self):
+        return self.record.system
 
 
 class _Progress:
@@ -71,9 +70,60 @@ class _Progress:
             print(file=sys.stderr, flush=True)
 
 
-def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | None = None
-             ) -> Run:
-    """Decode a recording and rebuild the tracking signals (BagError if it cannot)."""
+CONFIG_TOPIC_SUFFIX = "/configuration"
+
+
+def recorded_configuration(bag: Bag, raw: Mapping[str, Any] | None = None
+                           ) -> dict[str, dict[str, Any]]:
+    """node -> {node, role, parameters} as the recording holds them: the recorder's
+    `nhsmc_ros.configuration` metadata, else (a crashed or recovered recording) the last
+    message of each node on a `configuration` topic."""
+    found: dict[str, dict[str, Any]] = {}
+    for name, data in bag.section.metadata:
+        if name == METADATA_NAME:
+            for text in data.values():
+                config = parse_configuration(text)
+                if config is not None:
+                    found[config["node"]] = config
+    if found or raw is None:
+        return found
+    for topic, stream in raw.items():
+        if not topic.endswith(CONFIG_TOPIC_SUFFIX):
+            continue
+        for data in stream.data:
+            text = decode_string(data)
+            config = parse_configuration(text) if text is not None else None
+            if config is not None:
+                found[config["node"]] = config
+    return found
+
+
+def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
+                      params: Mapping[str, Any] | None) -> tuple[dict[str, Any], str]:
+    """The resolved parameters to analyse a run with, and where they come from: `params`
+    if given (--params), else the controller's configuration in the recording, else the
+    paper's file."""
+    if params is not None:
+        return resolve(params), "--params"
+    controllers = [c for c in recorded.values() if c.get("role") == keys.CONTROLLER]
+    if len(controllers) == 1:
+        given = controllers[0]["parameters"]
+        values = resolve({k: v for k, v in given.items() if k in SCENARIO_NAMES},
+                         str(given.get("system.type", "wmr")))
+        values["reference_wait"] = bool(given.get("reference_wait", False))
+        return values, f"recording ({controllers[0]['node']})"
+    from .core.param_files import load_params_file
+    from .resources import package_file
+
+    why = "holds no" if not controllers else f"holds {len(controllers)} controllers'"
+    return resolve(load_params_file(package_file("config/paper.yaml"))), \
+        f"config/paper.yaml (the recording {why} configuration)"
+
+
+def load_run(path: str, params: Mapping[str, Any] | None = None,
+             topics: Mapping[str, str] | None = None) -> Run:
+    """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
+    configuration of `run_configuration`."""
     names = {"state": "/state", "reference": "/reference", "torque": "/wheel_torques",
              **(topics or {})}
     bag = Bag(path)
@@ -81,13 +131,15 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
                if t not in bag.topics]
     if missing:
         raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})")
-    values = resolve(params)
-    system = build_system(values)
-    lam = as_gain_matrix(values["controller.lambda"], system.p, "controller.lambda")
     progress = _Progress(f"reading {path}")
-    raw = bag.read([names["state"], names["reference"], names["torque"], "/diagnostics"],
-                   progress)
+    wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
+              *(t for t in bag.topics if t.endswith(CONFIG_TOPIC_SUFFIX)
+                and bag.topics[t] == TYPE_NAME)]
+    raw = bag.read(wanted, progress)
     progress.close()
+    values, source = run_configuration(recorded_configuration(bag, raw), params)
+    system = build_system(values)
+    controller = SlidingModeController(system, build_controller_gains(values, system))
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
     if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
         raise BagError(f"{path}: state, reference or torque stream is empty"
@@ -108,28 +160,19 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     start_ns = int(torques.stamp_ns[tq_valid][0])
 
     trajectories = []
-    origin = None
-    codec: JointTrajectoryEncoder | None = None
+    windows = WindowClock(take_stamps=values.get("reference_wait", False))
+    reader = WindowReader(system.output_names)
     for log_ns, data in zip(refs_raw.log_ns.tolist(), refs_raw.data):
-        try:
-            tr = codec.decode(data) if codec is not None else None
-            if tr is None:
-                tr = decode_joint_trajectory(data)
-                codec = JointTrajectoryEncoder.layout_of(tr)
-            idx = [tr.joint_names.index(z) for z in system.output_names]
-        except (CdrError, ValueError):
+        window = reader.read(data)
+        if isinstance(window, Drop):
             integrity.lose(names["reference"], 1, log_ns, log_ns)
             integrity.problem(f"{names['reference']}: a message is not a trajectory of "
-                              f"{list(system.output_names)}")
+                              f"{list(system.output_names)} ({window.reason})")
             continue
-        base = tr.stamp_ns or log_ns
-        origin = base if origin is None else origin
-        times = (base - origin + tr.time_from_start_ns) * 1e-9
+        times = windows.times(window.stamp_ns, window.time_from_start_ns, log_ns)
         try:
-            traj = PointsTrajectory(times, tr.positions[:, idx],
-                                    None if tr.velocities is None else tr.velocities[:, idx],
-                                    None if tr.accelerations is None
-                                    else tr.accelerations[:, idx])
+            traj = PointsTrajectory(times, window.positions, window.velocities,
+                                    window.accelerations)
         except ValueError as exc:
             integrity.lose(names["reference"], 1, log_ns, log_ns)
             integrity.problem(f"{names['reference']}: a trajectory is unusable ({exc})")
@@ -146,32 +189,28 @@ def load_run(path: str, params: Mapping[str, Any], topics: Mapping[str, str] | N
     # a state past the end of the window it would be compared with came after the reference
     # stopped (the controller was then on zero torque): not a tracking sample
     ends = np.array([tr.t[-1] for _, tr in trajectories])
-    sel &= (states.stamp_ns - origin) * 1e-9 <= ends[np.maximum(which, 0)]
+    t_ctrl = (states.stamp_ns - windows.origin_ns) * 1e-9
+    sel &= t_ctrl <= ends[np.maximum(which, 0)]
     idx_states = np.flatnonzero(sel)
     if not len(idx_states):
         raise BagError(f"{path}: no tracking sample (no valid state between the first and the "
                        "last torque that a reference covers)" + _damage_note(integrity))
     p = system.p
     zd = np.empty((len(idx_states), p))
-    zd_dot = np.empty_like(zd)
-    z = np.empty_like(zd)
-    z_dot = np.empty_like(zd)
+    zd_dot, e, e_dot, s = (np.empty_like(zd) for _ in range(4))
     for k, i in enumerate(idx_states):
-        ref = trajectories[which[i]][1]((states.stamp_ns[i] - origin) * 1e-9)
+        ref = trajectories[which[i]][1](t_ctrl[i])
         zd[k], zd_dot[k] = ref.zd, ref.zd_dot
-        z[k] = system.z(q[i])
-        z_dot[k] = system.z_dot(q[i], qd[i])
-    e = z - zd
-    e_dot = z_dot - zd_dot
-    s = e_dot + e @ lam.T
+        e[k], e_dot[k], s[k] = controller.sliding(q[i], qd[i], ref.zd, ref.zd_dot)
     t = (states.stamp_ns[idx_states] - start_ns) * 1e-9
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid])
     health.update(plant_timing(raw.get("/diagnostics"), integrity))
-    return Run(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s, t_tau,
-               tau[tq_valid], health, len(states_raw) + len(refs_raw) + len(torques_raw),
-               integrity)
+    record = RunRecord(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s,
+                       t_tau, tau[tq_valid])
+    return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
+               values, source)
 
 
 def _damage_note(integrity: Integrity) -> str:
@@ -214,15 +253,17 @@ def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
             integrity.lose("/diagnostics", 1, log_ns, log_ns)
             continue
         for _, name, _, values in statuses:
-            if name.split(":")[0] == "plant_node" and "periods" in values:
+            plant = values.get(keys.ROLE) == keys.PLANT or (
+                keys.ROLE not in values and name.split(":")[0] == "plant_node")  # before 0.5
+            if plant and keys.PERIODS in values:
                 last = values
     try:
-        periods, in_time = int(last["periods"]), int(last["answered_in_time"])
+        periods, in_time = int(last[keys.PERIODS]), int(last[keys.ANSWERED_IN_TIME])
     except (KeyError, ValueError):
         return {}
     out: dict[str, Any] = {"plant_periods": periods,
                            "plant_on_time_share": in_time / periods if periods else None}
-    for key in ("latency_p50_ms", "latency_p99_ms", "latency_max_ms"):
+    for key in keys.LATENCY_KEYS:
         if key in last:
             out[f"plant_{key}"] = float(last[key])
     return out
@@ -278,17 +319,14 @@ def _pct(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q) * 1e3) if len(values) else None
 
 
-def run_metrics(run: Run, threshold: float = 0.05, settle_s: float = 1.0) -> dict[str, Any]:
-    """The core's metric object for a recorded run, plus loop health."""
-    sysm = run.system
-    drift = None
-    if sysm.name == "wmr":
-        drift = wmr_x_drift(run.t, run.q[:, 0], run.zd[:, 1], run.zd_dot[:, 0])
-    metrics = compute_metrics(run.t, run.e, run.e_dot, run.s, run.tau, threshold=threshold,
-                              settle_s=settle_s, output_names=sysm.output_names,
-                              actuator_names=sysm.actuator_names, x_drift_end=drift,
-                              t_tau=run.t_tau)
-    metrics["system"] = sysm.name
+def run_metrics(run: Run, threshold: float | None = None, settle_s: float | None = None
+                ) -> dict[str, Any]:
+    """The core's metric object for a recorded run (its metric window from the run's
+    configuration unless given), plus loop health, damage and the configuration's source."""
+    metrics = run.record.metrics(
+        run.values["metrics.threshold"] if threshold is None else threshold,
+        run.values["metrics.settle_s"] if settle_s is None else settle_s)
     metrics["loop"] = run.health
     metrics["damage"] = run.integrity.as_dict()
+    metrics["configuration"] = run.configuration_source
     return metrics

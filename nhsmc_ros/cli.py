@@ -61,11 +61,6 @@ def _fmt(v: Any) -> str:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .core.controller import SlidingModeController
-    from .core.metrics import result_metrics
-    from .core.plant import Plant
-    from .core.simulation import simulate
-
     params: dict[str, Any] = load_params_file(args.params) if args.params else {}
     if args.system:
         if params.get("system.type", args.system) != args.system:
@@ -77,18 +72,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.rate is not None:
         params["simulation.rate"] = args.rate
     sc = scenario_from_params(params)
-    controller = SlidingModeController(sc.model, sc.gains)
-    plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
-    plant.reset(sc.q0, sc.qd0)
-    result = simulate(controller, plant, sc.reference, sc.duration, sc.rate)
-    metrics = result_metrics(result, sc.threshold, sc.settle_s, sc.model.output_names,
-                             sc.model.actuator_names)
-    metrics["system"] = sc.model.name
+    record = sc.simulate()
+    metrics = sc.metrics(record)
     if args.csv:
-        _write_csv(args.csv, result.as_columns())
+        _write_csv(args.csv, record.columns())
     if args.plot:
-        _plot(args.plot, [("simulate", {"t": result.t, "e": result.e, "e_dot": result.e_dot,
-                                        "s": result.s})], sc.model.output_names)
+        _plot(args.plot, [("simulate", record.plot_series())], sc.model.output_names)
     if args.json:
         print(dumps(metrics))
     else:
@@ -149,7 +138,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             f"{n} (exit {c})" for n, c in sorted(bad.items())))
     from .analysis import load_run, run_metrics
 
-    run = load_run(str(out), load_params_file(params))
+    run = load_run(str(out))
     metrics = run_metrics(run)
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
@@ -198,13 +187,12 @@ def _demo_failure(group, reason: str) -> int:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import load_run, run_metrics
-    from .resources import package_file
 
-    params = load_params_file(args.params or package_file("config/paper.yaml"))
+    params = load_params_file(args.params) if args.params else None
     runs = [(Path(args.bag).name, load_run(args.bag, params))]
     if args.compare:
         runs.append((Path(args.compare).name, load_run(args.compare, params)))
-    results = [(label, run_metrics(run, *_metric_window(params))) for label, run in runs]
+    results = [(label, run_metrics(run)) for label, run in runs]
     for (_, run), path in zip(runs, (args.bag, args.compare)):
         if args.strict and not run.integrity.whole:
             from .mcap_io.errors import BagError
@@ -212,8 +200,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
             raise BagError(f"{path} is damaged (--strict): {run.integrity.describe()}")
         _warn_damage(str(path), run.integrity)
     if args.plot:
-        _plot(args.plot, [(label, {"t": r.t, "e": r.e, "e_dot": r.e_dot, "s": r.s})
-                          for label, r in runs], runs[0][1].system.output_names)
+        _plot(args.plot, [(label, r.record.plot_series()) for label, r in runs],
+              runs[0][1].system.output_names)
     if args.csv:
         _write_run_csv(Path(args.csv), runs)
     if args.json:
@@ -235,15 +223,8 @@ def _write_run_csv(folder: Path, runs) -> None:
         raise OutputError(f"cannot create {folder}: {exc.strerror}") from None
     for label, run in runs:
         stem = Path(label).stem
-        cols = {"t": run.t}
-        for key in ("e", "e_dot", "s", "zd"):
-            arr = getattr(run, key)
-            for i, z in enumerate(run.system.output_names):
-                cols[f"{key}_{z}" if key != "s" else f"s{i + 1}"] = arr[:, i]
-        _write_csv(folder / f"{stem}_tracking.csv", cols)
-        tau = {"t": run.t_tau, **{a: run.tau[:, i]
-                                  for i, a in enumerate(run.system.actuator_names)}}
-        _write_csv(folder / f"{stem}_torques.csv", tau)
+        _write_csv(folder / f"{stem}_tracking.csv", run.record.tracking_columns())
+        _write_csv(folder / f"{stem}_torques.csv", run.record.torque_columns())
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -308,13 +289,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def _metric_window(params: dict[str, Any]) -> tuple[float, float]:
-    from .core.config import resolve
-
-    values = resolve(params)
-    return values["metrics.threshold"], values["metrics.settle_s"]
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nhsmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -345,8 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     ana = sub.add_parser("analyze", help="metrics, loop health and figures of a recording")
     ana.add_argument("bag", type=_file_name, metavar="BAG.mcap")
     ana.add_argument("--params", type=_file_name, metavar="FILE.yaml",
-                     help="parameters of the run (Lambda, system); default: the package's "
-                     "paper config")
+                     help="parameters of the run (Lambda, system); default: the configuration "
+                     "the recording holds, else the package's paper config")
     ana.add_argument("--json", action="store_true")
     ana.add_argument("--plot", type=_file_name, metavar="FILE.png")
     ana.add_argument("--csv", type=_file_name, metavar="DIR")

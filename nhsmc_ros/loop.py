@@ -10,7 +10,7 @@ from .launch_plan import NodePlan, launch_plan
 from .launcher import NodeProcess, ProcessGroup, Readiness, wait_until_ready
 
 LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
-               "/rosout"]
+               "/configuration", "/rosout"]
 RECORDED_BEFORE_START = ("/state", "/wheel_torques", "/smc_state")
 """What the recorder must have subscribed before z_d starts (DDS discovery can show it a
 publisher seconds late on a loaded machine)."""
@@ -52,9 +52,10 @@ class Loop:
         args = plan.ros_args(self.extra.get(executable)) + self.extra_args.get(executable, [])
         return self.group.start_module(executable, f"nhsmc_ros.nodes.{executable}", args)
 
-    def start(self, reference: bool = True) -> None:
+    def start(self, reference: bool = True, tracking: bool = True) -> None:
         """Start the recorder, plant and SMC, wait until they are ready, then (`reference`)
-        the reference node; LoopError if one does not get ready."""
+        the reference node, and (`tracking`) wait until the SMC says it tracks; LoopError if
+        one does not get ready."""
         first = [n for n in BATCHES[0] if n in self.plans]
         for name in first:
             self.start_node(name)
@@ -62,16 +63,17 @@ class Loop:
             if "recorder" in self.plans else {}
         self.wait({self.node_name(n): "active" for n in first if n != "recorder"}, subscribed)
         if reference:
-            self.start_reference()
+            self.start_reference(tracking)
 
-    def start_reference(self) -> None:
+    def start_reference(self, tracking: bool = True) -> None:
         self.start_node("reference_node")
-        self.wait({self.node_name("reference_node"): "active"})
+        self.wait({self.node_name("reference_node"): "active"},
+                  modes={self.node_name("smc_node"): "tracking"} if tracking else None)
 
     def wait(self, states: Mapping[str, str], subscribed: Mapping[str, Sequence[str]]
-             | None = None) -> Readiness:
+             | None = None, modes: Mapping[str, str] | None = None) -> Readiness:
         ready = wait_until_ready(self.group.env, states, subscribed, self.timeout,
-                                 abort=lambda: bool(self.group.crashed()))
+                                 abort=lambda: bool(self.group.crashed()), modes=modes)
         crashed = self.group.crashed()
         if crashed or not ready.ready:
             ended = ", ".join(f"{p.name} ended (exit {p.returncode})" for p in crashed)

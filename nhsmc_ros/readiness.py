@@ -1,6 +1,6 @@
 """Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
-a lifecycle state (their `get_state` service) and nodes have subscribed topics (the ROS graph),
-then prints one JSON object and exits 0; 1 when the timeout passes first (the JSON says what
+a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph)
+and nodes say a mode in their /diagnostics status, then prints one JSON object and exits 0; 1 when the timeout passes first (the JSON says what
 is missing). It runs as its own process so that a DDS participant never lives in the caller
 (the CLI, pytest), whose teardown it could hang.
 
@@ -26,10 +26,13 @@ def _split(node: str) -> tuple[str, str]:
     return ns or "/", name
 
 
-def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: float
-         ) -> dict[str, Any]:
+def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: float,
+         modes: dict[str, str] | None = None) -> dict[str, Any]:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from lifecycle_msgs.srv import GetState
+
+    from .core.diagnostic_keys import MODE
 
     rclpy.init(args=[], domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     node = rclpy.create_node(f"nhsmc_readiness_{os.getpid()}")
@@ -37,6 +40,18 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
     pending: dict[str, Any] = {}
     seen: dict[str, str] = {}
     missing_subs = {n: set(t) for n, t in subscribed.items()}
+    modes = dict(modes or {})
+    said: dict[str, str] = {}
+
+    def on_status(msg: Any) -> None:
+        for status in msg.status:
+            if status.hardware_id in modes:
+                values = {kv.key: kv.value for kv in status.values}
+                if MODE in values:
+                    said[status.hardware_id] = values[MODE]
+
+    if modes:  # the nodes say a mode change on /diagnostics at once
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_status, 50)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         for name, client in clients.items():
@@ -57,7 +72,7 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
                        for i in node.get_subscriptions_info_by_topic(topic)):
                     topics.discard(topic)
         done = all(seen.get(n) == s for n, s in states.items()) and not any(
-            missing_subs.values())
+            missing_subs.values()) and all(said.get(n) == m for n, m in modes.items())
         if done:
             break
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -65,18 +80,24 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
                for n, s in states.items() if seen.get(n) != s]
     missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
                 for t in sorted(ts)]
-    return {"ready": not missing, "states": seen, "missing": missing}
+    missing += [f"{n} says mode {said.get(n, '(nothing)')}, not {m}" for n, m in modes.items()
+                if said.get(n) != m]
+    return {"ready": not missing, "states": seen, "modes": said, "missing": missing}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m nhsmc_ros.readiness")
     parser.add_argument("--state", action="append", default=[], metavar="NODE=STATE")
     parser.add_argument("--subscribed", action="append", default=[], metavar="NODE=T1,T2")
+    parser.add_argument("--mode", action="append", default=[], metavar="NODE=MODE",
+                        help="the mode the node's /diagnostics status says (smc_node: "
+                        "tracking)")
     parser.add_argument("--timeout", type=float, default=30.0)
     args = parser.parse_args(argv)
     states = dict(item.split("=", 1) for item in args.state)
     subscribed = {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)}
-    result = wait(states, subscribed, args.timeout)
+    modes = dict(item.split("=", 1) for item in args.mode)
+    result = wait(states, subscribed, args.timeout, modes)
     print(json.dumps(result), flush=True)
     os._exit(0 if result["ready"] else 1)  # never wait for a DDS teardown
 

@@ -2,15 +2,16 @@
 
 from .controller import ControllerGains, ControlStep, NonFiniteInput, SlidingModeController
 from .disturbances import Disturbance
-from .metrics import compute_metrics, result_metrics
+from .metrics import compute_metrics
 from .plant import Plant
 from .references import Reference, ReferenceSample, make_reference
-from .simulation import SimulationResult, simulate
+from .record import RunRecord
+from .simulation import simulate
 from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot, make_system
 
 __all__ = [
     "ControlStep", "ControllerGains", "DifferentialDriveRobot", "Disturbance", "NonFiniteInput",
-    "NonholonomicSystem", "Plant", "Reference", "ReferenceSample", "SimulationResult",
+    "NonholonomicSystem", "Plant", "Reference", "ReferenceSample", "RunRecord",
     "SlidingModeController", "WheeledMobileRobot", "compute_metrics", "make_reference",
-    "make_system", "result_metrics", "simulate",
+    "make_system", "simulate",
 ]

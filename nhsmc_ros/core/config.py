@@ -11,12 +11,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .controller import EPS_MODES, ETA_MODES, SWITCHING, ControllerGains
+from .controller import (EPS_MODES, ETA_MODES, SWITCHING, ControllerGains,
+                         SlidingModeController)
 from .disturbances import KINDS as DISTURBANCE_KINDS
 from .disturbances import Disturbance
-from .plant import METHODS
+from .plant import METHODS, Plant
+from .record import RunRecord
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
+from .simulation import simulate
 from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system
 from .errors import ConfigError
 
@@ -189,6 +192,24 @@ class Scenario:
     rate: float
     threshold: float
     settle_s: float
+
+    def controller(self) -> SlidingModeController:
+        """Law (14) on the model."""
+        return SlidingModeController(self.model, self.gains)
+
+    def plant(self) -> Plant:
+        """The true system with its disturbance, at (q0, q0')."""
+        plant = Plant(self.truth, self.disturbance, self.plant_method, self.substeps)
+        plant.reset(self.q0, self.qd0)
+        return plant
+
+    def simulate(self) -> RunRecord:
+        """The offline closed loop of this scenario."""
+        return simulate(self.controller(), self.plant(), self.reference, self.duration,
+                        self.rate)
+
+    def metrics(self, record: RunRecord) -> dict[str, Any]:
+        return record.metrics(self.threshold, self.settle_s)
 
 
 def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any]:

@@ -163,6 +163,14 @@ class SlidingModeController:
             return np.clip(s / g.boundary_layer, -1.0, 1.0)
         return np.tanh(s / g.boundary_layer)
 
+    def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
+                ) -> tuple[Array, Array, Array]:
+        """e = z - z_d (8), e' and s = e' + Lambda e (10) at one state."""
+        q = np.asarray(q, dtype=float)
+        e = self.system.z(q) - np.asarray(zd, dtype=float)
+        e_dot = self.system.z_dot(q, np.asarray(qd, dtype=float)) - np.asarray(zd_dot, float)
+        return e, e_dot, e_dot + self.gains.lambda_ @ e  # type: ignore[operator]
+
     def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
              zd_ddot: Array) -> ControlStep:
         """Evaluate (8)-(10) and (14); raise NonFiniteInput on NaN/Inf inputs."""
@@ -178,10 +186,8 @@ class SlidingModeController:
         zd, zd_dot, zd_ddot = (np.asarray(v, dtype=float) for v in (zd, zd_dot, zd_ddot))
         _check_finite(t, q, qd, zd, zd_dot, zd_ddot)
         sysm, g = self.system, self.gains
-        e = sysm.z(q) - zd
-        e_dot = sysm.z_dot(q, qd) - zd_dot
-        lam_e = g.lambda_ @ e  # type: ignore[operator]
-        s = e_dot + lam_e
+        e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
+        lam_e = s - e_dot
         if g.eta_mode == "constant":
             eta = g.eta
         else:

@@ -14,7 +14,7 @@ from .systems import Array
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
-                    x_drift_end: float | None = None, t_tau: Array | None = None
+                    t_tau: Array | None = None
                     ) -> dict[str, Any]:
     """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`; a metric that
     cannot be computed (or is not finite) is None, its reason in `unavailable`.
@@ -69,8 +69,6 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
             unavailable[key] = "not finite: the run diverged" + (
                 f" (the state at t = {metrics['diverged_at_s']:g} s)" if bad.any() else "")
     metrics["unavailable"] = unavailable or None
-    if x_drift_end is not None:
-        metrics["x_drift_end"] = float(x_drift_end)
     return metrics
 
 
@@ -82,30 +80,6 @@ def _per(values: Array | None, names: Sequence[str], count: int | None = None
     if values is None:
         return {name: None for name in names}
     return {name: float(v) if np.isfinite(v) else None for name, v in zip(names, values)}
-
-
-def wmr_x_drift(t: Array, x: Array, theta_d: Array, y_d_dot: Array) -> float:
-    """x(T) - x_d(T) for the Section IV robot, x_d' = -tan(theta_d) y_d' from the reference
-    kinematics q_d' = R(q_d) z_d' (trapezoidal), x_d(0) = x(0)."""
-    c = np.cos(theta_d)
-    c = np.where(np.abs(c) < 1e-12, np.copysign(1e-12, c), c)
-    xd_dot = -np.sin(theta_d) / c * y_d_dot
-    xd_end = float(x[0]) + float(np.trapezoid(xd_dot, t))
-    return float(x[-1]) - xd_end
-
-
-def result_metrics(result, threshold: float = 0.05, settle_s: float = 1.0,
-                   output_names: Sequence[str] = (),
-                   actuator_names: Sequence[str] = ()) -> dict[str, Any]:
-    """Metrics of a SimulationResult."""
-    drift = None
-    if result.system == "wmr":
-        drift = wmr_x_drift(result.t, result.q[:, 0], result.zd[:, 1], result.zd_dot[:, 0])
-    out = compute_metrics(result.t, result.e, result.e_dot, result.s, result.tau,
-                          threshold=threshold, settle_s=settle_s, output_names=output_names,
-                          actuator_names=actuator_names, x_drift_end=drift)
-    out["constraint_residual_max"] = result.constraint_residual
-    return out
 
 
 class LatencyHistogram:

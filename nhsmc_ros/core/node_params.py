@@ -82,6 +82,9 @@ RECORDER_PARAMS = (
     ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
     ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
     ParamSpec("topics", [], "topics to record (empty = all)", item=str, read_only=True),
+    ParamSpec("configuration_topic", "configuration", "where the managed nodes say their "
+              "resolved configuration, written into the recording's nhsmc_ros.configuration "
+              "metadata ('' = off)", read_only=True),
     ParamSpec("exclude", ["/parameter_events"], "topics never recorded", item=str,
               read_only=True),
 )

@@ -3,51 +3,17 @@ plant."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .controller import SlidingModeController
 from .plant import Plant
+from .record import RunRecord
 from .references import Reference
-from .systems import Array
 from .errors import ConfigError
 
 
-@dataclass
-class SimulationResult:
-    """Time series sampled at the control instants t_k = k / rate (tau[k] held on [t_k, t_k+1))."""
-
-    system: str
-    t: Array
-    q: Array
-    qd: Array
-    z: Array
-    zd: Array
-    zd_dot: Array
-    e: Array
-    e_dot: Array
-    s: Array
-    u: Array
-    tau: Array
-    eta: Array
-    saturated: Array
-    constraint_residual: float
-
-    def as_columns(self) -> dict[str, Array]:
-        """Flat named columns for CSV output."""
-        cols: dict[str, Array] = {"t": self.t}
-        for name in ("q", "qd", "z", "zd", "zd_dot", "e", "e_dot", "s", "u", "tau"):
-            arr = getattr(self, name)
-            for i in range(arr.shape[1]):
-                cols[f"{name}{i + 1}"] = arr[:, i]
-        cols["eta"] = self.eta
-        cols["saturated"] = self.saturated.astype(float)
-        return cols
-
-
 def simulate(controller: SlidingModeController, plant: Plant, reference: Reference,
-             duration: float, rate: float = 1000.0, t0: float = 0.0) -> SimulationResult:
+             duration: float, rate: float = 1000.0, t0: float = 0.0) -> RunRecord:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state."""
     if not (duration > 0.0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be positive, got {duration!r}")
@@ -58,7 +24,7 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
     sysm = controller.system
     n, p, r = sysm.n, sysm.p, sysm.r
     out = {k: np.empty((steps, w)) for k, w in
-           (("q", n), ("qd", n), ("z", p), ("zd", p), ("zd_dot", p), ("e", p), ("e_dot", p),
+           (("q", n), ("qd", n), ("zd", p), ("zd_dot", p), ("e", p), ("e_dot", p),
             ("s", p), ("u", p), ("tau", r))}
     eta = np.empty(steps)
     saturated = np.zeros(steps, dtype=bool)
@@ -85,7 +51,5 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
             if k % 100 == 0:
                 worst = max(worst, plant.constraint_residual())
     worst = max(worst, plant.constraint_residual())
-    out["z"] = out["e"] + out["zd"]
-    return SimulationResult(sysm.name, t, out["q"], out["qd"], out["z"], out["zd"],
-                            out["zd_dot"], out["e"], out["e_dot"], out["s"], out["u"],
-                            out["tau"], eta, saturated, worst)
+    return RunRecord(sysm, t, out["q"], out["qd"], out["zd"], out["zd_dot"], out["e"],
+                     out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst)

@@ -124,6 +124,10 @@ class NonholonomicSystem(ABC):
         """(x, y, yaw) of the body frame, REP-103 (x forward), for odometry."""
         return float(q[0]), float(q[1]), float(q[2])
 
+    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> dict[str, float]:
+        """Metrics particular to this system of a run (the per-system hook of the metrics)."""
+        return {}
+
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         """(forward speed, yaw rate) in the body frame."""
         c, s = math.cos(q[2]), math.sin(q[2])
@@ -215,6 +219,19 @@ class WheeledMobileRobot(NonholonomicSystem):
 
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         return float(-math.sin(q[2]) * qd[0] + math.cos(q[2]) * qd[1]), float(qd[2])
+
+    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> dict[str, float]:
+        """x_drift_end: x(T) - x_d(T), the coordinate z does not track, with x_d' =
+        -tan(theta_d) y_d' from the reference kinematics q_d' = R(q_d) z_d' (trapezoidal),
+        x_d(0) = x(0)."""
+        if not len(t):
+            return {}
+        theta_d, y_d_dot = zd[:, 1], zd_dot[:, 0]
+        c = np.cos(theta_d)
+        c = np.where(np.abs(c) < 1e-12, np.copysign(1e-12, c), c)
+        xd_dot = -np.sin(theta_d) / c * y_d_dot
+        xd_end = float(q[0, 0]) + float(np.trapezoid(xd_dot, t))
+        return {"x_drift_end": float(q[-1, 0]) - xd_end}
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,14 @@ from typing import Any, Iterable, Mapping
 
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from std_msgs.msg import String
 
 from ..core.config import ParamSpec
+from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
-from .common import CallbackGuard, descriptor, read_value
+from .common import CallbackGuard, descriptor, read_value, reliable_qos
+
+CONFIGURATION_QOS = reliable_qos(1, latched=True)
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
@@ -26,10 +30,21 @@ class ManagedNode(LifecycleNode):
     `release()`; a ConfigError in configure fails the transition (the node stays
     unconfigured and says why), any other exception is logged and fails it too."""
 
+    role = ""
+    """The node's role in the loop (core.diagnostic_keys): in its status and configuration."""
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.guard = CallbackGuard(self)
         self.configure_error: str | None = None
+        self._pub_configuration = self.create_publisher(String, CONFIGURATION_TOPIC,
+                                                        CONFIGURATION_QOS)
+
+    def publish_configuration(self, values: Mapping[str, Any]) -> None:
+        """Say the resolved configuration (every parameter as the node applies it) on the
+        latched `configuration` topic: the recorder writes it into the recording."""
+        self._pub_configuration.publish(String(data=configuration_text(
+            self.get_fully_qualified_name(), self.role, values)))
 
     # -- parameters -------------------------------------------------------------------------
     def declare(self, specs: Iterable[ParamSpec]) -> None:

@@ -39,6 +39,8 @@ NODE = "plant_node"
 
 
 class PlantNode(ManagedNode):
+    role = keys.PLANT
+
     def __init__(self) -> None:
         super().__init__(NODE)
         kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
@@ -72,6 +74,7 @@ class PlantNode(ManagedNode):
         q0, qd0 = initial_state(values, sysm)
         plant.reset(q0, qd0)
         self.values, self.system, self.plant = values, sysm, plant
+        self.publish_configuration({**values, SYSTEM_TYPE.name: self.kind})
         self._coords = list(sysm.coordinate_names)
         dt_ns = int(round(1e9 / values["rate"]))
         self._dt_ns, self._dt = dt_ns, dt_ns * 1e-9

@@ -15,12 +15,15 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from ..wire.msgdefs import message_definition
+from ..wire.configuration import METADATA_NAME, parse_configuration
 from ..wire.qos import matching_profile, plain_profile
 from ..mcap_io.writer import BagWriter
 from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
 from .common import CallbackGuard, clock_ns, declare_specs, run_node
+from .lifecycle import CONFIGURATION_QOS
 
 
 _STAMP = struct.Struct("<iI")
@@ -65,6 +68,10 @@ class Recorder(Node):
         self.guard = CallbackGuard(self)
         self.guard.timer(self.values["discovery_period"], self._discover, clock=wall)
         self.guard.timer(self.values["flush_period"], self.bag.flush, clock=wall)
+        self._configuration: dict[str, str] = {}
+        if self.values["configuration_topic"]:
+            self.create_subscription(String, self.values["configuration_topic"],
+                                     self._on_configuration, CONFIGURATION_QOS)
         self._discover()
         self.get_logger().info(
             f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
@@ -93,6 +100,11 @@ class Recorder(Node):
                 cls, topic, self._callback(topic, starts_with_stamp(type_name)), qos, raw=True)
             self.get_logger().info(f"subscribed {topic} [{type_name}]")
 
+    def _on_configuration(self, msg: String) -> None:
+        config = parse_configuration(msg.data)
+        if config is not None:
+            self._configuration[config["node"]] = msg.data
+
     def _callback(self, topic: str, stamped: bool):
         write = self.bag.write
         now_ns = clock_ns(self) if self.get_parameter("use_sim_time").value else time.time_ns
@@ -111,7 +123,10 @@ class Recorder(Node):
     drain_s = 0.3
 
     def finish(self) -> None:
-        """Complete the file (run_node has drained the queues for `drain_s`)."""
+        """Complete the file (run_node has drained the queues for `drain_s`), with the
+        configuration of each node in the `nhsmc_ros.configuration` metadata."""
+        if self._configuration:
+            self.bag.add_metadata(METADATA_NAME, self._configuration)
         self.bag.close()
         self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}")
 

@@ -13,6 +13,7 @@ from typing import Any
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core import diagnostic_keys as keys
 from ..core.config import SYSTEM_TYPE, build_reference, build_system, check_value, resolve
 from ..core.errors import ConfigError
 from ..core.node_params import node_specs
@@ -25,6 +26,8 @@ NODE = "reference_node"
 
 
 class ReferenceNode(ManagedNode):
+    role = keys.REFERENCE
+
     def __init__(self) -> None:
         super().__init__(NODE)
         kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
@@ -45,6 +48,8 @@ class ReferenceNode(ManagedNode):
         self.values = {**resolve({}, self.kind), **self.read(self._specs)}
         self.system = build_system(self.values)
         self.reference = build_reference(self.values, self.system)
+        self.publish_configuration({k: v for k, v in self.values.items()
+                                    if k in self._specs or k == SYSTEM_TYPE.name})
         self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
                                                    REFERENCE_QOS)
         self._t0_ns: int | None = None

@@ -56,6 +56,8 @@ LEVELS = {Mode.TRACKING: OK, Mode.WAITING: WARN, Mode.INACTIVE: WARN}
 
 
 class SmcNode(ManagedNode):
+    role = keys.CONTROLLER
+
     def __init__(self) -> None:
         super().__init__(NODE)
         kind_value = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
@@ -81,6 +83,7 @@ class SmcNode(ManagedNode):
         controller = build_controller(values)
         self._values = values
         sysm = controller.system
+        self.publish_configuration({**values, SYSTEM_TYPE.name: self.kind})
         self.session = TrackingSession(controller, SessionPolicy.from_values(values),
                                        self._on_mode)
         self._coords = tuple(sysm.coordinate_names)
@@ -167,6 +170,7 @@ class SmcNode(ManagedNode):
         self.session.controller, self.session.policy = controller, policy
         if "effort_topic" in changes:
             self._make_effort_publisher(changes["effort_topic"])
+        self.publish_configuration({**candidate, SYSTEM_TYPE.name: self.kind})
         self.get_logger().info(f"parameters updated: {sorted(changes)}")
         return accept()
 
@@ -232,6 +236,7 @@ class SmcNode(ManagedNode):
                 float(step.saturated)]))
 
     def _on_mode(self, old: Mode, new: Mode, started: bool) -> None:
+        self.guard(self._publish_diagnostics)()  # a mode change is said at once
         if new in (Mode.WAITING, Mode.INACTIVE):
             return
         log = self.get_logger()

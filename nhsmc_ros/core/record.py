@@ -1,0 +1,87 @@
+"""One record of a run, simulated (core.simulation) or recorded (analysis.load_run): its time
+series on the controller's time axis, its metrics, its CSV columns and its plot input."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .metrics import compute_metrics
+from .systems import Array, NonholonomicSystem
+
+
+@dataclass
+class RunRecord:
+    """Signals at the instants t (s): q, q', z_d, z_d', e (8), e' and s (10); tau on its own
+    axis t_tau (the control instants offline, the torque stamps of a recording). u, eta and
+    saturated are known offline only."""
+
+    system: NonholonomicSystem
+    t: Array
+    q: Array
+    qd: Array
+    zd: Array
+    zd_dot: Array
+    e: Array
+    e_dot: Array
+    s: Array
+    t_tau: Array
+    tau: Array
+    u: Array | None = None
+    eta: Array | None = None
+    saturated: Array | None = None
+    constraint_residual: float | None = None
+
+    @property
+    def z(self) -> Array:
+        return self.e + self.zd
+
+    def metrics(self, threshold: float = 0.05, settle_s: float = 1.0) -> dict[str, Any]:
+        """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`."""
+        sysm = self.system
+        out = compute_metrics(self.t, self.e, self.e_dot, self.s, self.tau,
+                              threshold=threshold, settle_s=settle_s,
+                              output_names=sysm.output_names,
+                              actuator_names=sysm.actuator_names, t_tau=self.t_tau)
+        out.update(sysm.run_metrics(self.t, self.q, self.zd, self.zd_dot))
+        if self.constraint_residual is not None:
+            out["constraint_residual_max"] = self.constraint_residual
+        out["system"] = sysm.name
+        return out
+
+    def plot_series(self) -> dict[str, Array]:
+        """The input of plotting.plot_figures."""
+        return {"t": self.t, "e": self.e, "e_dot": self.e_dot, "s": self.s}
+
+    def tracking_columns(self) -> dict[str, Array]:
+        """CSV columns named by the system: t, q_<coord>, qd_<coord>, zd_<z>, zd_dot_<z>,
+        e_<z>, e_dot_<z>, s<i> (and u<i>, eta, saturated when known)."""
+        sysm = self.system
+        cols: dict[str, Array] = {"t": self.t}
+        for key, names in (("q", sysm.coordinate_names), ("qd", sysm.coordinate_names),
+                           ("zd", sysm.output_names), ("zd_dot", sysm.output_names),
+                           ("e", sysm.output_names), ("e_dot", sysm.output_names)):
+            arr = getattr(self, key)
+            cols.update({f"{key}_{name}": arr[:, i] for i, name in enumerate(names)})
+        cols.update({f"s{i + 1}": self.s[:, i] for i in range(self.s.shape[1])})
+        if self.u is not None:
+            cols.update({f"u{i + 1}": self.u[:, i] for i in range(self.u.shape[1])})
+        if self.eta is not None:
+            cols["eta"] = self.eta
+        if self.saturated is not None:
+            cols["saturated"] = np.asarray(self.saturated, float)
+        return cols
+
+    def torque_columns(self) -> dict[str, Array]:
+        """CSV columns: t (the torques' own axis) and tau_<actuator>."""
+        return {"t": self.t_tau, **{f"tau_{a}": self.tau[:, i]
+                                     for i, a in enumerate(self.system.actuator_names)}}
+
+    def columns(self) -> dict[str, Array]:
+        """All columns in one table when tau shares the time axis (offline runs)."""
+        cols = self.tracking_columns()
+        if len(self.t_tau) == len(self.t) and np.array_equal(self.t_tau, self.t):
+            cols.update({k: v for k, v in self.torque_columns().items() if k != "t"})
+        return cols

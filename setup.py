@@ -21,7 +21,7 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": ["pytest", "hypothesis", "mcap-ros2-support", "rosbags",
-                 "colcon-common-extensions"],
+                 "colcon-common-extensions", "ruff", "mypy"],
     },
     zip_safe=True,
     maintainer="nhsmc developers",

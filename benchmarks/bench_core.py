@@ -14,7 +14,6 @@ import numpy as np
 
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.controller import SlidingModeController
-from nhsmc_ros.core.plant import Plant
 from nhsmc_ros.core.simulation import simulate
 from nhsmc_ros.core.systems import DifferentialDriveRobot
 
@@ -54,7 +53,7 @@ def plain_numpy_law(q, qd, zd, zd1):
 
 def main() -> None:
     sc = scenario_from_params({})
-    ctrl = SlidingModeController(sc.model, sc.gains)
+    ctrl = sc.controller()
     q, qd = np.array([0.1, 0.2, 0.3]), np.array([-0.1, 0.3, 0.5])
     zd, zd1, zd2 = np.array([0.2, 0.1]), np.array([4.0, 2.0]), np.array([-1.0, 0.0])
     base_float = per_call_us(lambda: plain_float_law(0.2, 0.3, 0.3, 0.5, 0.2, 0.1, 4.0, 2.0))
@@ -67,8 +66,7 @@ def main() -> None:
     general_dd = per_call_us(lambda: dd.step(1.0, q5, qd5, zd, zd1, zd2), n=5000)
     walls = []
     for _ in range(5):
-        plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
-        plant.reset(sc.q0, sc.qd0)
+        plant = sc.plant()
         t0 = time.perf_counter()
         simulate(ctrl, plant, sc.reference, sc.duration, sc.rate)
         walls.append(time.perf_counter() - t0)

@@ -15,13 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from nhsmc_ros.analysis import answer_latency, load_run
-from nhsmc_ros.core.param_files import load_params_file
 from nhsmc_ros.launcher import ProcessGroup, ros_environment
+from nhsmc_ros.loop import Loop
 from nhsmc_ros.mcap_io.bag import Bag
-from nhsmc_ros.wire.cdr import decode_joint_states
 from nhsmc_ros.resources import package_file
-
-NODES = (("recorder", "recording"), ("plant_node", "plant "), ("smc_node", "SMC for"))
+from nhsmc_ros.wire.cdr import decode_joint_states
 
 
 def rss_kb(pid: int) -> int:
@@ -36,21 +34,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=600.0)
     args = parser.parse_args()
     params = package_file("config/paper.yaml")
-    ros = ["--ros-args", "--params-file", str(params)]
     with tempfile.TemporaryDirectory() as d, ProcessGroup(Path(d) / "logs",
                                                           ros_environment()) as group:
         out = Path(d) / "soak.mcap"
-        started = []
-        for name, needle in NODES:  # all at once, as nhsmc demo does: see BENCHMARKS.md
-            topics = "topics:=['/state','/reference','/wheel_torques']"
-            extra = ["-p", f"output:={out}", "-p", topics] if name == "recorder" else []
-            started.append((group.start_module(name, f"nhsmc_ros.nodes.{name}",
-                                               [*ros, *extra]), needle))
-        for proc, needle in started:
-            assert proc.wait_for_log(needle, 30), proc.log()
-        ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
-                                 [*ros, "-p", "wait_for_subscribers:=2"])
-        assert ref.wait_for_log("publishing from t = 0", 30), ref.log()
+        loop = Loop(group, str(params), output=str(out), extra={"recorder": {"topics": [
+            "/state", "/reference", "/wheel_torques", "/configuration"]}},
+            wait_subscribed=["/state", "/wheel_torques"])
+        loop.start()  # as nhsmc demo does: see BENCHMARKS.md
         time.sleep(5.0)  # warm-up before the first memory sample
         first = {n: rss_kb(p.popen.pid) for n, p in group.procs.items()}
         end = time.monotonic() + args.duration
@@ -60,25 +50,25 @@ def main() -> None:
                 raise SystemExit(f"crashed: {[p.name for p in crashed]}")
             time.sleep(1.0)
         last = {n: rss_kb(p.popen.pid) for n, p in group.procs.items()}
-        group.stop(["reference_node", "smc_node", "plant_node"])
-        group.stop(["recorder"], timeout=30)
+        loop.stop()
         for name in first:
             print(f"{name:15s} RSS {first[name] / 1024:7.1f} MB -> {last[name] / 1024:7.1f} MB "
                   f"(growth {(last[name] - first[name]) / 1024:+.1f} MB; target <= 5 MB)")
-        run = load_run(str(out), load_params_file(params))
+        run = load_run(str(out))
         raw = Bag(out).read(["/state", "/wheel_torques"])
         states = decode_joint_states(raw["/state"].data).stamp_ns
         torques = decode_joint_states(raw["/wheel_torques"].data).stamp_ns
         states = states[(states >= torques.min()) & (states <= torques.max())]
         late = ~(answer_latency(states, torques, raw["/wheel_torques"].log_ns) <= 1e-3)
         state_minute = (states - states[0]) // (60 * 1_000_000_000)
-        minute = np.floor(run.t / 60.0).astype(int)
+        record = run.record
+        minute = np.floor(record.t / 60.0).astype(int)
         for m in np.unique(minute):
-            sel = (minute == m) & (run.t >= 1.0)
+            sel = (minute == m) & (record.t >= 1.0)
             in_minute = state_minute == m
             print(f"minute {m}: {in_minute.sum()} states, on time "
                   f"{100 * (1 - late[in_minute].mean()):.2f}%, max |e| (t >= 1 s) "
-                  f"{np.abs(run.e[sel]).max():.4f}")
+                  f"{np.abs(record.e[sel]).max():.4f}")
         print(f"on time overall: {100 * run.health['on_time_share']:.2f}%, answered "
               f"{100 * run.health['answered_share']:.2f}%")
 

@@ -91,8 +91,8 @@ def recorded_configuration(bag: Bag, raw: Mapping[str, Any] | None = None
         if not topic.endswith(CONFIG_TOPIC_SUFFIX):
             continue
         for data in stream.data:
-            text = decode_string(data)
-            config = parse_configuration(text) if text is not None else None
+            decoded = decode_string(data)
+            config = parse_configuration(decoded) if decoded is not None else None
             if config is not None:
                 found[config["node"]] = config
     return found

@@ -173,10 +173,12 @@ class Readiness:
 def wait_until_ready(env: Mapping[str, str], states: Mapping[str, str] | None = None,
                      subscribed: Mapping[str, Sequence[str]] | None = None,
                      timeout: float = 30.0, abort: Callable[[], bool] | None = None,
-                     modes: Mapping[str, str] | None = None) -> Readiness:
+                     modes: Mapping[str, str] | None = None,
+                     exists: Sequence[str] = ()) -> Readiness:
     """Wait (in a readiness process on the same ROS domain) until each node of `states` is in
     its lifecycle state, each node of `subscribed` has subscribed its topics and each node of
-    `modes` says that mode on /diagnostics; `abort()` True (a node ended) stops the wait."""
+    `modes` says that mode on /diagnostics, and the nodes `exists` are in the graph;
+    `abort()` True (a node ended) stops the wait."""
     argv = [sys.executable, "-m", "nhsmc_ros.readiness", "--timeout", str(timeout)]
     for node, state in (states or {}).items():
         argv += ["--state", f"{node}={state}"]
@@ -185,6 +187,8 @@ def wait_until_ready(env: Mapping[str, str], states: Mapping[str, str] | None = 
             argv += ["--subscribed", f"{node}={','.join(topics)}"]
     for node, mode in (modes or {}).items():
         argv += ["--mode", f"{node}={mode}"]
+    for node in exists:
+        argv += ["--exists", node]
     proc = subprocess.Popen(argv, env=dict(env), stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, start_new_session=True)
     deadline = time.monotonic() + timeout + 30.0

@@ -47,10 +47,13 @@ class Loop:
         plan = self.plans[executable]
         return f"{plan.namespace}/{executable}"
 
-    def start_node(self, executable: str) -> NodeProcess:
+    def start_node(self, executable: str, process: str | None = None) -> NodeProcess:
+        """Start one node of the plan (as process `process`, default its executable's name:
+        a restarted node needs a new one)."""
         plan: NodePlan = self.plans[executable]
         args = plan.ros_args(self.extra.get(executable)) + self.extra_args.get(executable, [])
-        return self.group.start_module(executable, f"nhsmc_ros.nodes.{executable}", args)
+        return self.group.start_module(process or executable, f"nhsmc_ros.nodes.{executable}",
+                                       args)
 
     def start(self, reference: bool = True, tracking: bool = True) -> None:
         """Start the recorder, plant and SMC, wait until they are ready, then (`reference`)
@@ -65,8 +68,8 @@ class Loop:
         if reference:
             self.start_reference(tracking)
 
-    def start_reference(self, tracking: bool = True) -> None:
-        self.start_node("reference_node")
+    def start_reference(self, tracking: bool = True, process: str | None = None) -> None:
+        self.start_node("reference_node", process)
         self.wait({self.node_name("reference_node"): "active"},
                   modes={self.node_name("smc_node"): "tracking"} if tracking else None)
 
@@ -85,7 +88,9 @@ class Loop:
         """The loop first (reference, SMC, plant), then the recorder (its file complete)."""
         import time
 
-        running = [n for n in STOP_ORDER if n in self.group.procs]
+        running = [n for n in self.group.procs if n != "recorder"]
+        running.sort(key=lambda n: next((i for i, s in enumerate(STOP_ORDER)
+                                         if n.startswith(s)), len(STOP_ORDER)))
         codes = self.group.stop(running, timeout=timeout) if running else {}
         if "recorder" in self.group.procs:
             time.sleep(0.3)

@@ -1,8 +1,8 @@
 """Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
 a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph)
-and nodes say a mode in their /diagnostics status, then prints one JSON object and exits 0; 1 when the timeout passes first (the JSON says what
-is missing). It runs as its own process so that a DDS participant never lives in the caller
-(the CLI, pytest), whose teardown it could hang.
+and nodes say a mode in their /diagnostics status, then prints one JSON object and exits 0 (1
+when the timeout passes first; the JSON says what is missing). It runs as its own process so
+that a DDS participant never lives in the caller (the CLI, pytest), whose teardown could hang.
 
     python -m nhsmc_ros.readiness --state /plant_node=active --state /smc_node=active \\
         --subscribed /recorder=/state,/wheel_torques --timeout 30
@@ -27,7 +27,8 @@ def _split(node: str) -> tuple[str, str]:
 
 
 def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: float,
-         modes: dict[str, str] | None = None) -> dict[str, Any]:
+         modes: dict[str, str] | None = None, exists: list[str] | None = None
+         ) -> dict[str, Any]:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from lifecycle_msgs.srv import GetState
@@ -40,6 +41,7 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
     pending: dict[str, Any] = {}
     seen: dict[str, str] = {}
     missing_subs = {n: set(t) for n, t in subscribed.items()}
+    absent = set(exists or [])
     modes = dict(modes or {})
     said: dict[str, str] = {}
 
@@ -71,13 +73,17 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
                 if any(i.node_name == name and i.node_namespace == ns
                        for i in node.get_subscriptions_info_by_topic(topic)):
                     topics.discard(topic)
-        done = all(seen.get(n) == s for n, s in states.items()) and not any(
+        if absent:
+            absent -= {f"{ns.rstrip('/')}/{name}" for name, ns in
+                       node.get_node_names_and_namespaces()}
+        done = not absent and all(seen.get(n) == s for n, s in states.items()) and not any(
             missing_subs.values()) and all(said.get(n) == m for n, m in modes.items())
         if done:
             break
         rclpy.spin_once(node, timeout_sec=0.05)
     missing = [f"{n} is {seen.get(n, 'not answering get_state')}, not {s}"
                for n, s in states.items() if seen.get(n) != s]
+    missing += [f"{n} is not in the ROS graph" for n in sorted(absent)]
     missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
                 for t in sorted(ts)]
     missing += [f"{n} says mode {said.get(n, '(nothing)')}, not {m}" for n, m in modes.items()
@@ -92,12 +98,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", action="append", default=[], metavar="NODE=MODE",
                         help="the mode the node's /diagnostics status says (smc_node: "
                         "tracking)")
+    parser.add_argument("--exists", action="append", default=[], metavar="NODE")
     parser.add_argument("--timeout", type=float, default=30.0)
     args = parser.parse_args(argv)
     states = dict(item.split("=", 1) for item in args.state)
     subscribed = {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)}
     modes = dict(item.split("=", 1) for item in args.mode)
-    result = wait(states, subscribed, args.timeout, modes)
+    result = wait(states, subscribed, args.timeout, modes, args.exists)
     print(json.dumps(result), flush=True)
     os._exit(0 if result["ready"] else 1)  # never wait for a DDS teardown
 

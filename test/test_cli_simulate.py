@@ -25,7 +25,8 @@ def test_simulate_json_plot_csv(tmp_path):
     assert max(metrics["max_abs_e_after_settle"].values()) < 0.02
     assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b"\x89PNG"
     lines = csv_path.read_text().splitlines()
-    assert lines[0].startswith("t,q1,q2,q3") and len(lines) == 10_002
+    assert lines[0].startswith("t,q_x,q_y,q_theta,") and len(lines) == 10_002
+    assert lines[0].endswith(",tau_wheel_1,tau_wheel_2")
 
 
 def test_simulate_diffdrive_with_params_file(tmp_path):

@@ -16,6 +16,8 @@ import pytest
 
 from conftest import HELPERS
 
+from nhsmc_ros.launcher import wait_until_ready
+
 REPO = Path(__file__).resolve().parent.parent
 ROS_PREFIX = "ros-"  # the PyPI wheels: ros-<package> (ros-jazzy-rclpy is the meta-package)
 
@@ -151,10 +153,9 @@ def declared_environment(recording: bool) -> tuple[list[str], list[str]]:
     return sorted(allowed), ([] if recording else STORAGE)
 
 
-@pytest.mark.parametrize("node,needle", [("plant_node", "plant "), ("smc_node", "SMC for"),
-                                         ("reference_node", "reference "),
-                                         ("recorder", "recording"), ("player", "playing")])
-def test_node_starts_with_only_declared_dependencies(group, tmp_path, node, needle):
+@pytest.mark.parametrize("node", ["plant_node", "smc_node", "reference_node", "recorder",
+                                  "player"])
+def test_node_starts_with_only_declared_dependencies(group, tmp_path, node):
     allowed, forbidden = declared_environment(node in RECORDING)
     assert "hypothesis" not in allowed and "rosbags" not in allowed
     args = {"recorder": ["-p", f"output:={tmp_path / 'x.mcap'}"],
@@ -163,7 +164,10 @@ def test_node_starts_with_only_declared_dependencies(group, tmp_path, node, need
     proc = group.start(node, [sys.executable, str(HELPERS / "declared_only.py"),
                               json.dumps(allowed), json.dumps(forbidden),
                               f"nhsmc_ros.nodes.{node}", "--ros-args", *args])
-    assert proc.wait_for_log(needle, 30.0), proc.log()
+    managed = node in ("plant_node", "smc_node", "reference_node")
+    ready = wait_until_ready(group.env, {f"/{node}": "active"} if managed else None,
+                             exists=[] if managed else [f"/{node}"])
+    assert ready.ready, ready.describe() + proc.log()
     time.sleep(1.0)
     assert proc.returncode is None, proc.log()
     assert group.stop([node])[node] == 0, proc.log()

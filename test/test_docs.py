@@ -8,22 +8,14 @@ from pathlib import Path
 
 import yaml
 
-from nhsmc_ros.core.config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS,
-                                   SYSTEM_TYPE, ParamSpec, flatten, node_of_section,
-                                   system_param_specs)
-from nhsmc_ros.nodes import plant_node, recorder, reference_node, smc_node
+from nhsmc_ros.core.config import ParamSpec, flatten, node_of_section
+from nhsmc_ros.core.node_params import node_specs
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text()
 
-NODE_SPECS = {
-    "smc_node": [SYSTEM_TYPE, *system_param_specs("wmr"), *CONTROLLER_PARAMS,
-                 *smc_node.NODE_PARAMS],
-    "plant_node": [SYSTEM_TYPE, *system_param_specs("wmr"), *PLANT_PARAMS,
-                   *plant_node.NODE_PARAMS],
-    "reference_node": [SYSTEM_TYPE, *REFERENCE_PARAMS, *reference_node.NODE_PARAMS],
-    "recorder": list(recorder.NODE_PARAMS),
-}
+NODE_SPECS = {node: list(node_specs(node, "wmr").values())
+              for node in ("smc_node", "plant_node", "reference_node", "recorder")}
 
 
 def parse_default(text: str):
@@ -99,8 +91,7 @@ def test_paper_yaml_is_the_declared_defaults():
 
 def test_readme_reference_timeout_sentence_matches():
     assert "reference_timeout" in README
-    timeout = smc_node.NODE_PARAMS[[s.name for s in smc_node.NODE_PARAMS].index(
-        "reference_timeout")].default
+    timeout = node_specs("smc_node", "wmr")["reference_timeout"].default
     assert f"default {timeout:g} s" in README
 
 

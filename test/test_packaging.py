@@ -80,21 +80,16 @@ def test_executables_resolve_through_ament_index_like_ros2_run(install, ros_env)
     exe, share = out.stdout.split()
     assert Path(exe) == install / "nhsmc_ros" / "lib" / "nhsmc_ros" / "smc_node"
     assert Path(share, "config", "paper.yaml").is_file()
-    proc = subprocess.Popen([exe, "--ros-args", "--params-file",
-                             str(Path(share, "config", "paper.yaml"))], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    log = install.parent / "smc_node.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([exe, "--ros-args", "--params-file",
+                                 str(Path(share, "config", "paper.yaml"))], env=env,
+                                stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        import time
+        from nhsmc_ros.launcher import wait_until_ready
 
-        deadline = time.monotonic() + 30
-        seen = ""
-        while time.monotonic() < deadline and "SMC for" not in seen:
-            line = proc.stdout.readline()
-            if not line and proc.poll() is not None:
-                break
-            seen += line
-        assert "SMC for wmr" in seen, seen
+        ready = wait_until_ready(env, {"/smc_node": "active"})
+        assert ready.ready, ready.describe() + log.read_text()
         import signal
 
         os.killpg(proc.pid, signal.SIGINT)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, cast
 
 import numpy as np
 
@@ -47,11 +47,17 @@ INF = math.inf
 _PAPER = ControllerGains()
 """Section IV's gains: the one home of the controller defaults."""
 
+
+def _values(gain: Any) -> list[float]:
+    return np.atleast_1d(np.asarray(gain, dtype=float)).tolist()
+
+
 CONTROLLER_PARAMS = (
-    ParamSpec("controller.lambda", list(_PAPER.lambda_),
+    ParamSpec("controller.lambda", _values(_PAPER.lambda_),
               "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
-    ParamSpec("controller.k", list(_PAPER.k), "K of (14): p diagonal or p*p row-major, pos. def."),
-    ParamSpec("controller.k_d", list(_PAPER.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
+    ParamSpec("controller.k", _values(_PAPER.k),
+              "K of (14): p diagonal or p*p row-major, pos. def."),
+    ParamSpec("controller.k_d", _values(_PAPER.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
     ParamSpec("controller.eta_mode", _PAPER.eta_mode, "upper bound eta: constant or Lemma 1",
               ETA_MODES),
     ParamSpec("controller.eta", _PAPER.eta, "constant eta (Section IV: 5)", min_value=0.0),
@@ -60,11 +66,13 @@ CONTROLLER_PARAMS = (
     ParamSpec("controller.eps_mode", _PAPER.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
               EPS_MODES),
     ParamSpec("controller.eps0", _PAPER.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
-    ParamSpec("controller.eps_decay", _PAPER.eps_decay, "decay rate of eps(t) in 1/s", min_value=0.0),
-    ParamSpec("controller.switching", _PAPER.switching, "switching function of the K_d term", SWITCHING),
+    ParamSpec("controller.eps_decay", _PAPER.eps_decay, "decay rate of eps(t) in 1/s",
+              min_value=0.0),
+    ParamSpec("controller.switching", _PAPER.switching, "switching function of the K_d term",
+              SWITCHING),
     ParamSpec("controller.boundary_layer", _PAPER.boundary_layer,
               "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
-    ParamSpec("controller.torque_limit", list(_PAPER.torque_limit),
+    ParamSpec("controller.torque_limit", _values(_PAPER.torque_limit),
               "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
               allow_inf=True),
 )
@@ -135,9 +143,10 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
              "wheel_inertia_diameter": "kg m^2", "half_axle": "m", "wheel_radius": "m",
              "com_offset": "m"}
     docs = getattr(cls, "parameter_docs", {})
-    return tuple(ParamSpec(prefix + f.name, float(f.default),
+    fields: tuple[dataclasses.Field, ...] = dataclasses.fields(cast(Any, cls))
+    return tuple(ParamSpec(prefix + f.name, float(f.default),  # type: ignore[arg-type]
                            f"{kind}: {docs.get(f.name, f'{f.name} in {units[f.name]}')}")
-                 for f in dataclasses.fields(cls))
+                 for f in fields)
 
 
 SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class (fixed at start-up)",
@@ -310,7 +319,7 @@ def build_gains(values: Mapping[str, Any]) -> ControllerGains:
     return ControllerGains(
         lambda_=values["controller.lambda"], k=values["controller.k"],
         k_d=values["controller.k_d"], eta_mode=values["controller.eta_mode"],
-        eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),  # type: ignore[arg-type]
+        eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),
         eps_mode=values["controller.eps_mode"], eps0=values["controller.eps0"],
         eps_decay=values["controller.eps_decay"], switching=values["controller.switching"],
         boundary_layer=values["controller.boundary_layer"],

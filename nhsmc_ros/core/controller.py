@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from .systems import Array, NonholonomicSystem, ParameterError, WheeledMobileRobot
+from .systems import Array, NonholonomicSystem, ParameterError, Vector, WheeledMobileRobot
 
 SWITCHING = ("sign", "saturation", "tanh")
 ETA_MODES = ("constant", "lemma1")
@@ -26,11 +26,11 @@ class ControlStep(NamedTuple):
     """One evaluation of law (14): the torque and its diagnostics (numpy arrays on the general
     path, tuples of floats on the scalar fast path)."""
 
-    tau: Sequence[float]
-    e: Sequence[float]
-    e_dot: Sequence[float]
-    s: Sequence[float]
-    u: Sequence[float]
+    tau: Vector
+    e: Vector
+    e_dot: Vector
+    s: Vector
+    u: Vector
     eta: float
     saturated: bool
 
@@ -116,7 +116,7 @@ class ControllerGains:
         if np.any(np.isnan(limit)) or np.any(limit <= 0.0):
             raise ParameterError("torque_limit", f"must be positive (inf = none), got "
                                  f"{limit.tolist()}")
-        return ControllerGains(lam, k, k_d, self.eta_mode, float(self.eta), bbar,  # type: ignore[arg-type]
+        return ControllerGains(lam, k, k_d, self.eta_mode, float(self.eta), bbar,
                                self.eps_mode, float(self.eps0), float(self.eps_decay),
                                self.switching, float(self.boundary_layer), limit)
 
@@ -134,7 +134,7 @@ class SlidingModeController:
         self.gains = (gains or ControllerGains()).validated(system.p, system.r)
         g = self.gains
         self._diag = all(np.count_nonzero(x - np.diag(np.diag(x))) == 0
-                         for x in (g.lambda_, g.k, g.k_d))  # type: ignore[arg-type]
+                         for x in (g.lambda_, g.k, g.k_d))
         self._fast = _wmr_kernel(system, g) if (
             isinstance(system, WheeledMobileRobot) and self._diag) else None
 
@@ -163,23 +163,23 @@ class SlidingModeController:
             return np.clip(s / g.boundary_layer, -1.0, 1.0)
         return np.tanh(s / g.boundary_layer)
 
-    def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
+    def sliding(self, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector
                 ) -> tuple[Array, Array, Array]:
         """e = z - z_d (8), e' and s = e' + Lambda e (10) at one state."""
         q = np.asarray(q, dtype=float)
         e = self.system.z(q) - np.asarray(zd, dtype=float)
         e_dot = self.system.z_dot(q, np.asarray(qd, dtype=float)) - np.asarray(zd_dot, float)
-        return e, e_dot, e_dot + self.gains.lambda_ @ e  # type: ignore[operator]
+        return e, e_dot, e_dot + self.gains.lambda_ @ e
 
-    def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
-             zd_ddot: Array) -> ControlStep:
+    def step(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
+             zd_ddot: Vector) -> ControlStep:
         """Evaluate (8)-(10) and (14); raise NonFiniteInput on NaN/Inf inputs."""
         if self._fast is not None:
             return self._fast(t, q, qd, zd, zd_dot, zd_ddot)
         return self.step_general(t, q, qd, zd, zd_dot, zd_ddot)
 
-    def step_general(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array,
-                     zd_ddot: Array) -> ControlStep:
+    def step_general(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
+                     zd_ddot: Vector) -> ControlStep:
         """Law (14) with numpy for any system of the class."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
@@ -191,10 +191,10 @@ class SlidingModeController:
         if g.eta_mode == "constant":
             eta = g.eta
         else:
-            eta = self.upper_bound(zd_dot - lam_e, zd_ddot - g.lambda_ @ e_dot, qd)  # type: ignore[operator]
+            eta = self.upper_bound(zd_dot - lam_e, zd_ddot - g.lambda_ @ e_dot, qd)
         denom = math.sqrt(float(s @ s)) * eta + self.epsilon(t)
         gain = eta * eta / denom if denom > 0.0 else 0.0
-        u = -(g.k @ s) - gain * s - g.k_d @ self.switch(s)  # type: ignore[operator]
+        u = -(g.k @ s) - gain * s - g.k_d @ self.switch(s)
         tau = np.asarray(sysm.solve_input(q, u), dtype=float)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
@@ -224,9 +224,10 @@ def _wmr_kernel(system: WheeledMobileRobot, g: ControllerGains):
     Same mathematics as `step_general` (a test checks agreement), several times faster; the
     constants are bound as closure variables so one step is a single Python frame.
     """
-    l1, l2 = float(g.lambda_[0, 0]), float(g.lambda_[1, 1])  # type: ignore[index]
-    k1, k2 = float(g.k[0, 0]), float(g.k[1, 1])  # type: ignore[index]
-    d1, d2 = float(g.k_d[0, 0]), float(g.k_d[1, 1])  # type: ignore[index]
+    lam, k, k_d = (np.asarray(x, dtype=float) for x in (g.lambda_, g.k, g.k_d))
+    l1, l2 = float(lam[0, 0]), float(lam[1, 1])
+    k1, k2 = float(k[0, 0]), float(k[1, 1])
+    d1, d2 = float(k_d[0, 0]), float(k_d[1, 1])
     lemma1 = g.eta_mode == "lemma1"
     eta_c = g.eta
     b1, b2, b3, b4 = g.bbar

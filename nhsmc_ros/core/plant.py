@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from .disturbances import Disturbance
-from .systems import Array, NonholonomicSystem, WheeledMobileRobot
+from .systems import Array, NonholonomicSystem, Vector, WheeledMobileRobot
 from .errors import ConfigError
 
 METHODS = ("auto", "reduced", "constrained", "fast")
@@ -38,7 +38,8 @@ class Plant:
         self.system = system
         self.disturbance = disturbance or Disturbance(system.n)
         if self.disturbance.n != system.n:
-            raise ConfigError(f"disturbance has {self.disturbance.n} entries, system has {system.n}")
+            raise ConfigError(f"disturbance has {self.disturbance.n} entries, system has "
+                              f"{system.n}")
         self.method = method
         self.substeps = substeps
         self.reset(np.zeros(system.n), np.zeros(system.n))
@@ -54,7 +55,8 @@ class Plant:
             raise ConfigError("q0 and qd0 must be finite")
         residual = float(np.abs(self.system.A(q0) @ qd0).max())
         if residual > 1e-9 * (1.0 + float(np.abs(qd0).max())):
-            raise ConfigError(f"qd0 violates the constraint A(q0) qd0 = 0 (residual {residual:.3g})")
+            raise ConfigError(f"qd0 violates the constraint A(q0) qd0 = 0 (residual "
+                              f"{residual:.3g})")
         self.q = q0
         self._nu = np.linalg.lstsq(self.system.S(q0), qd0, rcond=None)[0]
         self._qd = qd0
@@ -83,7 +85,7 @@ class Plant:
         """max |A(q) q'|."""
         return float(np.abs(self.system.A(self.q) @ self.qd).max())
 
-    def step(self, t: float, dt: float, tau: Array) -> None:
+    def step(self, t: float, dt: float, tau: Vector) -> None:
         """Advance from t to t + dt with `substeps` RK4 steps, tau held constant."""
         tau = np.asarray(tau, dtype=float)
         h = dt / self.substeps

@@ -7,7 +7,7 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
@@ -121,7 +121,7 @@ class SplineReference(Reference):
     degree 5 (C4) with zero end velocity and acceleration by default, or 3 (C2, clamped).
     """
 
-    def __init__(self, times: Sequence[float], waypoints: Sequence[Sequence[float]],
+    def __init__(self, times: Sequence[float], waypoints: Array | Sequence[Sequence[float]],
                  degree: int = 5) -> None:
         t = np.asarray(times, float)
         z = np.asarray(waypoints, float)
@@ -245,7 +245,7 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
             raise ConfigError(f"the {kind} reference needs 2 outputs, the system has {p}")
         cls = CircleReference if kind == "circle" else FigureEightReference
         center = tuple(kw.get("center") or (0.0, 0.0))
-        ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)), center)  # type: ignore[arg-type]
+        ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)), center)
     elif kind == "spline":
         times = kw.get("times") or []
         pts = np.asarray(kw.get("waypoints") or [], float)
@@ -295,6 +295,7 @@ class PointsTrajectory(Reference):
         self.t = t
         self.derived = (vel is None, acc is None)
         self._hold = (pos[-1].copy(), np.zeros(self.p))
+        self._setpoint: ReferenceSample | None
         if len(t) == 1:
             self._setpoint = ReferenceSample(pos[0], vel[0] if vel is not None else
                                              np.zeros(self.p),
@@ -306,7 +307,7 @@ class PointsTrajectory(Reference):
             c = CubicSpline(t, pos).c  # (4, N-1, p), highest power first, in (t - t_i)
             coef = np.zeros((len(t) - 1, 6, self.p))
             coef[:, :4] = c[::-1].transpose(1, 0, 2)
-            self._coef: list[list[list[float]] | None] = coef.transpose(0, 2, 1).tolist()
+            self._coef: list[Any] = coef.transpose(0, 2, 1).tolist()
             self._points = None
         else:
             # Hermite segments are local: each is computed when first evaluated (the

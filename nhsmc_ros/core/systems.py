@@ -10,12 +10,14 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Sequence, Union
 
 import numpy as np
 from .errors import ConfigError
 
 Array = np.ndarray
+Vector = Union[np.ndarray, Sequence[float]]
+"""A vector argument: an array or a plain sequence of floats (the nodes' decoded values)."""
 
 
 class ParameterError(ConfigError):

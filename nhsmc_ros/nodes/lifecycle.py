@@ -30,6 +30,8 @@ class ManagedNode(LifecycleNode):
     `release()`; a ConfigError in configure fails the transition (the node stays
     unconfigured and says why), any other exception is logged and fails it too."""
 
+    autostart = True
+    """Configure and activate at start-up (the `autostart` parameter)."""
     role = ""
     """The node's role in the loop (core.diagnostic_keys): in its status and configuration."""
 

@@ -113,7 +113,7 @@ class PlantNode(ManagedNode):
             self.steps = RealTimeSteps(dt_ns, values["max_catch_up"], self._health)
         self._entities = [self.create_subscription(
             JointState, "wheel_torques", self._on_torque, overridable(STREAM_QOS), raw=True,
-            **opts)]
+            qos_overriding_options=QOS_OVERRIDES)]
         # a plant that publishes /clock owns time: its timers never wait for a /clock
         owns_time = self.pub_clock is not None
         self._timer_clock = steady_clock() if owns_time else None

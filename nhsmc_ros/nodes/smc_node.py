@@ -103,10 +103,12 @@ class SmcNode(ManagedNode):
         self.state_drops = DropCounter(self, "state")
         self.reference_drops = DropCounter(self, "reference")
         self._state_sub = self.create_subscription(
-            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True, **opts)
+            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
+            qos_overriding_options=QOS_OVERRIDES)
         self._reference_sub = self.create_subscription(
             JointTrajectory, "reference", self._on_reference, overridable(CONTROL_QOS),
-            raw=True, **opts)
+            raw=True,
+            qos_overriding_options=QOS_OVERRIDES)
         self._entities = [self._state_sub, self._reference_sub,
                           self.guard.timer(values["watchdog_period"], self._check_stale),
                           self.guard.timer(values["diagnostics_period"],

@@ -58,8 +58,8 @@ class JointStateReader:
         self.names = tuple(names)
         self.fields = tuple(fields)
         n = len(self.names)
-        counts = [n if f in self.fields else 0 for f in FIELDS]
-        self._fast = JointStateEncoder(self.names, *counts)
+        n_p, n_v, n_e = (n if f in self.fields else 0 for f in FIELDS)
+        self._fast = JointStateEncoder(self.names, n_p, n_v, n_e)
         self._cache: dict[tuple[str, ...], list[int] | None] = {}
 
     def read(self, data: bytes) -> tuple[int, list[float]] | Drop:
@@ -118,7 +118,9 @@ class WindowReader:
         pos, vel = tr.positions, tr.velocities
         acc = tr.accelerations if vel is not None else None
         if idx != list(range(n)):
-            pos, vel, acc = (None if a is None else a[:, idx] for a in (pos, vel, acc))
+            pos = pos[:, idx]
+            vel = None if vel is None else vel[:, idx]
+            acc = None if acc is None else acc[:, idx]
         if not all(a is None or np.isfinite(a).all() for a in (pos, vel, acc)):
             return Drop("non_finite")
-        return Window(tr.stamp_ns, tr.time_from_start_ns, pos, vel, acc)  # type: ignore[arg-type]
+        return Window(tr.stamp_ns, tr.time_from_start_ns, pos, vel, acc)

@@ -6,21 +6,17 @@ import numpy as np
 import pytest
 
 from nhsmc_ros.core.config import scenario_from_params
+from nhsmc_ros.core.errors import ConfigError
+from nhsmc_ros.core.metrics import compute_metrics
 from nhsmc_ros.core.param_files import load_params_file
-from nhsmc_ros.core.controller import SlidingModeController
-from nhsmc_ros.core.metrics import compute_metrics, result_metrics
-from nhsmc_ros.core.plant import Plant
-from nhsmc_ros.core.simulation import simulate
 
 
 def run(params, duration=None):
+    if duration is not None:
+        params = {**params, "simulation.duration": duration}
     sc = scenario_from_params(params)
-    plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
-    plant.reset(sc.q0, sc.qd0)
-    res = simulate(SlidingModeController(sc.model, sc.gains), plant, sc.reference,
-                   duration or sc.duration, sc.rate)
-    return res, result_metrics(res, sc.threshold, sc.settle_s, sc.model.output_names,
-                               sc.model.actuator_names)
+    record = sc.simulate()
+    return record, sc.metrics(record)
 
 
 @pytest.fixture(scope="module")
@@ -127,5 +123,15 @@ plant_node:
     ({"plant.system.inertia": 0.0}, "^plant.system.inertia must be a positive"),
 ])
 def test_bad_parameters_rejected_with_reason(params, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(ConfigError, match=match):
         scenario_from_params(params)
+
+
+def test_the_record_gives_named_columns_and_the_system_hook(paper):
+    res, m = paper
+    cols = res.columns()
+    assert list(cols)[:4] == ["t", "q_x", "q_y", "q_theta"]
+    assert {"e_y", "e_dot_theta", "s1", "u2", "eta", "saturated", "tau_wheel_1"} <= set(cols)
+    assert m["system"] == "wmr" and m["x_drift_end"] == res.system.run_metrics(
+        res.t, res.q, res.zd, res.zd_dot)["x_drift_end"]
+    np.testing.assert_allclose(res.z, res.e + res.zd)

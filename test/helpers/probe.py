@@ -142,6 +142,163 @@ def wait_for_loop(node, pubs, subscribers: int = 2, timeout: float = 10.0) -> No
         rclpy.spin_once(node, timeout_sec=0.05)
 
 
+def lifecycle_call(node, name: str, transition: str | None = None):
+    """GetState of node `name`, or (transition) ChangeState then GetState: (success, label)."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    success = True
+    if transition is not None:
+        change = node.create_client(ChangeState, f"/{name}/change_state")
+        assert change.wait_for_service(timeout_sec=20.0), f"no /{name}/change_state"
+        req = ChangeState.Request()
+        req.transition.id = getattr(Transition, f"TRANSITION_{transition.upper()}")
+        fut = change.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
+        success = bool(fut.result().success)
+        node.destroy_client(change)
+    get = node.create_client(GetState, f"/{name}/get_state")
+    assert get.wait_for_service(timeout_sec=20.0), f"no /{name}/get_state"
+    fut = get.call_async(GetState.Request())
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
+    node.destroy_client(get)
+    return success, fut.result().current_state.label
+
+
+def drive_smc_lifecycle(node) -> dict:
+    """smc_node started with autostart:=false, through every transition with plain rclpy
+    clients, feeding states and a setpoint: what it publishes in each state."""
+    from lifecycle_msgs.msg import TransitionEvent
+
+    seen = {"torques": []}
+    events = []
+    node.create_subscription(JointState, "wheel_torques",
+                             lambda m: seen["torques"].append(list(m.effort)), STREAM_QOS)
+    node.create_subscription(TransitionEvent, "/smc_node/transition_event",
+                             lambda m: events.append([m.start_state.label,
+                                                      m.goal_state.label]), 10)
+    states = node.create_publisher(JointState, "state", STREAM_QOS)
+    refs = node.create_publisher(JointTrajectory, "reference", CONTROL_QOS)
+    setpoint = JointTrajectory(joint_names=["y", "theta"])
+    setpoint.points = [JointTrajectoryPoint(positions=[0.5, 0.2])]
+
+    def feed(seconds: float) -> int:
+        """States at 200 Hz (and the setpoint at 5 Hz): the torques that came meanwhile."""
+        before = len(seen["torques"])
+        end = time.monotonic() + seconds
+        k = 0
+        while time.monotonic() < end:
+            m = JointState(name=["x", "y", "theta"], position=[0.0, 0.0, 0.0],
+                           velocity=[0.0, 0.0, 0.0])
+            m.header.stamp = ns_to_stamp(node.get_clock().now().nanoseconds)
+            states.publish(m)
+            if k % 40 == 0:
+                refs.publish(setpoint)
+            k += 1
+            rclpy.spin_once(node, timeout_sec=0.005)
+        return len(seen["torques"]) - before
+
+    out: dict = {"steps": []}
+
+    def step(transition: str | None, seconds: float = 0.8, **extra) -> None:
+        before = len(seen["torques"])
+        ok, label = lifecycle_call(node, "smc_node", transition)
+        spin_until(node, 0.3)
+        during = seen["torques"][before:]
+        out["steps"].append({"transition": transition, "success": ok, "state": label,
+                             "during": during, "torques_after": feed(seconds), **extra})
+
+    step(None)
+    set_parameter(node, "smc_node", "controller.k", [-1.0, 10.0])
+    step("configure")  # fails: the gains are checked at configure
+    set_parameter(node, "smc_node", "controller.k", [10.0, 10.0])
+    step("configure")
+    step("activate", 1.5)
+    step("deactivate")
+    step("cleanup")
+    step("unconfigured_shutdown", 0.3)
+    spin_until(node, 0.5)
+    out["events"] = events
+    return out
+
+
+def spin_until(node, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.02)
+
+
+def set_parameter(node, target: str, name: str, value) -> bool:
+    cli = node.create_client(SetParameters, f"/{target}/set_parameters")
+    assert cli.wait_for_service(timeout_sec=20.0)
+    req = SetParameters.Request()
+    req.parameters = [Parameter(name, value=value).to_parameter_msg()]
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+    node.destroy_client(cli)
+    return bool(fut.result().results[0].successful)
+
+
+def drive_plant_lifecycle(node) -> dict:
+    """plant_node with autostart:=false: the states it publishes in each lifecycle state."""
+    count = {"states": 0}
+    node.create_subscription(JointState, "state",
+                             lambda m: count.__setitem__("states", count["states"] + 1),
+                             STREAM_QOS)
+    out = []
+    for transition in (None, "configure", "activate", "deactivate", "activate",
+                       "active_shutdown"):
+        ok, label = lifecycle_call(node, "plant_node", transition)
+        spin_until(node, 0.3)
+        before = count["states"]
+        spin_until(node, 1.0)
+        out.append({"transition": transition, "success": ok, "state": label,
+                    "states_per_s": count["states"] - before})
+    return {"steps": out}
+
+
+def configurations(node, count: int, timeout: float = 20.0) -> dict:
+    """The latched `configuration` of `count` nodes (node name -> parameters)."""
+    from std_msgs.msg import String
+
+    from nhsmc_ros.nodes.lifecycle import CONFIGURATION_QOS
+
+    found: dict = {}
+    node.create_subscription(String, "configuration",
+                             lambda m: found.__setitem__(json.loads(m.data)["node"],
+                                                         json.loads(m.data)), CONFIGURATION_QOS)
+    end = time.monotonic() + timeout
+    while len(found) < count and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return found
+
+
+def odd_qos_publisher(node, seconds: float) -> dict:
+    """A topic offered with QoS values a recorder rarely meets (keep-all, a 1 ns lifespan
+    and deadline, manual liveliness with a 1 ns lease): it must be recorded all the same."""
+    from rclpy.duration import Duration
+    from rclpy.qos import HistoryPolicy, LivelinessPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
+                     deadline=Duration(nanoseconds=1),
+                     lifespan=Duration(seconds=3600),
+                     liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                     liveliness_lease_duration=Duration(nanoseconds=1))
+    pub = node.create_publisher(String, "odd_qos", qos)
+    end = time.monotonic() + 10.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    sent = 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(String(data=f"odd {sent}"))
+        pub.assert_liveliness()
+        sent += 1
+        rclpy.spin_once(node, timeout_sec=0.02)
+    return {"sent": sent, "matched": pub.get_subscription_count()}
+
+
 def main() -> int:
     rclpy.init()
     node = rclpy.create_node("probe")
@@ -211,6 +368,14 @@ def main() -> int:
                 time.sleep(0.5)
             time.sleep(0.5)  # a reliable sample sent just before exiting may not be delivered
             print(json.dumps({"sent": True}))
+        elif cmd == "smc_lifecycle":
+            print(json.dumps(drive_smc_lifecycle(node)))
+        elif cmd == "plant_lifecycle":
+            print(json.dumps(drive_plant_lifecycle(node)))
+        elif cmd == "configurations":
+            print(json.dumps(configurations(node, int(sys.argv[2]))))
+        elif cmd == "odd_qos":
+            print(json.dumps(odd_qos_publisher(node, float(sys.argv[2]))))
         elif cmd == "qos":  # the reliability offered on each topic by its publishers
             end = time.monotonic() + 10.0
             topics = sys.argv[2:]

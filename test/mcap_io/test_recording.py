@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from nhsmc_ros.launcher import wait_until_ready
 import yaml
 from mcap.reader import make_reader
 
@@ -138,7 +140,11 @@ def test_analyze_json_plot_csv_and_compare(recording, tmp_path):
     assert m["reaching_time_s"] <= 0.3
     assert m["loop"]["latency_p50_ms"] > 0.0
     assert png.read_bytes()[:4] == b"\x89PNG"
-    assert (tmp_path / "csv" / "demo_tracking.csv").read_text().startswith("t,e_y,e_theta")
+    header = (tmp_path / "csv" / "demo_tracking.csv").read_text().splitlines()[0]
+    assert header.startswith("t,q_x,q_y,q_theta,") and ",e_y,e_theta," in header
+    assert (tmp_path / "csv" / "demo_torques.csv").read_text().startswith(
+        "t,tau_wheel_1,tau_wheel_2")
+    assert m["configuration"] == "recording (/smc_node)"
     table = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(recording),
                             "--compare", str(recording)], capture_output=True, text=True,
                            timeout=120)
@@ -151,10 +157,11 @@ def test_killed_recorder_file_is_salvaged(tmp_path, group):
 
     out = tmp_path / "killed.mcap"
     ros = ["--ros-args", "--params-file", str(package_file("config/paper.yaml"))]
-    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
-                             [*ros, "-p", f"output:={out}", "-p", "topics:=['/state']"])
-    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node", ros)
-    assert rec.wait_for_log("recording", 30) and plant.wait_for_log("plant ", 30)
+    group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                       [*ros, "-p", f"output:={out}", "-p", "topics:=['/state']"])
+    group.start_module("plant_node", "nhsmc_ros.nodes.plant_node", ros)
+    ready = wait_until_ready(group.env, {"/plant_node": "active"}, {"/recorder": ["/state"]})
+    assert ready.ready, ready.describe()
     time.sleep(2.0)
     t_kill = time.time_ns()
     group.kill("recorder")
@@ -215,11 +222,12 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
 
     out = tmp_path / "replayed.mcap"
     ros = ["--ros-args", "--params-file", str(package_file("config/paper.yaml"))]
-    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
-                             [*ros, "-p", f"output:={out}", "-p", "topics:=['/wheel_torques']"])
-    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
-    assert rec.wait_for_log("recording", 30) and smc.wait_for_log("SMC for", 30)
-    time.sleep(0.5)
+    group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                       [*ros, "-p", f"output:={out}", "-p", "topics:=['/wheel_torques']"])
+    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    ready = wait_until_ready(group.env, {"/smc_node": "active"},
+                             {"/recorder": ["/wheel_torques"]})
+    assert ready.ready, ready.describe()
     player = group.start(
         "player", [sys.executable, "-m", "nhsmc_ros.cli", "replay", str(recording),
                    "--topics", "/state", "/reference"])
@@ -246,7 +254,7 @@ def test_recorder_names_its_file_by_time_and_never_overwrites(tmp_path, group):
     work.mkdir()
     ros = ["--ros-args", "-p", "topics:=['/state']"]
     rec = group.start_module("rec1", "nhsmc_ros.nodes.recorder", ros, cwd=work)
-    assert rec.wait_for_log("recording", 30), rec.log()
+    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
     assert group.stop(["rec1"], timeout=10)["rec1"] == 0
     made = list(work.glob("nhsmc_*.mcap"))
     assert len(made) == 1 and re.fullmatch(r"nhsmc_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d\.mcap",
@@ -262,7 +270,7 @@ def test_recorder_names_its_file_by_time_and_never_overwrites(tmp_path, group):
     assert existing.read_bytes() == b"an earlier recording"
     rec = group.start_module("rec3", "nhsmc_ros.nodes.recorder",
                              [*ros, "-p", "output:=keep.mcap", "-p", "overwrite:=true"], cwd=work)
-    assert rec.wait_for_log("recording", 30), rec.log()
+    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
     assert group.stop(["rec3"], timeout=10)["rec3"] == 0
     assert existing.read_bytes().startswith(b"\x89MCAP0\r\n")
 

@@ -12,7 +12,15 @@ from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import start_loop, stop_loop
 
+from nhsmc_ros.launcher import wait_until_ready
+
 README = Path(__file__).resolve().parents[2] / "README.md"
+
+
+def smc_modes(path):
+    """The modes the SMC said on /diagnostics (each change is said at once)."""
+    return {kv.value for _, _, m in read_decoded(path, ["/diagnostics"]) for s in m.status
+            if s.name.startswith("smc_node") for kv in s.values if kv.key == "mode"}
 
 
 def final_errors(path):
@@ -31,7 +39,7 @@ def test_one_point_setpoint_like_ros2_topic_pub(group, tmp_path, ros_env):
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
     assert max(final_errors(out)) < 0.02  # y -> 1.0, theta -> 0.5
-    assert "stale reference" not in group.procs["smc_node"].log()
+    assert "tracking" in smc_modes(out) and "stale_reference" not in smc_modes(out)
 
 
 def test_a_setpoint_sent_once_is_held_until_replaced(group, tmp_path, ros_env):
@@ -43,7 +51,7 @@ def test_a_setpoint_sent_once_is_held_until_replaced(group, tmp_path, ros_env):
     time.sleep(4.0)  # well past reference_timeout (1.5 s)
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
-    assert "stale reference" not in group.procs["smc_node"].log()
+    assert "tracking" in smc_modes(out) and "stale_reference" not in smc_modes(out)
     assert max(final_errors(out)) < 0.02
 
 
@@ -54,12 +62,12 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     out = tmp_path / "custom.mcap"
     start_loop(group, out, reference=False)
     pub = group.start("my_reference", [sys.executable, str(script)])
-    assert group.procs["smc_node"].wait_for_log("tracking", 60), pub.log()
+    ready = wait_until_ready(group.env, modes={"/smc_node": "tracking"}, timeout=60)
+    assert ready.ready, ready.describe() + pub.log()
     time.sleep(3.0)
     assert pub.returncode is None, pub.log()
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes  # Ctrl-C ends the snippet cleanly too
     assert "Traceback" not in pub.log(), pub.log()
-    logs = group.procs["smc_node"].log()
-    assert "tracking" in logs
+    assert "tracking" in smc_modes(out)
     assert max(final_errors(out)) < 0.02

@@ -15,6 +15,8 @@ from conftest import next_domain_id, probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_loop, start_reference, stop_loop
 
+from nhsmc_ros.launcher import wait_until_ready
+
 NAMES = {
     "state": [["x", "y", "theta"], ["theta", "y", "x"], ["x", "y"], [], ["x", "x", "theta"],
               ["a", "b", "c"], ["x", "y", "theta", "extra"]],
@@ -98,7 +100,7 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
         time.sleep(0.7)
         proc = group.start_module(name + "_again", f"nhsmc_ros.nodes.{name}",
                                   [*ros, "-r", f"__node:={name}"])
-        assert proc.wait_for_log("SMC for" if name == "smc_node" else "plant ", 30)
+        assert wait_until_ready(group.env, {f"/{name}": "active"}).ready, proc.log()
         time.sleep(2.5)
     group.kill("reference_node")
     time.sleep(0.7)
@@ -125,10 +127,12 @@ def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
     answers it with the same torque; the same stamp with other values is refused."""
     ros = ["--ros-args", "--params-file", paper_params()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
-    assert smc.wait_for_log("SMC for", 30), smc.log()
+    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
-    assert ref.wait_for_log("publishing from t = 0", 30), ref.log()
+    ready = wait_until_ready(group.env, {"/reference_node": "active"},
+                             {"/smc_node": ["/reference"]})
+    assert ready.ready, ready.describe() + ref.log()
     probe = subprocess.run(probe_cmd("resend"), capture_output=True, text=True, timeout=60,
                            env=group.env)
     assert probe.returncode == 0, probe.stderr

@@ -9,20 +9,23 @@ from rosbag_tools import read_decoded, stamp_ns
 from test_loop import paper_params
 
 from nhsmc_ros.launch_plan import launch_plan
+from nhsmc_ros.launcher import wait_until_ready
 from nhsmc_ros.resources import package_file
 
-STARTED = {"recorder": "recording", "plant_node": "plant ", "smc_node": "SMC for",
-           "reference_node": "reference "}
-
-
-def start_plan(group, plans, name_prefix="", extra=None):
+def start_plan(group, plans, name_prefix="", extra=None, tracking=True):
+    """The plan's processes, ready by ROS: the managed nodes active, the recorder in the
+    graph, and (`tracking`) the SMC tracking."""
     procs = []
     for p in plans:
         name = name_prefix + p.executable
         procs.append(group.start_module(name, f"nhsmc_ros.nodes.{p.executable}",
                                         p.ros_args((extra or {}).get(p.executable))))
-    for proc, p in zip(procs, plans):
-        assert proc.wait_for_log(STARTED[p.executable], 30.0), proc.log()
+    fqn = {p.executable: f"{p.namespace}/{p.executable}" for p in plans}
+    ready = wait_until_ready(
+        group.env, {n: "active" for e, n in fqn.items() if e != "recorder"},
+        modes={fqn["smc_node"]: "tracking"} if tracking else None,
+        exists=[n for e, n in fqn.items() if e == "recorder"])
+    assert ready.ready, ready.describe() + "".join(p.log() for p in procs)
     return procs
 
 
@@ -36,8 +39,6 @@ def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
         "wait_for_subscribers"] == 2  # the SMC and the recorder
     # a user who sets use_sim_time on every node, the plant too, gets the same loop
     start_plan(group, plans, extra={"plant_node": {"use_sim_time": True}})
-    smc = group.procs["smc_node"]
-    assert smc.wait_for_log("tracking", 30.0), smc.log() + group.procs["plant_node"].log()
     time.sleep(3.0)
     codes = group.stop(["reference_node", "smc_node", "plant_node"])
     codes.update(group.stop(["recorder"], timeout=10.0))
@@ -90,13 +91,9 @@ def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_p
                             for t in ("wheel_torques", "smc_state")) + "]"
     rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                              ["--ros-args", "-p", f"output:={out}", "-p", f"topics:={topics}"])
-    assert rec.wait_for_log("recording", 30.0), rec.log()
+    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
     start_plan(group, robot1, "robot1_")
     start_plan(group, robot2, "robot2_")
-    assert "SMC for diffdrive" in group.procs["robot1_smc_node"].log()
-    assert "SMC for wmr" in group.procs["robot2_smc_node"].log()
-    for name in ("robot1_smc_node", "robot2_smc_node"):
-        assert group.procs[name].wait_for_log("tracking", 30.0), group.procs[name].log()
     time.sleep(4.0)
     codes = group.stop([n for n in group.procs if n != "recorder"])
     codes.update(group.stop(["recorder"], timeout=10.0))
@@ -136,7 +133,7 @@ def test_ctrl_c_twice_as_under_ros2_launch_is_a_clean_exit(group):
 
     for k, gap in enumerate((0.0, 0.005, 0.01, 0.02, 0.04, 0.08)):
         proc = group.start_module(f"smc{k}", "nhsmc_ros.nodes.smc_node")
-        assert proc.wait_for_log("SMC for", 30.0), proc.log()
+        assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, proc.log()
         time.sleep(0.5)
         os.kill(proc.popen.pid, signal.SIGINT)
         time.sleep(gap)

@@ -57,17 +57,11 @@ def test_two_lockstep_runs_are_bit_identical(two_runs):
 def test_lockstep_matches_offline_simulation(two_runs):
     from nhsmc_ros.core.config import scenario_from_params
     from nhsmc_ros.core.param_files import load_params_file
-    from nhsmc_ros.core.controller import SlidingModeController
-    from nhsmc_ros.core.plant import Plant
-    from nhsmc_ros.core.simulation import simulate
     from nhsmc_ros.resources import package_file
 
     _, series = two_runs[0]
-    sc = scenario_from_params(load_params_file(package_file("config/paper.yaml")))
-    plant = Plant(sc.truth, sc.disturbance, sc.plant_method, sc.substeps)
-    plant.reset(sc.q0, sc.qd0)
-    offline = simulate(SlidingModeController(sc.model, sc.gains), plant, sc.reference,
-                       DURATION, sc.rate)
+    offline = scenario_from_params({**load_params_file(package_file("config/paper.yaml")),
+                                    "simulation.duration": DURATION}).simulate()
     states = series["/state"]
     torques = series["/wheel_torques"]
     worst_q = worst_tau = 0.0
@@ -91,14 +85,18 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     sim = ["-p", "use_sim_time:=true"]
     plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
                                [*ros, "-p", "lockstep:=true", "-p", "lockstep_timeout:=0.02"])
-    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim])
+    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim])
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, *sim, "-p", "topics:=['/state']", "-p",
                         f"output:={group.log_dir / 'x.mcap'}"])
-    assert plant.wait_for_log("plant ", 30) and smc.wait_for_log("SMC for", 30)
+    from nhsmc_ros.launcher import wait_until_ready
+
+    assert wait_until_ready(group.env, {"/plant_node": "active", "/smc_node": "active"}).ready
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, *sim, "-p", "wait_for_subscribers:=1"])
-    assert plant.wait_for_log("first torque received", 30), plant.log()
+    ready = wait_until_ready(group.env, {"/reference_node": "active"},
+                             modes={"/smc_node": "tracking"})
+    assert ready.ready, ready.describe() + plant.log()
     group.kill("smc_node")
     assert plant.wait_for_log("zero torque for this step", 10), plant.log()
     time.sleep(1.0)
@@ -109,25 +107,35 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
 
 def test_a_lost_sample_is_sent_again_not_replaced_by_zero_torque(group):
     """The streams are best effort: a state (or its answer) may be lost. The plant sends an
-    unanswered state again after lockstep_retry and the step waits for the answer."""
-    import re
-
+    unanswered state again after lockstep_retry and the step waits for the answer; its last
+    /diagnostics says so."""
     from conftest import probe_cmd
+    from rosbag_tools import read_decoded
     from test_loop import paper_params
 
+    from nhsmc_ros.launcher import wait_until_ready
+
     ros = ["--ros-args", "--params-file", paper_params()]
+    out = group.log_dir / "diag.mcap"
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             [*ros, "-p", "topics:=['/diagnostics']", "-p", f"output:={out}"])
     plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
                                [*ros, "-p", "lockstep:=true", "-p", "lockstep_retry:=0.01",
                                 "-p", "stop_after:=0.5"])
-    assert plant.wait_for_log("plant ", 30), plant.log()
+    ready = wait_until_ready(group.env, {"/plant_node": "active"},
+                             {"/recorder": ["/diagnostics"]})
+    assert ready.ready, ready.describe() + plant.log() + rec.log()
     probe = subprocess.run(probe_cmd("lossy_controller", "25", "500"), capture_output=True,
                            text=True, timeout=120, env=group.env)
     assert probe.returncode == 0, probe.stderr
     ignored = json.loads(probe.stdout)["ignored"]
     assert ignored == 20
-    assert plant.wait_for_log("done", 30), plant.log()
-    done = re.search(r"\((\d+) steps, (\d+) states sent again, (\d+) steps with zero torque\)",
-                     plant.log())
-    assert done, plant.log()
-    steps, retries, zero = map(int, done.groups())
-    assert steps == 500 and retries >= ignored and zero == 0, done.group(0)
+    plant.popen.wait(timeout=30)  # done after stop_after: the plant ends by itself
+    assert plant.returncode == 0, plant.log()
+    plant.stopped = True
+    assert group.stop(["recorder"], timeout=10.0) == {"recorder": 0}
+    last = [{kv.key: kv.value for kv in s.values} for _, _, m in read_decoded(out)
+            for s in m.status if s.name.startswith("plant_node")][-1]
+    assert last["role"] == "plant" and last["lifecycle"] == "active"
+    assert int(last["steps"]) == 500 and int(last["lockstep_timeouts"]) == 0, last
+    assert int(last["lockstep_retries"]) >= ignored, last

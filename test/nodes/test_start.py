@@ -8,6 +8,8 @@ import time
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_reference
 
+from nhsmc_ros.launcher import wait_until_ready
+
 
 def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
     """The SMC's stale-state watchdog fires constantly here (0.5 ms timeout) while it waits
@@ -21,12 +23,12 @@ def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
         plant = group.start_module(f"plant{start}", "nhsmc_ros.nodes.plant_node", ros)
         smc = group.start_module(f"smc{start}", "nhsmc_ros.nodes.smc_node", [
             *ros, "-p", "state_timeout:=0.0005", "-p", "watchdog_period:=0.001"])
-        for proc, needle in ((rec, "recording"), (plant, "plant "), (smc, "SMC for")):
-            assert proc.wait_for_log(needle, 30.0), proc.log()
-        assert smc.wait_for_log("waiting", 20.0), smc.log()
+        ready = wait_until_ready(group.env, {"/plant_node": "active", "/smc_node": "active"},
+                                 {"/recorder": ["/state", "/wheel_torques"]})
+        assert ready.ready, ready.describe() + rec.log() + plant.log() + smc.log()
+        assert smc.wait_for_log("waiting", 20.0), smc.log()  # says what it waits for
         time.sleep(0.5)
         ref = start_reference(group, f"reference{start}")
-        assert smc.wait_for_log("tracking", 20.0), smc.log()
         time.sleep(1.0)
         codes = group.stop([ref.name, smc.name, plant.name])
         codes.update(group.stop([rec.name], timeout=10.0))
@@ -48,7 +50,7 @@ def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path
     smc = group.start_module("smc", "nhsmc_ros.nodes.smc_node", [
         "--ros-args", "--params-file", paper_params(), "--params-file", str(typo),
         "-p", "state_timout:=0.1", "-p", "state_timeout:=0.1"])
-    assert smc.wait_for_log("SMC for", 30.0), smc.log()
+    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, smc.log()
     assert smc.wait_for_log("'controller.kk' is not a parameter of smc_node", 10.0), smc.log()
     assert smc.wait_for_log("'state_timout' is not a parameter of smc_node", 10.0), smc.log()
     assert "'state_timeout' is not" not in smc.log()

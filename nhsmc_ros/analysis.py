@@ -12,7 +12,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .core import diagnostic_keys as keys
-from .core.config import SCENARIO_NAMES, build_controller_gains, build_system, resolve
+from .core.config import (SCENARIO_NAMES, SYSTEM_TYPE, build_controller_gains, build_system,
+                          resolve)
 from .core.controller import SlidingModeController
 from .core.record import RunRecord
 from .core.references import PointsTrajectory
@@ -109,7 +110,7 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
     if len(controllers) == 1:
         given = controllers[0]["parameters"]
         values = resolve({k: v for k, v in given.items() if k in SCENARIO_NAMES},
-                         str(given.get("system.type", "wmr")))
+                         str(given.get("system.type", SYSTEM_TYPE.default)))
         values["reference_wait"] = bool(given.get("reference_wait", False))
         return values, f"recording ({controllers[0]['node']})"
     from .core.param_files import load_params_file

@@ -11,11 +11,14 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .core.config import scenario_from_params
+from .core.errors import ConfigError
+from .core.systems import SYSTEMS
 from .core.param_files import load_params_file
+from .exit_codes import classify
 from .outputs import OutputError, atomic_output, dumps
 
 
-class UsageError(Exception):
+class UsageError(ConfigError):
     """A bad argument or input file: reported in one line, exit code 2."""
 
 
@@ -293,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nhsmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sim = sub.add_parser("simulate", help="offline closed loop without ROS")
-    sim.add_argument("--system", choices=("wmr", "diffdrive"))
+    sim.add_argument("--system", choices=tuple(SYSTEMS))
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--rate", type=float, metavar="HZ")
     sim.add_argument("--params", type=_file_name, metavar="FILE.yaml")
@@ -354,27 +357,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
-    except UsageError as exc:
-        print(str(exc), file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"nhsmc: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"nhsmc: {exc.filename or 'I/O error'}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
-    except OutputError as exc:
-        print(f"nhsmc: {exc}", file=sys.stderr)
-        return 2 if exc.bad_argument else 1
     except KeyboardInterrupt:
         return 130
-    except Exception as exc:  # noqa: BLE001 - the bag errors and the rest: one line, no trace
-        from .mcap_io.errors import BagError
-
-        if isinstance(exc, BagError):
-            print(f"nhsmc: {exc}", file=sys.stderr)
-            return 1
-        raise
+    except Exception as exc:  # noqa: BLE001 - classified: a bug keeps its traceback
+        known = classify(exc)
+        if known is None:
+            raise
+        code, message = known
+        print(message if isinstance(exc, UsageError) else f"nhsmc: {message}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

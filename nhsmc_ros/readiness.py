@@ -81,6 +81,7 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
         if done:
             break
         rclpy.spin_once(node, timeout_sec=0.05)
+    _leave(node)
     missing = [f"{n} is {seen.get(n, 'not answering get_state')}, not {s}"
                for n, s in states.items() if seen.get(n) != s]
     missing += [f"{n} is not in the ROS graph" for n in sorted(absent)]
@@ -89,6 +90,21 @@ def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: floa
     missing += [f"{n} says mode {said.get(n, '(nothing)')}, not {m}" for n, m in modes.items()
                 if said.get(n) != m]
     return {"ready": not missing, "states": seen, "modes": said, "missing": missing}
+
+
+def _leave(node: Any) -> None:
+    """A clean DDS teardown (a participant that vanishes without one makes the nodes' service
+    replies to the next readiness check seconds late), bounded: Fast DDS can hang in it."""
+    import threading
+
+    import rclpy
+
+    timer = threading.Timer(3.0, os._exit, (3,))
+    timer.daemon = True
+    timer.start()
+    node.destroy_node()
+    rclpy.shutdown()
+    timer.cancel()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     modes = dict(item.split("=", 1) for item in args.mode)
     result = wait(states, subscribed, args.timeout, modes, args.exists)
     print(json.dumps(result), flush=True)
-    os._exit(0 if result["ready"] else 1)  # never wait for a DDS teardown
+    return 0 if result["ready"] else 1
 
 
 if __name__ == "__main__":

@@ -390,5 +390,5 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     values["metrics.settle_s"])
 
 
-SCENARIO_NAMES = set(all_specs("wmr")) | set(all_specs("diffdrive"))
+SCENARIO_NAMES = set().union(*(all_specs(kind) for kind in SYSTEMS))
 """Every scenario parameter name, of any built-in system."""

@@ -18,15 +18,19 @@ from typing import Any, Iterable
 import yaml
 import zstandard
 
+from . import records
 from .errors import BagError
+from .records import MAGIC
 from ..wire.msgdefs import message_definition, type_hash
 from ..wire.qos import metadata_yaml
 from ..core.errors import ConfigError
 
-MAGIC = b"\x89MCAP0\r\n"
-_OP = {"header": 0x01, "footer": 0x02, "schema": 0x03, "channel": 0x04, "message": 0x05,
-       "chunk": 0x06, "message_index": 0x07, "chunk_index": 0x08, "statistics": 0x0B,
-       "metadata": 0x0C, "metadata_index": 0x0D, "summary_offset": 0x0E, "data_end": 0x0F}
+_OP = {"header": records.OP_HEADER, "footer": records.OP_FOOTER, "schema": records.OP_SCHEMA,
+       "channel": records.OP_CHANNEL, "message": records.OP_MESSAGE, "chunk": records.OP_CHUNK,
+       "message_index": records.OP_MESSAGE_INDEX, "chunk_index": records.OP_CHUNK_INDEX,
+       "statistics": records.OP_STATISTICS, "metadata": records.OP_METADATA,
+       "metadata_index": records.OP_METADATA_INDEX, "summary_offset": records.OP_SUMMARY_OFFSET,
+       "data_end": records.OP_DATA_END}
 _MSG = struct.Struct("<BQHIQQ")
 _REC = struct.Struct("<BQ")
 
@@ -140,7 +144,8 @@ class BagWriter:
         self._channel_counts[cid] = seq + 1
         self._index[cid].append((log_time_ns, self._pending_size))
         pub = log_time_ns if publish_time_ns is None or publish_time_ns < 0 else publish_time_ns
-        rec = _MSG.pack(0x05, 22 + len(data), cid, seq & 0xFFFFFFFF, log_time_ns, pub)
+        rec = _MSG.pack(records.OP_MESSAGE, 22 + len(data), cid, seq & 0xFFFFFFFF, log_time_ns,
+                         pub)
         self._pending.append(rec)
         self._pending.append(data)
         self._pending_size += len(rec) + len(data)

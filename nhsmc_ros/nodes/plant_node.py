@@ -49,7 +49,8 @@ class PlantNode(ManagedNode):
         self._specs = node_specs(NODE, self.kind)
         self.declare(s for s in self._specs.values() if s.name != SYSTEM_TYPE.name)
         self.autostart = bool(self.get_parameter("autostart").value)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self.guard(
+            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self._now = clock_ns(self)
         self.values: dict[str, Any] = {}
         self.lockstep = False

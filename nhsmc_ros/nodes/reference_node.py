@@ -37,7 +37,8 @@ class ReferenceNode(ManagedNode):
                        if name != SYSTEM_TYPE.name}
         self.declare(self._specs.values())
         self.autostart = bool(self.get_parameter("autostart").value)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self.guard(
+            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self.values: dict[str, Any] = {}
         self.reference: Any = None
         self._entities: list[Any] = []

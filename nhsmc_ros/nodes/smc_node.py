@@ -72,7 +72,8 @@ class SmcNode(ManagedNode):
         self.pub_torque: Any = None
         self.pub_sliding: Any = None
         self.pub_effort: Any = None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self.guard(
+            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._entities: list[Any] = []
         WaitReport(self, self._waiting_for)

@@ -21,6 +21,49 @@ class CdrError(ValueError):
     pass
 
 
+def padding(pos: int, align: int) -> int:
+    """Bytes before a field of alignment `align` at byte `pos`: CDR aligns relative to the
+    byte after the 4-byte encapsulation header."""
+    return (-(pos - 4)) % align
+
+
+class FixedLayout:
+    """The struct format of a message whose layout is fixed (names, array lengths): fields are
+    appended in order, each after its alignment padding, and their byte offsets kept."""
+
+    def __init__(self, head: str, pos: int) -> None:
+        self.fmt = [head]
+        self.pos = pos
+
+    def raw(self, size: int) -> None:
+        """Bytes of a known content (the names), no padding."""
+        self.fmt.append(f"{size}s")
+        self.pos += size
+
+    def u32(self) -> int:
+        pad = padding(self.pos, 4)
+        self.fmt.append(f"{pad}xI")
+        self.pos += pad + 4
+        return self.pos - 4
+
+    def doubles(self, count: int) -> int:
+        """`count` float64 (a sequence's values after its u32 length)."""
+        pad = padding(self.pos, 8)
+        self.fmt.append(f"{pad}x{count}d")
+        self.pos += pad + 8 * count
+        return self.pos - 8 * count
+
+    def duration(self) -> int:
+        """builtin_interfaces/Duration: int32 sec, uint32 nanosec."""
+        pad = padding(self.pos, 4)
+        self.fmt.append(f"{pad}xiI")
+        self.pos += pad + 8
+        return self.pos - 8
+
+    def struct(self) -> struct.Struct:
+        return struct.Struct("".join(self.fmt))
+
+
 class CdrReader:
     """Sequential reader; alignment is relative to the byte after the 4-byte encapsulation."""
 
@@ -32,7 +75,7 @@ class CdrReader:
         self.pos = 4
 
     def align(self, n: int) -> None:
-        self.pos += (-(self.pos - 4)) % n
+        self.pos += padding(self.pos, n)
 
     def _need(self, n: int) -> None:
         if self.pos + n > len(self.data):
@@ -125,7 +168,7 @@ def _joint_state_layout(data: bytes) -> tuple[list[tuple[int, int]], list[tuple[
     p = r.pos
     r.string()
     fixed.append((p, r.pos - p))
-    fixed.append((r.pos + (-(r.pos - 4)) % 4, 4))
+    fixed.append((r.pos + padding(r.pos, 4), 4))
     names = []
     for _ in range(r.u32()):
         r.align(4)
@@ -249,7 +292,7 @@ def decode_diagnostic_array(data: bytes) -> list[tuple[int, str, str, dict[str, 
 
 def _cdr_string(s: str, pos: int) -> tuple[bytes, int]:
     """A CDR string starting at payload offset `pos` (padding first): (bytes, new offset)."""
-    pad = b"\0" * ((-(pos - 4)) % 4)
+    pad = b"\0" * padding(pos, 4)
     raw = s.encode() + b"\0"
     return pad + struct.pack("<I", len(raw)) + raw, pos + len(pad) + 4 + len(raw)
 
@@ -260,7 +303,7 @@ class _Names:
 
     def __init__(self, frame_id: str, names: Sequence[str]) -> None:
         self.bytes, self.end = _cdr_string(frame_id, 12)
-        pad = b"\0" * ((-(self.end - 4)) % 4)
+        pad = b"\0" * padding(self.end, 4)
         self.bytes += pad + struct.pack("<I", len(names))
         self.end += len(pad) + 4
         for name in names:
@@ -269,7 +312,7 @@ class _Names:
         self._segments = []
         at = 12
         for chunk in [frame_id, None, *names]:
-            at += (-(at - 4)) % 4
+            at += padding(at, 4)
             size = 4 if chunk is None else 5 + len(chunk.encode())
             self._segments.append((at, at + size, self.bytes[at - 12:at - 12 + size]))
             at += size
@@ -300,28 +343,20 @@ class JointTrajectoryEncoder:
         k = len(self.names)
         self.counts = (k, k * bool(velocities), k * bool(accelerations))
         self._names = _Names(frame_id, self.names)
-        mid, pos = self._names.bytes, self._names.end
-        fmt = ["<4siI", f"{len(mid)}s"]
+        mid = self._names.bytes
+        layout = FixedLayout("<4siI", 12)
+        layout.raw(len(mid))
         count_at: list[int] = []  # byte offsets of the u32 lengths, the point count first
         value_at: list[list[int]] = [[] for c in self.counts if c]  # of each array, per point
         time_at: list[int] = []  # of each time_from_start
         for count in (None, *(*self.counts, 0) * n_points):
-            pad = (-(pos - 4)) % 4
-            fmt.append(f"{pad}xI")
-            count_at.append(pos + pad)
-            pos += pad + 4
+            count_at.append(layout.u32())
             if count:
-                pad = (-(pos - 4)) % 8
-                fmt.append(f"{pad}x{count}d")
                 filled = [len(v) for v in value_at]
-                value_at[filled.index(min(filled))].append(pos + pad)  # pos, vel, acc in turn
-                pos += pad + 8 * count
+                value_at[filled.index(min(filled))].append(layout.doubles(count))  # p, v, a
             if count is not None and len(count_at) % 4 == 1:  # after effort: time_from_start
-                pad = (-(pos - 4)) % 4
-                fmt.append(f"{pad}xiI")
-                time_at.append(pos + pad)
-                pos += pad + 8
-        self._struct = struct.Struct("".join(fmt))
+                time_at.append(layout.duration())
+        self._struct = layout.struct()
         self._mid = mid
         self._count_bytes = (np.array(count_at)[:, None] + np.arange(4)).ravel()
         self._expected = np.array([n_points, *((*self.counts, 0) * n_points)], "<u4")
@@ -381,18 +416,15 @@ class JointStateEncoder:
     def __init__(self, names: Sequence[str], n_position: int, n_velocity: int, n_effort: int,
                  frame_id: str = "") -> None:
         self._names = _Names(frame_id, names)
-        mid, pos = self._names.bytes, self._names.end
-        fmt = ["<4siI", f"{len(mid)}s"]
+        mid = self._names.bytes
+        layout = FixedLayout("<4siI", 12)
+        layout.raw(len(mid))
         self.counts = (n_position, n_velocity, n_effort)
         for count in self.counts:
-            pad4 = (-(pos - 4)) % 4
-            fmt.append(f"{pad4}xI")
-            pos += pad4 + 4
+            layout.u32()
             if count:
-                pad8 = (-(pos - 4)) % 8
-                fmt.append(f"{pad8}x{count}d")
-                pos += pad8 + 8 * count
-        self._struct = struct.Struct("".join(fmt))
+                layout.doubles(count)
+        self._struct = layout.struct()
         self._head = _HEAD
         self._mid = mid
 

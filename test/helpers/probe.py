@@ -200,7 +200,7 @@ def drive_smc_lifecycle(node) -> dict:
 
     out: dict = {"steps": []}
 
-    def step(transition: str | None, seconds: float = 0.8, **extra) -> None:
+    def step(transition: str | None, seconds: float = 0.5, **extra) -> None:
         before = len(seen["torques"])
         ok, label = lifecycle_call(node, "smc_node", transition)
         spin_until(node, 0.3)
@@ -213,7 +213,7 @@ def drive_smc_lifecycle(node) -> dict:
     step("configure")  # fails: the gains are checked at configure
     set_parameter(node, "smc_node", "controller.k", [10.0, 10.0])
     step("configure")
-    step("activate", 1.5)
+    step("activate", 1.0)
     step("deactivate")
     step("cleanup")
     step("unconfigured_shutdown", 0.3)
@@ -251,9 +251,9 @@ def drive_plant_lifecycle(node) -> dict:
         ok, label = lifecycle_call(node, "plant_node", transition)
         spin_until(node, 0.3)
         before = count["states"]
-        spin_until(node, 1.0)
+        spin_until(node, 0.5)
         out.append({"transition": transition, "success": ok, "state": label,
-                    "states_per_s": count["states"] - before})
+                    "states_per_s": 2 * (count["states"] - before)})
     return {"steps": out}
 
 

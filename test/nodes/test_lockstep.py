@@ -25,7 +25,9 @@ def lockstep_run(tmp_path, env, name):
     for topic, _, msg in read_decoded(out, ["/state", "/wheel_torques"]):
         values = list(msg.position) + list(msg.velocity) if topic == "/state" else list(
             msg.effort)
-        series.setdefault(topic, {})[stamp_ns(msg)] = values  # repeats of t = 0 collapse
+        # repeats of t = 0 collapse; a torque's first message per stamp is the answer (the
+        # one zero torque of the SMC's deactivation at exit carries the last stamp again)
+        series.setdefault(topic, {}).setdefault(stamp_ns(msg), values)
     return json.loads(proc.stdout), series
 
 

@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from nhsmc_ros.launcher import ProcessGroup, ros_environment, wait_until_ready
+from nhsmc_ros.launcher import ProcessGroup, ros_environment
 from nhsmc_ros.mcap_io.bag import Bag
 from nhsmc_ros.wire.cdr import decode_joint_states
 
@@ -27,7 +27,7 @@ def recorder_run(rate: float, seconds: float, tmp: Path, env: dict,
         rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                                  ["--ros-args", "-p", f"output:={out}", "-p",
                                   "topics:=['/bench']", "-p", "queue_depth:=10000"])
-        assert wait_until_ready(env, exists=["/recorder"]).ready, rec.log()
+        assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
         flood = subprocess.run([sys.executable, str(HERE / "flood.py"), str(count), str(rate),
                                 qos],
                                capture_output=True, text=True, timeout=seconds * 10 + 60,

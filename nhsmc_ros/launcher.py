@@ -67,6 +67,18 @@ class ProcessGroup:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(env)
         self.procs: dict[str, NodeProcess] = {}
+        self._readiness: ReadinessChecker | None = None
+
+    def wait_ready(self, states: Mapping[str, str] | None = None,
+                   subscribed: Mapping[str, Sequence[str]] | None = None,
+                   modes: Mapping[str, str] | None = None, exists: Sequence[str] = (),
+                   timeout: float = 30.0) -> Readiness:
+        """ReadinessChecker.wait with the group's own checker, stopped if one of the group's
+        nodes ends by itself."""
+        if self._readiness is None:
+            self._readiness = ReadinessChecker(self.env)
+        return self._readiness.wait(states, subscribed, modes, exists, timeout,
+                                    abort=lambda: bool(self.crashed()))
 
     def start_module(self, name: str, module: str, args: Sequence[str] = (),
                      cwd: str | Path | None = None) -> NodeProcess:
@@ -122,6 +134,8 @@ class ProcessGroup:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._readiness is not None:
+            self._readiness.close()
         alive = [n for n, p in self.procs.items() if p.popen.poll() is None]
         if alive:
             self.stop(alive, timeout=3.0)
@@ -170,39 +184,88 @@ class Readiness:
         return "; ".join(self.missing) or "ready"
 
 
+class ReadinessChecker:
+    """A readiness process (`python -m nhsmc_ros.readiness --serve`) on the ROS domain of
+    `env`: one participant answers every wait of a process group, its graph already warm."""
+
+    def __init__(self, env: Mapping[str, str]) -> None:
+        self.env = dict(env)
+        self._proc: subprocess.Popen | None = None
+
+    def _start(self) -> subprocess.Popen:
+        proc = subprocess.Popen([sys.executable, "-m", "nhsmc_ros.readiness", "--serve"],
+                                env=self.env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL, text=True, start_new_session=True,
+                                preexec_fn=_end_with_parent)
+        self._proc = proc
+        return proc
+
+    def wait(self, states: Mapping[str, str] | None = None,
+             subscribed: Mapping[str, Sequence[str]] | None = None,
+             modes: Mapping[str, str] | None = None, exists: Sequence[str] = (),
+             timeout: float = 30.0, abort: Callable[[], bool] | None = None) -> Readiness:
+        """Until each node of `states` is in its lifecycle state, each node of `subscribed`
+        has subscribed its topics, each node of `modes` says that mode on /diagnostics (after
+        this call began) and the nodes `exists` are in the graph; `abort()` True (a node
+        ended) stops the wait."""
+        import selectors
+
+        from .readiness import request
+
+        proc = self._proc if self._proc is not None and self._proc.poll() is None \
+            else self._start()
+        assert proc.stdin is not None and proc.stdout is not None
+        req = request(dict(states or {}), {k: list(v) for k, v in (subscribed or {}).items()},
+                      dict(modes or {}), list(exists), timeout)
+        try:
+            proc.stdin.write(json.dumps(req) + "\n")
+            proc.stdin.flush()
+        except OSError as exc:
+            self.close()
+            return Readiness(False, {}, [f"the readiness check failed: {exc}"])
+        deadline = time.monotonic() + timeout + 30.0
+        with selectors.DefaultSelector() as sel:
+            sel.register(proc.stdout, selectors.EVENT_READ)
+            while True:
+                if (abort is not None and abort()) or time.monotonic() > deadline:
+                    self.close()  # it may still be answering: a new one for the next wait
+                    return Readiness(False, {}, ["the readiness check was stopped"])
+                if not sel.select(0.05):
+                    continue
+                line = proc.stdout.readline()
+                if not line:
+                    self.close()
+                    return Readiness(False, {}, ["the readiness check ended"])
+                result = json.loads(line)
+                if "ready" in result:
+                    return Readiness(bool(result["ready"]), result["states"],
+                                     result["missing"])
+
+    def close(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        try:
+            if proc.stdin is not None:
+                proc.stdin.close()
+            proc.wait(timeout=5.0)
+        except (OSError, subprocess.TimeoutExpired):
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+        finally:
+            if proc.stdout is not None:
+                proc.stdout.close()
+
+
 def wait_until_ready(env: Mapping[str, str], states: Mapping[str, str] | None = None,
                      subscribed: Mapping[str, Sequence[str]] | None = None,
                      timeout: float = 30.0, abort: Callable[[], bool] | None = None,
                      modes: Mapping[str, str] | None = None,
                      exists: Sequence[str] = ()) -> Readiness:
-    """Wait (in a readiness process on the same ROS domain) until each node of `states` is in
-    its lifecycle state, each node of `subscribed` has subscribed its topics and each node of
-    `modes` says that mode on /diagnostics, and the nodes `exists` are in the graph;
-    `abort()` True (a node ended) stops the wait."""
-    argv = [sys.executable, "-m", "nhsmc_ros.readiness", "--timeout", str(timeout)]
-    for node, state in (states or {}).items():
-        argv += ["--state", f"{node}={state}"]
-    for node, topics in (subscribed or {}).items():
-        if topics:
-            argv += ["--subscribed", f"{node}={','.join(topics)}"]
-    for node, mode in (modes or {}).items():
-        argv += ["--mode", f"{node}={mode}"]
-    for node in exists:
-        argv += ["--exists", node]
-    proc = subprocess.Popen(argv, env=dict(env), stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
-    deadline = time.monotonic() + timeout + 30.0
-    while proc.poll() is None:
-        if (abort is not None and abort()) or time.monotonic() > deadline:
-            _signal_group(proc, signal.SIGKILL)
-            proc.wait()
-            return Readiness(False, {}, ["the readiness check was stopped"])
-        time.sleep(0.02)
+    """ReadinessChecker.wait in a readiness process of its own (see ProcessGroup.wait_ready
+    for the group's)."""
+    checker = ReadinessChecker(env)
     try:
-        result = json.loads((proc.stdout.read() if proc.stdout else "").strip().splitlines()[-1])
-    except (ValueError, IndexError) as exc:
-        return Readiness(False, {}, [f"the readiness check failed: {exc}"])
+        return checker.wait(states, subscribed, modes, exists, timeout, abort)
     finally:
-        if proc.stdout:
-            proc.stdout.close()
-    return Readiness(bool(result["ready"]), result["states"], result["missing"])
+        checker.close()

@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 from .launch_plan import NodePlan, launch_plan
-from .launcher import NodeProcess, ProcessGroup, Readiness, wait_until_ready
+from .launcher import NodeProcess, ProcessGroup, Readiness
 
 LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
                "/configuration", "/rosout"]
@@ -75,8 +75,7 @@ class Loop:
 
     def wait(self, states: Mapping[str, str], subscribed: Mapping[str, Sequence[str]]
              | None = None, modes: Mapping[str, str] | None = None) -> Readiness:
-        ready = wait_until_ready(self.group.env, states, subscribed, self.timeout,
-                                 abort=lambda: bool(self.group.crashed()), modes=modes)
+        ready = self.group.wait_ready(states, subscribed, modes, timeout=self.timeout)
         crashed = self.group.crashed()
         if crashed or not ready.ready:
             ended = ", ".join(f"{p.name} ended (exit {p.returncode})" for p in crashed)

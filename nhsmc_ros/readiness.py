@@ -1,11 +1,15 @@
 """Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
-a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph)
-and nodes say a mode in their /diagnostics status, then prints one JSON object and exits 0 (1
-when the timeout passes first; the JSON says what is missing). It runs as its own process so
-that a DDS participant never lives in the caller (the CLI, pytest), whose teardown could hang.
+a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph),
+nodes say a mode in their /diagnostics status and nodes are in the graph, then prints one JSON
+object and exits 0 (1 when the timeout passes first; the JSON says what is missing). With
+`--serve` it answers one such request per line of stdin (JSON) with one line of JSON, so that a
+process group keeps one participant whose view of the graph is already complete.
+
+It runs as its own process so that a DDS participant never lives in the caller (the CLI,
+pytest), whose teardown could hang.
 
     python -m nhsmc_ros.readiness --state /plant_node=active --state /smc_node=active \\
-        --subscribed /recorder=/state,/wheel_torques --timeout 30
+        --subscribed /recorder=/state,/wheel_torques --mode /smc_node=tracking --timeout 30
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ import sys
 import time
 from typing import Any
 
-LIFECYCLE_IDS = {"unconfigured": 1, "inactive": 2, "active": 3, "finalized": 4}
+RETRY_S = 1.0
+"""A get_state request unanswered this long is sent again (a restarted node's new server)."""
 
 
 def _split(node: str) -> tuple[str, str]:
@@ -26,85 +31,125 @@ def _split(node: str) -> tuple[str, str]:
     return ns or "/", name
 
 
-def wait(states: dict[str, str], subscribed: dict[str, list[str]], timeout: float,
-         modes: dict[str, str] | None = None, exists: list[str] | None = None
-         ) -> dict[str, Any]:
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from lifecycle_msgs.srv import GetState
+class Checker:
+    """One participant that answers readiness requests."""
 
-    from .core.diagnostic_keys import MODE
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
 
-    rclpy.init(args=[], domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
-    node = rclpy.create_node(f"nhsmc_readiness_{os.getpid()}")
-    clients = {n: node.create_client(GetState, f"{n}/get_state") for n in states}
-    pending: dict[str, Any] = {}
-    seen: dict[str, str] = {}
-    missing_subs = {n: set(t) for n, t in subscribed.items()}
-    absent = set(exists or [])
-    modes = dict(modes or {})
-    said: dict[str, str] = {}
+        rclpy.init(args=[], domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+        self.node = rclpy.create_node(f"nhsmc_readiness_{os.getpid()}")
+        self._clients: dict[str, Any] = {}
+        self._said: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_status, 100)
 
-    def on_status(msg: Any) -> None:
+    def _on_status(self, msg: Any) -> None:
+        from .core.diagnostic_keys import MODE
+
         for status in msg.status:
-            if status.hardware_id in modes:
-                values = {kv.key: kv.value for kv in status.values}
-                if MODE in values:
-                    said[status.hardware_id] = values[MODE]
+            for kv in status.values:
+                if kv.key == MODE:
+                    self._said[status.hardware_id] = kv.value
 
-    if modes:  # the nodes say a mode change on /diagnostics at once
-        node.create_subscription(DiagnosticArray, "/diagnostics", on_status, 50)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        for name, client in clients.items():
-            if seen.get(name) == states[name]:
-                continue
-            future = pending.get(name)
-            if future is None and client.service_is_ready():
-                pending[name] = client.call_async(GetState.Request())
-            elif future is not None and future.done():
-                pending.pop(name)
-                result = future.result()
-                if result is not None:
-                    seen[name] = result.current_state.label
-        for sub_node, topics in missing_subs.items():
-            ns, name = _split(sub_node)
-            for topic in list(topics):
-                if any(i.node_name == name and i.node_namespace == ns
-                       for i in node.get_subscriptions_info_by_topic(topic)):
-                    topics.discard(topic)
-        if absent:
-            absent -= {f"{ns.rstrip('/')}/{name}" for name, ns in
-                       node.get_node_names_and_namespaces()}
-        done = not absent and all(seen.get(n) == s for n, s in states.items()) and not any(
-            missing_subs.values()) and all(said.get(n) == m for n, m in modes.items())
-        if done:
-            break
-        rclpy.spin_once(node, timeout_sec=0.05)
-    _leave(node)
-    missing = [f"{n} is {seen.get(n, 'not answering get_state')}, not {s}"
-               for n, s in states.items() if seen.get(n) != s]
-    missing += [f"{n} is not in the ROS graph" for n in sorted(absent)]
-    missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
-                for t in sorted(ts)]
-    missing += [f"{n} says mode {said.get(n, '(nothing)')}, not {m}" for n, m in modes.items()
-                if said.get(n) != m]
-    return {"ready": not missing, "states": seen, "modes": said, "missing": missing}
+    def _spin(self, timeout: float) -> None:
+        import rclpy
+
+        rclpy.spin_once(self.node, timeout_sec=timeout)
+
+    def _client(self, name: str) -> Any:
+        from lifecycle_msgs.srv import GetState
+
+        if name not in self._clients:
+            self._clients[name] = self.node.create_client(GetState, f"{name}/get_state")
+        return self._clients[name]
+
+    def wait(self, states: dict[str, str], subscribed: dict[str, list[str]], timeout: float,
+             modes: dict[str, str] | None = None, exists: list[str] | None = None
+             ) -> dict[str, Any]:
+        from lifecycle_msgs.srv import GetState
+
+        modes = dict(modes or {})
+        for _ in range(1000):  # what came before this request is not an answer to it
+            before = len(self._said)
+            self._spin(0.0)
+            if len(self._said) == before:
+                break
+        for name in modes:
+            self._said.pop(name, None)
+        pending: dict[str, tuple[Any, float]] = {}
+        seen: dict[str, str] = {}
+        missing_subs = {n: set(t) for n, t in subscribed.items()}
+        absent = set(exists or [])
+        deadline = time.monotonic() + timeout
+        while True:
+            now = time.monotonic()
+            for name, state in states.items():
+                if seen.get(name) == state:
+                    continue
+                client = self._client(name)
+                future, sent = pending.get(name, (None, 0.0))
+                if future is not None and future.done():
+                    pending.pop(name)
+                    result = future.result()
+                    if result is not None:
+                        seen[name] = result.current_state.label
+                    future = None
+                if (future is None or now - sent > RETRY_S) and client.service_is_ready():
+                    pending[name] = (client.call_async(GetState.Request()), now)
+            for sub_node, topics in missing_subs.items():
+                ns, name = _split(sub_node)
+                for topic in list(topics):
+                    if any(i.node_name == name and i.node_namespace == ns
+                           for i in self.node.get_subscriptions_info_by_topic(topic)):
+                        topics.discard(topic)
+            if absent:
+                absent -= {f"{ns.rstrip('/')}/{name}" for name, ns in
+                           self.node.get_node_names_and_namespaces()}
+            done = (not absent and all(seen.get(n) == s for n, s in states.items())
+                    and not any(missing_subs.values())
+                    and all(self._said.get(n) == m for n, m in modes.items()))
+            if done or time.monotonic() >= deadline:
+                break
+            self._spin(0.02)
+        missing = [f"{n} is not in the ROS graph" for n in sorted(absent)]
+        missing += [f"{n} is {seen.get(n, 'not answering get_state')}, not {s}"
+                    for n, s in states.items() if seen.get(n) != s]
+        missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
+                    for t in sorted(ts)]
+        missing += [f"{n} says mode {self._said.get(n, '(nothing)')}, not {m}"
+                    for n, m in modes.items() if self._said.get(n) != m]
+        return {"ready": not missing, "states": seen,
+                "modes": {n: self._said.get(n) for n in modes}, "missing": missing}
+
+    def close(self) -> None:
+        """A clean DDS teardown (a participant that vanishes without one makes the nodes'
+        service replies to the next readiness check seconds late), bounded: Fast DDS can hang
+        in it."""
+        import threading
+
+        import rclpy
+
+        timer = threading.Timer(3.0, os._exit, (3,))
+        timer.daemon = True
+        timer.start()
+        self.node.destroy_node()
+        rclpy.shutdown()
+        timer.cancel()
 
 
-def _leave(node: Any) -> None:
-    """A clean DDS teardown (a participant that vanishes without one makes the nodes' service
-    replies to the next readiness check seconds late), bounded: Fast DDS can hang in it."""
-    import threading
+def request(states: dict[str, str] | None = None, subscribed: dict[str, list[str]] | None = None,
+            modes: dict[str, str] | None = None, exists: list[str] | None = None,
+            timeout: float = 30.0) -> dict[str, Any]:
+    """One request in the form `--serve` reads."""
+    return {"states": states or {}, "subscribed": subscribed or {}, "modes": modes or {},
+            "exists": list(exists or []), "timeout": timeout}
 
-    import rclpy
 
-    timer = threading.Timer(3.0, os._exit, (3,))
-    timer.daemon = True
-    timer.start()
-    node.destroy_node()
-    rclpy.shutdown()
-    timer.cancel()
+def _answer(checker: Checker, req: dict[str, Any]) -> dict[str, Any]:
+    return checker.wait(dict(req.get("states", {})), dict(req.get("subscribed", {})),
+                        float(req.get("timeout", 30.0)), dict(req.get("modes", {})),
+                        list(req.get("exists", [])))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,13 +161,25 @@ def main(argv: list[str] | None = None) -> int:
                         "tracking)")
     parser.add_argument("--exists", action="append", default=[], metavar="NODE")
     parser.add_argument("--timeout", type=float, default=30.0)
+    parser.add_argument("--serve", action="store_true",
+                        help="answer one JSON request per line of stdin until it closes")
     args = parser.parse_args(argv)
-    states = dict(item.split("=", 1) for item in args.state)
-    subscribed = {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)}
-    modes = dict(item.split("=", 1) for item in args.mode)
-    result = wait(states, subscribed, args.timeout, modes, args.exists)
-    print(json.dumps(result), flush=True)
-    return 0 if result["ready"] else 1
+    checker = Checker()
+    try:
+        if args.serve:
+            print(json.dumps({"serving": True}), flush=True)
+            for line in sys.stdin:
+                if line.strip():
+                    print(json.dumps(_answer(checker, json.loads(line))), flush=True)
+            return 0
+        result = _answer(checker, request(
+            dict(item.split("=", 1) for item in args.state),
+            {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)},
+            dict(item.split("=", 1) for item in args.mode), args.exists, args.timeout))
+        print(json.dumps(result), flush=True)
+        return 0 if result["ready"] else 1
+    finally:
+        checker.close()
 
 
 if __name__ == "__main__":

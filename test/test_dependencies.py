@@ -16,8 +16,6 @@ import pytest
 
 from conftest import HELPERS
 
-from nhsmc_ros.launcher import wait_until_ready
-
 REPO = Path(__file__).resolve().parent.parent
 ROS_PREFIX = "ros-"  # the PyPI wheels: ros-<package> (ros-jazzy-rclpy is the meta-package)
 
@@ -165,7 +163,7 @@ def test_node_starts_with_only_declared_dependencies(group, tmp_path, node):
                               json.dumps(allowed), json.dumps(forbidden),
                               f"nhsmc_ros.nodes.{node}", "--ros-args", *args])
     managed = node in ("plant_node", "smc_node", "reference_node")
-    ready = wait_until_ready(group.env, {f"/{node}": "active"} if managed else None,
+    ready = group.wait_ready({f"/{node}": "active"} if managed else None,
                              exists=[] if managed else [f"/{node}"])
     assert ready.ready, ready.describe() + proc.log()
     time.sleep(1.0)

@@ -14,9 +14,8 @@ import pytest
 INNER = '''
 import os, time
 def test_runs_a_node(group):
-    from nhsmc_ros.launcher import wait_until_ready
     p = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node")
-    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready
+    assert group.wait_ready({"/smc_node": "active"}).ready
     open(os.environ["PIDFILE"], "w").write(str(p.popen.pid))
     time.sleep(120)
 '''

@@ -79,10 +79,6 @@ def clock_ns(node: Node) -> Callable[[], int]:
     return lambda: handle.get_now().nanoseconds
 
 
-def stamp_to_ns(stamp: TimeMsg) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 def ns_to_stamp(ns: int) -> TimeMsg:
     msg = TimeMsg()
     msg.sec, msg.nanosec = divmod(int(ns), 1_000_000_000)
@@ -240,13 +236,6 @@ class CallbackGuard:
               ) -> Any:
         """node.create_timer with the callback guarded."""
         return self.node.create_timer(period_s, self(callback), clock=clock)
-
-
-def all_finite(values: Iterable[float]) -> bool:
-    try:
-        return all(map(math.isfinite, values))
-    except TypeError:
-        return False
 
 
 def diagnostic_array(node: Node, level: int, message: str, values: Mapping[str, Any]

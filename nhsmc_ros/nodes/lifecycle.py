@@ -15,7 +15,8 @@ from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
 
-from ..core.config import ParamSpec
+from ..core.config import SYSTEM_TYPE, ParamSpec, check_value
+from ..core.node_params import node_specs
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
 from .common import CallbackGuard, descriptor, read_value, reliable_qos
@@ -49,6 +50,17 @@ class ManagedNode(LifecycleNode):
             self.get_fully_qualified_name(), self.role, values)))
 
     # -- parameters -------------------------------------------------------------------------
+    def declare_parameters_of(self, node: str) -> None:
+        """`system.type` first (it chooses the system's parameters and their defaults), then
+        every other parameter of `node` (core.node_params.node_specs) into `self.specs`;
+        `autostart` is read at once."""
+        kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
+                                      descriptor(SYSTEM_TYPE)).value
+        self.kind = check_value(SYSTEM_TYPE, kind)
+        self.specs = node_specs(node, self.kind)
+        self.declare(s for s in self.specs.values() if s.name != SYSTEM_TYPE.name)
+        self.autostart = bool(self.get_parameter("autostart").value)
+
     def declare(self, specs: Iterable[ParamSpec]) -> None:
         """Declare every spec (values are read and checked by `read`, at configure)."""
         for spec in specs:

@@ -21,16 +21,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ..core import diagnostic_keys as keys
-from ..core.config import (SYSTEM_TYPE, build_disturbance, build_system, check_value,
-                           initial_state)
+from ..core.config import build_disturbance, build_system, initial_state
 from ..core.metrics import LoopHealth
-from ..core.node_params import node_specs
 from ..core.plant import Plant
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
-                     accept, clock_ns, descriptor, diagnostic_array, guarded, ns_to_stamp,
+                     accept, clock_ns, diagnostic_array, guarded, ns_to_stamp,
                      overridable, publisher_count, reject, run_node, sim_clock_missing,
                      steady_clock)
 from .lifecycle import ManagedNode
@@ -43,12 +41,7 @@ class PlantNode(ManagedNode):
 
     def __init__(self) -> None:
         super().__init__(NODE)
-        kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
-                                      descriptor(SYSTEM_TYPE)).value
-        self.kind = check_value(SYSTEM_TYPE, kind)
-        self._specs = node_specs(NODE, self.kind)
-        self.declare(s for s in self._specs.values() if s.name != SYSTEM_TYPE.name)
-        self.autostart = bool(self.get_parameter("autostart").value)
+        self.declare_parameters_of(NODE)
         self.add_on_set_parameters_callback(self.guard(
             self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self._now = clock_ns(self)
@@ -60,7 +53,7 @@ class PlantNode(ManagedNode):
         WaitReport(self, self._waiting_for)
 
     def _on_set_parameters(self, params: list[Parameter]):
-        names = set(self._specs)
+        names = set(self.specs)
         if self.state_label != "unconfigured" and any(p.name in names for p in params):
             return reject("plant parameters are read at configure: cleanup, set them, then "
                           "configure again (or restart the node)")
@@ -68,14 +61,14 @@ class PlantNode(ManagedNode):
 
     # -- lifecycle --------------------------------------------------------------------------
     def configure(self) -> None:
-        values = self.read(self._specs)
+        values = self.read(self.specs)
         sysm = build_system(values)
         plant = Plant(sysm, build_disturbance(values, sysm.n), values["plant.method"],
                       values["plant.substeps"])
         q0, qd0 = initial_state(values, sysm)
         plant.reset(q0, qd0)
         self.values, self.system, self.plant = values, sysm, plant
-        self.publish_configuration({**values, SYSTEM_TYPE.name: self.kind})
+        self.publish_configuration(values)
         self._coords = list(sysm.coordinate_names)
         dt_ns = int(round(1e9 / values["rate"]))
         self._dt_ns, self._dt = dt_ns, dt_ns * 1e-9

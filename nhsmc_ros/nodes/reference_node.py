@@ -14,12 +14,11 @@ from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core import diagnostic_keys as keys
-from ..core.config import SYSTEM_TYPE, build_reference, build_system, check_value, resolve
+from ..core.config import build_reference, build_system, resolve
 from ..core.errors import ConfigError
-from ..core.node_params import node_specs
 from ..wire.cdr import JointTrajectoryEncoder
-from .common import (REFERENCE_QOS, WaitReport, accept, descriptor, parameter_updates, reject,
-                     run_node, steady_clock)
+from .common import (REFERENCE_QOS, WaitReport, accept, parameter_updates, reject, run_node,
+                     steady_clock)
 from .lifecycle import ManagedNode
 
 NODE = "reference_node"
@@ -30,13 +29,7 @@ class ReferenceNode(ManagedNode):
 
     def __init__(self) -> None:
         super().__init__(NODE)
-        kind = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
-                                      descriptor(SYSTEM_TYPE)).value
-        self.kind = check_value(SYSTEM_TYPE, kind)
-        self._specs = {name: spec for name, spec in node_specs(NODE, self.kind).items()
-                       if name != SYSTEM_TYPE.name}
-        self.declare(self._specs.values())
-        self.autostart = bool(self.get_parameter("autostart").value)
+        self.declare_parameters_of(NODE)
         self.add_on_set_parameters_callback(self.guard(
             self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self.values: dict[str, Any] = {}
@@ -46,11 +39,10 @@ class ReferenceNode(ManagedNode):
         WaitReport(self, self._waiting_for)
 
     def configure(self) -> None:
-        self.values = {**resolve({}, self.kind), **self.read(self._specs)}
+        self.values = {**resolve({}, self.kind), **self.read(self.specs)}
         self.system = build_system(self.values)
         self.reference = build_reference(self.values, self.system)
-        self.publish_configuration({k: v for k, v in self.values.items()
-                                    if k in self._specs or k == SYSTEM_TYPE.name})
+        self.publish_configuration({k: v for k, v in self.values.items() if k in self.specs})
         self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
                                                    REFERENCE_QOS)
         self._t0_ns: int | None = None
@@ -96,7 +88,7 @@ class ReferenceNode(ManagedNode):
 
     def _on_set_parameters(self, params: list[Parameter]):
         try:
-            changes = parameter_updates(params, self._specs)
+            changes = parameter_updates(params, self.specs)
             if self.reference is None:
                 return accept()  # applied at configure
             if "rate" in changes:

@@ -18,15 +18,14 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core import diagnostic_keys as keys
-from ..core.config import SYSTEM_TYPE, build_controller_gains, build_system, check_value
+from ..core.config import build_controller_gains, build_system
 from ..core.controller import SlidingModeController
 from ..core.errors import ConfigError
-from ..core.node_params import node_specs
 from ..core.session import Answer, Kind, Mode, SessionPolicy, TrackingSession
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader, WindowReader
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
-                     DropCounter, WaitReport, accept, clock_ns, descriptor, diagnostic_array,
+                     DropCounter, WaitReport, accept, clock_ns, diagnostic_array,
                      guarded,
                      overridable, parameter_updates, publisher_count, reject, run_node,
                      sim_clock_missing)
@@ -60,12 +59,7 @@ class SmcNode(ManagedNode):
 
     def __init__(self) -> None:
         super().__init__(NODE)
-        kind_value = self.declare_parameter(SYSTEM_TYPE.name, SYSTEM_TYPE.default,
-                                            descriptor(SYSTEM_TYPE)).value
-        self.kind = check_value(SYSTEM_TYPE, kind_value)
-        self._specs = node_specs(NODE, self.kind)
-        self.declare(s for s in self._specs.values() if s.name != SYSTEM_TYPE.name)
-        self.autostart = bool(self.get_parameter("autostart").value)
+        self.declare_parameters_of(NODE)
         self._now = clock_ns(self)
         self.session: TrackingSession | None = None
         self._values: dict[str, Any] = {}
@@ -80,11 +74,11 @@ class SmcNode(ManagedNode):
 
     # -- lifecycle --------------------------------------------------------------------------
     def configure(self) -> None:
-        values = self.read(self._specs)
+        values = self.read(self.specs)
         controller = build_controller(values)
         self._values = values
         sysm = controller.system
-        self.publish_configuration({**values, SYSTEM_TYPE.name: self.kind})
+        self.publish_configuration(values)
         self.session = TrackingSession(controller, SessionPolicy.from_values(values),
                                        self._on_mode)
         self._coords = tuple(sysm.coordinate_names)
@@ -160,7 +154,7 @@ class SmcNode(ManagedNode):
     # -- parameters -------------------------------------------------------------------------
     def _on_set_parameters(self, params: list[Parameter]):
         try:
-            changes = parameter_updates(params, self._specs)
+            changes = parameter_updates(params, self.specs)
             if self.session is None or not changes:  # applied at configure
                 return accept()
             candidate = {**self._values, **changes}
@@ -173,7 +167,7 @@ class SmcNode(ManagedNode):
         self.session.controller, self.session.policy = controller, policy
         if "effort_topic" in changes:
             self._make_effort_publisher(changes["effort_topic"])
-        self.publish_configuration({**candidate, SYSTEM_TYPE.name: self.kind})
+        self.publish_configuration(candidate)
         self.get_logger().info(f"parameters updated: {sorted(changes)}")
         return accept()
 

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhsmc_ros.launcher import wait_until_ready
 import yaml
 from mcap.reader import make_reader
 
@@ -160,7 +159,7 @@ def test_killed_recorder_file_is_salvaged(tmp_path, group):
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, "-p", f"output:={out}", "-p", "topics:=['/state']"])
     group.start_module("plant_node", "nhsmc_ros.nodes.plant_node", ros)
-    ready = wait_until_ready(group.env, {"/plant_node": "active"}, {"/recorder": ["/state"]})
+    ready = group.wait_ready({"/plant_node": "active"}, {"/recorder": ["/state"]})
     assert ready.ready, ready.describe()
     time.sleep(2.0)
     t_kill = time.time_ns()
@@ -225,7 +224,7 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, "-p", f"output:={out}", "-p", "topics:=['/wheel_torques']"])
     group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
-    ready = wait_until_ready(group.env, {"/smc_node": "active"},
+    ready = group.wait_ready({"/smc_node": "active"},
                              {"/recorder": ["/wheel_torques"]})
     assert ready.ready, ready.describe()
     player = group.start(
@@ -254,7 +253,7 @@ def test_recorder_names_its_file_by_time_and_never_overwrites(tmp_path, group):
     work.mkdir()
     ros = ["--ros-args", "-p", "topics:=['/state']"]
     rec = group.start_module("rec1", "nhsmc_ros.nodes.recorder", ros, cwd=work)
-    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
+    assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
     assert group.stop(["rec1"], timeout=10)["rec1"] == 0
     made = list(work.glob("nhsmc_*.mcap"))
     assert len(made) == 1 and re.fullmatch(r"nhsmc_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d\.mcap",
@@ -270,7 +269,7 @@ def test_recorder_names_its_file_by_time_and_never_overwrites(tmp_path, group):
     assert existing.read_bytes() == b"an earlier recording"
     rec = group.start_module("rec3", "nhsmc_ros.nodes.recorder",
                              [*ros, "-p", "output:=keep.mcap", "-p", "overwrite:=true"], cwd=work)
-    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
+    assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
     assert group.stop(["rec3"], timeout=10)["rec3"] == 0
     assert existing.read_bytes().startswith(b"\x89MCAP0\r\n")
 

@@ -12,8 +12,6 @@ from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import start_loop, stop_loop
 
-from nhsmc_ros.launcher import wait_until_ready
-
 README = Path(__file__).resolve().parents[2] / "README.md"
 
 
@@ -62,7 +60,7 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     out = tmp_path / "custom.mcap"
     start_loop(group, out, reference=False)
     pub = group.start("my_reference", [sys.executable, str(script)])
-    ready = wait_until_ready(group.env, modes={"/smc_node": "tracking"}, timeout=60)
+    ready = group.wait_ready(modes={"/smc_node": "tracking"}, timeout=60)
     assert ready.ready, ready.describe() + pub.log()
     time.sleep(3.0)
     assert pub.returncode is None, pub.log()

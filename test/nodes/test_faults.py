@@ -15,8 +15,6 @@ from conftest import next_domain_id, probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_loop, start_reference, stop_loop
 
-from nhsmc_ros.launcher import wait_until_ready
-
 NAMES = {
     "state": [["x", "y", "theta"], ["theta", "y", "x"], ["x", "y"], [], ["x", "x", "theta"],
               ["a", "b", "c"], ["x", "y", "theta", "extra"]],
@@ -100,7 +98,7 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
         time.sleep(0.7)
         proc = group.start_module(name + "_again", f"nhsmc_ros.nodes.{name}",
                                   [*ros, "-r", f"__node:={name}"])
-        assert wait_until_ready(group.env, {f"/{name}": "active"}).ready, proc.log()
+        assert group.wait_ready({f"/{name}": "active"}).ready, proc.log()
         time.sleep(2.5)
     group.kill("reference_node")
     time.sleep(0.7)
@@ -127,10 +125,10 @@ def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
     answers it with the same torque; the same stamp with other values is refused."""
     ros = ["--ros-args", "--params-file", paper_params()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
-    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, smc.log()
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
-    ready = wait_until_ready(group.env, {"/reference_node": "active"},
+    ready = group.wait_ready({"/reference_node": "active"},
                              {"/smc_node": ["/reference"]})
     assert ready.ready, ready.describe() + ref.log()
     probe = subprocess.run(probe_cmd("resend"), capture_output=True, text=True, timeout=60,

@@ -9,7 +9,6 @@ from rosbag_tools import read_decoded, stamp_ns
 from test_loop import paper_params
 
 from nhsmc_ros.launch_plan import launch_plan
-from nhsmc_ros.launcher import wait_until_ready
 from nhsmc_ros.resources import package_file
 
 def start_plan(group, plans, name_prefix="", extra=None, tracking=True):
@@ -21,8 +20,8 @@ def start_plan(group, plans, name_prefix="", extra=None, tracking=True):
         procs.append(group.start_module(name, f"nhsmc_ros.nodes.{p.executable}",
                                         p.ros_args((extra or {}).get(p.executable))))
     fqn = {p.executable: f"{p.namespace}/{p.executable}" for p in plans}
-    ready = wait_until_ready(
-        group.env, {n: "active" for e, n in fqn.items() if e != "recorder"},
+    ready = group.wait_ready(
+        {n: "active" for e, n in fqn.items() if e != "recorder"},
         modes={fqn["smc_node"]: "tracking"} if tracking else None,
         exists=[n for e, n in fqn.items() if e == "recorder"])
     assert ready.ready, ready.describe() + "".join(p.log() for p in procs)
@@ -91,7 +90,7 @@ def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_p
                             for t in ("wheel_torques", "smc_state")) + "]"
     rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                              ["--ros-args", "-p", f"output:={out}", "-p", f"topics:={topics}"])
-    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
+    assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
     start_plan(group, robot1, "robot1_")
     start_plan(group, robot2, "robot2_")
     time.sleep(4.0)
@@ -133,7 +132,7 @@ def test_ctrl_c_twice_as_under_ros2_launch_is_a_clean_exit(group):
 
     for k, gap in enumerate((0.0, 0.005, 0.01, 0.02, 0.04, 0.08)):
         proc = group.start_module(f"smc{k}", "nhsmc_ros.nodes.smc_node")
-        assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, proc.log()
+        assert group.wait_ready({"/smc_node": "active"}).ready, proc.log()
         time.sleep(0.5)
         os.kill(proc.popen.pid, signal.SIGINT)
         time.sleep(gap)

@@ -12,8 +12,6 @@ from rosbag_tools import read_decoded
 from test_loop import paper_params
 
 from nhsmc_ros.core.config import SCENARIO_NAMES, resolve
-from nhsmc_ros.launcher import wait_until_ready
-
 
 def probe(group, *args, timeout=120):
     proc = subprocess.run(probe_cmd(*args), capture_output=True, text=True, timeout=timeout,
@@ -94,7 +92,7 @@ def test_the_recorder_records_a_topic_of_unusual_qos(group, tmp_path):
     out = tmp_path / "odd.mcap"
     rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder", [
         "--ros-args", "-p", f"output:={out}", "-p", "topics:=['/odd_qos']"])
-    assert wait_until_ready(group.env, exists=["/recorder"]).ready, rec.log()
+    assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
     sent = probe(group, "odd_qos", "1.5")
     assert sent["matched"] == 1
     assert rec.returncode is None, rec.log()

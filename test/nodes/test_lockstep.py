@@ -91,12 +91,10 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, *sim, "-p", "topics:=['/state']", "-p",
                         f"output:={group.log_dir / 'x.mcap'}"])
-    from nhsmc_ros.launcher import wait_until_ready
-
-    assert wait_until_ready(group.env, {"/plant_node": "active", "/smc_node": "active"}).ready
+    assert group.wait_ready({"/plant_node": "active", "/smc_node": "active"}).ready
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, *sim, "-p", "wait_for_subscribers:=1"])
-    ready = wait_until_ready(group.env, {"/reference_node": "active"},
+    ready = group.wait_ready({"/reference_node": "active"},
                              modes={"/smc_node": "tracking"})
     assert ready.ready, ready.describe() + plant.log()
     group.kill("smc_node")
@@ -115,8 +113,6 @@ def test_a_lost_sample_is_sent_again_not_replaced_by_zero_torque(group):
     from rosbag_tools import read_decoded
     from test_loop import paper_params
 
-    from nhsmc_ros.launcher import wait_until_ready
-
     ros = ["--ros-args", "--params-file", paper_params()]
     out = group.log_dir / "diag.mcap"
     rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
@@ -124,7 +120,7 @@ def test_a_lost_sample_is_sent_again_not_replaced_by_zero_torque(group):
     plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
                                [*ros, "-p", "lockstep:=true", "-p", "lockstep_retry:=0.01",
                                 "-p", "stop_after:=0.5"])
-    ready = wait_until_ready(group.env, {"/plant_node": "active"},
+    ready = group.wait_ready({"/plant_node": "active"},
                              {"/recorder": ["/diagnostics"]})
     assert ready.ready, ready.describe() + plant.log() + rec.log()
     probe = subprocess.run(probe_cmd("lossy_controller", "25", "500"), capture_output=True,

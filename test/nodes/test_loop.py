@@ -10,7 +10,6 @@ import time
 
 
 from conftest import probe_cmd
-from nhsmc_ros.launcher import wait_until_ready
 from rosbag_tools import read_decoded, stamp_ns
 
 def paper_params():
@@ -42,7 +41,7 @@ def start_reference(group, name="reference_node"):
     ref = group.start_module(name, "nhsmc_ros.nodes.reference_node", [
         "--ros-args", "--params-file", paper_params(), "-r", "__node:=reference_node", "-p",
         "wait_for_subscribers:=2"])
-    ready = wait_until_ready(group.env, {"/reference_node": "active"},
+    ready = group.wait_ready({"/reference_node": "active"},
                              modes={"/smc_node": "tracking"})
     assert ready.ready, ready.describe() + ref.log()
     return ref
@@ -159,7 +158,7 @@ def test_malformed_messages_are_dropped_and_counted(group, tmp_path, ros_env):
 def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
     ros = ["--ros-args", "--params-file", paper_params()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
-    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, smc.log()
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
 
     def set_param(name, value):
         proc = subprocess.run(probe_cmd("set", "smc_node", name, json.dumps(value)),

@@ -8,8 +8,6 @@ import time
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_reference
 
-from nhsmc_ros.launcher import wait_until_ready
-
 
 def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
     """The SMC's stale-state watchdog fires constantly here (0.5 ms timeout) while it waits
@@ -23,7 +21,7 @@ def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
         plant = group.start_module(f"plant{start}", "nhsmc_ros.nodes.plant_node", ros)
         smc = group.start_module(f"smc{start}", "nhsmc_ros.nodes.smc_node", [
             *ros, "-p", "state_timeout:=0.0005", "-p", "watchdog_period:=0.001"])
-        ready = wait_until_ready(group.env, {"/plant_node": "active", "/smc_node": "active"},
+        ready = group.wait_ready({"/plant_node": "active", "/smc_node": "active"},
                                  {"/recorder": ["/state", "/wheel_torques"]})
         assert ready.ready, ready.describe() + rec.log() + plant.log() + smc.log()
         assert smc.wait_for_log("waiting", 20.0), smc.log()  # says what it waits for
@@ -50,7 +48,7 @@ def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path
     smc = group.start_module("smc", "nhsmc_ros.nodes.smc_node", [
         "--ros-args", "--params-file", paper_params(), "--params-file", str(typo),
         "-p", "state_timout:=0.1", "-p", "state_timeout:=0.1"])
-    assert wait_until_ready(group.env, {"/smc_node": "active"}).ready, smc.log()
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     assert smc.wait_for_log("'controller.kk' is not a parameter of smc_node", 10.0), smc.log()
     assert smc.wait_for_log("'state_timout' is not a parameter of smc_node", 10.0), smc.log()
     assert "'state_timeout' is not" not in smc.log()

@@ -117,7 +117,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     with ProcessGroup(log_dir, env) as group:
         loop = Loop(group, str(params), lockstep=args.lockstep, output=str(out), extra=extra)
         try:
-            loop.start()
+            loop.start(tracking=not args.lockstep)  # lockstep: the plant holds until then
         except LoopError as exc:
             group.stop()
             return _demo_failure(group, f"the loop did not start: {exc}")

@@ -74,11 +74,12 @@ class ProcessGroup:
                    modes: Mapping[str, str] | None = None, exists: Sequence[str] = (),
                    timeout: float = 30.0) -> Readiness:
         """ReadinessChecker.wait with the group's own checker, stopped if one of the group's
-        nodes ends by itself."""
+        nodes ends by itself meanwhile."""
         if self._readiness is None:
             self._readiness = ReadinessChecker(self.env)
-        return self._readiness.wait(states, subscribed, modes, exists, timeout,
-                                    abort=lambda: bool(self.crashed()))
+        ended = {p.name for p in self.crashed()}  # ended earlier: not this wait's concern
+        return self._readiness.wait(states, subscribed, modes, exists, timeout, abort=lambda: any(
+            p.name not in ended for p in self.crashed()))
 
     def start_module(self, name: str, module: str, args: Sequence[str] = (),
                      cwd: str | Path | None = None) -> NodeProcess:

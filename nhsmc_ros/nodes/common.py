@@ -388,9 +388,6 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
-        if isinstance(node, ManagedNode) and node.state_label in ("unconfigured", "inactive",
-                                                                  "active"):
-            node.trigger_shutdown()  # an active node's deactivate: one zero torque
     except rclpy.executors.ExternalShutdownException:
         pass
     except Exception:
@@ -398,8 +395,14 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         raise
     finally:
         _exit_if_teardown_hangs(TEARDOWN_LIMIT_S, code)
-        if executor is not None:
+        if executor is not None:  # first: entities are destroyed below, none while it runs
             executor.shutdown(timeout_sec=1.0)
+        if isinstance(node, ManagedNode) and node.state_label in ("unconfigured", "inactive",
+                                                                  "active"):
+            try:
+                node.trigger_shutdown()  # an active node's deactivate: one zero torque
+            except Exception:  # noqa: BLE001 - the shutdown goes on (rclpy's own errors)
+                pass
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

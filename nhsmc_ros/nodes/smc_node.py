@@ -28,7 +28,7 @@ from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_Q
                      DropCounter, WaitReport, accept, clock_ns, diagnostic_array,
                      guarded,
                      overridable, parameter_updates, publisher_count, reject, run_node,
-                     sim_clock_missing)
+                     sim_clock_missing, steady_clock)
 from .lifecycle import ManagedNode
 
 NODE = "smc_node"
@@ -107,7 +107,8 @@ class SmcNode(ManagedNode):
         self._entities = [self._state_sub, self._reference_sub,
                           self.guard.timer(values["watchdog_period"], self._check_stale),
                           self.guard.timer(values["diagnostics_period"],
-                                           self._publish_diagnostics)]
+                                           self._publish_diagnostics, steady_clock())]
+        # diagnostics on steady time: a stalled simulation clock is when they are needed most
         self.get_logger().info(
             f"SMC for {self.kind}: outputs {list(self._outputs)}, actuators {self._actuators}, "
             f"switching {controller.gains.switching}, eta {controller.gains.eta_mode}")

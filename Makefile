@@ -1,6 +1,8 @@
 # Two commands do all set-up on a fresh machine (Debian/Ubuntu, Python >= 3.10, no ROS):
 #   make demo   - the whole closed loop over loopback DDS, recorded to demo.mcap, metrics printed
 #   make test   - the test suite
+# compileall: the package's own byte code once, for environments with PYTHONDONTWRITEBYTECODE
+# (every node process would compile it again at start-up)
 VENV ?= .venv
 PYTHON ?= python3
 PY := $(VENV)/bin/python
@@ -20,12 +22,14 @@ $(VENV)/.installed: setup.py setup.cfg package.xml
 	@touch $@
 
 demo: $(VENV)/.installed
+	$(PY) -m compileall -q nhsmc_ros
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-42} $(VENV)/bin/nhsmc demo --duration 10 --out demo.mcap --overwrite
 
 simulate: $(VENV)/.installed
 	$(VENV)/bin/nhsmc simulate --plot figures.png
 
 test: $(VENV)/.installed
+	$(PY) -m compileall -q nhsmc_ros test/helpers
 	$(PY) -m pytest -q -p no:cacheprovider test
 
 bench: $(VENV)/.installed

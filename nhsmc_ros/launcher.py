@@ -229,7 +229,7 @@ class ReadinessChecker:
             sel.register(proc.stdout, selectors.EVENT_READ)
             while True:
                 if (abort is not None and abort()) or time.monotonic() > deadline:
-                    self.close()  # it may still be answering: a new one for the next wait
+                    self.close(busy=True)  # a new one for the next wait
                     return Readiness(False, {}, ["the readiness check was stopped"])
                 if not sel.select(0.05):
                     continue
@@ -242,11 +242,15 @@ class ReadinessChecker:
                     return Readiness(bool(result["ready"]), result["states"],
                                      result["missing"])
 
-    def close(self) -> None:
+    def close(self, busy: bool = False) -> None:
+        """End the readiness process: at the end of its input when idle, by SIGTERM (it then
+        leaves DDS cleanly) when `busy` with a wait."""
         proc, self._proc = self._proc, None
         if proc is None:
             return
         try:
+            if busy:
+                proc.terminate()
             if proc.stdin is not None:
                 proc.stdin.close()
             proc.wait(timeout=5.0)

@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_interp_spline
 
 from .systems import Array
 from .errors import ConfigError
@@ -134,6 +133,8 @@ class SplineReference(Reference):
             raise ConfigError("spline times and waypoints must be finite")
         if np.any(np.diff(t) <= 0.0):
             raise ConfigError("spline times must be strictly increasing")
+        from scipy.interpolate import CubicSpline, make_interp_spline  # 0.3 s: when needed
+
         if degree == 5:
             if len(t) < 2:
                 raise ConfigError("degree-5 spline needs >= 2 waypoints")
@@ -171,6 +172,8 @@ class TabulatedReference(Reference):
             if arr is not None and not np.all(np.isfinite(arr)):
                 raise ConfigError("reference table values must be finite")
         self.p = zd.shape[1]
+        from scipy.interpolate import CubicSpline  # 0.3 s to import: only when needed
+
         self._z = CubicSpline(t, zd)
         self._dz = CubicSpline(t, np.asarray(zd_dot, float).reshape(len(t), -1)) \
             if zd_dot is not None else self._z.derivative(1)
@@ -304,6 +307,8 @@ class PointsTrajectory(Reference):
         self._setpoint = None
         self._times = t.tolist()
         if vel is None:
+            from scipy.interpolate import CubicSpline  # 0.3 s to import: only when needed
+
             c = CubicSpline(t, pos).c  # (4, N-1, p), highest power first, in (t - t_i)
             coef = np.zeros((len(t) - 1, 6, self.p))
             coef[:, :4] = c[::-1].transpose(1, 0, 2)

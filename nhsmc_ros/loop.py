@@ -69,9 +69,14 @@ class Loop:
             self.start_reference(tracking)
 
     def start_reference(self, tracking: bool = True, process: str | None = None) -> None:
+        """Start the reference node; ready when the SMC says it tracks (which needs z_d), or
+        (not `tracking`) when the reference node is active. Only one of the two is asked: a
+        new service client is discovery traffic just when the SMC is discovering z_d."""
         self.start_node("reference_node", process)
-        self.wait({self.node_name("reference_node"): "active"},
-                  modes={self.node_name("smc_node"): "tracking"} if tracking else None)
+        if tracking:
+            self.wait({}, modes={self.node_name("smc_node"): "tracking"})
+        else:
+            self.wait({self.node_name("reference_node"): "active"})
 
     def wait(self, states: Mapping[str, str], subscribed: Mapping[str, Sequence[str]]
              | None = None, modes: Mapping[str, str] | None = None) -> Readiness:

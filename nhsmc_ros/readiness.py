@@ -19,7 +19,7 @@ import json
 import os
 import sys
 import time
-from typing import Any
+from typing import Any, cast
 
 RETRY_S = 1.0
 """A get_state request unanswered this long is sent again (a restarted node's new server)."""
@@ -41,16 +41,26 @@ class Checker:
         rclpy.init(args=[], domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
         self.node = rclpy.create_node(f"nhsmc_readiness_{os.getpid()}")
         self._clients: dict[str, Any] = {}
-        self._said: dict[str, str] = {}
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_status, 100)
+        self._said: dict[str, tuple[str, int]] = {}
+        """hardware_id -> (mode, the status's source timestamp in ns, this host's clock)"""
+        # two parameters: rclpy passes the message info too (typed as one in its stubs)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      cast(Any, self._on_status), 100)
 
-    def _on_status(self, msg: Any) -> None:
+    def _on_status(self, msg: Any, info: Any) -> None:
         from .core.diagnostic_keys import MODE
 
+        sent = int(info["source_timestamp"])
         for status in msg.status:
             for kv in status.values:
                 if kv.key == MODE:
-                    self._said[status.hardware_id] = kv.value
+                    self._said[status.hardware_id] = (kv.value, sent)
+
+    def _fresh_mode(self, node: str, since_ns: int) -> str | None:
+        """The mode `node` said in a status sent after `since_ns` (statuses queued while no
+        request ran are older: not an answer to this one)."""
+        mode, sent = self._said.get(node, (None, 0))
+        return mode if sent >= since_ns else None
 
     def _spin(self, timeout: float) -> None:
         import rclpy
@@ -70,13 +80,7 @@ class Checker:
         from lifecycle_msgs.srv import GetState
 
         modes = dict(modes or {})
-        for _ in range(1000):  # what came before this request is not an answer to it
-            before = len(self._said)
-            self._spin(0.0)
-            if len(self._said) == before:
-                break
-        for name in modes:
-            self._said.pop(name, None)
+        since = time.time_ns()
         pending: dict[str, tuple[Any, float]] = {}
         seen: dict[str, str] = {}
         missing_subs = {n: set(t) for n, t in subscribed.items()}
@@ -108,7 +112,7 @@ class Checker:
                            self.node.get_node_names_and_namespaces()}
             done = (not absent and all(seen.get(n) == s for n, s in states.items())
                     and not any(missing_subs.values())
-                    and all(self._said.get(n) == m for n, m in modes.items()))
+                    and all(self._fresh_mode(n, since) == m for n, m in modes.items()))
             if done or time.monotonic() >= deadline:
                 break
             self._spin(0.02)
@@ -117,10 +121,10 @@ class Checker:
                     for n, s in states.items() if seen.get(n) != s]
         missing += [f"{n} has not subscribed {t}" for n, ts in missing_subs.items()
                     for t in sorted(ts)]
-        missing += [f"{n} says mode {self._said.get(n, '(nothing)')}, not {m}"
-                    for n, m in modes.items() if self._said.get(n) != m]
-        return {"ready": not missing, "states": seen,
-                "modes": {n: self._said.get(n) for n in modes}, "missing": missing}
+        said = {n: self._fresh_mode(n, since) for n in modes}
+        missing += [f"{n} says mode {said[n] or '(nothing yet)'}, not {m}"
+                    for n, m in modes.items() if said[n] != m]
+        return {"ready": not missing, "states": seen, "modes": said, "missing": missing}
 
     def close(self) -> None:
         """A clean DDS teardown (a participant that vanishes without one makes the nodes'

@@ -22,6 +22,10 @@ from ..core.errors import ConfigError
 from .common import CallbackGuard, descriptor, read_value, reliable_qos
 
 CONFIGURATION_QOS = reliable_qos(1, latched=True)
+"""The `configuration` publisher: each node's last configuration, for late subscribers."""
+CONFIGURATION_READER_QOS = reliable_qos(100, latched=True)
+"""Its subscribers: the topic has one writer per node, and their samples (one instance of an
+unkeyed type) arrive together; a reader keeping the last one only would lose all but one."""
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 

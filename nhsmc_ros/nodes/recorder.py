@@ -23,7 +23,7 @@ from ..wire.qos import matching_profile, plain_profile
 from ..mcap_io.writer import BagWriter
 from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
 from .common import CallbackGuard, clock_ns, declare_specs, run_node
-from .lifecycle import CONFIGURATION_QOS
+from .lifecycle import CONFIGURATION_READER_QOS
 
 
 _STAMP = struct.Struct("<iI")
@@ -71,7 +71,7 @@ class Recorder(Node):
         self._configuration: dict[str, str] = {}
         if self.values["configuration_topic"]:
             self.create_subscription(String, self.values["configuration_topic"],
-                                     self._on_configuration, CONFIGURATION_QOS)
+                                     self._on_configuration, CONFIGURATION_READER_QOS)
         self._discover()
         self.get_logger().info(
             f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "

@@ -261,12 +261,15 @@ def configurations(node, count: int, timeout: float = 20.0) -> dict:
     """The latched `configuration` of `count` nodes (node name -> parameters)."""
     from std_msgs.msg import String
 
-    from nhsmc_ros.nodes.lifecycle import CONFIGURATION_QOS
+    from nhsmc_ros.nodes.lifecycle import CONFIGURATION_READER_QOS
 
     found: dict = {}
-    node.create_subscription(String, "configuration",
-                             lambda m: found.__setitem__(json.loads(m.data)["node"],
-                                                         json.loads(m.data)), CONFIGURATION_QOS)
+    def on_configuration(msg: String) -> None:
+        config = json.loads(msg.data)
+        found[config["node"]] = config
+
+    node.create_subscription(String, "configuration", on_configuration,
+                             CONFIGURATION_READER_QOS)
     end = time.monotonic() + timeout
     while len(found) < count and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -69,14 +69,14 @@ class Loop:
             self.start_reference(tracking)
 
     def start_reference(self, tracking: bool = True, process: str | None = None) -> None:
-        """Start the reference node; ready when the SMC says it tracks (which needs z_d), or
-        (not `tracking`) when the reference node is active. Only one of the two is asked: a
-        new service client is discovery traffic just when the SMC is discovering z_d."""
+        """Start the reference node; with `tracking`, return once the SMC says it tracks
+        (which needs z_d). Not in lockstep: the plant holds until the SMC answers and may have
+        run its whole simulation before a readiness answer comes; the run's end is the
+        plant's exit. (No `get_state` of the reference either: a new service client is
+        discovery traffic just when the SMC is discovering z_d.)"""
         self.start_node("reference_node", process)
         if tracking:
             self.wait({}, modes={self.node_name("smc_node"): "tracking"})
-        else:
-            self.wait({self.node_name("reference_node"): "active"})
 
     def wait(self, states: Mapping[str, str], subscribed: Mapping[str, Sequence[str]]
              | None = None, modes: Mapping[str, str] | None = None) -> Readiness:

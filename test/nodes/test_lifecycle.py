@@ -37,7 +37,9 @@ def test_smc_node_through_every_transition(group):
     assert steps[("configure", True)]["torques_after"] == 0  # inactive: nothing
     assert steps[("activate", True)]["torques_after"] > 50  # active: law (14)
     deactivated = steps[("deactivate", True)]
-    assert deactivated["during"] == [[0.0, 0.0]]  # one zero torque ...
+    # answers to the last states fed may still be in flight; the last torque is one zero
+    assert deactivated["during"][-1] == [0.0, 0.0], deactivated["during"]
+    assert deactivated["during"].count([0.0, 0.0]) == 1, deactivated["during"]
     assert deactivated["torques_after"] == 0  # ... then silence
     assert steps[("cleanup", True)]["torques_after"] == 0
     assert "configure failed: controller.k must be positive definite" in smc.log()

@@ -4,6 +4,7 @@ time conversion and a main() with clean shutdown on SIGINT/SIGTERM."""
 from __future__ import annotations
 
 import copy
+import faulthandler
 import gc
 import math
 import os
@@ -348,6 +349,10 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     stop = {"flag": False}
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if not stop["flag"]:
+            # a SIGTERM after this stop (the escalation of a stop that hangs) makes the node
+            # say where it hangs, from C: a hung call may hold the GIL
+            faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
         stop["flag"] = True
 
     signal.signal(signal.SIGTERM, on_signal)

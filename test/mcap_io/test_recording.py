@@ -227,6 +227,9 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
     ready = group.wait_ready({"/smc_node": "active"},
                              {"/recorder": ["/wheel_torques"]})
     assert ready.ready, ready.describe()
+    # the player starts once it sees the SMC's subscriptions; the SMC's side of the match can
+    # come later, and a first window missed moves eps(t)'s time origin (as before this wait)
+    time.sleep(0.5)
     player = group.start(
         "player", [sys.executable, "-m", "nhsmc_ros.cli", "replay", str(recording),
                    "--topics", "/state", "/reference"])

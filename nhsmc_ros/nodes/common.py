@@ -110,14 +110,15 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 def declare_specs(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
     """Declare ROS parameters from core specs; return their checked values (ValueError naming
     the parameter if one is bad)."""
-    values: dict[str, Any] = {}
-    for spec in specs:
-        default: Any = spec.default
-        if spec.default == []:
-            default = Parameter.Type.STRING_ARRAY if spec.item is str else None
-        param = node.declare_parameter(spec.name, default, descriptor(spec))
-        values[spec.name] = read_value(spec, param.value)
-    return values
+    return {spec.name: read_value(spec, declare_spec(node, spec).value) for spec in specs}
+
+
+def declare_spec(node: Node, spec: ParamSpec) -> Parameter:
+    """One ROS parameter from a core spec (an empty list: typed, without a value)."""
+    default: Any = spec.default
+    if spec.default == []:
+        default = Parameter.Type.STRING_ARRAY if spec.item is str else None
+    return node.declare_parameter(spec.name, default, descriptor(spec))
 
 
 def read_value(spec: ParamSpec, value: Any) -> Any:

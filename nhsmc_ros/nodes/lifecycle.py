@@ -19,7 +19,7 @@ from ..core.config import SYSTEM_TYPE, ParamSpec, check_value
 from ..core.node_params import node_specs
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
-from .common import CallbackGuard, descriptor, read_value, reliable_qos
+from .common import CallbackGuard, declare_spec, descriptor, read_value, reliable_qos
 
 CONFIGURATION_QOS = reliable_qos(1, latched=True)
 """The `configuration` publisher: each node's last configuration, for late subscribers."""
@@ -68,12 +68,7 @@ class ManagedNode(LifecycleNode):
     def declare(self, specs: Iterable[ParamSpec]) -> None:
         """Declare every spec (values are read and checked by `read`, at configure)."""
         for spec in specs:
-            default: Any = spec.default
-            if spec.default == []:
-                from rclpy.parameter import Parameter
-
-                default = Parameter.Type.STRING_ARRAY if spec.item is str else None
-            self.declare_parameter(spec.name, default, descriptor(spec))
+            declare_spec(self, spec)
 
     def read(self, specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
         """The checked values of the declared `specs` (ConfigError naming a bad one)."""

@@ -7,7 +7,7 @@ import struct
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -285,10 +285,30 @@ def answer_latency(state_stamps: np.ndarray, torque_stamps: np.ndarray,
     return out
 
 
+INTERRUPTION_PERIODS = 20
+"""A gap of more than this many state periods without a state or without a torque is an
+interruption of the loop (a stalled process): the tracking figures then include its effect."""
+
+
+def interruptions(streams: Sequence[np.ndarray], longer_than_s: float) -> list[float]:
+    """Lengths (s) of the spans in which some stream (sorted times, ns) has a gap longer than
+    `longer_than_s`, overlapping gaps merged: a stalled plant leaves a gap in the states and in
+    the torques answering them, one interruption."""
+    spans = sorted((int(times[i]), int(times[i + 1])) for times in streams
+                   for i in np.flatnonzero(np.diff(times) * 1e-9 > longer_than_s))
+    merged: list[list[int]] = []
+    for a, b in spans:
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return [(b - a) * 1e-9 for a, b in merged]
+
+
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
                 tau: np.ndarray) -> dict[str, Any]:
     """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
-    and the time spent on zero torque (stale input) or without any torque."""
+    the time spent on zero torque (stale input) or without any torque, and interruptions."""
     period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
     latency = answer_latency(state_stamps, torque_stamps, torque_log)
     answered = ~np.isnan(latency)
@@ -296,6 +316,9 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     zero = np.all(tau == 0.0, axis=1)
     gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
     big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)
+    state_gaps = np.diff(state_stamps) * 1e-9 if len(state_stamps) > 1 else np.zeros(0)
+    stalls = interruptions([state_stamps, torque_log], INTERRUPTION_PERIODS * period) \
+        if period > 0 else []
     zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
         else 0.0
     return {
@@ -313,6 +336,9 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
         "zero_torque_s": zero_time,
         "torque_gap_s": float(big.sum()),
         "max_torque_gap_s": float(gaps.max()) if len(gaps) else 0.0,
+        "max_state_gap_s": float(state_gaps.max()) if len(state_gaps) else 0.0,
+        "interruptions": len(stalls),
+        "longest_interruption_s": max(stalls, default=0.0),
     }
 
 

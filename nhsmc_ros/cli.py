@@ -146,6 +146,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
     _warn_damage(str(out), run.integrity)
+    _warn_interruptions(str(out), run.health)
     if args.json:
         print(dumps(metrics))
     else:
@@ -179,6 +180,16 @@ def _warn_damage(label: str, integrity) -> None:
               f"{integrity.describe()} (all in the JSON 'damage')", file=sys.stderr)
 
 
+def _warn_interruptions(label: str, health: dict[str, Any]) -> None:
+    from .analysis import INTERRUPTION_PERIODS
+
+    if health.get("interruptions"):
+        print(f"nhsmc: warning: in {label} the loop was interrupted {health['interruptions']} "
+              f"time(s), longest {health['longest_interruption_s']:.3f} s (no state or no "
+              f"torque for more than {INTERRUPTION_PERIODS} periods: a stalled process?); the "
+              "tracking figures include its effect", file=sys.stderr)
+
+
 def _demo_failure(group, reason: str) -> int:
     print(f"nhsmc demo: {reason}", file=sys.stderr)
     for proc in group.procs.values():
@@ -202,6 +213,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
             raise BagError(f"{path} is damaged (--strict): {run.integrity.describe()}")
         _warn_damage(str(path), run.integrity)
+        _warn_interruptions(str(path), run.health)
     if args.plot:
         _plot(args.plot, [(label, r.record.plot_series()) for label, r in runs],
               runs[0][1].system.output_names)

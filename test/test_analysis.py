@@ -29,3 +29,22 @@ def test_no_torque_at_all():
     states = np.arange(5, dtype=np.int64) * MS
     none = np.zeros(0, dtype=np.int64)
     assert np.isnan(answer_latency(states, none, none)).all()
+
+
+def test_a_stalled_process_is_an_interruption():
+    """More than INTERRUPTION_PERIODS without a state (stalled plant) or without a torque
+    (stalled controller) counts; a few late periods do not."""
+    from nhsmc_ros.analysis import INTERRUPTION_PERIODS
+
+    states = np.arange(200, dtype=np.int64) * MS
+    states[100:] += 300 * MS  # the plant stood still for 0.3 s
+    torque_log = states + 400_000
+    torque_log[150:] += 5 * MS  # one answer 5 periods late
+    health = loop_health(states, states, torque_log, np.ones((200, 2)))
+    assert health["interruptions"] == 1 and abs(health["max_state_gap_s"] - 0.301) < 1e-12
+    assert abs(health["longest_interruption_s"] - 0.3014) < 1e-12  # to the late torque
+    torque_log[50:] += (INTERRUPTION_PERIODS + 1) * MS  # the controller stalled too
+    health = loop_health(states, states, torque_log, np.ones((200, 2)))
+    assert health["interruptions"] == 2
+    calm = loop_health(states[:100], states[:100], states[:100] + 400_000, np.ones((100, 2)))
+    assert calm["interruptions"] == 0 and calm["longest_interruption_s"] == 0.0

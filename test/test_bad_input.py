@@ -35,6 +35,14 @@ BAD_FILES = {
     "contradiction": ("/**/plant_node:\n  ros__parameters: {system: {type: wmr}}\n"
                       "/**/smc_node:\n  ros__parameters: {system: {type: diffdrive}}\n",
                       "contradicts 'wmr' of plant_node"),
+    "output_contradiction": ("/**/smc_node:\n  ros__parameters: {system: {output: lookahead}}\n"
+                             "/**/reference_node:\n  ros__parameters: {}\n",
+                             "system.output 'paper' of reference_node contradicts 'lookahead'"),
+    "lookahead_on_plant": ("/**/plant_node:\n  ros__parameters:\n    system: {output: lookahead}"
+                           "\n", "'system.output' is not a parameter of plant_node"),
+    "bad_output": ("system.output: lookahed\n", "system.output must be one of"),
+    "bad_lookahead": ("system.output: lookahead\nsystem.lookahead_distance: 0.0\n",
+                      "system.lookahead_distance must be >="),
     "bad_node_value": ("/**/plant_node:\n  ros__parameters: {rate: -5.0}\n", "rate must be >="),
     "duplicate_key": ("controller.k: [1, 1]\ncontroller.k: [2, 2]\n", "given twice"),
     "duplicate_nested": ("controller:\n  k: [1, 1]\n  k: [2, 2]\n", "given twice"),
@@ -77,9 +85,9 @@ def test_a_params_fifo_or_directory_is_refused_without_blocking(tmp_path):
 
 
 def test_the_shipped_parameter_files_pass_the_strict_check():
-    for name in ("paper", "diffdrive"):
+    for path in sorted((ROOT / "config").glob("*.yaml")):
         code, out, err = run_cli(["simulate", "--duration", "0.2", "--json", "--params",
-                                  str(ROOT / "config" / f"{name}.yaml")])
+                                  str(path)])
         assert code == 0 and err == "", err
 
 

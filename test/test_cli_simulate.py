@@ -60,3 +60,19 @@ def test_bad_arguments_one_line_exit_2(tmp_path, args, needle):
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert needle in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("name", ["wmr_figure8", "diffdrive_figure8"])
+def test_planar_figure_eight_configs_track_the_path_to_a_centimetre(name):
+    """The shipped look-ahead configurations (paper disturbance, 1 kHz): both x and y are
+    regulated, the cross-track and final position errors stay below 1 cm after settling."""
+    from nhsmc_ros.resources import package_file
+
+    proc = nhsmc("simulate", "--params", str(package_file(f"config/{name}.yaml")), "--json")
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    assert set(m["rms_e"]) == {"x", "y"}
+    assert m["max_cross_track_after_settle"] < 0.01, m
+    assert m["final_position_error"] < 0.01, m
+    assert max(m["max_abs_e_after_settle"].values()) < 0.01, m  # x no longer drifts
+    assert "x_drift_end" not in m

@@ -20,7 +20,7 @@ from .record import RunRecord
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
 from .simulation import simulate
-from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system
+from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system, with_output
 from .errors import ConfigError
 
 
@@ -149,6 +149,20 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
                  for f in fields)
 
 
+def output_param_specs(kind: str) -> tuple[ParamSpec, ...]:
+    """`system.output` (which z the controller tracks) and the look-ahead distance."""
+    cls = SYSTEMS[kind]
+    return (
+        ParamSpec("system.output", cls.outputs[0],
+                  f"outputs z: {cls.outputs[0]} (the system's own, {list(cls.output_names)}) or "
+                  "lookahead ([x, y] of the point lookahead_distance ahead of the axle)",
+                  cls.outputs, read_only=True),
+        ParamSpec("system.lookahead_distance", cls.lookahead_default,
+                  "look-ahead output: distance b > 0 in m ahead of the axle midpoint",
+                  min_value=1e-6, read_only=True),
+    )
+
+
 SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class (fixed at start-up)",
                         tuple(SYSTEMS), read_only=True)
 
@@ -162,7 +176,8 @@ def with_presets(specs: Iterable[ParamSpec], kind: str) -> tuple[ParamSpec, ...]
 
 
 def all_specs(kind: str) -> dict[str, ParamSpec]:
-    specs = [SYSTEM_TYPE, *system_param_specs(kind), *system_param_specs(kind, "plant.system."),
+    specs = [SYSTEM_TYPE, *system_param_specs(kind), *output_param_specs(kind),
+             *system_param_specs(kind, "plant.system."),
              *CONTROLLER_PARAMS, *PLANT_PARAMS, *REFERENCE_PARAMS, *RUN_PARAMS]
     return {s.name: s for s in with_presets(specs, kind)}
 
@@ -295,14 +310,22 @@ def _short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[:limit - 5] + " ...]"
 
 
-def build_system(values: Mapping[str, Any], prefix: str = "system.") -> NonholonomicSystem:
-    """The system; a bad value is a ParameterError naming its parameter (`system.mass`)."""
+def build_system(values: Mapping[str, Any], prefix: str = "system.", outputs: bool = True
+                 ) -> NonholonomicSystem:
+    """The system with the outputs `system.output` (`outputs` False: its own, for a plant,
+    whose outputs do not matter); a bad value is a ParameterError naming its parameter
+    (`system.mass`)."""
     kind = values["system.type"]
     fields = {s.name[len(prefix):]: values[s.name] for s in system_param_specs(kind, prefix)}
     try:
-        return make_system(kind, **fields)
+        system = make_system(kind, **fields)
+        if outputs:
+            system = with_output(system, values["system.output"],
+                                 values["system.lookahead_distance"])
+        return system
     except ParameterError as exc:
-        raise exc.renamed(prefix) from None
+        raise exc.renamed("system." if exc.name in ("output", "lookahead_distance")
+                          else prefix) from None
 
 
 def build_controller_gains(values: Mapping[str, Any], system: NonholonomicSystem
@@ -376,7 +399,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
     for name in list(values):
         if name.startswith("system.") and "plant." + name not in params:
             values["plant." + name] = values[name]
-    truth = build_system(values, "plant.system.")
+    truth = build_system(values, "plant.system.", outputs=False)
     gains = build_controller_gains(values, model)
     q0, qd0 = initial_state(values, truth)
     steps = values["simulation.duration"] * values["simulation.rate"]

@@ -72,6 +72,70 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
     return metrics
 
 
+@np.errstate(all="ignore")
+def planar_metrics(t: Array, z: Array, zd: Array, zd_dot: Array, yaw: Array, settle_s: float
+                   ) -> dict[str, float | None]:
+    """Errors of a point z tracking a path z_d in the plane, in m and rad:
+    cross-track (distance from z to the polyline of the z_d samples), along-track (e along
+    the path's tangent z_d'/|z_d'|), heading (yaw - the tangent's direction, where the path
+    moves), each as max |.| over t >= t0 + settle_s and RMS there, and the final position
+    error |z(T) - z_d(T)|. None where there is no sample (or the run diverged)."""
+    t = np.asarray(t, float)
+    z, zd, zd_dot = (np.asarray(a, float).reshape(len(t), 2) for a in (z, zd, zd_dot))
+    after = (t - t[0]) >= settle_s
+    cross = cross_track(z, zd)
+    speed = np.linalg.norm(zd_dot, axis=1)
+    moving = speed > 1e-6
+    tangent = zd_dot / np.where(moving, speed, 1.0)[:, None]
+    along = np.einsum("ij,ij->i", z - zd, tangent)
+    heading = np.angle(np.exp(1j * (np.asarray(yaw, float)
+                                    - np.arctan2(zd_dot[:, 1], zd_dot[:, 0]))))
+
+    def stat(values: Array, mask: Array, how: str) -> float | None:
+        v = values[mask]
+        if not len(v) or not np.isfinite(v).all():
+            return None
+        return float(np.abs(v).max() if how == "max" else np.sqrt(np.mean(v * v)))
+
+    final = float(np.linalg.norm(z[-1] - zd[-1]))
+    return {
+        "max_cross_track_after_settle": stat(cross, after, "max"),
+        "rms_cross_track_after_settle": stat(cross, after, "rms"),
+        "max_along_track_after_settle": stat(along, after & moving, "max"),
+        "max_heading_error_after_settle": stat(heading, after & moving, "max"),
+        "final_position_error": final if np.isfinite(final) else None,
+    }
+
+
+def cross_track(z: Array, path: Array) -> Array:
+    """Distance of each point z to the polyline through the points of `path` (nearest vertex
+    by a k-d tree, then the two segments at it)."""
+    from scipy.spatial import cKDTree  # 0.2 s to import: only when needed
+
+    path = np.asarray(path, float)
+    ok = np.isfinite(path).all(axis=1)
+    if not ok.any():
+        return np.full(len(z), np.nan)
+    path = path[ok]
+    keep = np.ones(len(path), bool)
+    keep[1:] = np.any(path[1:] != path[:-1], axis=1)  # a held point is one vertex
+    path = path[keep]
+    if len(path) == 1:
+        return np.linalg.norm(z - path[0], axis=1)
+    finite = np.isfinite(z).all(axis=1)
+    out = np.full(len(z), np.nan)
+    pts = z[finite]
+    _, j = cKDTree(path).query(pts)
+    best = np.linalg.norm(pts - path[j], axis=1)
+    for lo in (np.maximum(j - 1, 0), np.minimum(j, len(path) - 2)):
+        a, b = path[lo], path[lo + 1]
+        ab = b - a
+        u = np.clip(np.einsum("ij,ij->i", pts - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+        best = np.minimum(best, np.linalg.norm(pts - (a + u[:, None] * ab), axis=1))
+    out[finite] = best
+    return out
+
+
 def _per(values: Array | None, names: Sequence[str], count: int | None = None
          ) -> dict[str, float | None]:
     """Per name; None where a value is missing or not finite (no NaN/inf in a metric)."""

@@ -4,7 +4,7 @@ command line checks a ROS parameter file exactly as the nodes will read it."""
 from __future__ import annotations
 
 from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec,
-                     system_param_specs, with_presets)
+                     output_param_specs, system_param_specs, with_presets)
 
 AUTOSTART = ParamSpec("autostart", True, "configure and activate at start-up (false: stay "
                       "unconfigured until a lifecycle manager drives the node)", read_only=True)
@@ -112,8 +112,9 @@ def node_specs(node: str, kind: str) -> dict[str, ParamSpec]:
     (SYSTEM_PRESETS): the one list each node declares, the CLI checks and the docs show."""
     scenario: tuple[ParamSpec, ...] = {
         "plant_node": (SYSTEM_TYPE, *system_param_specs(kind), *PLANT_PARAMS),
-        "smc_node": (SYSTEM_TYPE, *system_param_specs(kind), *CONTROLLER_PARAMS),
-        "reference_node": (SYSTEM_TYPE, *REFERENCE_PARAMS),
+        "smc_node": (SYSTEM_TYPE, *system_param_specs(kind), *output_param_specs(kind),
+                     *CONTROLLER_PARAMS),
+        "reference_node": (SYSTEM_TYPE, *output_param_specs(kind), *REFERENCE_PARAMS),
     }.get(node, ())
     return {s.name: s for s in with_presets((*scenario, *NODE_PARAMS[node]), kind)}
 

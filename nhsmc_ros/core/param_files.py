@@ -15,7 +15,8 @@ from typing import Any, Mapping
 
 import yaml
 
-from .config import SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section
+from .config import (SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section,
+                     output_param_specs)
 from .node_params import NODE_PARAMS, declared_names, node_specs
 from .errors import ConfigError
 
@@ -116,7 +117,8 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     A ROS parameter file is checked as the nodes will read it: every section names a node of
     this package (or `/**`) and holds only `ros__parameters`; every parameter is one its node
     declares, with a valid value; plant_node, smc_node and reference_node agree on
-    system.type. Anything else is a ValueError."""
+    system.type, smc_node and reference_node on system.output and its look-ahead distance.
+    Anything else is a ValueError."""
     path = Path(path)
     data = read_yaml(path)
     if data is None:
@@ -149,6 +151,14 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
         if kinds[node] != plant_kind:
             raise ConfigError(f"{path}: system.type {kinds[node]!r} of {node} contradicts "
                              f"{plant_kind!r} of plant_node")
+    defaults = {s.name: s.default for s in output_param_specs(plant_kind)}
+    for name, default in defaults.items():
+        given = {node: params[name] for node, params in sections if name in params}
+        smc, ref = (given.get(n, given.get("**", default)) for n in ("smc_node",
+                                                                      "reference_node"))
+        if smc != ref:
+            raise ConfigError(f"{path}: {name} {ref!r} of reference_node contradicts {smc!r} "
+                              "of smc_node (z_d must be of the outputs the controller tracks)")
     specs = {t: node_specs(t, kinds.get(t, common)) for t in NODES}
     names = {t: declared_names(t, kinds.get(t, common)) for t in NODES}
     merged: dict[str, Any] = {}

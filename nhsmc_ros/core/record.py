@@ -45,7 +45,7 @@ class RunRecord:
                               threshold=threshold, settle_s=settle_s,
                               output_names=sysm.output_names,
                               actuator_names=sysm.actuator_names, t_tau=self.t_tau)
-        out.update(sysm.run_metrics(self.t, self.q, self.zd, self.zd_dot))
+        out.update(sysm.run_metrics(self.t, self.q, self.zd, self.zd_dot, settle_s))
         if self.constraint_residual is not None:
             out["constraint_residual_max"] = self.constraint_residual
         out["system"] = sysm.name

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar, Sequence, Union
+from typing import Any, ClassVar, Sequence, Union
 
 import numpy as np
 from .errors import ConfigError
@@ -39,6 +39,12 @@ class NonholonomicSystem(ABC):
     coordinate_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
     actuator_names: tuple[str, ...] = ()
+    output: str = "native"
+    """Which outputs z this system tracks (`system.output`)."""
+    outputs: ClassVar[tuple[str, ...]] = ("native",)
+    """The choices of `system.output` (the first is the system's own z)."""
+    lookahead_default: ClassVar[float] = 0.1
+    """Default look-ahead distance b in m (`system.lookahead_distance`)."""
 
     @property
     def n(self) -> int:
@@ -126,7 +132,8 @@ class NonholonomicSystem(ABC):
         """(x, y, yaw) of the body frame, REP-103 (x forward), for odometry."""
         return float(q[0]), float(q[1]), float(q[2])
 
-    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> dict[str, float]:
+    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
+                    ) -> dict[str, Any]:
         """Metrics particular to this system of a run (the per-system hook of the metrics)."""
         return {}
 
@@ -134,6 +141,12 @@ class NonholonomicSystem(ABC):
         """(forward speed, yaw rate) in the body frame."""
         c, s = math.cos(q[2]), math.sin(q[2])
         return float(c * qd[0] + s * qd[1]), float(qd[2])
+
+    def twist_map(self) -> Array | None:
+        """W with (forward speed, yaw rate) = W nu for q' = S(q) nu, constant; None when the
+        system is not a planar robot whose planar_pose (x, y) moves only along its heading
+        (then it has no look-ahead output)."""
+        return None
 
 
 def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:
@@ -160,6 +173,9 @@ class WheeledMobileRobot(NonholonomicSystem):
     coordinate_names = ("x", "y", "theta")
     output_names = ("y", "theta")
     actuator_names = ("wheel_1", "wheel_2")
+    output = "paper"
+    outputs = ("paper", "lookahead")
+    lookahead_default = 0.5
 
     def __post_init__(self) -> None:
         _require_positive(self, ("mass", "inertia", "half_axle", "wheel_radius"))
@@ -222,7 +238,11 @@ class WheeledMobileRobot(NonholonomicSystem):
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         return float(-math.sin(q[2]) * qd[0] + math.cos(q[2]) * qd[1]), float(qd[2])
 
-    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> dict[str, float]:
+    def twist_map(self) -> Array:
+        return np.eye(2)  # S's coordinates are (forward speed, theta')
+
+    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
+                    ) -> dict[str, Any]:
         """x_drift_end: x(T) - x_d(T), the coordinate z does not track, with x_d' =
         -tan(theta_d) y_d' from the reference kinematics q_d' = R(q_d) z_d' (trapezoidal),
         x_d(0) = x(0)."""
@@ -272,6 +292,9 @@ class DifferentialDriveRobot(NonholonomicSystem):
     coordinate_names = ("x", "y", "theta", "phi_r", "phi_l")
     output_names = ("phi_r", "phi_l")
     actuator_names = ("wheel_right", "wheel_left")
+    output = "wheels"
+    outputs = ("wheels", "lookahead")
+    lookahead_default = 0.1
 
     def __post_init__(self) -> None:
         _require_positive(
@@ -358,6 +381,118 @@ class DifferentialDriveRobot(NonholonomicSystem):
     def solve_input(self, q: Array, u: Array) -> Array:
         return np.array([u[0], u[1]], dtype=float)
 
+    def twist_map(self) -> Array:
+        h = 0.5 * self.wheel_radius  # S = R: the wheel rates
+        return np.array([[h, h], [h / self.half_axle, -h / self.half_axle]])
+
+
+class LookaheadPoint(NonholonomicSystem):
+    """A planar robot of the class with the look-ahead output: z = [x, y] of the point at
+    distance b ahead of the axle midpoint along the driving direction,
+    z = p + b [cos psi, sin psi] with (p, psi) the planar pose.
+
+    With (v, omega) the body twist, z' = J(psi) [v, omega], J = [[c, -b s], [s, b c]],
+    det J = b, so q' = S W^-1 J^-1 z' = R(q) z' (5) with R regular for every q and
+    Assumption 1 holds everywhere. Both x and y are regulated; the heading is the internal
+    dynamics: driving forward it aligns with the path (stable), driving backwards it is not
+    (the robot turns about until it drives forward, a half-turn transient).
+    The dynamics are the base system's; only the outputs change.
+    """
+
+    output = "lookahead"
+    output_names = ("x", "y")
+
+    def __init__(self, base: NonholonomicSystem, distance: float) -> None:
+        if not (isinstance(distance, (int, float)) and math.isfinite(distance)
+                and distance > 0.0):
+            raise ParameterError("lookahead_distance", f"must be a positive finite distance "
+                                 f"in m, got {distance!r}")
+        w = base.twist_map()
+        if w is None or base.p != 2:
+            raise ConfigError(f"system {base.name!r} has no look-ahead output")
+        self.base, self.b = base, float(distance)
+        self.name = base.name
+        self.coordinate_names, self.actuator_names = base.coordinate_names, base.actuator_names
+        self._w_inv = np.linalg.inv(w)
+
+    def __repr__(self) -> str:
+        return f"LookaheadPoint({self.base!r}, {self.b!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, LookaheadPoint) and (self.base, self.b) == (other.base, other.b)
+
+    def __hash__(self) -> int:
+        return hash((self.base, self.b))
+
+    def M(self, q: Array) -> Array:
+        return self.base.M(q)
+
+    def C(self, q: Array, qd: Array) -> Array:
+        return self.base.C(q, qd)
+
+    def G(self, q: Array) -> Array:
+        return self.base.G(q)
+
+    def E(self, q: Array) -> Array:
+        return self.base.E(q)
+
+    def A(self, q: Array) -> Array:
+        return self.base.A(q)
+
+    def A_dot(self, q: Array, qd: Array) -> Array:
+        return self.base.A_dot(q, qd)
+
+    def S(self, q: Array) -> Array:
+        return self.base.S(q)
+
+    def S_dot(self, q: Array, qd: Array) -> Array:
+        return self.base.S_dot(q, qd)
+
+    def planar_pose(self, q: Array) -> tuple[float, float, float]:
+        return self.base.planar_pose(q)
+
+    def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
+        return self.base.body_twist(q, qd)
+
+    def twist_map(self) -> Array | None:
+        return self.base.twist_map()
+
+    def _j_inv(self, yaw: float) -> Array:
+        c, s, b = math.cos(yaw), math.sin(yaw), self.b
+        return np.array([[c, s], [-s / b, c / b]])
+
+    def R(self, q: Array) -> Array:
+        return self.base.S(q) @ self._w_inv @ self._j_inv(self.base.planar_pose(q)[2])
+
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        yaw = self.base.planar_pose(q)[2]
+        c, s, b = math.cos(yaw), math.sin(yaw), self.b
+        omega = self.base.body_twist(q, qd)[1]
+        j_inv_dot = omega * np.array([[-s, c], [-c / b, -s / b]])
+        return (self.base.S_dot(q, qd) @ self._w_inv @ self._j_inv(yaw)
+                + self.base.S(q) @ self._w_inv @ j_inv_dot)
+
+    def z(self, q: Array) -> Array:
+        x, y, yaw = self.base.planar_pose(q)
+        return np.array([x + self.b * math.cos(yaw), y + self.b * math.sin(yaw)])
+
+    def z_dot(self, q: Array, qd: Array) -> Array:
+        yaw = self.base.planar_pose(q)[2]
+        v, omega = self.base.body_twist(q, qd)
+        c, s, b = math.cos(yaw), math.sin(yaw), self.b
+        return np.array([v * c - b * omega * s, v * s + b * omega * c])
+
+    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
+                    ) -> dict[str, Any]:
+        """The planar metrics of the point (metrics.planar_metrics)."""
+        from .metrics import planar_metrics
+
+        if not len(t):
+            return {}
+        poses = np.array([self.base.planar_pose(row) for row in q])
+        z = poses[:, :2] + self.b * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        return planar_metrics(t, z, zd, zd_dot, poses[:, 2], settle_s)
+
 
 def _require_positive(obj: object, fields: tuple[str, ...]) -> None:
     for field in fields:
@@ -370,6 +505,17 @@ SYSTEMS: dict[str, type[NonholonomicSystem]] = {
     "wmr": WheeledMobileRobot,
     "diffdrive": DifferentialDriveRobot,
 }
+
+
+def with_output(system: NonholonomicSystem, output: str, lookahead_distance: float
+                ) -> NonholonomicSystem:
+    """`system` tracking the outputs `output` (one of system.outputs)."""
+    if output not in system.outputs:
+        raise ParameterError("output", f"must be one of {system.outputs} for {system.name!r}, "
+                             f"got {output!r}")
+    if output == "lookahead":
+        return LookaheadPoint(system, lookahead_distance)
+    return system
 
 
 def make_system(kind: str, **params: float) -> NonholonomicSystem:

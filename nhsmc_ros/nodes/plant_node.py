@@ -62,7 +62,7 @@ class PlantNode(ManagedNode):
     # -- lifecycle --------------------------------------------------------------------------
     def configure(self) -> None:
         values = self.read(self.specs)
-        sysm = build_system(values)
+        sysm = build_system(values, outputs=False)
         plant = Plant(sysm, build_disturbance(values, sysm.n), values["plant.method"],
                       values["plant.substeps"])
         q0, qd0 = initial_state(values, sysm)

@@ -133,5 +133,5 @@ def test_the_record_gives_named_columns_and_the_system_hook(paper):
     assert list(cols)[:4] == ["t", "q_x", "q_y", "q_theta"]
     assert {"e_y", "e_dot_theta", "s1", "u2", "eta", "saturated", "tau_wheel_1"} <= set(cols)
     assert m["system"] == "wmr" and m["x_drift_end"] == res.system.run_metrics(
-        res.t, res.q, res.zd, res.zd_dot)["x_drift_end"]
+        res.t, res.q, res.zd, res.zd_dot, 1.0)["x_drift_end"]
     np.testing.assert_allclose(res.z, res.e + res.zd)

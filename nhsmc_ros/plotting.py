@@ -1,4 +1,5 @@
-"""The paper's Figures 1-6 (e, e', s per output against t, each with a zoomed inset)."""
+"""The paper's Figures 1-6 (e, e', s per output against t, each with a zoomed inset) and the
+top-down view of the run in the plane."""
 
 from __future__ import annotations
 
@@ -18,14 +19,20 @@ def _inset_window(t: np.ndarray, width: float = 0.2) -> tuple[float, float]:
 
 def plot_figures(path: str | Path, runs: Sequence[tuple[str, dict[str, np.ndarray]]],
                  output_names: Sequence[str]) -> None:
-    """Write Figures 1-6 to `path` (PNG); each run is (label, {t, e, e_dot, s})."""
+    """Write Figures 1-6 to `path` (PNG, PDF or SVG) and, beside them, the top-down view;
+    each run is RunRecord.plot_series() (t, e, e_dot, s, pose, and z, zd for planar
+    outputs)."""
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["svg.fonttype"] = "none"  # SVG text stays text (editable, searchable)
     import matplotlib.pyplot as plt
 
     p = len(output_names)
-    fig, axes = plt.subplots(3, p, figsize=(6.0 * p, 9.0), squeeze=False)
+    fig = plt.figure(figsize=(6.0 * p + 7.0, 9.0))
+    grid = fig.add_gridspec(3, p + 1, width_ratios=[1.0] * p + [7.0 / 6.0])
+    axes = [[fig.add_subplot(grid[row, i]) for i in range(p)] for row in range(3)]
+    top_down(fig.add_subplot(grid[:, p]), runs)
     rows = (("e", "position error", "Fig. {n} Position error of {z}"),
             ("e_dot", "velocity error", "Fig. {n} Velocity error of {z}'"),
             ("s", "sliding variable", "Fig. {n} Sliding surface s{i}"))
@@ -54,3 +61,37 @@ def plot_figures(path: str | Path, runs: Sequence[tuple[str, dict[str, np.ndarra
     fig.tight_layout()
     fig.savefig(str(path), dpi=110, format=Path(path).suffix.lstrip(".").lower() or "png")
     plt.close(fig)
+
+
+MAX_PATH_POINTS = 20_000
+"""Points drawn per path (a long recording is thinned evenly)."""
+
+
+def top_down(ax, runs: Sequence[tuple[str, dict[str, np.ndarray]]]) -> None:
+    """The plane seen from above (odom frame, REP-103): the reference path z_d and the path of
+    z for planar outputs, the axle midpoint's path, and the robot's pose every second."""
+    colors = iter(("C0", "C1", "C2", "C3"))
+    for label, data in runs:
+        color = next(colors, "C4")
+        t, pose = data["t"], data["pose"]
+        step = max(1, len(t) // MAX_PATH_POINTS)
+        if "zd" in data:
+            ax.plot(data["z"][::step, 0], data["z"][::step, 1], color=color, lw=1.6,
+                    label=f"{label}: look-ahead point z")
+            ax.plot(data["zd"][::step, 0], data["zd"][::step, 1], "k--", lw=0.9,
+                    label=f"{label}: reference path z_d")
+        ax.plot(pose[::step, 0], pose[::step, 1], color=color, lw=0.8, alpha=0.6,
+                ls=":" if "zd" in data else "-",
+                label=f"{label}: axle midpoint")
+        if len(t):
+            marks = np.searchsorted(t, np.arange(float(t[0]), float(t[-1]) + 1e-9, 1.0))
+            marks = np.minimum(marks, len(t) - 1)
+            x, y, yaw = pose[marks].T
+            ax.quiver(x, y, np.cos(yaw), np.sin(yaw), color=color, angles="xy", width=0.006,
+                      scale=25, label=f"{label}: pose every 1 s")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Top-down view (odom frame)")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc="best")

@@ -52,8 +52,14 @@ class RunRecord:
         return out
 
     def plot_series(self) -> dict[str, Array]:
-        """The input of plotting.plot_figures."""
-        return {"t": self.t, "e": self.e, "e_dot": self.e_dot, "s": self.s}
+        """The input of plotting.plot_figures: e, e', s against t, the planar pose (x, y, yaw)
+        of the robot and, for planar outputs, the paths of z and z_d."""
+        sysm = self.system
+        series = {"t": self.t, "e": self.e, "e_dot": self.e_dot, "s": self.s,
+                  "pose": np.array([sysm.planar_pose(q) for q in self.q]).reshape(-1, 3)}
+        if sysm.planar_outputs:
+            series.update(z=self.z, zd=self.zd)
+        return series
 
     def tracking_columns(self) -> dict[str, Array]:
         """CSV columns named by the system: t, q_<coord>, qd_<coord>, zd_<z>, zd_dot_<z>,

@@ -45,6 +45,8 @@ class NonholonomicSystem(ABC):
     """The choices of `system.output` (the first is the system's own z)."""
     lookahead_default: ClassVar[float] = 0.1
     """Default look-ahead distance b in m (`system.lookahead_distance`)."""
+    planar_outputs: bool = False
+    """z is a point [x, y] in the plane (odom frame): paths, cross-track errors."""
 
     @property
     def n(self) -> int:
@@ -401,6 +403,7 @@ class LookaheadPoint(NonholonomicSystem):
 
     output = "lookahead"
     output_names = ("x", "y")
+    planar_outputs = True
 
     def __init__(self, base: NonholonomicSystem, distance: float) -> None:
         if not (isinstance(distance, (int, float)) and math.isfinite(distance)

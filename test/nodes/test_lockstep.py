@@ -14,11 +14,14 @@ from rosbag_tools import read_decoded, stamp_ns
 DURATION = 3.0
 
 
-def lockstep_run(tmp_path, env, name):
+def lockstep_run(tmp_path, env, name, params="config/paper.yaml"):
+    from nhsmc_ros.resources import package_file
+
     out = tmp_path / f"{name}.mcap"
     proc = subprocess.run(
         [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--lockstep", "--duration",
-         str(DURATION), "--json", "--out", str(out), "--log-dir", str(tmp_path / name)],
+         str(DURATION), "--json", "--out", str(out), "--log-dir", str(tmp_path / name),
+         "--params", str(package_file(params))],
         capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stderr
     series = {}
@@ -57,12 +60,37 @@ def test_two_lockstep_runs_are_bit_identical(two_runs):
 
 
 def test_lockstep_matches_offline_simulation(two_runs):
+    assert_matches_offline(two_runs[0][1], "config/paper.yaml")
+
+
+def test_a_planar_lockstep_run_matches_offline_and_plots_its_path(tmp_path, ros_env):
+    """The look-ahead output through the nodes (z_d windows of [x, y], the general law)
+    equals the offline run; `nhsmc analyze` gives its planar metrics and the top-down view."""
+    params = "config/wmr_figure8.yaml"
+    metrics, series = lockstep_run(tmp_path, ros_env, "planar", params)
+    assert_matches_offline(series, params)
+    assert metrics["configuration"] == "recording (/smc_node)"
+    assert metrics["max_cross_track_after_settle"] < 0.01, metrics
+    svg = tmp_path / "planar.svg"
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(tmp_path / "planar.mcap"),
+         "--json", "--plot", str(svg)], capture_output=True, text=True, timeout=120,
+        env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["max_cross_track_after_settle"] == metrics[
+        "max_cross_track_after_settle"]
+    text = svg.read_text()
+    for label in ("Top-down view (odom frame)", "reference path z_d", "look-ahead point z",
+                  "Position error of x", "pose every 1 s"):
+        assert label in text, label
+
+
+def assert_matches_offline(series, params):
     from nhsmc_ros.core.config import scenario_from_params
     from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.resources import package_file
 
-    _, series = two_runs[0]
-    offline = scenario_from_params({**load_params_file(package_file("config/paper.yaml")),
+    offline = scenario_from_params({**load_params_file(package_file(params)),
                                     "simulation.duration": DURATION}).simulate()
     states = series["/state"]
     torques = series["/wheel_torques"]

@@ -17,6 +17,7 @@ from .disturbances import KINDS as DISTURBANCE_KINDS
 from .disturbances import Disturbance
 from .plant import METHODS, Plant
 from .record import RunRecord
+from .navigation import NavigationReference, NavigationSettings
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
 from .simulation import simulate
@@ -93,6 +94,9 @@ PLANT_PARAMS = (
     ParamSpec("plant.disturbance.seed", 0, "random: seed"),
 )
 
+_NAV = NavigationSettings()
+"""The navigation defaults (core/navigation.py)."""
+
 REFERENCE_PARAMS = (
     ParamSpec("reference.type", "paper", "z_d generator", REFERENCE_KINDS),
     ParamSpec("reference.value", [], "constant: z_d (p values)"),
@@ -106,6 +110,17 @@ REFERENCE_PARAMS = (
     ParamSpec("reference.waypoints", [], "spline: row-major waypoints (p per time)"),
     ParamSpec("reference.degree", 5, "spline degree: 5 (C4) or 3 (C2)"),
     ParamSpec("reference.file", "", "csv: file with columns t, z..., [z_dot...], [z_ddot...]"),
+    ParamSpec("reference.max_velocity", list(_NAV.limits.max_velocity),
+              "navigation: [linear m/s, angular rad/s] limits of the reference's twist"),
+    ParamSpec("reference.max_acceleration", list(_NAV.limits.max_acceleration),
+              "navigation: [m/s^2, rad/s^2] limits"),
+    ParamSpec("reference.max_jerk", list(_NAV.limits.max_jerk),
+              "navigation: [m/s^3, rad/s^3] limits"),
+    ParamSpec("reference.path_speed", _NAV.path_speed,
+              "navigation: speed in m/s along a path without times", min_value=1e-3),
+    ParamSpec("reference.splice_time", _NAV.splice_time,
+              "navigation: s over which a new path takes over from the old reference",
+              min_value=1e-3),
 )
 
 RUN_PARAMS = (
@@ -228,7 +243,10 @@ class Scenario:
         return plant
 
     def simulate(self) -> RunRecord:
-        """The offline closed loop of this scenario."""
+        """The offline closed loop of this scenario (a navigation reference, without inputs
+        offline, holds the robot's initial pose)."""
+        if isinstance(self.reference, NavigationReference):
+            self.reference.start(0.0, self.q0)
         return simulate(self.controller(), self.plant(), self.reference, self.duration,
                         self.rate)
 
@@ -357,10 +375,16 @@ def build_disturbance(values: Mapping[str, Any], n: int) -> Disturbance:
                        values[v + "seed"])
 
 
-def build_reference(values: Mapping[str, Any], system: NonholonomicSystem) -> Reference:
+def build_reference(values: Mapping[str, Any], system: NonholonomicSystem,
+                    cmd_vel_timeout: float = 0.5) -> Reference:
+    """z_d of `reference.type`; navigation: a NavigationReference (to be started at the
+    robot's state)."""
     r = "reference."
     freq = values[r + "frequency"]
     kind = values[r + "type"]
+    if kind == "navigation":
+        return NavigationReference(system, NavigationSettings.from_values(values,
+                                                                          cmd_vel_timeout))
     kw: dict[str, Any] = {
         "value": values[r + "value"], "amplitude": values[r + "amplitude"],
         "phase": values[r + "phase"], "offset": values[r + "offset"],

@@ -70,6 +70,15 @@ REFERENCE_NODE_PARAMS = (
               "are matched", min_value=0),
     ParamSpec("duration", 0.0, "stop after this many s of trajectory (0 = run forever)",
               min_value=0.0),
+    ParamSpec("cmd_vel_timeout", 0.5, "navigation: s after the last velocity command before "
+              "the robot decelerates to a stop and holds (0 = never), as diff_drive_controller",
+              min_value=0.0),
+    ParamSpec("cmd_vel_stamped", True, "navigation: cmd_vel is geometry_msgs/TwistStamped (as "
+              "Jazzy's diff_drive_controller; Nav2 with enable_stamped_cmd_vel); false: Twist "
+              "(Nav2 Jazzy's default)", read_only=True),
+    ParamSpec("frame_id", "odom", "navigation: the frame of Path messages (REP-105; a path in "
+              "another frame is refused, '' is taken as this one)"),
+    ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
 )
 
 RECORDER_PARAMS = (

@@ -14,7 +14,8 @@ import numpy as np
 from .systems import Array
 from .errors import ConfigError
 
-KINDS = ("paper", "constant", "sinusoid", "circle", "figure8", "spline", "csv")
+KINDS = ("paper", "constant", "sinusoid", "circle", "figure8", "spline", "csv", "navigation")
+"""navigation: z_d from Path and velocity commands (core/navigation.py, built by config)."""
 
 
 class ReferenceSample(NamedTuple):

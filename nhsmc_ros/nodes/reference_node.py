@@ -4,21 +4,32 @@ Each message is a trajectory_msgs/JointTrajectory window: header.stamp = the tim
 point, joint_names = the outputs z, and points every `point_spacing` s over `horizon` s with
 positions z_d, velocities z_d' and accelerations z_d''. horizon 0 sends one point (a setpoint).
 The generator's time 0 is the first publication.
+
+`reference.type: navigation` takes z_d from navigation inputs (core/navigation.py): a
+nav_msgs/Path on `plan` and velocity commands on `cmd_vel` (TwistStamped, or Twist with
+`cmd_vel_stamped: false`); it starts at the robot's pose from its first `state`.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Path
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core import diagnostic_keys as keys
 from ..core.config import build_reference, build_system, resolve
 from ..core.errors import ConfigError
+from ..core.navigation import InputError, NavigationReference
 from ..wire.cdr import JointTrajectoryEncoder
-from .common import (REFERENCE_QOS, WaitReport, accept, parameter_updates, reject, run_node,
-                     steady_clock)
+from ..wire.readers import Drop, JointStateReader
+from .common import (CONTROL_QOS, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
+                     DropCounter, WaitReport, accept, diagnostic_array, guarded, overridable,
+                     parameter_updates, reject, run_node, steady_clock)
 from .lifecycle import ManagedNode
 
 NODE = "reference_node"
@@ -35,13 +46,18 @@ class ReferenceNode(ManagedNode):
         self.values: dict[str, Any] = {}
         self.reference: Any = None
         self._entities: list[Any] = []
+        self._inputs: list[Any] = []
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.plan_drops = DropCounter(self, "plan")
+        self.cmd_vel_drops = DropCounter(self, "cmd_vel")
         WaitReport(self, self._waiting_for)
 
     def configure(self) -> None:
         self.values = {**resolve({}, self.kind), **self.read(self.specs)}
         self.system = build_system(self.values)
-        self.reference = build_reference(self.values, self.system)
+        self.reference = build_reference(self.values, self.system,
+                                         self.values["cmd_vel_timeout"])
         self.publish_configuration({k: v for k, v in self.values.items() if k in self.specs})
         self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
                                                    REFERENCE_QOS)
@@ -51,12 +67,32 @@ class ReferenceNode(ManagedNode):
         # under use_sim_time a stalled clock (a lockstep plant waiting for its first torque)
         # must not keep late subscribers without a window: repeat it on the wall clock
         self._last_tick_ns: int | None = None
+        self._start_q: list[float] | None = None
+        self._pending: list[tuple[str, Any]] = []
+        if isinstance(self.reference, NavigationReference):
+            self._subscribe_navigation()
         self.get_logger().info(f"reference {self.values['reference.type']} for outputs "
                                f"{list(self.system.output_names)} at {self.values['rate']:g} Hz")
 
+    def _subscribe_navigation(self) -> None:
+        twist = TwistStamped if self.values["cmd_vel_stamped"] else Twist
+        self._states = JointStateReader(self.system.coordinate_names, ("position",))
+        self._state_sub = self.create_subscription(
+            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
+            qos_overriding_options=QOS_OVERRIDES)
+        self._inputs = [
+            self._state_sub,
+            self.create_subscription(Path, "plan", self._on_plan, overridable(CONTROL_QOS),
+                                     qos_overriding_options=QOS_OVERRIDES),
+            self.create_subscription(twist, "cmd_vel", self._on_cmd_vel,
+                                     overridable(CONTROL_QOS),
+                                     qos_overriding_options=QOS_OVERRIDES)]
+
     def activate(self) -> None:
         self._entities = [self.guard.timer(1.0 / self.values["rate"], self._tick),
-                          self.guard.timer(0.05, self._keepalive, clock=steady_clock())]
+                          self.guard.timer(0.05, self._keepalive, clock=steady_clock()),
+                          self.guard.timer(self.values["diagnostics_period"],
+                                           self._publish_diagnostics, steady_clock())]
         self.get_logger().info("active: z_d starts once its subscribers are matched")
 
     def deactivate(self) -> None:
@@ -70,6 +106,9 @@ class ReferenceNode(ManagedNode):
 
     def release(self) -> None:
         self._stop()
+        for sub in self._inputs:
+            self.destroy_subscription(sub)
+        self._inputs = []
         if getattr(self, "pub", None) is not None:
             self.destroy_lifecycle_publisher(self.pub)
             self.pub = None
@@ -81,6 +120,9 @@ class ReferenceNode(ManagedNode):
             return None
         if self._sim_time and not self.count_publishers("/clock"):  # time 0 on the sim clock
             return "a /clock publisher (use_sim_time is true): z_d starts with simulation time"
+        if isinstance(self.reference, NavigationReference) and self._start_q is None:
+            return (f"a state on {self._state_sub.topic_name} (navigation starts at the "
+                    "robot's pose)")
         wanted = self.values["wait_for_subscribers"]
         have = self.pub.get_subscription_count()
         return f"{wanted} subscribers of {self.pub.topic_name} ({have} matched)" \
@@ -89,10 +131,12 @@ class ReferenceNode(ManagedNode):
     def _on_set_parameters(self, params: list[Parameter]):
         try:
             changes = parameter_updates(params, self.specs)
-            if self.reference is None:
+            if self.reference is None or not changes:
                 return accept()  # applied at configure
-            if "rate" in changes:
-                raise ConfigError("rate is read at configure")
+            if "rate" in changes or "reference.type" in changes:
+                raise ConfigError("rate and reference.type are read at configure")
+            if isinstance(self.reference, NavigationReference):
+                raise ConfigError("a navigation reference's parameters are read at configure")
             candidate = {**self.values, **changes}
             reference = build_reference(candidate, self.system)
         except ConfigError as exc:
@@ -101,9 +145,101 @@ class ReferenceNode(ManagedNode):
         self._samples.clear()
         return accept()
 
+    # -- navigation inputs ------------------------------------------------------------------
+    @guarded("plan_drops")
+    def _on_state(self, data: bytes) -> None:
+        state = self._states.read(data)
+        if not isinstance(state, Drop):
+            self._start_q = state[1]
+
+    def _now_s(self) -> float:
+        return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9  # type: ignore[operator]
+
+    @guarded("plan_drops")
+    def _on_plan(self, msg: Path) -> None:
+        frame = msg.header.frame_id
+        if frame not in ("", self.values["frame_id"]):
+            self.plan_drops.drop("frame", f"frame {frame!r}, not {self.values['frame_id']!r} "
+                                 "(no transform here: send the path in the odom frame)")
+            return
+        self._input("plan", msg)
+
+    @guarded("cmd_vel_drops")
+    def _on_cmd_vel(self, msg: Any) -> None:
+        self._input("cmd_vel", msg)
+
+    def _input(self, topic: str, msg: Any) -> None:
+        drops = self.plan_drops if topic == "plan" else self.cmd_vel_drops
+        if self.state_label != "active":
+            drops.drop("inactive")
+            return
+        if self._t0_ns is None:  # applied when z_d starts, at the robot's pose
+            self._pending = [p for p in self._pending if p[0] != topic] + [(topic, msg)]
+            return
+        try:
+            self._apply(topic, msg, self._now_s())
+        except InputError as exc:
+            drops.drop("invalid", str(exc))
+            return
+        self._samples.clear()
+        self._tick()  # the new z_d at once: the controller switches while the two still agree
+
+    def _apply(self, topic: str, msg: Any, t: float) -> None:
+        nav: NavigationReference = self.reference
+        if topic == "cmd_vel":
+            twist = msg.twist if isinstance(msg, TwistStamped) else msg
+            nav.on_twist(t, twist.linear.x, twist.angular.z)
+            return
+        points = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+        stamps = [p.header.stamp.sec * 1_000_000_000 + p.header.stamp.nanosec
+                  for p in msg.poses]
+        times = None
+        if any(stamps):
+            if not all(stamps):
+                raise InputError("some poses have stamps and some not (all zero: untimed)")
+            times = [(s - self._t0_ns) * 1e-9 for s in stamps]
+        segment = nav.on_path(t, points, times)
+        self.get_logger().info(f"path of {len(points)} poses ({'timed' if times else 'untimed'}"
+                               f", {segment.length:.2f} m): at its end by t = "
+                               f"{segment.end_time:.1f} s")
+
+    def _publish_diagnostics(self) -> None:
+        values: dict[str, Any] = {keys.ROLE: keys.REFERENCE, keys.LIFECYCLE: self.state_label,
+                                  "reference_type": self.values.get("reference.type", "")}
+        nav = self.reference if isinstance(self.reference, NavigationReference) else None
+        if nav is not None:
+            values.update(nav.inputs)
+            for prefix, counter in (("plan_drop.", self.plan_drops),
+                                    ("cmd_vel_drop.", self.cmd_vel_drops)):
+                values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
+        waiting = self._waiting_for()
+        level = WARN if self.configure_error or self.plan_drops.total or \
+            self.cmd_vel_drops.total else OK
+        message = (f"{self.state_label}" + (f": {self.configure_error}" if self.configure_error
+                                            else "") + (f": waiting for {waiting}" if waiting
+                                                        else ""))
+        self.pub_diag.publish(diagnostic_array(self, level, message, values))
+
+    # -- publishing -------------------------------------------------------------------------
     def _keepalive(self) -> None:
         if self._t0_ns is None or self.get_clock().now().nanoseconds == self._last_tick_ns:
             self._tick()
+
+    def _start(self, now: int) -> None:
+        self._t0_ns = now
+        if isinstance(self.reference, NavigationReference):
+            assert self._start_q is not None  # _waiting_for waits for it
+            self.reference.start(0.0, self._start_q)
+            self.destroy_subscription(self._state_sub)
+            self._inputs.remove(self._state_sub)
+            for topic, msg in self._pending:
+                try:
+                    self._apply(topic, msg, 0.0)
+                except InputError as exc:
+                    (self.plan_drops if topic == "plan" else self.cmd_vel_drops).drop(
+                        "invalid", str(exc))
+            self._pending = []
+        self.get_logger().info("publishing from t = 0")
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -111,8 +247,8 @@ class ReferenceNode(ManagedNode):
         if self._t0_ns is None:
             if self._waiting_for() is not None:
                 return
-            self._t0_ns = now
-            self.get_logger().info("publishing from t = 0")
+            self._start(now)
+        assert self._t0_ns is not None
         spacing_ns = int(round(self.values["point_spacing"] * 1e9))
         elapsed = now - self._t0_ns
         duration = self.values["duration"]

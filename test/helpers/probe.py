@@ -302,6 +302,97 @@ def odd_qos_publisher(node, seconds: float) -> dict:
     return {"sent": sent, "matched": pub.get_subscription_count()}
 
 
+def navigate(node, steps: list, stamped: bool = True) -> dict:
+    """A scripted navigation client, as a plain rclpy user writes one: once the reference
+    node and the recorder listen on `plan` and `cmd_vel`, each step at `at` s from then:
+    {"path": [[x, y], ...], "times": [s from its publication, ...] (absent: all stamps zero, as
+    Nav2's planners send)}, published once; or {"twists": [[seconds, v, omega], ...]} at 20 Hz,
+    then nothing (the robot stops by itself after cmd_vel_timeout)."""
+    from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+    from nav_msgs.msg import Path
+
+    plan = node.create_publisher(Path, "plan", CONTROL_QOS)
+    cmd = node.create_publisher(TwistStamped if stamped else Twist, "cmd_vel", CONTROL_QOS)
+    wait_for_loop(node, [plan, cmd])
+    begin = time.monotonic()
+    sent = []
+    for step in steps:
+        time.sleep(max(0.0, begin + step["at"] - time.monotonic()))
+        now = node.get_clock().now().nanoseconds
+        if "path" in step:
+            msg = Path()
+            msg.header.frame_id = "odom"
+            msg.header.stamp = ns_to_stamp(now)
+            times = step.get("times")
+            for i, (x, y) in enumerate(step["path"]):
+                pose = PoseStamped()
+                pose.header.frame_id = "odom"
+                if times is not None:
+                    pose.header.stamp = ns_to_stamp(now + int(times[i] * 1e9))
+                pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+                pose.pose.orientation.w = 1.0
+                msg.poses.append(pose)
+            plan.publish(msg)
+            sent.append({"path_ns": now})
+            continue
+        for seconds, v, omega in step["twists"]:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                msg = TwistStamped() if stamped else Twist()
+                twist = msg.twist if stamped else msg
+                if stamped:
+                    msg.header.stamp = node.get_clock().now().to_msg()
+                    msg.header.frame_id = "base_link"
+                twist.linear.x, twist.angular.z = float(v), float(omega)
+                cmd.publish(msg)
+                time.sleep(0.05)
+        sent.append({"last_twist_ns": node.get_clock().now().nanoseconds})
+    time.sleep(0.5)  # a reliable sample sent just before exiting may not be delivered
+    return {"sent": sent, "matched": [plan.get_subscription_count(),
+                                      cmd.get_subscription_count()]}
+
+
+def bad_navigation(node) -> dict:
+    """Malformed Paths and velocity commands: each must be dropped and counted."""
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Path
+
+    plan = node.create_publisher(Path, "plan", CONTROL_QOS)
+    cmd = node.create_publisher(TwistStamped, "cmd_vel", CONTROL_QOS)
+    wait_for_loop(node, [plan, cmd])
+    now = node.get_clock().now().nanoseconds
+
+    def path(points, stamps=None, frame="odom"):
+        msg = Path()
+        msg.header.frame_id = frame
+        for i, (x, y) in enumerate(points):
+            pose = PoseStamped()
+            if stamps is not None:
+                pose.header.stamp = ns_to_stamp(stamps[i])
+            pose.pose.position.x, pose.pose.position.y = x, y
+            msg.poses.append(pose)
+        return msg
+
+    paths = [path([]), path([(1.0, NAN)]), path([(INF, 0.0)]),
+             path([(1.0, 0.0), (2.0, 0.0)], [now + 2_000_000_000, now + 1_000_000_000]),
+             path([(1.0, 0.0), (2.0, 0.0)], [now + 2_000_000_000, 0]),
+             path([(1.0, 0.0), (50.0, 0.0)], [now + 2_000_000_000, now + 2_100_000_000]),
+             path([(1.0, 0.0)], frame="map")]
+    twists = []
+    for v, w in ((NAN, 0.0), (0.0, INF), (1e6, 0.0)):
+        msg = TwistStamped()
+        msg.twist.linear.x, msg.twist.angular.z = v, w
+        twists.append(msg)
+    for msg in paths:
+        plan.publish(msg)
+        time.sleep(0.05)
+    for msg in twists:
+        cmd.publish(msg)
+        time.sleep(0.05)
+    time.sleep(0.5)
+    return {"paths": len(paths), "twists": len(twists)}
+
+
 def main() -> int:
     rclpy.init()
     node = rclpy.create_node("probe")
@@ -371,6 +462,11 @@ def main() -> int:
                 time.sleep(0.5)
             time.sleep(0.5)  # a reliable sample sent just before exiting may not be delivered
             print(json.dumps({"sent": True}))
+        elif cmd == "navigate":
+            print(json.dumps(navigate(node, json.loads(sys.argv[2]),
+                                      sys.argv[3] != "plain" if len(sys.argv) > 3 else True)))
+        elif cmd == "bad_navigation":
+            print(json.dumps(bad_navigation(node)))
         elif cmd == "smc_lifecycle":
             print(json.dumps(drive_smc_lifecycle(node)))
         elif cmd == "plant_lifecycle":

@@ -1,0 +1,223 @@
+"""Telling the robot where to go, with real nodes: nav_msgs/Path on `plan` and velocity
+commands on `cmd_vel` from a plain rclpy client process, over loopback DDS, recorded and
+checked on the recording. The loop runs in real time: a shared machine may stall a process
+(an interruption, which the analysis reports); speeds are judged away from one."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import probe_cmd
+from rosbag_tools import read_decoded, stamp_ns
+
+TOPICS = ["/state", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
+          "/configuration", "/plan", "/cmd_vel"]
+
+
+def start(group, out, params):
+    from nhsmc_ros.loop import Loop
+    from nhsmc_ros.resources import package_file
+
+    loop = Loop(group, str(package_file(params)), output=str(out),
+                extra={"recorder": {"topics": TOPICS}},
+                wait_subscribed=["/state", "/wheel_torques", "/diagnostics"])
+    # /plan and /cmd_vel: the client waits until the recorder has subscribed them too
+    loop.start()
+    return loop
+
+
+def drive(group, env, steps, seconds_after, timeout=90):
+    """Run the navigation client's `steps`, then let the loop run `seconds_after` more."""
+    import time
+
+    proc = subprocess.run(probe_cmd("navigate", json.dumps(steps)), capture_output=True,
+                          text=True, timeout=timeout, env=env)
+    assert proc.returncode == 0, proc.stderr
+    sent = json.loads(proc.stdout)
+    assert sent["matched"] == [2, 2], sent
+    time.sleep(seconds_after)
+    return sent
+
+
+def states(path, system):
+    """t (ns stamps), planar pose (x, y, yaw) and body speed (v, omega) of every state."""
+    t, pose, twist = [], [], []
+    for _, _, m in read_decoded(path, ["/state"]):
+        q, qd = np.array(m.position), np.array(m.velocity)
+        t.append(stamp_ns(m))
+        pose.append(system.planar_pose(q))
+        twist.append(system.body_twist(q, qd))
+    return np.array(t), np.array(pose), np.array(twist)
+
+
+def reference_diagnostics(path):
+    last = {}
+    for _, _, m in read_decoded(path, ["/diagnostics"]):
+        for st in m.status:
+            if st.name.startswith("reference_node"):
+                last = {kv.key: kv.value for kv in st.values}
+    return last
+
+
+def diffdrive(output="lookahead"):
+    from nhsmc_ros.core.systems import make_system, with_output
+
+    return with_output(make_system("diffdrive"), output, 0.2)
+
+
+def undisturbed(path, t, recover_s=1.0):
+    """Which of the state stamps `t` are away from an interruption of the loop (more than 20
+    periods without a state or a torque: a stalled process on a shared machine), and for
+    `recover_s` after it."""
+    torques = np.array([log for _, log, _ in read_decoded(path, ["/wheel_torques"])])
+    keep = np.ones(len(t), bool)
+    for times in (t, torques):
+        for i in np.flatnonzero(np.diff(times) > 20_000_000):
+            keep &= ~((t >= times[i] - 100_000_000) & (t <= times[i + 1] + recover_s * 1e9))
+    return keep
+
+
+def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_path,
+                                                                     ros_env):
+    """An untimed path (as Nav2's planners send), re-planned mid-run, then a timed one: the
+    axle midpoint ends at each path's last pose within 2 cm and holds there (speed below
+    1e-3 m/s); the timed path's poses are reached at their stamps within 3 cm; z_d and z_d'
+    stay continuous through every splice."""
+    from nhsmc_ros.analysis import load_run
+
+    out = tmp_path / "paths.mcap"
+    loop = start(group, out, "config/path_following.yaml")
+    steps = [{"at": 1.0, "path": [[0.6, 0.0], [1.0, 0.3], [1.5, 0.3]]},
+             {"at": 3.0, "path": [[0.8, 0.1], [1.2, -0.2], [1.6, -0.2]]},  # re-plan
+             {"at": 11.0, "path": [[2.0, -0.2], [2.5, 0.1]], "times": [2.5, 5.0]}]
+    sent = drive(group, ros_env, steps, seconds_after=6.0)["sent"]
+    codes = loop.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    system = diffdrive()
+    t, pose, twist = states(out, system)
+    calm = undisturbed(out, t)
+
+    def at_rest_at(goal, before_ns, window_s=1.0):
+        sel = (t > before_ns - window_s * 1e9) & (t < before_ns)
+        assert sel.sum() > 100
+        print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
+              f"{np.abs(twist[sel & calm, 0]).max(initial=0.0):.2e} m/s")
+        assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]
+        assert np.abs(twist[sel & calm, 0]).max(initial=0.0) < 1e-3
+
+    at_rest_at([1.6, -0.2], sent[2]["path_ns"])  # the re-planned path, to its end
+    at_rest_at([2.5, 0.1], t[-1] + 1)
+    timed = sent[2]["path_ns"]
+    for (x, y), dt in ((2.0, -0.2), 2.5), ((2.5, 0.1), 5.0):
+        k = np.searchsorted(t, timed + dt * 1e9)
+        print(f"timed pose ({x}, {y}) at +{dt} s: {pose[k, :2]}")
+        assert np.hypot(pose[k, 0] - x, pose[k, 1] - y) < 0.03, (pose[k], x, y)
+    record = load_run(str(out)).record  # z_d as the controller saw it, from the windows
+    dt = np.diff(record.t)
+    speed = np.linalg.norm(np.diff(record.zd, axis=0), axis=1) / dt
+    accel = np.linalg.norm(np.diff(record.zd_dot, axis=0), axis=1) / dt
+    print(f"z_d: max speed {speed.max():.3f} m/s, max acceleration {accel.max():.3f} m/s^2")
+    assert speed.max() < 1.0, speed.max()  # a jump of z_d would be metres per second
+    assert accel.max() < 10.0, accel.max()
+    assert [m.header.frame_id for _, _, m in read_decoded(out, ["/plan"])] == ["odom"] * 3
+    diag = reference_diagnostics(out)
+    assert diag["paths"] == "3" and not any(k.startswith("plan_drop") for k in diag), diag
+
+
+def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
+        group, tmp_path, ros_env):
+    """TwistStamped forward, turn, stop from a teleop-like client (wheel outputs): the body
+    twist follows the command as limited by the speed limiter (recomputed here from the
+    recorded commands) within 0.03 m/s and 0.08 rad/s; once the commands stop the robot is at
+    rest by cmd_vel_timeout plus the deceleration time and stays at rest."""
+    from nhsmc_ros.core.navigation import NavigationReference, NavigationSettings
+
+    out = tmp_path / "teleop.mcap"
+    loop = start(group, out, "config/teleop.yaml")
+    steps = [{"at": 1.0, "twists": [[2.0, 0.3, 0.0], [2.0, 0.2, 0.6], [0.5, 0.0, 0.0]]}]
+    sent = drive(group, ros_env, steps, seconds_after=3.0)["sent"]
+    codes = loop.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    system = diffdrive("wheels")
+    t, pose, twist = states(out, system)
+    commands = [(log, m.twist.linear.x, m.twist.angular.z)
+                for _, log, m in read_decoded(out, ["/cmd_vel"])]
+    assert len(commands) > 80
+    origin = commands[0][0]
+    limited = NavigationReference(system, NavigationSettings.from_values(
+        _reference_values("config/teleop.yaml"), 0.5))
+    limited.start(0.0, np.zeros(5))
+    expected = []
+    pending = list(commands)
+    for stamp in t[t >= origin]:
+        x = (stamp - origin) * 1e-9
+        while pending and (pending[0][0] - origin) * 1e-9 <= x:
+            log, v, w = pending.pop(0)
+            limited.on_twist((log - origin) * 1e-9, v, w)
+        u = limited._segment.at(x)
+        expected.append((u.v, u.omega))
+    expected = np.array(expected)
+    calm = undisturbed(out, t)[t >= origin]
+    assert calm.mean() > 0.5
+    err = np.abs(twist[t >= origin] - expected)[calm]
+    print(f"twist error max {err.max(axis=0)} over {calm.mean():.0%} of the run")
+    assert err[:, 0].max() < 0.03 and err[:, 1].max() < 0.08, err.max(axis=0)
+    last = sent[0]["last_twist_ns"]
+    rest = last + (0.5 + 0.3 / 0.5 + 0.6 / 2.0 + 0.5) * 1e9  # timeout + decelerations + margin
+    after = t > rest
+    assert after.sum() > 500
+    steady = after & undisturbed(out, t)
+    assert np.abs(twist[steady, 0]).max(initial=0.0) < 1e-3
+    assert np.abs(twist[steady, 1]).max(initial=0.0) < 5e-3
+    assert np.hypot(*(pose[after][-1, :2] - pose[after][0, :2])) < 1e-3  # and stays
+
+
+def _reference_values(params):
+    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+
+    return resolve(load_params_file(package_file(params)))
+
+
+def test_malformed_paths_and_commands_are_dropped_and_counted(group, tmp_path, ros_env):
+    """Empty, NaN, infinite, non-increasing or mixed stamps, too fast, another frame; a NaN,
+    an infinite and an absurd command: each dropped and counted on /diagnostics, the nodes
+    keep running and the torques stay finite and within their limit."""
+    import time
+
+    out = tmp_path / "bad.mcap"
+    loop = start(group, out, "config/path_following.yaml")
+    proc = subprocess.run(probe_cmd("bad_navigation"), capture_output=True, text=True,
+                          timeout=60, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    time.sleep(1.5)  # a diagnostics period
+    codes = loop.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    diag = reference_diagnostics(out)
+    assert diag.get("plan_drop.invalid") == "6" and diag.get("plan_drop.frame") == "1", diag
+    assert diag.get("cmd_vel_drop.invalid") == "3" and diag["paths"] == "0", diag
+    efforts = np.array([m.effort for _, _, m in read_decoded(out, ["/wheel_torques"])])
+    assert len(efforts) > 1000 and np.isfinite(efforts).all()
+    assert np.abs(efforts).max() <= 20.0
+
+
+@pytest.mark.parametrize("how", ["node", "simulate"])
+def test_navigation_with_the_papers_outputs_is_refused_with_the_reason(tmp_path, ros_env,
+                                                                        how):
+    if how == "node":
+        cmd = [sys.executable, "-m", "nhsmc_ros.nodes.reference_node", "--ros-args", "-p",
+               "reference.type:=navigation"]
+    else:
+        (tmp_path / "p.yaml").write_text("reference.type: navigation\n")
+        cmd = [sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--params",
+               str(tmp_path / "p.yaml")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=ros_env)
+    assert proc.returncode == 2, proc.stderr
+    assert "needs planar outputs (system.output: lookahead) or wheel outputs" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -93,6 +93,10 @@ class ManagedNode(LifecycleNode):
     def release(self) -> None:
         pass
 
+    def say_configure_error(self) -> None:
+        """After a failed configure: say `configure_error` in the node's status (if it has
+        one)."""
+
     # -- transitions ------------------------------------------------------------------------
     def _run(self, what: str, action: Any) -> bool:
         try:
@@ -111,6 +115,7 @@ class ManagedNode(LifecycleNode):
         self.configure_error = None
         if not self._run("configure", self.configure):
             self._run("cleanup after a failed configure", self.release)
+            self._run("saying why on /diagnostics", self.say_configure_error)
             return FAILURE
         return super().on_configure(state)
 

@@ -27,7 +27,7 @@ from ..core.errors import ConfigError
 from ..core.navigation import InputError, NavigationReference
 from ..wire.cdr import JointTrajectoryEncoder
 from ..wire.readers import Drop, JointStateReader
-from .common import (CONTROL_QOS, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
+from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
                      DropCounter, WaitReport, accept, diagnostic_array, guarded, overridable,
                      parameter_updates, reject, run_node, steady_clock)
 from .lifecycle import ManagedNode
@@ -203,6 +203,9 @@ class ReferenceNode(ManagedNode):
                                f", {segment.length:.2f} m): at its end by t = "
                                f"{segment.end_time:.1f} s")
 
+    def say_configure_error(self) -> None:
+        self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = {keys.ROLE: keys.REFERENCE, keys.LIFECYCLE: self.state_label,
                                   "reference_type": self.values.get("reference.type", "")}
@@ -213,8 +216,8 @@ class ReferenceNode(ManagedNode):
                                     ("cmd_vel_drop.", self.cmd_vel_drops)):
                 values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
         waiting = self._waiting_for()
-        level = WARN if self.configure_error or self.plan_drops.total or \
-            self.cmd_vel_drops.total else OK
+        level = ERROR if self.configure_error else WARN if (
+            self.plan_drops.total or self.cmd_vel_drops.total) else OK
         message = (f"{self.state_label}" + (f": {self.configure_error}" if self.configure_error
                                             else "") + (f": waiting for {waiting}" if waiting
                                                         else ""))

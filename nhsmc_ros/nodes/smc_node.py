@@ -247,6 +247,9 @@ class SmcNode(ManagedNode):
             log.warning(f"{what} before tracking began: publishing nothing (the plant keeps "
                         "holding)")
 
+    def say_configure_error(self) -> None:
+        self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         session = self.session
         mode = session.mode if session is not None else Mode.INACTIVE

@@ -352,6 +352,22 @@ def navigate(node, steps: list, stamped: bool = True) -> dict:
                                       cmd.get_subscription_count()]}
 
 
+def failed_configure(node, name: str) -> dict:
+    """Configure node `name` (started with autostart:=false) and report the outcome and the
+    status it says on /diagnostics."""
+    said: list[dict] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        said.extend({"message": st.message, "level": st.level[0] if isinstance(
+            st.level, bytes) else st.level} for st in msg.status if st.name.startswith(name))
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    spin_until(node, 1.0)  # matched before the transition
+    success, label = lifecycle_call(node, name, "configure")
+    spin_until(node, 1.0)
+    return {"success": success, "label": label, "said": said}
+
+
 def bad_navigation(node) -> dict:
     """Malformed Paths and velocity commands: each must be dropped and counted."""
     from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -465,6 +481,8 @@ def main() -> int:
         elif cmd == "navigate":
             print(json.dumps(navigate(node, json.loads(sys.argv[2]),
                                       sys.argv[3] != "plain" if len(sys.argv) > 3 else True)))
+        elif cmd == "failed_configure":
+            print(json.dumps(failed_configure(node, sys.argv[2])))
         elif cmd == "bad_navigation":
             print(json.dumps(bad_navigation(node)))
         elif cmd == "smc_lifecycle":

@@ -19,24 +19,24 @@ TOPICS = ["/state", "/reference", "/wheel_torques", "/smc_state", "/diagnostics"
           "/configuration", "/plan", "/cmd_vel"]
 
 
-def start(group, out, params):
+def start(group, out, params, reference=None):
     from nhsmc_ros.loop import Loop
     from nhsmc_ros.resources import package_file
 
     loop = Loop(group, str(package_file(params)), output=str(out),
-                extra={"recorder": {"topics": TOPICS}},
+                extra={"recorder": {"topics": TOPICS}, "reference_node": reference or {}},
                 wait_subscribed=["/state", "/wheel_torques", "/diagnostics"])
     # /plan and /cmd_vel: the client waits until the recorder has subscribed them too
     loop.start()
     return loop
 
 
-def drive(group, env, steps, seconds_after, timeout=90):
+def drive(group, env, steps, seconds_after, message="stamped", timeout=90):
     """Run the navigation client's `steps`, then let the loop run `seconds_after` more."""
     import time
 
-    proc = subprocess.run(probe_cmd("navigate", json.dumps(steps)), capture_output=True,
-                          text=True, timeout=timeout, env=env)
+    proc = subprocess.run(probe_cmd("navigate", json.dumps(steps), message),
+                          capture_output=True, text=True, timeout=timeout, env=env)
     assert proc.returncode == 0, proc.stderr
     sent = json.loads(proc.stdout)
     assert sent["matched"] == [2, 2], sent
@@ -125,28 +125,33 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
     assert speed.max() < 1.0, speed.max()  # a jump of z_d would be metres per second
     assert accel.max() < 10.0, accel.max()
     assert [m.header.frame_id for _, _, m in read_decoded(out, ["/plan"])] == ["odom"] * 3
+    errors = next(m for _, _, m in read_decoded(out, ["/smc_state"]))
+    assert list(errors.name[:4]) == ["e/x", "e/y", "e_dot/x", "e_dot/y"]  # planar errors
     diag = reference_diagnostics(out)
     assert diag["paths"] == "3" and not any(k.startswith("plan_drop") for k in diag), diag
 
 
+@pytest.mark.parametrize("message", ["stamped", "plain"])
 def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
-        group, tmp_path, ros_env):
-    """TwistStamped forward, turn, stop from a teleop-like client (wheel outputs): the body
+        group, tmp_path, ros_env, message):
+    """TwistStamped (or Twist, cmd_vel_stamped:=false) forward, turn, stop from a teleop-like
+    client (wheel outputs): the body
     twist follows the command as limited by the speed limiter (recomputed here from the
     recorded commands) within 0.03 m/s and 0.08 rad/s; once the commands stop the robot is at
     rest by cmd_vel_timeout plus the deceleration time and stays at rest."""
     from nhsmc_ros.core.navigation import NavigationReference, NavigationSettings
 
     out = tmp_path / "teleop.mcap"
-    loop = start(group, out, "config/teleop.yaml")
+    loop = start(group, out, "config/teleop.yaml",
+                 {"cmd_vel_stamped": message == "stamped"})
     steps = [{"at": 1.0, "twists": [[2.0, 0.3, 0.0], [2.0, 0.2, 0.6], [0.5, 0.0, 0.0]]}]
-    sent = drive(group, ros_env, steps, seconds_after=3.0)["sent"]
+    sent = drive(group, ros_env, steps, seconds_after=3.0, message=message)["sent"]
     codes = loop.stop()
     assert all(c == 0 for c in codes.values()), codes
     system = diffdrive("wheels")
     t, pose, twist = states(out, system)
-    commands = [(log, m.twist.linear.x, m.twist.angular.z)
-                for _, log, m in read_decoded(out, ["/cmd_vel"])]
+    commands = [(log, tw.linear.x, tw.angular.z) for _, log, m in read_decoded(out, ["/cmd_vel"])
+                for tw in [m.twist if message == "stamped" else m]]
     assert len(commands) > 80
     origin = commands[0][0]
     limited = NavigationReference(system, NavigationSettings.from_values(
@@ -207,6 +212,22 @@ def test_malformed_paths_and_commands_are_dropped_and_counted(group, tmp_path, r
     assert np.abs(efforts).max() <= 20.0
 
 
+REFUSAL = "needs planar outputs (system.output: lookahead) or wheel outputs"
+
+
+def test_a_managed_node_says_the_refusal_in_its_status(group):
+    group.start_module("reference_node", "nhsmc_ros.nodes.reference_node", [
+        "--ros-args", "-p", "reference.type:=navigation", "-p", "autostart:=false"])
+    proc = subprocess.run(probe_cmd("failed_configure", "reference_node"), capture_output=True,
+                          text=True, timeout=60, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert not result["success"] and result["label"] == "unconfigured", result
+    assert len(result["said"]) == 1 and REFUSAL in result["said"][0]["message"], result
+    assert result["said"][0]["level"] == 2  # ERROR: not running, and why
+    assert group.procs["reference_node"].log().count(REFUSAL) == 1
+
+
 @pytest.mark.parametrize("how", ["node", "simulate"])
 def test_navigation_with_the_papers_outputs_is_refused_with_the_reason(tmp_path, ros_env,
                                                                         how):
@@ -219,5 +240,5 @@ def test_navigation_with_the_papers_outputs_is_refused_with_the_reason(tmp_path,
                str(tmp_path / "p.yaml")]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=ros_env)
     assert proc.returncode == 2, proc.stderr
-    assert "needs planar outputs (system.output: lookahead) or wheel outputs" in proc.stderr
+    assert REFUSAL in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -242,3 +242,31 @@ def test_navigation_with_the_papers_outputs_is_refused_with_the_reason(tmp_path,
     assert proc.returncode == 2, proc.stderr
     assert REFUSAL in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_readme_path_publisher_drives_the_robot_to_its_end(group, tmp_path):
+    """The README's short rclpy Path publisher, run as written: the robot drives the path and
+    stops at its last pose."""
+    import re
+    import time
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    code = next(c for c in re.findall(r"```python\n(.*?)```", readme, re.S)
+                if "from nav_msgs.msg import Path" in c)
+    script = tmp_path / "my_planner.py"
+    script.write_text(code)
+    out = tmp_path / "readme_path.mcap"
+    loop = start(group, out, "config/path_following.yaml")
+    planner = group.start("my_planner", [sys.executable, str(script)])
+    deadline = time.monotonic() + 30.0
+    while planner.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert planner.returncode == 0, planner.log()
+    planner.stopped = True  # it ended by itself
+    time.sleep(9.0)  # 1.7 m at 0.3 m/s with its accelerations
+    codes = loop.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    t, pose, _ = states(out, diffdrive())
+    assert np.hypot(pose[-1, 0] - 1.5, pose[-1, 1] - 0.5) < 0.02, pose[-1]
+    assert reference_diagnostics(out)["paths"] == "1"

@@ -1,5 +1,6 @@
-"""Core benchmark: one law-(14) step (fast path, general path) against plain baselines measured
-in the same run, and the paper's 10 s run at 1 kHz with RK4.
+"""Core benchmark: one law-(14) step (fast path, general path, look-ahead outputs) against
+plain baselines measured in the same run, the paper's 10 s run at 1 kHz with RK4, and the cost
+of splicing a long path into a navigation reference.
 
     python benchmarks/bench_core.py
 """
@@ -15,7 +16,8 @@ import numpy as np
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.controller import SlidingModeController
 from nhsmc_ros.core.simulation import simulate
-from nhsmc_ros.core.systems import DifferentialDriveRobot
+from nhsmc_ros.core.navigation import NavigationReference, NavigationSettings
+from nhsmc_ros.core.systems import DifferentialDriveRobot, make_system, with_output
 
 
 def per_call_us(fn, n: int = 20000, repeats: int = 7) -> float:
@@ -64,6 +66,25 @@ def main() -> None:
     q5 = np.zeros(5)
     qd5 = DifferentialDriveRobot().S(q5) @ np.array([1.0, 2.0])
     general_dd = per_call_us(lambda: dd.step(1.0, q5, qd5, zd, zd1, zd2), n=5000)
+    lookahead = {}
+    for kind in ("wmr", "diffdrive"):
+        point = SlidingModeController(with_output(make_system(kind), "lookahead", 0.3))
+        qp = np.zeros(point.system.n)
+        qp[:3] = [0.1, 0.2, 0.3]
+        qdp = point.system.S(qp) @ np.array([0.5, 0.4])
+        lookahead[kind] = per_call_us(lambda c=point, a=qp, b=qdp: c.step(1.0, a, b, zd, zd1,
+                                                                           zd2), n=5000)
+    nav = NavigationReference(with_output(make_system("diffdrive"), "lookahead", 0.2),
+                              NavigationSettings())
+    nav.start(0.0, np.zeros(5))
+    theta = np.linspace(0.0, 3.0 * math.pi, 400)
+    long_path = np.column_stack([2.0 * theta, 4.0 * np.sin(theta)])  # 31 m, 400 poses
+    splices = []
+    for k in range(5):
+        t0 = time.perf_counter()
+        nav.on_path(1.0 + k, long_path)
+        splices.append((time.perf_counter() - t0) * 1e3)
+    sample = per_call_us(lambda: nav(7.0), n=2000)
     walls = []
     for _ in range(5):
         plant = sc.plant()
@@ -79,6 +100,11 @@ def main() -> None:
     print(f"controller step, general path (diffdrive):    {general_dd:7.2f} us")
     print(f"paper run, 10 s at 1 kHz, RK4 (median of 5):  {statistics.median(walls):7.3f} s wall "
           "(target <= 0.5 s)")
+    for kind, us in lookahead.items():
+        print(f"controller step, look-ahead output ({kind}): {us:7.2f} us "
+              f"({us / general:.1f}x the general path on wmr's own outputs)")
+    print(f"navigation: a 31 m path of 400 poses spliced in: {statistics.median(splices):7.1f} ms"
+          f" (median of 5); one z_d sample: {sample:.1f} us")
 
 
 if __name__ == "__main__":

@@ -235,7 +235,10 @@ class PathSegment:
         if len(times) != len(s_knots):
             s_knots = np.linspace(0.0, self.length, len(times))
         rel = times - times[0]
-        if len(rel) > 1 and (np.diff(rel) <= 0.0).any():
+        if len(rel) < 2:  # every pose is where the reference already is: hold there
+            self._untimed(0.0, 0.0, limits)
+            return
+        if (np.diff(rel) <= 0.0).any():
             raise InputError("pose stamps must increase")
         speed = np.diff(s_knots) / np.diff(rel) if len(rel) > 1 else np.zeros(0)
         if len(speed) and speed.max() > limits.max_velocity[0] * (1.0 + 1e-9):

@@ -402,6 +402,11 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     finally:
         _exit_if_teardown_hangs(TEARDOWN_LIMIT_S, code)
         if executor is not None:  # first: entities are destroyed below, none while it runs
+            if node is not None:
+                try:  # the EventsExecutor clears its callbacks on the node's entities
+                    executor.remove_node(node)
+                except Exception:  # noqa: BLE001 - the shutdown goes on
+                    pass
             executor.shutdown(timeout_sec=1.0)
         if isinstance(node, ManagedNode) and node.state_label in ("unconfigured", "inactive",
                                                                   "active"):

@@ -130,6 +130,15 @@ def test_a_path_is_driven_to_its_end_and_held_there(timed):
         assert moving.max() <= math.hypot(0.3, 0.2 * 1.0) + 0.05  # path_speed, omega limit
 
 
+def test_a_path_to_where_the_robot_already_is_holds_it():
+    nav = started()
+    here = nav(1.0).zd
+    for times in (None, [2.0]):
+        segment = nav.on_path(1.0, [[0.0, 0.0]], times)  # the axle's own position
+        assert segment.length < 1e-6
+        np.testing.assert_allclose(nav(5.0).zd, here, atol=1e-6)
+
+
 def test_a_new_path_mid_run_is_spliced_without_a_jump():
     nav = started()
     events = [(0.2, "on_path", ([[2.0, 0.0], [3.0, 1.0]],)),

@@ -1,7 +1,8 @@
 """Telling the robot where to go, with real nodes: nav_msgs/Path on `plan` and velocity
 commands on `cmd_vel` from a plain rclpy client process, over loopback DDS, recorded and
 checked on the recording. The loop runs in real time: a shared machine may stall a process
-(an interruption, which the analysis reports); speeds are judged away from one."""
+(an interruption, which the analysis reports) or hold one up for a few periods; speeds are
+judged away from those."""
 
 from __future__ import annotations
 
@@ -70,14 +71,14 @@ def diffdrive(output="lookahead"):
     return with_output(make_system("diffdrive"), output, 0.2)
 
 
-def undisturbed(path, t, recover_s=1.0):
-    """Which of the state stamps `t` are away from an interruption of the loop (more than 20
-    periods without a state or a torque: a stalled process on a shared machine), and for
-    `recover_s` after it."""
+def undisturbed(path, t, recover_s=0.5, gap_ns=5_000_000):
+    """Which of the state stamps `t` are away from a hiccup of the loop (more than 5 periods
+    without a state or a torque: a process held up on a shared machine; the robot feels the
+    held torque, e.g. a yaw-rate spike of 0.46 rad/s after 10 ms gaps), and `recover_s` after."""
     torques = np.array([log for _, log, _ in read_decoded(path, ["/wheel_torques"])])
     keep = np.ones(len(t), bool)
     for times in (t, torques):
-        for i in np.flatnonzero(np.diff(times) > 20_000_000):
+        for i in np.flatnonzero(np.diff(times) > gap_ns):
             keep &= ~((t >= times[i] - 100_000_000) & (t <= times[i + 1] + recover_s * 1e9))
     return keep
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
+from .core.diagnostic_keys import PUBLISHING
 from .launch_plan import NodePlan, launch_plan
 from .launcher import NodeProcess, ProcessGroup, Readiness
 
@@ -69,13 +70,14 @@ class Loop:
             self.start_reference(tracking)
 
     def start_reference(self, tracking: bool = True, process: str | None = None) -> None:
-        """Start the reference node; with `tracking`, return once the SMC says it tracks
-        (which needs z_d). Not in lockstep: the plant holds until the SMC answers and may have
+        """Start the reference node; with `tracking`, return once it says z_d runs and then
+        the SMC says it tracks. Not in lockstep: the plant holds until the SMC answers and may have
         run its whole simulation before a readiness answer comes; the run's end is the
         plant's exit. (No `get_state` of the reference either: a new service client is
         discovery traffic just when the SMC is discovering z_d.)"""
         self.start_node("reference_node", process)
-        if tracking:
+        if tracking:  # in turn: the SMC may still say tracking on the windows of before
+            self.wait({}, modes={self.node_name("reference_node"): PUBLISHING})
             self.wait({}, modes={self.node_name("smc_node"): "tracking"})
 
     def wait(self, states: Mapping[str, str], subscribed: Mapping[str, Sequence[str]]

@@ -8,7 +8,10 @@ PLANT, CONTROLLER, REFERENCE = "plant", "controller", "reference"
 LIFECYCLE = "lifecycle"
 """The node's lifecycle state label (unconfigured, inactive, active)."""
 MODE = "mode"
-"""The controller's TrackingSession mode."""
+"""The controller's TrackingSession mode; the reference's PUBLISHING or WAITING."""
+PUBLISHING, WAITING = "publishing", "waiting"
+"""Reference: z_d's time runs (said at once when it starts), or it waits (for what: the
+status's message)."""
 
 PERIODS = "periods"
 """Plant: control periods so far (of closed diagnostics windows)."""

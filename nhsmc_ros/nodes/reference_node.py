@@ -207,7 +207,9 @@ class ReferenceNode(ManagedNode):
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
+        started = getattr(self, "_t0_ns", None) is not None and self.state_label == "active"
         values: dict[str, Any] = {keys.ROLE: keys.REFERENCE, keys.LIFECYCLE: self.state_label,
+                                  keys.MODE: keys.PUBLISHING if started else keys.WAITING,
                                   "reference_type": self.values.get("reference.type", "")}
         nav = self.reference if isinstance(self.reference, NavigationReference) else None
         if nav is not None:
@@ -243,6 +245,7 @@ class ReferenceNode(ManagedNode):
                         "invalid", str(exc))
             self._pending = []
         self.get_logger().info("publishing from t = 0")
+        self.guard(self._publish_diagnostics)()  # said at once: readiness waits for it
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds

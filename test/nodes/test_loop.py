@@ -42,7 +42,9 @@ def start_reference(group, name="reference_node"):
         "--ros-args", "--params-file", paper_params(), "-r", "__node:=reference_node", "-p",
         "wait_for_subscribers:=2"])
     ready = group.wait_ready({"/reference_node": "active"},
-                             modes={"/smc_node": "tracking"})
+                             modes={"/reference_node": "publishing"})
+    assert ready.ready, ready.describe() + ref.log()
+    ready = group.wait_ready(modes={"/smc_node": "tracking"})  # not the windows of before
     assert ready.ready, ready.describe() + ref.log()
     return ref
 

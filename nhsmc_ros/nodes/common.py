@@ -328,6 +328,17 @@ def warn_undeclared(node: Node) -> None:
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """`_run_node`, then leave with its exit code at once: the node and the DDS participant
+    are gone and the log is closed by then (rclpy.shutdown), and the interpreter's
+    finalization and the C++ static destructors after it crashed the process 1 run in 30
+    (SIGSEGV or heap corruption, no Python frame, after a clean stop). A bug still raises."""
+    code = _run_node(factory, argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
     A node that cannot start (bad parameters) logs the reason and exits with code 2, one whose

@@ -290,19 +290,20 @@ INTERRUPTION_PERIODS = 20
 interruption of the loop (a stalled process): the tracking figures then include its effect."""
 
 
-def interruptions(streams: Sequence[np.ndarray], longer_than_s: float) -> list[float]:
-    """Lengths (s) of the spans in which some stream (sorted times, ns) has a gap longer than
-    `longer_than_s`, overlapping gaps merged: a stalled plant leaves a gap in the states and in
-    the torques answering them, one interruption."""
+def interruptions(streams: Sequence[np.ndarray], longer_than_s: float
+                  ) -> list[tuple[int, int]]:
+    """The spans (start, end in ns) in which some stream (sorted times, ns) has a gap longer
+    than `longer_than_s`, overlapping gaps merged: a stalled plant leaves a gap in the states
+    and in the torques answering them, one interruption."""
     spans = sorted((int(times[i]), int(times[i + 1])) for times in streams
                    for i in np.flatnonzero(np.diff(times) * 1e-9 > longer_than_s))
-    merged: list[list[int]] = []
+    merged: list[tuple[int, int]] = []
     for a, b in spans:
         if merged and a <= merged[-1][1]:
-            merged[-1][1] = max(merged[-1][1], b)
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
         else:
-            merged.append([a, b])
-    return [(b - a) * 1e-9 for a, b in merged]
+            merged.append((a, b))
+    return merged
 
 
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
@@ -317,7 +318,8 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
     big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)
     state_gaps = np.diff(state_stamps) * 1e-9 if len(state_stamps) > 1 else np.zeros(0)
-    stalls = interruptions([state_stamps, torque_log], INTERRUPTION_PERIODS * period) \
+    stalls = [(b - a) * 1e-9 for a, b in interruptions([state_stamps, torque_log],
+                                                        INTERRUPTION_PERIODS * period)] \
         if period > 0 else []
     zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
         else 0.0

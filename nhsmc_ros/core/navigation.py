@@ -20,7 +20,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from .errors import ConfigError
-from .references import Reference, ReferenceSample
+from .references import Reference, ReferenceSample, hermite_segment, quintic_sample
 from .systems import Array, LookaheadPoint, NonholonomicSystem
 
 H = 2e-3
@@ -230,18 +230,15 @@ class PathSegment:
         self._timed_s: Any = None
 
     def _timed(self, times: Array, v0: float, limits: Limits) -> None:
-        times = times[self._keep] if len(self._keep) == len(times) else times
-        s_knots = self._knot_s
-        if len(times) != len(s_knots):
-            s_knots = np.linspace(0.0, self.length, len(times))
-        rel = times - times[0]
+        rel = times[self._keep] - times[0]  # the times of the distinct points
         if len(rel) < 2:  # every pose is where the reference already is: hold there
             self._untimed(0.0, 0.0, limits)
             return
         if (np.diff(rel) <= 0.0).any():
             raise InputError("pose stamps must increase")
-        speed = np.diff(s_knots) / np.diff(rel) if len(rel) > 1 else np.zeros(0)
-        if len(speed) and speed.max() > limits.max_velocity[0] * (1.0 + 1e-9):
+        s_knots = self._knot_s
+        speed = np.diff(s_knots) / np.diff(rel)
+        if speed.max() > limits.max_velocity[0] * (1.0 + 1e-9):
             raise InputError(f"the poses' stamps ask for {speed.max():.3g} m/s, more than "
                              f"reference.max_velocity {limits.max_velocity[0]:g}")
         from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
@@ -322,31 +319,22 @@ def output_map(system: NonholonomicSystem, start_q: Array) -> OutputMap:
 
 
 class Blend(NamedTuple):
-    """z_d's correction after a splice: a quintic from (dz, dz', dz'') at t0 to 0 at t1."""
+    """z_d's correction after a splice: per output the quintic Hermite segment from
+    (dz, dz', dz'') at t0 to (0, 0, 0) at t1."""
 
     t0: float
     t1: float
-    coef: Array
-    """(6, p) ascending in (t - t0)."""
+    segment: list[list[float]]
 
     @classmethod
     def between(cls, old: ReferenceSample, new: ReferenceSample, t0: float, duration: float
                 ) -> "Blend":
-        h = duration
-        p0, v0, a0 = (np.asarray(o) - np.asarray(n) for o, n in zip(old, new))
-        coef = np.array([p0, v0, 0.5 * a0,
-                         (-10.0 * p0 - 6.0 * v0 * h - 1.5 * a0 * h * h) / h ** 3,
-                         (15.0 * p0 + 8.0 * v0 * h + 1.5 * a0 * h * h) / h ** 4,
-                         (-6.0 * p0 - 3.0 * v0 * h - 0.5 * a0 * h * h) / h ** 5])
-        return cls(t0, t0 + h, coef)
+        p0, v0, a0 = (np.asarray(o, float) - np.asarray(n, float) for o, n in zip(old, new))
+        return cls(t0, t0 + duration, [hermite_segment(duration, p, 0.0, v, 0.0, (a, 0.0))
+                                       for p, v, a in zip(p0, v0, a0)])
 
-    def __call__(self, t: float) -> tuple[Array, Array, Array]:
-        x = t - self.t0
-        c = self.coef
-        z = ((((c[5] * x + c[4]) * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
-        dz = (((5.0 * c[5] * x + 4.0 * c[4]) * x + 3.0 * c[3]) * x + 2.0 * c[2]) * x + c[1]
-        ddz = ((20.0 * c[5] * x + 12.0 * c[4]) * x + 6.0 * c[3]) * x + 2.0 * c[2]
-        return z, dz, ddz
+    def __call__(self, t: float) -> ReferenceSample:
+        return quintic_sample(self.segment, t - self.t0)
 
 
 @dataclass(frozen=True)

@@ -329,7 +329,7 @@ class PointsTrajectory(Reference):
             pos, vel, acc = self._points  # type: ignore[misc]
             h = self._times[i + 1] - self._times[i]
             c = self._coef[i] = [
-                _hermite_segment(h, pos[i][j], pos[i + 1][j], vel[i][j], vel[i + 1][j],
+                hermite_segment(h, pos[i][j], pos[i + 1][j], vel[i][j], vel[i + 1][j],
                                  None if acc is None else (acc[i][j], acc[i + 1][j]))
                 for j in range(self.p)]
         return c
@@ -346,16 +346,21 @@ class PointsTrajectory(Reference):
                 start = np.array([c[0] for c in self._segment(0)])
                 return ReferenceSample(start, np.zeros(self.p), np.zeros(self.p))
             i = 0
-        x = t - times[i]
-        z, dz, ddz = [], [], []
-        for c0, c1, c2, c3, c4, c5 in self._segment(i):
-            z.append(((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0)
-            dz.append((((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1)
-            ddz.append(((20.0 * c5 * x + 12.0 * c4) * x + 6.0 * c3) * x + 2.0 * c2)
-        return ReferenceSample(np.array(z), np.array(dz), np.array(ddz))
+        return quintic_sample(self._segment(i), t - times[i])
 
 
-def _hermite_segment(h: float, p0: float, p1: float, v0: float, v1: float,
+def quintic_sample(segment: Sequence[Sequence[float]], x: float) -> ReferenceSample:
+    """Value, first and second derivative at x of one quintic per output (ascending
+    coefficients, as `hermite_segment` gives them)."""
+    z, dz, ddz = [], [], []
+    for c0, c1, c2, c3, c4, c5 in segment:
+        z.append(((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0)
+        dz.append((((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1)
+        ddz.append(((20.0 * c5 * x + 12.0 * c4) * x + 6.0 * c3) * x + 2.0 * c2)
+    return ReferenceSample(np.array(z), np.array(dz), np.array(ddz))
+
+
+def hermite_segment(h: float, p0: float, p1: float, v0: float, v1: float,
                      acc: tuple[float, float] | None) -> list[float]:
     """Ascending coefficients of the quintic Hermite interpolant on one segment of length h
     (the cubic one without accelerations)."""

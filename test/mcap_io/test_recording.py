@@ -136,8 +136,17 @@ def test_analyze_json_plot_csv_and_compare(recording, tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     m = json.loads(proc.stdout)
-    assert m["reaching_time_s"] <= 0.3
-    assert m["loop"]["latency_p50_ms"] > 0.0
+    from nhsmc_ros.analysis import load_run, run_metrics
+    from nhsmc_ros.outputs import dumps
+
+    assert m == json.loads(dumps(run_metrics(load_run(str(recording)))))
+    loop = m["loop"]
+    if loop["interruptions"]:  # a stalled process (CI once reached only at 0.42 s)
+        assert f"interrupted {loop['interruptions']} time(s)" in proc.stderr, proc.stderr
+    else:
+        assert "interrupted" not in proc.stderr, proc.stderr
+        assert m["reaching_time_s"] is not None and m["reaching_time_s"] <= 0.3, loop
+    assert loop["latency_p50_ms"] > 0.0
     assert png.read_bytes()[:4] == b"\x89PNG"
     header = (tmp_path / "csv" / "demo_tracking.csv").read_text().splitlines()[0]
     assert header.startswith("t,q_x,q_y,q_theta,") and ",e_y,e_theta," in header

@@ -304,6 +304,58 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Every law of the suite on every scenario, offline: one table (or JSON object)."""
+    from . import suite
+
+    if args.duration is not None and not 0 < args.duration < math.inf:
+        raise UsageError(f"nhsmc compare: --duration must be positive, got {args.duration}")
+    laws = suite.load_laws(args.laws_file)
+    chosen = suite.select(laws.laws, _names(args.laws), "law(s)")
+    scenarios = suite.select(suite.load_scenarios(args.scenarios_dir), _names(args.scenarios),
+                             "scenario(s)")
+    t0 = time.monotonic()
+
+    def progress(done: int, total: int, cell) -> None:
+        if not args.quiet:
+            print(f"nhsmc compare: [{done}/{total}] {cell.scenario} / {cell.law} "
+                  f"({time.monotonic() - t0:.1f} s)", file=sys.stderr, flush=True)
+
+    cells = suite.run_suite(chosen, scenarios, args.duration, progress)
+    if args.plot:
+        from .plotting import comparison_grid
+
+        comparison_grid(Path(args.plot), cells)
+    if args.markdown:
+        with atomic_output(args.markdown) as tmp:
+            Path(tmp).write_text(suite.markdown_table(cells) + "\n")
+    result = suite.result_object(cells, laws, scenarios)
+    if args.json:
+        print(dumps(result))
+        return 0
+    print(suite.text_table(cells))
+    goal = result["goal"]
+    met = [n for n, g in goal["scenarios"].items() if g["met"]]
+    if goal["scenarios"]:
+        print(f"\ngoal ({goal['recommended']} against {goal['baseline']}: max|e| and rms e no "
+              f"worse, TV at most {goal['tv_share_goal']:.0%}): met in {len(met)} of "
+              f"{len(goal['scenarios'])} scenarios" + "".join(
+                  f"\n  missed in {n}: " + _goal_text(g) for n, g in goal["scenarios"].items()
+                  if not g["met"]))
+    return 0
+
+
+def _names(text: str | None) -> list[str] | None:
+    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+
+
+def _goal_text(g: dict[str, Any]) -> str:
+    worst = {k: max((v for v in g[k].values() if v is not None), default=None)
+             for k in ("max_abs_e", "rms_e")}
+    return ", ".join(f"{k} x{v:.3g}" if v is not None else f"{k} -" for k, v in worst.items()) \
+        + (f", TV {g['tv_share']:.1%}" if g["tv_share"] is not None else ", TV -")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nhsmc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -343,6 +395,24 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--strict", action="store_true",
                      help="refuse a damaged file (exit 1) instead of analysing what is intact")
     ana.set_defaults(func=cmd_analyze)
+
+    cmp = sub.add_parser("compare", help="every law on every scenario of the suite, offline "
+                         "(docs/control.md)")
+    cmp.add_argument("--laws", metavar="A,B", help="laws of the laws file (default: all)")
+    cmp.add_argument("--scenarios", metavar="A,B", help="scenarios (default: all)")
+    cmp.add_argument("--duration", type=float, metavar="S", help="instead of each scenario's")
+    cmp.add_argument("--json", action="store_true",
+                     help="one JSON object: the table, the goal and the recommended parameters")
+    cmp.add_argument("--plot", type=_file_name, metavar="DIR",
+                     help="write a grid of error and torque plots into DIR")
+    cmp.add_argument("--markdown", type=_file_name, metavar="FILE.md",
+                     help="write the table as Markdown")
+    cmp.add_argument("--laws-file", type=_file_name, metavar="LAWS.yaml",
+                     help="default: the package's config/suite/laws.yaml")
+    cmp.add_argument("--scenarios-dir", type=_file_name, metavar="DIR",
+                     help="default: the package's config/suite/scenarios/")
+    cmp.add_argument("--quiet", action="store_true", help="no progress lines")
+    cmp.set_defaults(func=cmd_compare)
 
     rep = sub.add_parser("replay", help="republish a recording with its original timing")
     rep.add_argument("bag", type=_file_name, metavar="BAG.mcap")

@@ -95,3 +95,54 @@ def top_down(ax, runs: Sequence[tuple[str, dict[str, np.ndarray]]]) -> None:
     ax.set_title("Top-down view (odom frame)")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=7, loc="best")
+
+
+def comparison_grid(folder: Path, cells) -> list[Path]:
+    """`nhsmc compare --plot DIR`: errors.png (max_i |e_i| against t, log scale) and
+    torques.png (tau_1 over the last second), one panel per scenario, one line per law."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .outputs import atomic_output
+
+    folder.mkdir(parents=True, exist_ok=True)
+    scenarios = list(dict.fromkeys(c.scenario for c in cells))
+    cols = min(3, len(scenarios))
+    rows = -(-len(scenarios) // cols)
+    written = []
+    for name, draw in (("errors", _draw_error), ("torques", _draw_torque)):
+        fig, axes = plt.subplots(rows, cols, figsize=(5.0 * cols, 3.2 * rows), squeeze=False)
+        for ax, scenario in zip(axes.ravel(), scenarios):
+            for cell in (c for c in cells if c.scenario == scenario):
+                draw(ax, cell)
+            ax.set_title(scenario, fontsize=9)
+            ax.grid(True, lw=0.3)
+            ax.tick_params(labelsize=7)
+        for ax in axes.ravel()[len(scenarios):]:
+            ax.set_visible(False)
+        axes[0, 0].legend(fontsize=6, loc="upper right")
+        fig.tight_layout()
+        path = folder / f"{name}.png"
+        with atomic_output(path) as tmp:
+            fig.savefig(str(tmp), dpi=100, format="png")
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def _draw_error(ax, cell) -> None:
+    t, e = cell.series["t"], cell.series["e"]
+    with np.errstate(all="ignore"):
+        ax.semilogy(t, np.maximum(np.abs(e).max(axis=1), 1e-9), lw=0.6, label=cell.law)
+    ax.set_xlabel("t [s]", fontsize=7)
+    ax.set_ylabel("max |e_i| (m, rad)", fontsize=7)
+
+
+def _draw_torque(ax, cell) -> None:
+    t, tau = cell.series["t"], cell.series["tau"]
+    sel = t >= t[-1] - 1.0
+    ax.plot(t[sel], tau[sel, 0], lw=0.6, label=cell.law)
+    ax.set_xlabel("t [s]", fontsize=7)
+    ax.set_ylabel("tau_1 [N m]", fontsize=7)

@@ -13,6 +13,7 @@ import numpy as np
 
 from .controller import (EPS_MODES, ETA_MODES, SWITCHING, ControllerGains,
                          SlidingModeController)
+from .laws import LAWS, AdaptiveGains, ComputedTorqueGains, PidGains, SuperTwistingGains
 from .disturbances import KINDS as DISTURBANCE_KINDS
 from .disturbances import Disturbance
 from .plant import METHODS, Plant
@@ -20,6 +21,7 @@ from .record import RunRecord
 from .navigation import NavigationReference, NavigationSettings
 from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
+from .sensor import Sensor, SensorModel
 from .simulation import simulate
 from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system, with_output
 from .errors import ConfigError
@@ -53,7 +55,12 @@ def _values(gain: Any) -> list[float]:
     return np.atleast_1d(np.asarray(gain, dtype=float)).tolist()
 
 
+_ST, _AD, _PID, _CT = (_PAPER.super_twisting, _PAPER.adaptive, _PAPER.pid,
+                       _PAPER.computed_torque)
+
 CONTROLLER_PARAMS = (
+    ParamSpec("controller.law", _PAPER.law, "smc: law (14); super_twisting: second-order "
+              "sliding mode on s; pid, computed_torque: baselines (docs/control.md)", LAWS),
     ParamSpec("controller.lambda", _values(_PAPER.lambda_),
               "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
     ParamSpec("controller.k", _values(_PAPER.k),
@@ -76,6 +83,37 @@ CONTROLLER_PARAMS = (
     ParamSpec("controller.torque_limit", _values(_PAPER.torque_limit),
               "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
               allow_inf=True),
+    ParamSpec("controller.super_twisting.k1", _values(_ST.k1),
+              "super-twisting: gain of -k1 |s|^(1/2) sign(s), 1 or p values"),
+    ParamSpec("controller.super_twisting.k2", _values(_ST.k2),
+              "super-twisting: gain of v' = -k2 sign(s), 1 or p values"),
+    ParamSpec("controller.super_twisting.linear_term", _ST.linear_term,
+              "super-twisting: keep -K s of (14)"),
+    ParamSpec("controller.super_twisting.robust_term", _ST.robust_term,
+              "super-twisting: keep the eta^2 term of (14)"),
+    ParamSpec("controller.super_twisting.v_max", _values(_ST.v_max),
+              "super-twisting: |v| limit per channel (inf = only the anti-windup)",
+              allow_inf=True),
+    ParamSpec("controller.adaptive.beta0", list(_AD.beta0),
+              "eta_mode adaptive: initial estimates of bbar1..bbar4 (Remark 5)"),
+    ParamSpec("controller.adaptive.gamma", list(_AD.gamma),
+              "eta_mode adaptive: adaptation rates of bbar1..bbar4"),
+    ParamSpec("controller.adaptive.sigma", _AD.sigma,
+              "eta_mode adaptive: leakage towards beta0 in 1/s (sigma-modification)",
+              min_value=0.0),
+    ParamSpec("controller.adaptive.beta_max", list(_AD.beta_max),
+              "eta_mode adaptive: upper limits of the estimates (projection)"),
+    ParamSpec("controller.pid.kp", _values(_PID.kp), "pid: proportional gain per output"),
+    ParamSpec("controller.pid.ki", _values(_PID.ki), "pid: integral gain per output"),
+    ParamSpec("controller.pid.kd", _values(_PID.kd), "pid: derivative gain per output"),
+    ParamSpec("controller.pid.ff_velocity_scale", _values(_PID.ff_velocity_scale),
+              "pid: feed-forward of z_d' (joint_trajectory_controller's ff_velocity_scale)"),
+    ParamSpec("controller.pid.i_clamp", _values(_PID.i_clamp),
+              "pid: |integral term| limit per output (inf = none)", allow_inf=True),
+    ParamSpec("controller.computed_torque.kp", _values(_CT.kp),
+              "computed_torque: proportional gain per output"),
+    ParamSpec("controller.computed_torque.kd", _values(_CT.kd),
+              "computed_torque: derivative gain per output"),
 )
 
 PLANT_PARAMS = (
@@ -92,6 +130,13 @@ PLANT_PARAMS = (
     ParamSpec("plant.disturbance.std", 0.1, "random: RMS per coordinate", min_value=0.0),
     ParamSpec("plant.disturbance.cutoff", 5.0, "random: band limit in Hz", min_value=1e-9),
     ParamSpec("plant.disturbance.seed", 0, "random: seed"),
+    ParamSpec("plant.disturbance.scale", 1.0, "factor on d(t) of any type (the paper's too)"),
+    ParamSpec("plant.noise.q_std", [], "measurement noise: std of q per coordinate (1 or n "
+              "values; empty = none), in the units of q"),
+    ParamSpec("plant.noise.qd_std", [], "measurement noise: std of q' (1 or n values)"),
+    ParamSpec("plant.noise.seed", 0, "measurement noise: seed"),
+    ParamSpec("plant.delay_samples", 0, "measurement delay: the state published (and used) is "
+              "that of this many samples before", min_value=0, max_value=1000),
 )
 
 _NAV = NavigationSettings()
@@ -144,6 +189,8 @@ SYSTEM_PRESETS: dict[str, dict[str, Any]] = {
         "controller.eps_mode": "constant",
         "controller.eps0": 2.0,
         "controller.torque_limit": [20.0, 20.0],
+        "controller.super_twisting.k1": [0.37, 0.37],
+        "controller.super_twisting.k2": [2.9, 2.9],
     },
 }
 """Defaults that differ by system (the Section IV values are the spec defaults)."""
@@ -231,6 +278,7 @@ class Scenario:
     rate: float
     threshold: float
     settle_s: float
+    sensor: SensorModel = SensorModel()
 
     def controller(self) -> SlidingModeController:
         """Law (14) on the model."""
@@ -248,7 +296,7 @@ class Scenario:
         if isinstance(self.reference, NavigationReference):
             self.reference.start(0.0, self.q0)
         return simulate(self.controller(), self.plant(), self.reference, self.duration,
-                        self.rate)
+                        self.rate, sensor=Sensor(self.sensor, self.truth.n))
 
     def metrics(self, record: RunRecord) -> dict[str, Any]:
         return record.metrics(self.threshold, self.settle_s)
@@ -357,7 +405,19 @@ def build_controller_gains(values: Mapping[str, Any], system: NonholonomicSystem
 
 def build_gains(values: Mapping[str, Any]) -> ControllerGains:
     limit = values["controller.torque_limit"]
+    c = "controller."
     return ControllerGains(
+        law=values[c + "law"],
+        super_twisting=SuperTwistingGains(*(values[f"{c}super_twisting.{f}"] for f in (
+            "k1", "k2", "linear_term", "robust_term", "v_max"))),
+        adaptive=AdaptiveGains(tuple(values[c + "adaptive.beta0"]),
+                               tuple(values[c + "adaptive.gamma"]),
+                               values[c + "adaptive.sigma"],
+                               tuple(values[c + "adaptive.beta_max"])),
+        pid=PidGains(*(values[f"{c}pid.{f}"] for f in ("kp", "ki", "kd", "ff_velocity_scale",
+                                                       "i_clamp"))),
+        computed_torque=ComputedTorqueGains(values[c + "computed_torque.kp"],
+                                            values[c + "computed_torque.kd"]),
         lambda_=values["controller.lambda"], k=values["controller.k"],
         k_d=values["controller.k_d"], eta_mode=values["controller.eta_mode"],
         eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),
@@ -372,7 +432,13 @@ def build_disturbance(values: Mapping[str, Any], n: int) -> Disturbance:
     return Disturbance(n, values[v + "type"], tuple(values[v + "value"]),
                        tuple(values[v + "amplitude"]), values[v + "frequency"],
                        values[v + "phase"], values[v + "std"], values[v + "cutoff"],
-                       values[v + "seed"])
+                       values[v + "seed"], scale=values[v + "scale"])
+
+
+def build_sensor_model(values: Mapping[str, Any]) -> SensorModel:
+    """plant.noise.* and plant.delay_samples."""
+    return SensorModel(tuple(values["plant.noise.q_std"]), tuple(values["plant.noise.qd_std"]),
+                       values["plant.noise.seed"], values["plant.delay_samples"])
 
 
 def build_reference(values: Mapping[str, Any], system: NonholonomicSystem,
@@ -426,6 +492,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
     truth = build_system(values, "plant.system.", outputs=False)
     gains = build_controller_gains(values, model)
     q0, qd0 = initial_state(values, truth)
+    Sensor(build_sensor_model(values), truth.n)  # checks the noise sizes
     steps = values["simulation.duration"] * values["simulation.rate"]
     if steps > MAX_STEPS:
         raise ConfigError(f"simulation.duration x simulation.rate = {steps:.3g} control periods, "
@@ -434,7 +501,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     values["plant.method"], values["plant.substeps"], q0, qd0,
                     build_reference(values, model), values["simulation.duration"],
                     values["simulation.rate"], values["metrics.threshold"],
-                    values["metrics.settle_s"])
+                    values["metrics.settle_s"], build_sensor_model(values))
 
 
 SCENARIO_NAMES = set().union(*(all_specs(kind) for kind in SYSTEMS))

@@ -3,8 +3,9 @@
     Ebar(q) tau = -K s - s eta^2 / (||s|| eta + eps(t)) - K_d sw(s)                    (14)
 
 with e = z - z_d (8), z_r' = z_d' - Lambda e (9), s = e' + Lambda e (10), eta the upper bound of
-Lemma 1 (or a constant, as in Section IV) and sw the switching function (the paper's sign, or a
-boundary-layer saturation / tanh).
+Lemma 1 (a constant, as in Section IV, or learned on-line as Remark 5 suggests) and sw the
+switching function (the paper's sign, or a boundary-layer saturation / tanh). `controller.law`
+selects instead super-twisting on s, or a baseline (core/laws.py).
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .laws import (LAWS, AdaptiveGains, ComputedTorqueGains, Integrator, PidGains,
+                   SuperTwistingGains, lemma1_regressor)
 from .systems import Array, NonholonomicSystem, ParameterError, Vector, WheeledMobileRobot
 
 SWITCHING = ("sign", "saturation", "tanh")
-ETA_MODES = ("constant", "lemma1")
+ETA_MODES = ("constant", "lemma1", "adaptive")
 EPS_MODES = ("constant", "exponential")
 
 
@@ -33,6 +36,8 @@ class ControlStep(NamedTuple):
     u: Vector
     eta: float
     saturated: bool
+    internal: tuple[float, ...] = ()
+    """The law's integral states after this step (`SlidingModeController.internal_names`)."""
 
 
 class NonFiniteInput(ValueError):
@@ -63,7 +68,10 @@ def as_gain_matrix(value, p: int, name: str) -> Array:
 
 @dataclass(frozen=True)
 class ControllerGains:
-    """Tuning of law (14). Defaults are the paper's Section IV values with a decaying eps."""
+    """Tuning of law (14) and of the other laws. Defaults: the paper's Section IV values with
+    a decaying eps."""
+
+    law: str = "smc"
 
     lambda_: Array | list[float] | float = field(default_factory=lambda: [4.0, 4.0])
     k: Array | list[float] | float = field(default_factory=lambda: [10.0, 10.0])
@@ -77,9 +85,15 @@ class ControllerGains:
     switching: str = "sign"
     boundary_layer: float = 0.05
     torque_limit: Array | list[float] | float = field(default_factory=lambda: [math.inf])
+    super_twisting: SuperTwistingGains = field(default_factory=SuperTwistingGains)
+    adaptive: AdaptiveGains = field(default_factory=AdaptiveGains)
+    pid: PidGains = field(default_factory=PidGains)
+    computed_torque: ComputedTorqueGains = field(default_factory=ComputedTorqueGains)
 
     def validated(self, p: int, r: int) -> "ControllerGains":
         """Checked copy with gains as p x p matrices and torque limits as r values."""
+        if self.law not in LAWS:
+            raise ParameterError("law", f"must be one of {LAWS}, got {self.law!r}")
         lam = as_gain_matrix(self.lambda_, p, "lambda")
         k = as_gain_matrix(self.k, p, "k")
         k_d = as_gain_matrix(self.k_d, p, "k_d")
@@ -116,9 +130,11 @@ class ControllerGains:
         if np.any(np.isnan(limit)) or np.any(limit <= 0.0):
             raise ParameterError("torque_limit", f"must be positive (inf = none), got "
                                  f"{limit.tolist()}")
-        return ControllerGains(lam, k, k_d, self.eta_mode, float(self.eta), bbar,
+        return ControllerGains(self.law, lam, k, k_d, self.eta_mode, float(self.eta), bbar,
                                self.eps_mode, float(self.eps0), float(self.eps_decay),
-                               self.switching, float(self.boundary_layer), limit)
+                               self.switching, float(self.boundary_layer), limit,
+                               self.super_twisting.validated(p), self.adaptive.validated(),
+                               self.pid.validated(p), self.computed_torque.validated(p))
 
 
 def _finite_nonneg(name: str, value: float) -> None:
@@ -127,7 +143,10 @@ def _finite_nonneg(name: str, value: float) -> None:
 
 
 class SlidingModeController:
-    """Law (14) on a model of the system; `step` is one evaluation at time t."""
+    """Law (14) (or `gains.law`) on a model of the system; `step` is one evaluation at time t.
+
+    The super-twisting, adaptive and PID laws carry integral states from one step to the next:
+    `reset` clears them (on (re)activation)."""
 
     def __init__(self, system: NonholonomicSystem, gains: ControllerGains | None = None) -> None:
         self.system = system
@@ -136,7 +155,44 @@ class SlidingModeController:
         self._diag = all(np.count_nonzero(x - np.diag(np.diag(x))) == 0
                          for x in (g.lambda_, g.k, g.k_d))
         self._fast = _wmr_kernel(system, g) if (
-            isinstance(system, WheeledMobileRobot) and self._diag) else None
+            isinstance(system, WheeledMobileRobot) and self._diag and g.law == "smc"
+            and g.eta_mode != "adaptive") else None
+        p = system.p
+        v_max, i_clamp = (np.asarray(x, float) for x in (g.super_twisting.v_max, g.pid.i_clamp))
+        self._v = Integrator(np.zeros(p), -v_max, v_max) if g.law == "super_twisting" else None
+        self._beta = Integrator(np.array(g.adaptive.beta0), np.zeros(4), np.array(
+            g.adaptive.beta_max)) if self._uses_eta and g.eta_mode == "adaptive" else None
+        self._i_term = Integrator(np.zeros(p), -i_clamp, i_clamp) if g.law == "pid" else None
+
+    @property
+    def _uses_eta(self) -> bool:
+        g = self.gains
+        return g.law == "smc" or (g.law == "super_twisting" and g.super_twisting.robust_term)
+
+    @property
+    def internal_names(self) -> tuple[str, ...]:
+        """Names of ControlStep.internal: v/i of super-twisting, beta_hat/1..4 of the adaptive
+        bound, i_term/i of the PID."""
+        p = self.system.p
+        return ((tuple(f"v/{i + 1}" for i in range(p)) if self._v else ())
+                + (tuple(f"beta_hat/{i + 1}" for i in range(4)) if self._beta else ())
+                + (tuple(f"i_term/{i + 1}" for i in range(p)) if self._i_term else ()))
+
+    def reset(self) -> None:
+        """Clear the integral states (v = 0, beta_hat = beta0, PID integral = 0)."""
+        for integrator in self._integrators:
+            if integrator is not None:
+                integrator.reset()
+
+    def continue_from(self, other: "SlidingModeController") -> None:
+        """Take over the integral states of `other` (new gains, same law: no bump)."""
+        for mine, theirs in zip(self._integrators, other._integrators):
+            if mine is not None and theirs is not None:
+                mine.take(theirs)
+
+    @property
+    def _integrators(self) -> tuple[Integrator | None, ...]:
+        return self._v, self._beta, self._i_term
 
     def epsilon(self, t: float) -> float:
         """eps(t) of (14): constant (Remark 6) or eps0 exp(-decay t) (finite integral)."""
@@ -180,21 +236,45 @@ class SlidingModeController:
 
     def step_general(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
                      zd_ddot: Vector) -> ControlStep:
-        """Law (14) with numpy for any system of the class."""
+        """Law (14) (or `gains.law`) with numpy for any system of the class."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         zd, zd_dot, zd_ddot = (np.asarray(v, dtype=float) for v in (zd, zd_dot, zd_ddot))
         _check_finite(t, q, qd, zd, zd_dot, zd_ddot)
         sysm, g = self.system, self.gains
         e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
-        lam_e = s - e_dot
-        if g.eta_mode == "constant":
-            eta = g.eta
+        norm_s = math.sqrt(float(s @ s))
+        eta, robust = 0.0, np.zeros_like(s)
+        if self._uses_eta:
+            zr_dot, zr_ddot = zd_dot - (s - e_dot), zd_ddot - g.lambda_ @ e_dot
+            if self._beta is not None:
+                beta = self._beta.advance(t)
+                phi = lemma1_regressor(zr_dot, zr_ddot, qd)
+                eta = float(beta @ phi)
+                ad = g.adaptive
+                self._beta.rate(np.array(ad.gamma) * (phi * norm_s - ad.sigma * (
+                    beta - np.array(ad.beta0))))
+            elif g.eta_mode == "constant":
+                eta = g.eta
+            else:
+                eta = self.upper_bound(zr_dot, zr_ddot, qd)
+            denom = norm_s * eta + self.epsilon(t)
+            robust = (eta * eta / denom if denom > 0.0 else 0.0) * s
+        if g.law == "smc":
+            u = -(g.k @ s) - robust - g.k_d @ self.switch(s)
+        elif g.law == "super_twisting":
+            u = self._super_twisting(t, s) - robust
+        elif g.law == "pid":
+            i_term = self._i_term.advance(t)  # type: ignore[union-attr]
+            ff, kp, ki, kd = (np.asarray(getattr(g.pid, f), float) for f in (
+                "ff_velocity_scale", "kp", "ki", "kd"))
+            u = ff * zd_dot - kp * e - i_term - kd * e_dot
+            self._i_term.rate(ki * e)  # type: ignore[union-attr]
         else:
-            eta = self.upper_bound(zd_dot - lam_e, zd_ddot - g.lambda_ @ e_dot, qd)
-        denom = math.sqrt(float(s @ s)) * eta + self.epsilon(t)
-        gain = eta * eta / denom if denom > 0.0 else 0.0
-        u = -(g.k @ s) - gain * s - g.k_d @ self.switch(s)
+            kp, kd = (np.asarray(x, float) for x in (g.computed_torque.kp,
+                                                     g.computed_torque.kd))
+            u = sysm.Mbar(q) @ (zd_ddot - kd * e_dot - kp * e) + sysm.Cbar(q, qd) @ (
+                e_dot + zd_dot) + sysm.R(q).T @ sysm.G(q)
         tau = np.asarray(sysm.solve_input(q, u), dtype=float)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
@@ -204,7 +284,24 @@ class SlidingModeController:
         saturated = any(abs(v) > lim for v, lim in zip(values, limit))  # type: ignore[arg-type]
         if saturated:
             tau = np.clip(tau, -limit, limit)  # type: ignore[operator]
-        return ControlStep(tau, e, e_dot, s, u, float(eta), saturated)
+        for integrator, sign in ((self._v, 1.0), (self._i_term, -1.0)):  # anti-windup
+            if integrator is not None and saturated:
+                integrator.hold_deepening(u, sign)
+        return ControlStep(tau, e, e_dot, s, u, float(eta), saturated, self._internal())
+
+    def _super_twisting(self, t: float, s: Array) -> Array:
+        """-K s (if kept) - k1 |s|^(1/2) sign(s) + v, v' = -k2 sign(s) (Levant 1993)."""
+        g, st = self.gains, self.gains.super_twisting
+        k1, k2 = np.asarray(st.k1, float), np.asarray(st.k2, float)
+        v = self._v.advance(t)  # type: ignore[union-attr]
+        sign = np.sign(s)
+        self._v.rate(-k2 * sign)  # type: ignore[union-attr]
+        u = -k1 * np.sqrt(np.abs(s)) * sign + v
+        return u - g.k @ s if st.linear_term else u
+
+    def _internal(self) -> tuple[float, ...]:
+        return tuple(float(x) for integrator in self._integrators
+                     if integrator is not None for x in integrator.x)
 
 
 def _check_finite(t: float, *arrays: Array) -> None:

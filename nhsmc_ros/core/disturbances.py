@@ -17,7 +17,8 @@ KINDS = ("none", "paper", "constant", "sinusoid", "random")
 class Disturbance:
     """d(t): none; the paper's d = [0, sin t, cos t, 0, ...] (docs/paper-notes.md); constant
     `value`; sinusoid `amplitude` * sin(2 pi `frequency` t + `phase`); or band-limited random noise
-    (a seeded sum of `components` sinusoids below `cutoff` Hz with RMS `std` per coordinate).
+    (a seeded sum of `components` sinusoids below `cutoff` Hz with RMS `std` per coordinate);
+    any of them times `scale`.
     """
 
     n: int
@@ -30,6 +31,7 @@ class Disturbance:
     cutoff: float = 5.0
     seed: int = 0
     components: int = 32
+    scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -40,7 +42,7 @@ class Disturbance:
                 raise ConfigError(f"disturbance {name} needs {self.n} values, got {len(vec)}")
             if not all(math.isfinite(v) for v in vec):
                 raise ConfigError(f"disturbance {name} must be finite")
-        for name in ("frequency", "phase", "std", "cutoff"):
+        for name in ("frequency", "phase", "std", "cutoff", "scale"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"disturbance {name} must be finite")
         if self.kind == "random" and (self.cutoff <= 0.0 or self.std < 0.0 or self.components < 1):
@@ -57,11 +59,15 @@ class Disturbance:
         """d(t) as floats (the plant's scalar fast path)."""
         if self.kind == "none":
             return (0.0,) * self.n
-        if self.kind == "paper":
+        if self.kind == "paper" and self.scale == 1.0:
             return ((0.0, math.sin(t), math.cos(t)) + (0.0,) * self.n)[:self.n]
         return tuple(self(t).tolist())
 
     def __call__(self, t: float) -> Array:
+        d = self._unscaled(t)
+        return d * self.scale if self.scale != 1.0 else d
+
+    def _unscaled(self, t: float) -> Array:
         n = self.n
         if self.kind == "none":
             return np.zeros(n)

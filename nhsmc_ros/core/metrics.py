@@ -21,7 +21,8 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
 
     reaching_time_s: first t with ||s|| < threshold (None if never); rms_e,
     max_abs_e_after_settle, max_abs_edot_after_settle: per output over t >= t0 + settle_s;
-    max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second.
+    max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second;
+    control_energy: integral of tau^2 dt per actuator (tau held between its samples).
     tau may have its own time axis `t_tau` (a recording); by default it is sampled at t.
     """
     t = np.asarray(t, float)
@@ -49,6 +50,8 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                                           else None, output_names, e.shape[1]),
         "max_abs_tau": _per(np.abs(tau).max(axis=0), actuator_names),
         "chattering_tv_per_s": _per(tv, actuator_names),
+        "control_energy": _per((tau[:-1] ** 2 * np.diff(t_tau)[:, None]).sum(axis=0),
+                               actuator_names),
         "threshold": threshold,
         "settle_s": settle_s,
         "duration_s": span,

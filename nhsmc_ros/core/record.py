@@ -16,7 +16,8 @@ from .systems import Array, NonholonomicSystem
 class RunRecord:
     """Signals at the instants t (s): q, q', z_d, z_d', e (8), e' and s (10); tau on its own
     axis t_tau (the control instants offline, the torque stamps of a recording). u, eta and
-    saturated are known offline only."""
+    saturated are known offline only, as are the law's integral states `internal` (columns
+    `internal_names`)."""
 
     system: NonholonomicSystem
     t: Array
@@ -33,6 +34,8 @@ class RunRecord:
     eta: Array | None = None
     saturated: Array | None = None
     constraint_residual: float | None = None
+    internal: Array | None = None
+    internal_names: tuple[str, ...] = ()
 
     @property
     def z(self) -> Array:
@@ -48,6 +51,8 @@ class RunRecord:
         out.update(sysm.run_metrics(self.t, self.q, self.zd, self.zd_dot, settle_s))
         if self.constraint_residual is not None:
             out["constraint_residual_max"] = self.constraint_residual
+        if self.saturated is not None:
+            out["torque_limit_hit"] = bool(np.any(self.saturated))
         out["system"] = sysm.name
         return out
 
@@ -78,6 +83,9 @@ class RunRecord:
             cols["eta"] = self.eta
         if self.saturated is not None:
             cols["saturated"] = np.asarray(self.saturated, float)
+        if self.internal is not None:
+            cols.update({name.replace("/", "_"): self.internal[:, i]
+                         for i, name in enumerate(self.internal_names)})
         return cols
 
     def torque_columns(self) -> dict[str, Array]:

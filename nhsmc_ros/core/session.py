@@ -144,8 +144,10 @@ class TrackingSession:
 
     # -- lifecycle --------------------------------------------------------------------------
     def activate(self) -> None:
-        """Start answering states (a state of before is not answered again)."""
+        """Start answering states (a state of before is not answered again), the law's
+        integral states cleared."""
         self._pending = None
+        self.controller.reset()
         self._enter(Mode.WAITING)
 
     def deactivate(self, now_ns: int) -> Answer:
@@ -248,6 +250,8 @@ class TrackingSession:
                 self._pending = (stamp, rx, q, qd)
                 return Answer(NOTHING, stamp, reason="pending")
         ref = trajectory(t)
+        if self.mode in (Mode.STALE_STATE, Mode.STALE_REFERENCE):
+            self.controller.reset()  # what the integrals held no longer applies
         try:
             step = self.controller.step(t, q, qd, ref.zd, ref.zd_dot, ref.zd_ddot)
         except NonFiniteInput as exc:

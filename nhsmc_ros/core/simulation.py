@@ -9,12 +9,17 @@ from .controller import SlidingModeController
 from .plant import Plant
 from .record import RunRecord
 from .references import Reference
+from .sensor import Sensor
 from .errors import ConfigError
 
 
 def simulate(controller: SlidingModeController, plant: Plant, reference: Reference,
-             duration: float, rate: float = 1000.0, t0: float = 0.0) -> RunRecord:
-    """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state."""
+             duration: float, rate: float = 1000.0, t0: float = 0.0,
+             sensor: Sensor | None = None) -> RunRecord:
+    """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state.
+
+    The controller sees what `sensor` measures (by default the exact state); the record holds
+    the true state and its errors."""
     if not (duration > 0.0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be positive, got {duration!r}")
     if not (rate > 0.0 and np.isfinite(rate)):
@@ -27,24 +32,31 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
            (("q", n), ("qd", n), ("zd", p), ("zd_dot", p), ("e", p), ("e_dot", p),
             ("s", p), ("u", p), ("tau", r))}
     eta = np.empty(steps)
+    internal = np.empty((steps, len(controller.internal_names)))
     saturated = np.zeros(steps, dtype=bool)
     t = t0 + dt * np.arange(steps)
     worst = 0.0
+    exact = sensor is None or sensor.model.exact
+    controller.reset()
     for k in range(steps):
         tk = float(t[k])
         q, qd = plant.q, plant.qd
         ref = reference(tk)
-        step = controller.step(tk, q, qd, ref.zd, ref.zd_dot, ref.zd_ddot)
+        mq, mqd = (q, qd) if exact else sensor.measure(k, q, qd)  # type: ignore[union-attr]
+        step = controller.step(tk, mq, mqd, ref.zd, ref.zd_dot, ref.zd_ddot)
         out["q"][k] = q
         out["qd"][k] = qd
         out["zd"][k] = ref.zd
         out["zd_dot"][k] = ref.zd_dot
-        out["e"][k] = step.e
-        out["e_dot"][k] = step.e_dot
-        out["s"][k] = step.s
+        if exact:
+            out["e"][k], out["e_dot"][k], out["s"][k] = step.e, step.e_dot, step.s
+        else:
+            out["e"][k], out["e_dot"][k], out["s"][k] = controller.sliding(q, qd, ref.zd,
+                                                                           ref.zd_dot)
         out["u"][k] = step.u
         out["tau"][k] = step.tau
         eta[k] = step.eta
+        internal[k] = step.internal
         saturated[k] = step.saturated
         if k + 1 < steps:
             plant.step(tk, dt, step.tau)
@@ -52,4 +64,5 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
                 worst = max(worst, plant.constraint_residual())
     worst = max(worst, plant.constraint_residual())
     return RunRecord(sysm, t, out["q"], out["qd"], out["zd"], out["zd_dot"], out["e"],
-                     out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst)
+                     out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst,
+                     internal, controller.internal_names)

@@ -21,7 +21,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ..core import diagnostic_keys as keys
-from ..core.config import build_disturbance, build_system, initial_state
+from ..core.config import build_disturbance, build_sensor_model, build_system, initial_state
+from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
 from ..core.plant import Plant
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
@@ -68,6 +69,7 @@ class PlantNode(ManagedNode):
         q0, qd0 = initial_state(values, sysm)
         plant.reset(q0, qd0)
         self.values, self.system, self.plant = values, sysm, plant
+        self.sensor = Sensor(build_sensor_model(values), sysm.n)
         self.publish_configuration(values)
         self._coords = list(sysm.coordinate_names)
         dt_ns = int(round(1e9 / values["rate"]))
@@ -270,7 +272,8 @@ class PlantNode(ManagedNode):
 
     # -- output -----------------------------------------------------------------------------
     def _publish_state(self, stamp_ns: int) -> None:
-        q, qd = self.plant.q, self.plant.qd
+        """The state as measured (plant.noise.*, plant.delay_samples) on `state` and `odom`."""
+        q, qd = self.sensor.measure(stamp_ns, self.plant.q, self.plant.qd)
         self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
         if stamp_ns < self._next_odom_ns:
             return

@@ -34,12 +34,14 @@ from .lifecycle import ManagedNode
 NODE = "smc_node"
 
 
-def sliding_layout(output_names: tuple[str, ...]) -> list[str]:
-    """Names of the `smc_state` JointState entries (values in `position`)."""
+def sliding_layout(output_names: tuple[str, ...], internal_names: tuple[str, ...] = ()
+                   ) -> list[str]:
+    """Names of the `smc_state` JointState entries (values in `position`): e, e', s, u, eta,
+    eps, saturated and the law's integral states (v/i, beta_hat/i, i_term/i)."""
     p = len(output_names)
     return ([f"e/{z}" for z in output_names] + [f"e_dot/{z}" for z in output_names]
             + [f"s/{i + 1}" for i in range(p)] + [f"u/{i + 1}" for i in range(p)]
-            + ["eta", "eps", "saturated"])
+            + ["eta", "eps", "saturated", *internal_names])
 
 
 def build_controller(values: dict[str, Any]) -> SlidingModeController:
@@ -86,7 +88,7 @@ class SmcNode(ManagedNode):
         self._actuators = list(sysm.actuator_names)
         self._states = JointStateReader(self._coords, ("position", "velocity"))
         self._windows = WindowReader(self._outputs)
-        layout = sliding_layout(self._outputs)
+        layout = sliding_layout(self._outputs, controller.internal_names)
         self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, len(self._actuators))
         self._sliding_cdr = JointStateEncoder(layout, len(layout), 0, 0)
         opts = {"qos_overriding_options": QOS_OVERRIDES}
@@ -111,7 +113,8 @@ class SmcNode(ManagedNode):
         # diagnostics on steady time: a stalled simulation clock is when they are needed most
         self.get_logger().info(
             f"SMC for {self.kind}: outputs {list(self._outputs)}, actuators {self._actuators}, "
-            f"switching {controller.gains.switching}, eta {controller.gains.eta_mode}")
+            f"law {controller.gains.law}, switching {controller.gains.switching}, eta "
+            f"{controller.gains.eta_mode}")
 
     def activate(self) -> None:
         assert self.session is not None
@@ -161,9 +164,14 @@ class SmcNode(ManagedNode):
             candidate = {**self._values, **changes}
             controller = build_controller(candidate)
             policy = SessionPolicy.from_values(candidate)
+            old = self.session.controller
+            if controller.internal_names != old.internal_names:
+                raise ConfigError("this changes the law's integral states (and the smc_state "
+                                  "layout): set it while the node is unconfigured")
         except ConfigError as exc:
             self.get_logger().warning(f"rejected parameter update: {exc}")
             return reject(str(exc))
+        controller.continue_from(old)
         self._values = candidate
         self.session.controller, self.session.policy = controller, policy
         if "effort_topic" in changes:
@@ -231,7 +239,7 @@ class SmcNode(ManagedNode):
             self.pub_sliding.publish(self._sliding_cdr.encode(answer.stamp, [
                 *step.e, *step.e_dot, *step.s, *step.u, step.eta,
                 self.session.controller.epsilon(answer.t),  # type: ignore[union-attr]
-                float(step.saturated)]))
+                float(step.saturated), *step.internal]))
 
     def _on_mode(self, old: Mode, new: Mode, started: bool) -> None:
         self.guard(self._publish_diagnostics)()  # a mode change is said at once

@@ -1,0 +1,39 @@
+# The laws `nhsmc compare` runs on every scenario of config/suite/scenarios/, each with one set of
+# gains for all of them (no per-scenario tuning). A law sets only controller.* parameters: on
+# top of a scenario's parameter file they select the law (the other gains are that file's, the
+# paper's Section IV values for the wheeled robot). `recommended` is the law the README
+# recommends; docs/control.md explains the figures.
+recommended: super_twisting
+baseline: sign
+laws:
+  sign:
+    description: "law (14) as in the paper: sign switching, eta = 5"
+    params: {controller.law: smc, controller.switching: sign}
+  saturation:
+    description: "law (14) with a boundary layer: saturation, width 0.05"
+    params: {controller.law: smc, controller.switching: saturation, controller.boundary_layer: 0.05}
+  tanh:
+    description: "law (14) with a boundary layer: tanh, width 0.05"
+    params: {controller.law: smc, controller.switching: tanh, controller.boundary_layer: 0.05}
+  adaptive:
+    description: "law (14) with the bound eta learned on-line (Remark 5), sign switching"
+    params: {controller.law: smc, controller.switching: sign, controller.eta_mode: adaptive}
+  super_twisting:
+    description: "super-twisting on s (k1 9, k2 70) with -K s and the eta^2 term of (14), constant eps 0.25"
+    params:
+      controller.law: super_twisting
+      controller.super_twisting: {k1: [9.0], k2: [70.0], linear_term: true, robust_term: true}
+      controller.eps_mode: constant
+      controller.eps0: 0.25
+    systems:
+      # the same design for a robot 25 times lighter in its outputs' inertia (Mbar ~ 0.021
+      # against 0.5): k1, k2 scaled with it, and that robot's own eps of 2 (its preset)
+      diffdrive:
+        controller.super_twisting: {k1: [0.37], k2: [2.9]}
+        controller.eps0: 2.0
+  pid:
+    description: "per-output PID (kp 40, ki 20, kd 10), as joint_trajectory_controller's effort interface"
+    params: {controller.law: pid}
+  computed_torque:
+    description: "computed-torque PD on the controller's model (kp 40, kd 14), no robust term"
+    params: {controller.law: computed_torque}

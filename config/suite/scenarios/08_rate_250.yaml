@@ -1,0 +1,3 @@
+description: "control at 250 Hz (zero-order hold of 4 ms)"
+params_file: paper.yaml
+params: {simulation.rate: 250.0}

@@ -1,0 +1,78 @@
+"""Each law of controller.law (and the adaptive bound) in smc_node over loopback DDS: the
+real-time demo tracks, and smc_state carries the law's integral states; the lockstep run of
+the super-twisting law equals the offline simulation to 1e-9."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from rosbag_tools import read_decoded
+from test_lockstep import assert_matches_offline, lockstep_run
+
+LAWS = {
+    "super_twisting": ({"law": "super_twisting"}, ("v/1", "v/2"), 0.01),
+    "adaptive": ({"eta_mode": "adaptive"}, tuple(f"beta_hat/{i}" for i in range(1, 5)), 0.02),
+    "pid": ({"law": "pid"}, ("i_term/1", "i_term/2"), 0.3),
+    "computed_torque": ({"law": "computed_torque"}, (), 0.1),
+}
+
+
+def params_with(tmp_path, controller: dict) -> str:
+    """config/wmr_figure8.yaml (the look-ahead point: regular for every law) with `controller`
+    set in smc_node's section."""
+    from nhsmc_ros.resources import package_file
+
+    data = yaml.safe_load(package_file("config/wmr_figure8.yaml").read_text())
+    data["/**/smc_node"]["ros__parameters"]["controller"].update(controller)
+    path = tmp_path / "law.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_each_law_runs_in_smc_node(name, tmp_path, ros_env):
+    from nhsmc_ros.nodes.smc_node import sliding_layout
+
+    controller, internal, bound = LAWS[name]
+    out = tmp_path / "demo.mcap"
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "3", "--json",
+         "--params", params_with(tmp_path, controller), "--out", str(out),
+         "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=120, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads(proc.stdout)
+    if m["loop"]["interruptions"]:  # a stalled process: the warning, not the bound
+        assert "interrupted" in proc.stderr, proc.stderr
+    else:
+        assert m["max_cross_track_after_settle"] < bound, m
+    smc_state = [msg for _, _, msg in read_decoded(out, ["/smc_state"])]
+    assert len(smc_state) > 1000
+    assert list(smc_state[-1].name) == sliding_layout(("x", "y"), internal)
+    values = np.array([list(msg.position) for msg in smc_state])
+    assert np.all(np.isfinite(values))
+    if internal:
+        assert np.any(values[:, -len(internal):] != values[0, -len(internal):])  # they move
+    torques = np.array([list(msg.effort) for _, _, msg in read_decoded(out, ["/wheel_torques"])])
+    assert np.all(np.isfinite(torques))
+
+
+def test_super_twisting_lockstep_matches_offline(tmp_path, ros_env):
+    """|s|^(1/2) has an unbounded slope at s = 0: near a zero of s a 1e-11 difference in z_d'
+    (the quintic interpolation of windows with points 20 ms apart) moves tau by 2e-8 of its
+    size. With points 5 ms apart (an interpolation error ~1000 times smaller) the run equals
+    the offline one to 1e-9 in q, q' and tau."""
+    from nhsmc_ros.resources import package_file
+
+    data = yaml.safe_load(package_file("config/super_twisting.yaml").read_text())
+    data["/**/reference_node"]["ros__parameters"]["point_spacing"] = 0.005
+    params = tmp_path / "st.yaml"
+    params.write_text(yaml.safe_dump(data))
+    _, series = lockstep_run(tmp_path, ros_env, "st", str(params))
+    assert_matches_offline(series, str(params))

@@ -1,6 +1,6 @@
-"""Core benchmark: one law-(14) step (fast path, general path, look-ahead outputs) against
-plain baselines measured in the same run, the paper's 10 s run at 1 kHz with RK4, and the cost
-of splicing a long path into a navigation reference.
+"""Core benchmark: one law-(14) step (fast path, general path, look-ahead outputs) and one step
+of each other law against plain baselines measured in the same run, the paper's 10 s run at
+1 kHz with RK4, and the cost of splicing a long path into a navigation reference.
 
     python benchmarks/bench_core.py
 """
@@ -74,6 +74,12 @@ def main() -> None:
         qdp = point.system.S(qp) @ np.array([0.5, 0.4])
         lookahead[kind] = per_call_us(lambda c=point, a=qp, b=qdp: c.step(1.0, a, b, zd, zd1,
                                                                            zd2), n=5000)
+    laws = {}
+    for law, extra in (("super_twisting", {}), ("smc + adaptive eta", {
+            "controller.eta_mode": "adaptive"}), ("pid", {}), ("computed_torque", {})):
+        params = {"controller.law": law.split()[0], **extra}
+        c = scenario_from_params(params).controller()
+        laws[law] = per_call_us(lambda c=c: c.step(1.0, q, qd, zd, zd1, zd2), n=5000)
     nav = NavigationReference(with_output(make_system("diffdrive"), "lookahead", 0.2),
                               NavigationSettings())
     nav.start(0.0, np.zeros(5))
@@ -103,6 +109,9 @@ def main() -> None:
     for kind, us in lookahead.items():
         print(f"controller step, look-ahead output ({kind}): {us:7.2f} us "
               f"({us / general:.1f}x the general path on wmr's own outputs)")
+    for law, us in laws.items():
+        print(f"controller step, {law + ' (wmr):':<30}{us:7.2f} us "
+              f"({us / general:.1f}x law (14)'s general path)")
     print(f"navigation: a 31 m path of 400 poses spliced in: {statistics.median(splices):7.1f} ms"
           f" (median of 5); one z_d sample: {sample:.1f} us")
 

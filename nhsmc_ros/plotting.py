@@ -141,8 +141,6 @@ def _draw_error(ax, cell) -> None:
 
 
 def _draw_torque(ax, cell) -> None:
-    t, tau = cell.series["t"], cell.series["tau"]
-    sel = t >= t[-1] - 1.0
-    ax.plot(t[sel], tau[sel, 0], lw=0.6, label=cell.law)
+    ax.plot(cell.series["t_tail"], cell.series["tau_tail"][:, 0], lw=0.6, label=cell.law)
     ax.set_xlabel("t [s]", fontsize=7)
     ax.set_ylabel("tau_1 [N m]", fontsize=7)

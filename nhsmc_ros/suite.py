@@ -139,7 +139,9 @@ def run_cell(scenario: Entry, law: Entry, duration: float | None = None) -> Cell
     record = sc.simulate()
     metrics = sc.metrics(record)
     step = max(1, len(record.t) // MAX_PLOT_POINTS)
-    series = {"t": record.t[::step], "e": record.e[::step], "tau": record.tau[::step]}
+    tail = record.t >= record.t[-1] - 1.0  # the last second at full rate: the chattering
+    series = {"t": record.t[::step], "e": record.e[::step], "t_tail": record.t[tail],
+              "tau_tail": record.tau[tail]}
     return Cell(scenario.name, law.name, metrics, table_row(metrics), series)
 
 

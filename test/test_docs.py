@@ -43,7 +43,7 @@ def readme_defaults() -> list[tuple[ParamSpec, object]]:
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) != 4 or not cells[0].startswith("`"):
             continue
-        names = re.findall(r"`([a-z_.]+)`", cells[0].split("(+")[0])
+        names = re.findall(r"`([a-z0-9_.]+)`", cells[0].split("(+")[0])
         defaults = re.split(r",\s*(?![^\[]*\])", cells[2])
         node = {"smc": "smc_node", "plant": "plant_node", "reference": "reference_node"}.get(
             cells[1].split()[0], "smc_node")

@@ -1,0 +1,67 @@
+"""The full scenario suite: every law of config/suite/laws.yaml on every scenario of
+config/suite/scenarios/ at full length, offline. Prints the table and the goal, and rewrites
+the generated part of docs/control.md and its plots (docs/compare/errors.png, torques.png).
+
+    python benchmarks/compare_laws.py            # about a minute on one core
+    python benchmarks/compare_laws.py --no-write # print only
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from nhsmc_ros import suite
+from nhsmc_ros.plotting import comparison_grid
+
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "control.md"
+BEGIN, END = "<!-- suite:begin (benchmarks/compare_laws.py) -->", "<!-- suite:end -->"
+
+
+def goal_lines(result: dict) -> list[str]:
+    goal = result["goal"]
+    lines = [f"| scenario | max\\|e\\| / {goal['baseline']} | rms e / {goal['baseline']} | "
+             f"TV / {goal['baseline']} | goal met |", "|---|---|---|---|---|"]
+    for name, g in goal["scenarios"].items():
+        ratios = [" / ".join(f"{v:.3g}" for v in g[k].values()) for k in ("max_abs_e", "rms_e")]
+        lines.append(f"| {name} | {ratios[0]} | {ratios[1]} | {g['tv_share']:.1%} | "
+                     f"{'yes' if g['met'] else '**no**'} |")
+    met = sum(g["met"] for g in goal["scenarios"].values())
+    lines.append("")
+    lines.append(f"Goal ({goal['recommended']} against {goal['baseline']}: max|e| and RMS e "
+                 f"after settling no worse per output, torque total variation at most "
+                 f"{goal['tv_share_goal']:.0%}): met in {met} of {len(goal['scenarios'])} "
+                 "scenarios.")
+    return lines
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args()
+    laws, scenarios = suite.load_laws(), list(suite.load_scenarios().values())
+    t0 = time.perf_counter()
+    cells = suite.run_suite(list(laws.laws.values()), scenarios, progress=lambda done, total, c:
+                            print(f"[{done}/{total}] {c.scenario} / {c.law}", file=sys.stderr))
+    wall = time.perf_counter() - t0
+    result = suite.result_object(cells, laws, scenarios)
+    print(suite.text_table(cells))
+    print("\n".join(goal_lines(result)))
+    print(f"\n{len(cells)} runs in {wall:.1f} s ({wall / len(cells):.2f} s per run)")
+    if args.no_write:
+        return 0
+    comparison_grid(ROOT / "docs" / "compare", cells)
+    generated = "\n".join([BEGIN, "", suite.markdown_table(cells), "", *goal_lines(result), "",
+                           END])
+    text = DOC.read_text()
+    start, end = text.index(BEGIN), text.index(END) + len(END)
+    DOC.write_text(text[:start] + generated + text[end:])
+    print(f"wrote {DOC.relative_to(ROOT)} and docs/compare/*.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

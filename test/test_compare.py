@@ -1,0 +1,139 @@
+"""`nhsmc compare`: the scenario suite in a reduced form (every law on every scenario, 4 s: after-settling figures from 3 s), and
+its data files."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def compare(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "compare", *args],
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("compare")
+    proc = compare("--duration", "4", "--json", "--plot", str(tmp / "plots"), "--markdown",
+                   str(tmp / "table.md"))
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), tmp, proc.stderr
+
+
+def test_every_law_on_every_scenario_is_finite_and_within_its_limits(reduced):
+    from nhsmc_ros.suite import load_laws, load_scenarios
+
+    result, _, progress = reduced
+    laws, scenarios = load_laws(), load_scenarios()
+    table = result["table"]
+    assert [(r["scenario"], r["law"]) for r in table] == [
+        (s, law) for s in scenarios for law in laws.laws]
+    assert f"[{len(table)}/{len(table)}]" in progress
+    for row in table:
+        where = (row["scenario"], row["law"])
+        assert row["finite"], where
+        for key in ("max_abs_e", "rms_e", "max_abs_edot"):
+            assert all(v is not None and math.isfinite(v) for v in row[key].values()), where
+        assert row["tv_per_s"] is not None and row["energy"] > 0.0, where
+        limit = scenarios[row["scenario"]].params.get("controller.torque_limit")
+        if limit and math.isfinite(limit[0]):
+            assert row["max_abs_tau"] <= limit[0] + 1e-12, where
+            assert isinstance(row["limit_hit"], bool)
+    assert set(result["goal"]["scenarios"]) == set(scenarios)
+
+
+def test_the_recommended_parameters_select_the_law_in_a_ros_parameter_file(reduced, tmp_path):
+    from nhsmc_ros.core.config import build_gains, resolve
+    from nhsmc_ros.core.param_files import load_params_file
+
+    result, _, _ = reduced
+    rec = result["recommended"]
+    assert rec["law"] == "super_twisting"
+    for kind, params in rec["parameters"].items():
+        assert params and all(k.startswith("controller.") for k in params)
+        path = tmp_path / f"{kind}.yaml"
+        nested: dict = {}
+        for name, value in params.items():
+            node = nested
+            *parents, leaf = name.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+        path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"system": {"type": kind}}},
+                                        "/**/smc_node": {"ros__parameters": nested}}))
+        values = resolve(load_params_file(path))  # the nodes' strict check
+        assert build_gains(values).law == "super_twisting"
+
+
+def test_plots_and_markdown_are_written(reduced):
+    result, tmp, _ = reduced
+    for name in ("errors.png", "torques.png"):
+        assert (tmp / "plots" / name).read_bytes()[:4] == b"\x89PNG"
+    md = (tmp / "table.md").read_text().splitlines()
+    assert md[0].startswith("| scenario | law |") and len(md) == 2 + len(result["table"])
+
+
+def test_a_subset_prints_one_table_and_the_goal():
+    proc = compare("--duration", "3.5", "--laws", "sign,super_twisting", "--scenarios",
+                   "paper,diffdrive", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    lines = proc.stdout.splitlines()
+    assert lines[0].split()[:3] == ["scenario", "law", "reach"]
+    assert sum(line.startswith(("paper ", "diffdrive ")) for line in lines) == 4
+    assert "goal (super_twisting against sign" in proc.stdout
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--laws", "sign,lqr"], "unknown law(s) ['lqr']"),
+    (["--scenarios", "moon"], "unknown scenario(s) ['moon']"),
+    (["--duration", "-1"], "--duration must be positive"),
+])
+def test_bad_arguments_are_refused_in_one_line(args, needle):
+    proc = compare(*args)
+    assert proc.returncode == 2 and needle in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_scenario_that_tunes_the_controller_or_a_law_that_sets_the_plant_is_refused(
+        tmp_path):
+    scenarios = tmp_path / "scenarios"
+    scenarios.mkdir()
+    (scenarios / "01_tuned.yaml").write_text(
+        "description: x\nparams_file: paper.yaml\nparams: {controller.k: [50.0]}\n")
+    proc = compare("--scenarios-dir", str(scenarios))
+    assert proc.returncode == 2 and "may not tune the controller" in proc.stderr, proc.stderr
+    laws = tmp_path / "laws.yaml"
+    laws.write_text("recommended: a\nbaseline: a\nlaws:\n  a:\n    params: "
+                    "{controller.law: smc, plant.system.mass: 2.0}\n")
+    proc = compare("--laws-file", str(laws))
+    assert proc.returncode == 2 and "controller.* parameters only" in proc.stderr, proc.stderr
+
+
+def test_the_torque_limit_scenario_is_60_percent_of_the_paper_peak():
+    from nhsmc_ros.suite import load_laws, load_scenarios, run_cell
+
+    scenarios = load_scenarios()
+    peak = run_cell(scenarios["paper"], load_laws().laws["sign"]).row["max_abs_tau"]
+    limit = scenarios["torque_limit"].params["controller.torque_limit"][0]
+    assert limit == pytest.approx(0.6 * peak, abs=0.05), (limit, peak)
+
+
+def test_the_shipped_scenarios_and_laws_name_only_known_parameters():
+    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.suite import load_laws, load_scenarios
+
+    laws = load_laws()
+    for scenario in load_scenarios().values():
+        kind = scenario.params.get("system.type", "wmr")
+        for law in laws.laws.values():
+            resolve({**scenario.params, **law.for_system(kind)})
+    assert (ROOT / "config" / "suite" / "laws.yaml").is_file()

@@ -1,5 +1,5 @@
-"""`nhsmc compare`: the scenario suite in a reduced form (every law on every scenario, 4 s: after-settling figures from 3 s), and
-its data files."""
+"""`nhsmc compare`: the scenario suite in a reduced form (every law on every scenario for 4 s,
+after-settling figures from 3 s), and its data files."""
 
 from __future__ import annotations
 

@@ -76,3 +76,32 @@ def test_super_twisting_lockstep_matches_offline(tmp_path, ros_env):
     params.write_text(yaml.safe_dump(data))
     _, series = lockstep_run(tmp_path, ros_env, "st", str(params))
     assert_matches_offline(series, str(params))
+
+
+def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
+    """plant.noise.* and plant.delay_samples in plant_node: the published state is the true
+    state of one sample before plus the seeded noise, the same draws as `simulate`, so the
+    lockstep torques equal the offline ones."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+    from test_lockstep import DURATION
+
+    data = yaml.safe_load(package_file("config/paper.yaml").read_text())
+    plant = data["/**/plant_node"]["ros__parameters"]["plant"]
+    plant.update({"noise": {"q_std": [0.001], "qd_std": [0.01], "seed": 3},
+                  "delay_samples": 1})
+    params = tmp_path / "noisy.yaml"
+    params.write_text(yaml.safe_dump(data))
+    _, series = lockstep_run(tmp_path, ros_env, "noisy", str(params))
+    offline = scenario_from_params({**load_params_file(params),
+                                    "simulation.duration": DURATION}).simulate()
+    steps = int(DURATION * 1000)
+    published = np.array([series["/state"][k * 1_000_000] for k in range(steps)])
+    torques = np.array([series["/wheel_torques"][k * 1_000_000] for k in range(steps)])
+    scale = 1.0 + np.abs(offline.tau[:steps]).max(axis=1, keepdims=True)
+    assert np.abs(torques - offline.tau[:steps]).max() / scale.min() < 1e-9
+    noise_q = published[1:, :3] - offline.q[:steps - 1]  # one sample late
+    noise_qd = published[1:, 3:] - offline.qd[:steps - 1]
+    assert 0.0008 < noise_q.std() < 0.0012 and 0.008 < noise_qd.std() < 0.012
+    assert abs(noise_q.mean()) < 1e-4

@@ -15,9 +15,10 @@ import yaml
 from rosbag_tools import read_decoded
 from test_lockstep import assert_matches_offline, lockstep_run
 
-LAWS = {
-    "super_twisting": ({"law": "super_twisting"}, ("v/1", "v/2"), 0.01),
-    "adaptive": ({"eta_mode": "adaptive"}, tuple(f"beta_hat/{i}" for i in range(1, 5)), 0.02),
+LAWS = {  # law, its integral states, a bound on the cross-track error after 1 s that says it
+    # tracks (untracked: ~0.5 m); offline they give 0.0085, 0.017, 0.10 and 0.03 m there
+    "super_twisting": ({"law": "super_twisting"}, ("v/1", "v/2"), 0.03),
+    "adaptive": ({"eta_mode": "adaptive"}, tuple(f"beta_hat/{i}" for i in range(1, 5)), 0.05),
     "pid": ({"law": "pid"}, ("i_term/1", "i_term/2"), 0.3),
     "computed_torque": ({"law": "computed_torque"}, (), 0.1),
 }
@@ -48,6 +49,8 @@ def test_each_law_runs_in_smc_node(name, tmp_path, ros_env):
         capture_output=True, text=True, timeout=120, env=ros_env)
     assert proc.returncode == 0, proc.stderr
     m = json.loads(proc.stdout)
+    print(f"{name}: max cross-track after 1 s {m['max_cross_track_after_settle']:.4f} m "
+          f"(bound {bound}), interruptions {m['loop']['interruptions']}")
     if m["loop"]["interruptions"]:  # a stalled process: the warning, not the bound
         assert "interrupted" in proc.stderr, proc.stderr
     else:

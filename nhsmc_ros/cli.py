@@ -12,6 +12,7 @@ from typing import Any, Sequence
 
 from .core.config import scenario_from_params
 from .core.errors import ConfigError
+from .core.laws import LAWS
 from .core.systems import SYSTEMS
 from .core.param_files import load_params_file
 from .exit_codes import classify
@@ -70,6 +71,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise UsageError(f"--system {args.system} contradicts system.type "
                              f"{params['system.type']!r} in {args.params}")
         params["system.type"] = args.system
+    if args.law:
+        params["controller.law"] = args.law
     if args.duration is not None:
         params["simulation.duration"] = args.duration
     if args.rate is not None:
@@ -361,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sim = sub.add_parser("simulate", help="offline closed loop without ROS")
     sim.add_argument("--system", choices=tuple(SYSTEMS))
+    sim.add_argument("--law", choices=LAWS, help="controller.law (docs/control.md)")
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--rate", type=float, metavar="HZ")
     sim.add_argument("--params", type=_file_name, metavar="FILE.yaml")

@@ -137,3 +137,16 @@ def test_the_shipped_scenarios_and_laws_name_only_known_parameters():
         for law in laws.laws.values():
             resolve({**scenario.params, **law.for_system(kind)})
     assert (ROOT / "config" / "suite" / "laws.yaml").is_file()
+
+
+def test_simulate_takes_the_law(tmp_path):
+    csv = tmp_path / "pid.csv"
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--law", "pid",
+                           "--duration", "2", "--csv", str(csv)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    header = csv.read_text().splitlines()[0].split(",")
+    assert "i_term_1" in header and "i_term_2" in header
+    bad = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--law", "lqr"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "invalid choice: 'lqr'" in bad.stderr

@@ -11,7 +11,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import flatten, scenario_from_params
+from .core.config import flatten, resolve, scenario_from_params
 from .core.systems import SYSTEMS
 from .core.errors import ConfigError
 from .core.param_files import load_params_file, read_yaml
@@ -195,6 +195,20 @@ def goal(cells: Sequence[Cell], recommended: str, baseline: str) -> dict[str, An
     return out
 
 
+def law_parameters(law: Entry, kind: str) -> dict[str, Any]:
+    """Every controller.* value the law uses on system `kind` (its own and the defaults it
+    relies on), ready for smc_node's section of a parameter file; limits that are off (inf,
+    the default) are left out, as JSON has no infinity."""
+    values = resolve({"system.type": kind, **law.for_system(kind)})
+    unused = {"super_twisting", "pid", "computed_torque", "adaptive"} - {values[
+        "controller.law"]} - ({"adaptive"} if values["controller.eta_mode"] == "adaptive" else
+                              set())
+    if values["controller.law"] != "smc":
+        unused |= {"k_d", "switching", "boundary_layer"}
+    return {k: v for k, v in values.items() if k.startswith("controller.")
+            and k.split(".")[1] not in unused and math.inf not in np.ravel(v).tolist()}
+
+
 def _ratio(a: float | None, b: float | None) -> float | None:
     if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b <= 0.0:
         return None
@@ -252,5 +266,5 @@ def result_object(cells: Sequence[Cell], laws: Laws, scenarios: Sequence[Entry]
                  "tv_share_goal": TV_SHARE_GOAL,
                  "scenarios": goal(cells, laws.recommended, laws.baseline)},
         "recommended": {"law": rec.name, "description": rec.description,
-                        "parameters": {kind: rec.for_system(kind) for kind in SYSTEMS}},
+                        "parameters": {kind: law_parameters(rec, kind) for kind in SYSTEMS}},
     }

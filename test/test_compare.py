@@ -150,3 +150,15 @@ def test_simulate_takes_the_law(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--law", "lqr"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "invalid choice: 'lqr'" in bad.stderr
+
+
+def test_config_super_twisting_is_the_recommendation():
+    from nhsmc_ros.core.config import flatten
+    from nhsmc_ros.suite import law_parameters, load_laws
+
+    laws = load_laws()
+    recommended = law_parameters(laws.laws[laws.recommended], "wmr")
+    data = yaml.safe_load((ROOT / "config" / "super_twisting.yaml").read_text())
+    shipped = flatten(data["/**/smc_node"]["ros__parameters"]["controller"], "controller.")
+    assert shipped and all(recommended[k] == v for k, v in shipped.items()), (shipped,
+                                                                              recommended)

@@ -19,18 +19,10 @@ laws:
     description: "law (14) with the bound eta learned on-line (Remark 5), sign switching"
     params: {controller.law: smc, controller.switching: sign, controller.eta_mode: adaptive}
   super_twisting:
-    description: "super-twisting on s (k1 9, k2 70) with -K s and the eta^2 term of (14), constant eps 0.25"
-    params:
-      controller.law: super_twisting
-      controller.super_twisting: {k1: [9.0], k2: [70.0], linear_term: true, robust_term: true}
-      controller.eps_mode: constant
-      controller.eps0: 0.25
+    description: "super-twisting on s with -K s and the eta^2 term of (14), constant eps 0.25 (the system's k1, k2)"
+    params: {controller.law: super_twisting, controller.eps_mode: constant, controller.eps0: 0.25}
     systems:
-      # the same design for a robot 25 times lighter in its outputs' inertia (Mbar ~ 0.021
-      # against 0.5): k1, k2 scaled with it, and that robot's own eps of 2 (its preset)
-      diffdrive:
-        controller.super_twisting: {k1: [0.37], k2: [2.9]}
-        controller.eps0: 2.0
+      diffdrive: {controller.eps0: 2.0}  # that robot's own eps (its preset)
   pid:
     description: "per-output PID (kp 40, ki 20, kd 10), as joint_trajectory_controller's effort interface"
     params: {controller.law: pid}

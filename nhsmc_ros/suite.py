@@ -121,11 +121,10 @@ def select(available: Mapping[str, Entry], names: Sequence[str] | None, what: st
 
 @dataclass
 class Cell:
-    """One law on one scenario: its metrics, its row of the table and what its plots need."""
+    """One law on one scenario: its row of the table and what its plots need."""
 
     scenario: str
     law: str
-    metrics: dict[str, Any]
     row: dict[str, Any]
     series: dict[str, np.ndarray]
 
@@ -142,7 +141,7 @@ def run_cell(scenario: Entry, law: Entry, duration: float | None = None) -> Cell
     tail = record.t >= record.t[-1] - 1.0  # the last second at full rate: the chattering
     series = {"t": record.t[::step], "e": record.e[::step], "t_tail": record.t[tail],
               "tau_tail": record.tau[tail]}
-    return Cell(scenario.name, law.name, metrics, table_row(metrics), series)
+    return Cell(scenario.name, law.name, table_row(metrics), series)
 
 
 def table_row(m: Mapping[str, Any]) -> dict[str, Any]:
@@ -160,7 +159,7 @@ def table_row(m: Mapping[str, Any]) -> dict[str, Any]:
         "energy": sum(m["control_energy"].values()) if None not in m[
             "control_energy"].values() else None,
         "limit_hit": m.get("torque_limit_hit"),
-        "finite": m["unavailable"] is None or "diverged_at_s" not in m,
+        "finite": "diverged_at_s" not in m,
     }
 
 

@@ -162,3 +162,14 @@ def test_config_super_twisting_is_the_recommendation():
     shipped = flatten(data["/**/smc_node"]["ros__parameters"]["controller"], "controller.")
     assert shipped and all(recommended[k] == v for k, v in shipped.items()), (shipped,
                                                                               recommended)
+
+
+@pytest.mark.parametrize("law", ["super_twisting", "pid", "computed_torque"])
+def test_a_diverging_run_of_any_law_gives_json_and_no_warning(law, tmp_path):
+    params = tmp_path / "qd0.yaml"
+    params.write_text("plant.qd0: [0, 1.0e300, 0]\n")
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--law", law,
+                           "--params", str(params), "--json", "--duration", "2"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert json.loads(proc.stdout)["rms_e"]["y"] is None

@@ -243,8 +243,9 @@ class SlidingModeController:
         _check_finite(t, q, qd, zd, zd_dot, zd_ddot)
         sysm, g = self.system, self.gains
         e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
-        norm_s = math.sqrt(float(s @ s))
+        norm_s = math.hypot(*s.tolist())  # no overflow for a diverging state
         eta, robust = 0.0, np.zeros_like(s)
+        rates: list[tuple[Integrator, Array]] = []  # applied once the torque is known finite
         if self._uses_eta:
             zr_dot, zr_ddot = zd_dot - (s - e_dot), zd_ddot - g.lambda_ @ e_dot
             if self._beta is not None:
@@ -252,8 +253,8 @@ class SlidingModeController:
                 phi = lemma1_regressor(zr_dot, zr_ddot, qd)
                 eta = float(beta @ phi)
                 ad = g.adaptive
-                self._beta.rate(np.array(ad.gamma) * (phi * norm_s - ad.sigma * (
-                    beta - np.array(ad.beta0))))
+                rates.append((self._beta, np.array(ad.gamma) * (phi * norm_s - ad.sigma * (
+                    beta - np.array(ad.beta0)))))
             elif g.eta_mode == "constant":
                 eta = g.eta
             else:
@@ -263,13 +264,15 @@ class SlidingModeController:
         if g.law == "smc":
             u = -(g.k @ s) - robust - g.k_d @ self.switch(s)
         elif g.law == "super_twisting":
-            u = self._super_twisting(t, s) - robust
+            u_st, v_rate = self._super_twisting(t, s)
+            u = u_st - robust
+            rates.append((self._v, v_rate))  # type: ignore[arg-type]
         elif g.law == "pid":
             i_term = self._i_term.advance(t)  # type: ignore[union-attr]
             ff, kp, ki, kd = (np.asarray(getattr(g.pid, f), float) for f in (
                 "ff_velocity_scale", "kp", "ki", "kd"))
             u = ff * zd_dot - kp * e - i_term - kd * e_dot
-            self._i_term.rate(ki * e)  # type: ignore[union-attr]
+            rates.append((self._i_term, ki * e))  # type: ignore[arg-type]
         else:
             kp, kd = (np.asarray(x, float) for x in (g.computed_torque.kp,
                                                      g.computed_torque.kd))
@@ -284,20 +287,21 @@ class SlidingModeController:
         saturated = any(abs(v) > lim for v, lim in zip(values, limit))  # type: ignore[arg-type]
         if saturated:
             tau = np.clip(tau, -limit, limit)  # type: ignore[operator]
+        for state, rate in rates:
+            state.rate(rate)
         for integrator, sign in ((self._v, 1.0), (self._i_term, -1.0)):  # anti-windup
             if integrator is not None and saturated:
                 integrator.hold_deepening(u, sign)
         return ControlStep(tau, e, e_dot, s, u, float(eta), saturated, self._internal())
 
-    def _super_twisting(self, t: float, s: Array) -> Array:
-        """-K s (if kept) - k1 |s|^(1/2) sign(s) + v, v' = -k2 sign(s) (Levant 1993)."""
+    def _super_twisting(self, t: float, s: Array) -> tuple[Array, Array]:
+        """-K s (if kept) - k1 |s|^(1/2) sign(s) + v and v' = -k2 sign(s) (Levant 1993)."""
         g, st = self.gains, self.gains.super_twisting
         k1, k2 = np.asarray(st.k1, float), np.asarray(st.k2, float)
         v = self._v.advance(t)  # type: ignore[union-attr]
         sign = np.sign(s)
-        self._v.rate(-k2 * sign)  # type: ignore[union-attr]
         u = -k1 * np.sqrt(np.abs(s)) * sign + v
-        return u - g.k @ s if st.linear_term else u
+        return (u - g.k @ s if st.linear_term else u), -k2 * sign
 
     def _internal(self) -> tuple[float, ...]:
         return tuple(float(x) for integrator in self._integrators

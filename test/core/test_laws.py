@@ -247,3 +247,15 @@ def test_a_session_clears_the_integrals_on_activation_and_after_stale_input():
     session.activate()
     again = session.on_state(204 * ms, 204 * ms, q, qd)
     assert again.step is not None and again.step.internal == (0.0, 0.0)
+
+
+def test_a_step_that_fails_does_not_feed_the_integrals():
+    from nhsmc_ros.core.controller import NonFiniteInput
+
+    ctrl = SlidingModeController(PointMass(), ControllerGains(law="pid", lambda_=1.0, k=1.0,
+                                                              k_d=1.0))
+    ctrl.step(0.0, [0.1], [0.0], [0.0], [0.0], [0.0])
+    with pytest.raises(NonFiniteInput), np.errstate(over="ignore"):
+        ctrl.step(0.01, [1e308], [0.0], [0.0], [0.0], [0.0])  # e finite, the torque is not
+    after = ctrl.step(0.02, [0.1], [0.0], [0.0], [0.0], [0.0])
+    assert after.internal == pytest.approx((20.0 * 0.1 * 0.01,))  # only the first step's

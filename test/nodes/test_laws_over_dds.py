@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from rosbag_tools import read_decoded
-from test_lockstep import assert_matches_offline, lockstep_run
+from test_lockstep import DURATION, assert_matches_offline, lockstep_run, recorded
 
 LAWS = {  # law, its integral states, a bound on the cross-track error after 1 s that says it
     # tracks (untracked: ~0.5 m); offline they give 0.0085, 0.017, 0.10 and 0.03 m there
@@ -88,8 +88,6 @@ def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
     from nhsmc_ros.core.config import scenario_from_params
     from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.resources import package_file
-    from test_lockstep import DURATION
-
     data = yaml.safe_load(package_file("config/paper.yaml").read_text())
     plant = data["/**/plant_node"]["ros__parameters"]["plant"]
     plant.update({"noise": {"q_std": [0.001], "qd_std": [0.01], "seed": 3},
@@ -99,12 +97,12 @@ def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
     _, series = lockstep_run(tmp_path, ros_env, "noisy", str(params))
     offline = scenario_from_params({**load_params_file(params),
                                     "simulation.duration": DURATION}).simulate()
-    steps = int(DURATION * 1000)
-    published = np.array([series["/state"][k * 1_000_000] for k in range(steps)])
-    torques = np.array([series["/wheel_torques"][k * 1_000_000] for k in range(steps)])
-    scale = 1.0 + np.abs(offline.tau[:steps]).max(axis=1, keepdims=True)
-    assert np.abs(torques - offline.tau[:steps]).max() / scale.min() < 1e-9
-    noise_q = published[1:, :3] - offline.q[:steps - 1]  # one sample late
-    noise_qd = published[1:, 3:] - offline.qd[:steps - 1]
+    k, torques = recorded(series, "/wheel_torques")
+    assert (np.abs(torques - offline.tau[k]).max(axis=1)
+            / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max() < 1e-9
+    k, published = recorded(series, "/state")
+    late = np.array(k[1:]) - 1  # the true state one sample before
+    noise_q = published[1:, :3] - offline.q[late]
+    noise_qd = published[1:, 3:] - offline.qd[late]
     assert 0.0008 < noise_q.std() < 0.0012 and 0.008 < noise_qd.std() < 0.012
     assert abs(noise_q.mean()) < 1e-4

@@ -49,11 +49,24 @@ def two_runs(tmp_path_factory):
     return runs
 
 
+def recorded(series, topic, steps=int(DURATION * 1000)):
+    """(k, values) of the samples k = 0..steps-1 the recording holds: the recorder's
+    subscription to a best-effort stream may lose a few under load (CI once lost 31 in a row);
+    at least 95 % must be there."""
+    got = [(k, series[topic][k * 1_000_000]) for k in range(steps)
+           if k * 1_000_000 in series[topic]]
+    assert len(got) >= 0.95 * steps, f"{topic}: {len(got)} of {steps} samples recorded"
+    return [k for k, _ in got], np.array([v for _, v in got])
+
+
 def test_two_lockstep_runs_are_bit_identical(two_runs):
     (ma, a), (mb, b) = two_runs
     for topic in ("/state", "/wheel_torques"):
-        assert len(a[topic]) >= DURATION * 1000
-        assert a[topic] == b[topic], f"{topic} differs between two lockstep runs"
+        recorded(a, topic), recorded(b, topic)
+        common = sorted(a[topic].keys() & b[topic].keys())
+        assert len(common) >= 0.9 * DURATION * 1000
+        assert [a[topic][k] for k in common] == [b[topic][k] for k in common], \
+            f"{topic} differs between two lockstep runs"
     assert ma["reaching_time_s"] == mb["reaching_time_s"] <= 0.3
     print(f"lockstep wall time for {DURATION} s simulated: {ma['wall_s']:.2f} s, "
           f"{mb['wall_s']:.2f} s")
@@ -92,16 +105,13 @@ def assert_matches_offline(series, params):
 
     offline = scenario_from_params({**load_params_file(package_file(params)),
                                     "simulation.duration": DURATION}).simulate()
-    states = series["/state"]
-    torques = series["/wheel_torques"]
-    worst_q = worst_tau = 0.0
-    for k in range(int(DURATION * 1000)):
-        stamp = k * 1_000_000
-        q = np.array(states[stamp])
-        worst_q = max(worst_q, np.abs(q[:3] - offline.q[k]).max(),
-                      np.abs(q[3:] - offline.qd[k]).max())
-        worst_tau = max(worst_tau, np.abs(np.array(torques[stamp]) - offline.tau[k]).max()
-                        / (1.0 + np.abs(offline.tau[k]).max()))
+    n = offline.q.shape[1]
+    k, states = recorded(series, "/state")
+    worst_q = max(np.abs(states[:, :n] - offline.q[k]).max(),
+                  np.abs(states[:, n:] - offline.qd[k]).max())
+    k, torques = recorded(series, "/wheel_torques")
+    worst_tau = (np.abs(torques - offline.tau[k]).max(axis=1)
+                 / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max()
     assert worst_q < 1e-9, worst_q
     assert worst_tau < 1e-9, worst_tau
 
@@ -125,6 +135,9 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     ready = group.wait_ready({"/reference_node": "active"},
                              modes={"/smc_node": "tracking"})
     assert ready.ready, ready.describe() + plant.log()
+    # the SMC's first answer may still be on its way: killed before it arrives, the plant
+    # would rightly keep holding (CI once killed it that soon)
+    assert plant.wait_for_log("first torque received", 10), plant.log()
     group.kill("smc_node")
     assert plant.wait_for_log("zero torque for this step", 10), plant.log()
     time.sleep(1.0)

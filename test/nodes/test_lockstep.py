@@ -51,7 +51,7 @@ def two_runs(tmp_path_factory):
 
 def recorded(series, topic, steps=int(DURATION * 1000)):
     """(k, values) of the samples k = 0..steps-1 the recording holds: the recorder's
-    subscription to a best-effort stream may lose a few under load (CI once lost 31 in a row);
+    subscription to a best-effort stream may lose a few under load (a fresh-clone run lost 31);
     at least 95 % must be there."""
     got = [(k, series[topic][k * 1_000_000]) for k in range(steps)
            if k * 1_000_000 in series[topic]]
@@ -136,7 +136,7 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
                              modes={"/smc_node": "tracking"})
     assert ready.ready, ready.describe() + plant.log()
     # the SMC's first answer may still be on its way: killed before it arrives, the plant
-    # would rightly keep holding (CI once killed it that soon)
+    # would rightly keep holding (a fresh-clone run killed it that soon)
     assert plant.wait_for_log("first torque received", 10), plant.log()
     group.kill("smc_node")
     assert plant.wait_for_log("zero torque for this step", 10), plant.log()

@@ -29,13 +29,8 @@ def goal_lines(result: dict) -> list[str]:
         ratios = [" / ".join(f"{v:.3g}" for v in g[k].values()) for k in ("max_abs_e", "rms_e")]
         lines.append(f"| {name} | {ratios[0]} | {ratios[1]} | {g['tv_share']:.1%} | "
                      f"{'yes' if g['met'] else '**no**'} |")
-    met = sum(g["met"] for g in goal["scenarios"].values())
-    lines.append("")
-    lines.append(f"Goal ({goal['recommended']} against {goal['baseline']}: max|e| and RMS e "
-                 f"after settling no worse per output, torque total variation at most "
-                 f"{goal['tv_share_goal']:.0%}): met in {met} of {len(goal['scenarios'])} "
-                 "scenarios.")
-    return lines
+    summary = suite.goal_summary(goal)
+    return [*lines, "", summary[0].upper() + summary[1:] + "."]
 
 
 def main() -> int:

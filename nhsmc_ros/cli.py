@@ -338,13 +338,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return 0
     print(suite.text_table(cells))
     goal = result["goal"]
-    met = [n for n, g in goal["scenarios"].items() if g["met"]]
     if goal["scenarios"]:
-        print(f"\ngoal ({goal['recommended']} against {goal['baseline']}: max|e| and rms e no "
-              f"worse, TV at most {goal['tv_share_goal']:.0%}): met in {len(met)} of "
-              f"{len(goal['scenarios'])} scenarios" + "".join(
-                  f"\n  missed in {n}: " + _goal_text(g) for n, g in goal["scenarios"].items()
-                  if not g["met"]))
+        print("\n" + suite.goal_summary(goal) + "".join(
+            f"\n  missed in {n}: " + _goal_text(g) for n, g in goal["scenarios"].items()
+            if not g["met"]))
     return 0
 
 

@@ -208,6 +208,14 @@ def law_parameters(law: Entry, kind: str) -> dict[str, Any]:
             and k.split(".")[1] not in unused and math.inf not in np.ravel(v).tolist()}
 
 
+def goal_summary(goal: Mapping[str, Any]) -> str:
+    """One sentence: the goal of result_object()["goal"] and in how many scenarios it is met."""
+    met = sum(g["met"] for g in goal["scenarios"].values())
+    return (f"goal ({goal['recommended']} against {goal['baseline']}: max|e| and RMS e after "
+            f"settling no worse per output, torque total variation at most "
+            f"{goal['tv_share_goal']:.0%}): met in {met} of {len(goal['scenarios'])} scenarios")
+
+
 def _ratio(a: float | None, b: float | None) -> float | None:
     if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b <= 0.0:
         return None

@@ -158,16 +158,17 @@ class SlidingModeController:
             isinstance(system, WheeledMobileRobot) and self._diag and g.law == "smc"
             and g.eta_mode != "adaptive") else None
         p = system.p
-        v_max, i_clamp = (np.asarray(x, float) for x in (g.super_twisting.v_max, g.pid.i_clamp))
+        st, ad, pid, ct = g.super_twisting, g.adaptive, g.pid, g.computed_torque
+        self._uses_eta = g.law == "smc" or (g.law == "super_twisting" and st.robust_term)
+        arrays = (np.asarray(x, float) for x in (  # converted once, not at every step
+            st.k1, st.k2, st.v_max, ad.gamma, ad.beta0, ad.beta_max, pid.ff_velocity_scale,
+            pid.kp, pid.ki, pid.kd, pid.i_clamp, ct.kp, ct.kd))
+        (self._k1, self._k2, v_max, self._gamma, self._beta0, beta_max, self._ff, self._pid_kp,
+         self._pid_ki, self._pid_kd, i_clamp, self._ct_kp, self._ct_kd) = arrays
         self._v = Integrator(np.zeros(p), -v_max, v_max) if g.law == "super_twisting" else None
-        self._beta = Integrator(np.array(g.adaptive.beta0), np.zeros(4), np.array(
-            g.adaptive.beta_max)) if self._uses_eta and g.eta_mode == "adaptive" else None
+        self._beta = Integrator(self._beta0, np.zeros(4), beta_max) \
+            if self._uses_eta and g.eta_mode == "adaptive" else None
         self._i_term = Integrator(np.zeros(p), -i_clamp, i_clamp) if g.law == "pid" else None
-
-    @property
-    def _uses_eta(self) -> bool:
-        g = self.gains
-        return g.law == "smc" or (g.law == "super_twisting" and g.super_twisting.robust_term)
 
     @property
     def internal_names(self) -> tuple[str, ...]:
@@ -252,9 +253,8 @@ class SlidingModeController:
                 beta = self._beta.advance(t)
                 phi = lemma1_regressor(zr_dot, zr_ddot, qd)
                 eta = float(beta @ phi)
-                ad = g.adaptive
-                rates.append((self._beta, np.array(ad.gamma) * (phi * norm_s - ad.sigma * (
-                    beta - np.array(ad.beta0)))))
+                rates.append((self._beta, self._gamma * (phi * norm_s - g.adaptive.sigma * (
+                    beta - self._beta0))))
             elif g.eta_mode == "constant":
                 eta = g.eta
             else:
@@ -269,15 +269,11 @@ class SlidingModeController:
             rates.append((self._v, v_rate))  # type: ignore[arg-type]
         elif g.law == "pid":
             i_term = self._i_term.advance(t)  # type: ignore[union-attr]
-            ff, kp, ki, kd = (np.asarray(getattr(g.pid, f), float) for f in (
-                "ff_velocity_scale", "kp", "ki", "kd"))
-            u = ff * zd_dot - kp * e - i_term - kd * e_dot
-            rates.append((self._i_term, ki * e))  # type: ignore[arg-type]
+            u = self._ff * zd_dot - self._pid_kp * e - i_term - self._pid_kd * e_dot
+            rates.append((self._i_term, self._pid_ki * e))  # type: ignore[arg-type]
         else:
-            kp, kd = (np.asarray(x, float) for x in (g.computed_torque.kp,
-                                                     g.computed_torque.kd))
-            u = sysm.Mbar(q) @ (zd_ddot - kd * e_dot - kp * e) + sysm.Cbar(q, qd) @ (
-                e_dot + zd_dot) + sysm.R(q).T @ sysm.G(q)
+            u = sysm.Mbar(q) @ (zd_ddot - self._ct_kd * e_dot - self._ct_kp * e) + sysm.Cbar(
+                q, qd) @ (e_dot + zd_dot) + sysm.R(q).T @ sysm.G(q)
         tau = np.asarray(sysm.solve_input(q, u), dtype=float)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
@@ -296,12 +292,11 @@ class SlidingModeController:
 
     def _super_twisting(self, t: float, s: Array) -> tuple[Array, Array]:
         """-K s (if kept) - k1 |s|^(1/2) sign(s) + v and v' = -k2 sign(s) (Levant 1993)."""
-        g, st = self.gains, self.gains.super_twisting
-        k1, k2 = np.asarray(st.k1, float), np.asarray(st.k2, float)
+        g = self.gains
         v = self._v.advance(t)  # type: ignore[union-attr]
         sign = np.sign(s)
-        u = -k1 * np.sqrt(np.abs(s)) * sign + v
-        return (u - g.k @ s if st.linear_term else u), -k2 * sign
+        u = -self._k1 * np.sqrt(np.abs(s)) * sign + v
+        return (u - g.k @ s if g.super_twisting.linear_term else u), -self._k2 * sign
 
     def _internal(self) -> tuple[float, ...]:
         return tuple(float(x) for integrator in self._integrators

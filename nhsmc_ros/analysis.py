@@ -126,7 +126,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
     configuration of `run_configuration`."""
     names = {"state": "/state", "reference": "/reference", "torque": "/wheel_torques",
-             **(topics or {})}
+             "slip": "/slip", **(topics or {})}
     bag = Bag(path)
     missing = [t for t in (names["state"], names["reference"], names["torque"])
                if t not in bag.topics]
@@ -134,6 +134,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
         raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})")
     progress = _Progress(f"reading {path}")
     wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
+              *([names["slip"]] if names["slip"] in bag.topics else []),
               *(t for t in bag.topics if t.endswith(CONFIG_TOPIC_SUFFIX)
                 and bag.topics[t] == TYPE_NAME)]
     raw = bag.read(wanted, progress)
@@ -208,10 +209,29 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid])
     health.update(plant_timing(raw.get("/diagnostics"), integrity))
+    slip, slip_names = _slip_at(raw.get(names["slip"]), states.stamp_ns[idx_states],
+                                system.actuator_names)
     record = RunRecord(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s,
-                       t_tau, tau[tq_valid])
+                       t_tau, tau[tq_valid], slip=slip, slip_names=slip_names)
     return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
                values, source)
+
+
+def _slip_at(stream: Any, stamps: np.ndarray, actuators: Sequence[str]
+             ) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """The plant's recorded slip (a MuJoCo plant's `slip`) at the state stamps (NaN where a
+    sample is missing), or None without one."""
+    if stream is None or not len(stream):
+        return None, ()
+    names = ("lateral", *actuators)
+    decoded = decode_joint_states(stream.data)
+    values = decoded.matrix("velocity", names)
+    order = np.argsort(decoded.stamp_ns, kind="stable")
+    sorted_stamps = decoded.stamp_ns[order]
+    at = np.clip(np.searchsorted(sorted_stamps, stamps), 0, len(order) - 1)
+    out = values[order][at]
+    out[sorted_stamps[at] != stamps] = np.nan
+    return out, names
 
 
 def _damage_note(integrity: Integrity) -> str:

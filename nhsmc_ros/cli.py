@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from .core.config import scenario_from_params
+from .core.config import ENGINES, scenario_from_params
 from .core.errors import ConfigError
 from .core.laws import LAWS
 from .core.systems import SYSTEMS
@@ -37,7 +37,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[str, Any]]] = ()
                    ) -> str:
-    runs = list(columns) or [("value", metrics)]
+    runs = [(name, _flat(m)) for name, m in (list(columns) or [("value", metrics)])]
     lines = [f"{'metric':<34}" + "".join(f"{name:>18}" for name, _ in runs)]
     for key, value in runs[0][1].items():
         if key == "unavailable" or (key == "damage" and all(m.get(key) is None
@@ -54,6 +54,18 @@ def _metrics_table(metrics: dict[str, Any], columns: Sequence[tuple[str, dict[st
         for key, why in (m.get("unavailable") or {}).items():
             lines.append(f"{key}{f' ({name})' if len(runs) > 1 else ''}: not computed, {why}")
     return "\n".join(lines)
+
+
+def _flat(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Nested metric groups (slip) as `group.metric` entries."""
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        if key != "loop" and isinstance(value, dict) and any(isinstance(v, dict)
+                                                             for v in value.values()):
+            out.update({f"{key}.{k}": v for k, v in value.items()})
+        else:
+            out[key] = value
+    return out
 
 
 def _fmt(v: Any) -> str:
@@ -73,6 +85,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         params["system.type"] = args.system
     if args.law:
         params["controller.law"] = args.law
+    if args.engine:
+        params["plant.engine"] = args.engine
     if args.duration is not None:
         params["simulation.duration"] = args.duration
     if args.rate is not None:
@@ -362,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="offline closed loop without ROS")
     sim.add_argument("--system", choices=tuple(SYSTEMS))
     sim.add_argument("--law", choices=LAWS, help="controller.law (docs/control.md)")
+    sim.add_argument("--engine", choices=ENGINES, help="plant.engine: the exact model or MuJoCo "
+                     "physics (needs the mujoco package)")
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--rate", type=float, metavar="HZ")
     sim.add_argument("--params", type=_file_name, metavar="FILE.yaml")

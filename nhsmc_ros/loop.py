@@ -11,7 +11,7 @@ from .launch_plan import NodePlan, launch_plan
 from .launcher import NodeProcess, ProcessGroup, Readiness
 
 LOOP_TOPICS = ["/state", "/odom", "/reference", "/wheel_torques", "/smc_state", "/diagnostics",
-               "/configuration", "/rosout"]
+               "/configuration", "/rosout", "/slip"]
 RECORDED_BEFORE_START = ("/state", "/wheel_torques", "/smc_state")
 """What the recorder must have subscribed before z_d starts (DDS discovery can show it a
 publisher seconds late on a loaded machine)."""

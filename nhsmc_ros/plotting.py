@@ -29,10 +29,14 @@ def plot_figures(path: str | Path, runs: Sequence[tuple[str, dict[str, np.ndarra
     import matplotlib.pyplot as plt
 
     p = len(output_names)
-    fig = plt.figure(figsize=(6.0 * p + 7.0, 9.0))
-    grid = fig.add_gridspec(3, p + 1, width_ratios=[1.0] * p + [7.0 / 6.0])
+    slipping = [(label, data) for label, data in runs if "slip" in data]
+    rows_n = 4 if slipping else 3
+    fig = plt.figure(figsize=(6.0 * p + 7.0, 3.0 * rows_n))
+    grid = fig.add_gridspec(rows_n, p + 1, width_ratios=[1.0] * p + [7.0 / 6.0])
     axes = [[fig.add_subplot(grid[row, i]) for i in range(p)] for row in range(3)]
     top_down(fig.add_subplot(grid[:, p]), runs)
+    if slipping:
+        slip_axes(fig.add_subplot(grid[3, :p]), slipping)
     rows = (("e", "position error", "Fig. {n} Position error of {z}"),
             ("e_dot", "velocity error", "Fig. {n} Velocity error of {z}'"),
             ("s", "sliding variable", "Fig. {n} Sliding surface s{i}"))
@@ -61,6 +65,19 @@ def plot_figures(path: str | Path, runs: Sequence[tuple[str, dict[str, np.ndarra
     fig.tight_layout()
     fig.savefig(str(path), dpi=110, format=Path(path).suffix.lstrip(".").lower() or "png")
     plt.close(fig)
+
+
+def slip_axes(ax, runs: Sequence[tuple[str, dict[str, np.ndarray]]]) -> None:
+    """A MuJoCo plant's slip against t: lateral and each wheel's longitudinal, m/s."""
+    for label, data in runs:
+        for i, name in enumerate(data["slip_names"]):
+            ax.plot(data["t"], data["slip"][:, i], lw=0.8,
+                    label=f"{label}: {name}" if len(runs) > 1 else str(name))
+    ax.set_title("Slip (MuJoCo plant): lateral, and each wheel's longitudinal")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("slip [m/s]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7, loc="upper right")
 
 
 MAX_PATH_POINTS = 20_000

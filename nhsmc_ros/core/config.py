@@ -16,6 +16,8 @@ from .controller import (EPS_MODES, ETA_MODES, SWITCHING, ControllerGains,
 from .laws import LAWS, AdaptiveGains, ComputedTorqueGains, PidGains, SuperTwistingGains
 from .disturbances import KINDS as DISTURBANCE_KINDS
 from .disturbances import Disturbance
+from .mjcf import CONES, INTEGRATORS, MujocoSettings
+from .mujoco_plant import MujocoPlant
 from .plant import METHODS, Plant
 from .record import RunRecord
 from .navigation import NavigationReference, NavigationSettings
@@ -116,6 +118,9 @@ CONTROLLER_PARAMS = (
               "computed_torque: derivative gain per output"),
 )
 
+ENGINES = ("exact", "mujoco")
+_MJ = MujocoSettings()
+
 PLANT_PARAMS = (
     ParamSpec("plant.method", "auto", "integration form (auto = fast path for wmr)", METHODS),
     ParamSpec("plant.substeps", 1, "RK4 substeps per integration period", min_value=1,
@@ -135,6 +140,32 @@ PLANT_PARAMS = (
               "values; empty = none), in the units of q"),
     ParamSpec("plant.noise.qd_std", [], "measurement noise: std of q' (1 or n values)"),
     ParamSpec("plant.noise.seed", 0, "measurement noise: seed"),
+    ParamSpec("plant.engine", "exact", "exact: the model's equations (1)-(2) integrated, the "
+              "constraints imposed; mujoco: MuJoCo physics, the constraints held by wheel-floor "
+              "friction (needs the mujoco package)", ENGINES),
+    ParamSpec("plant.friction", list(_MJ.friction), "mujoco: wheel-floor friction: sliding, "
+              "torsional (m), rolling (m)"),
+    ParamSpec("plant.model_file", _MJ.model_file, "mujoco: the robot's MJCF (or URDF) file "
+              "instead of the generated model (empty = generated from plant.system.*)"),
+    ParamSpec("plant.mujoco.timestep", _MJ.timestep, "mujoco: longest step in s (a control "
+              "period is split into equal steps no longer)", min_value=1e-6, max_value=0.1),
+    ParamSpec("plant.mujoco.integrator", _MJ.integrator, "mujoco: integrator", INTEGRATORS),
+    ParamSpec("plant.mujoco.cone", _MJ.cone, "mujoco: friction cone", CONES),
+    ParamSpec("plant.mujoco.impratio", _MJ.impratio, "mujoco: friction-to-normal impedance "
+              "ratio (elliptic cones)", min_value=1.0),
+    ParamSpec("plant.mujoco.solref", list(_MJ.solref), "mujoco: contact time constant in s and "
+              "damping ratio (solref; the time constant at least 2 timesteps)"),
+    ParamSpec("plant.mujoco.noslip_iterations", _MJ.noslip_iterations,
+              "mujoco: noslip solver iterations (0 = off)", min_value=0, max_value=1000),
+    ParamSpec("plant.mujoco.com_height", _MJ.com_height, "mujoco, generated model: height of "
+              "the chassis's centre of mass above the floor in m (0: no load transfer, as the "
+              "planar model)", min_value=0.0),
+    ParamSpec("plant.mujoco.base_body", _MJ.base_body, "mujoco: the chassis body (free joint; "
+              "frame at the axle midpoint, x forward, z up)"),
+    ParamSpec("plant.mujoco.wheel_joints", [], "mujoco: the driven wheels' hinge joints, right "
+              "then left (empty = <actuator>_joint)", item=str),
+    ParamSpec("plant.mujoco.actuators", [], "mujoco: the model's torque actuators for the "
+              "system's actuators, in order (empty = the same names)", item=str),
     ParamSpec("plant.delay_samples", 0, "measurement delay: the state published (and used) is "
               "that of this many samples before", min_value=0, max_value=1000),
 )
@@ -279,6 +310,8 @@ class Scenario:
     threshold: float
     settle_s: float
     sensor: SensorModel = SensorModel()
+    engine: str = "exact"
+    mujoco: MujocoSettings = MujocoSettings()
 
     def controller(self) -> SlidingModeController:
         """Law (14) on the model."""
@@ -286,7 +319,8 @@ class Scenario:
 
     def plant(self) -> Plant:
         """The true system with its disturbance, at (q0, q0')."""
-        plant = Plant(self.truth, self.disturbance, self.plant_method, self.substeps)
+        plant = make_plant(self.engine, self.truth, self.disturbance, self.plant_method,
+                           self.substeps, self.mujoco)
         plant.reset(self.q0, self.qd0)
         return plant
 
@@ -441,6 +475,32 @@ def build_sensor_model(values: Mapping[str, Any]) -> SensorModel:
                        values["plant.noise.seed"], values["plant.delay_samples"])
 
 
+def build_mujoco_settings(values: Mapping[str, Any]) -> MujocoSettings:
+    """plant.friction, plant.model_file and plant.mujoco.*."""
+    mj = "plant.mujoco."
+    return MujocoSettings(
+        tuple(values["plant.friction"]), values[mj + "timestep"],  # type: ignore[arg-type]
+        values[mj + "integrator"], values[mj + "cone"], values[mj + "impratio"],
+        tuple(values[mj + "solref"]), values[mj + "noslip_iterations"],  # type: ignore[arg-type]
+        values[mj + "com_height"], values["plant.model_file"], values[mj + "base_body"],
+        tuple(values[mj + "wheel_joints"]), tuple(values[mj + "actuators"]))
+
+
+def make_plant(engine: str, system: NonholonomicSystem, disturbance: Disturbance, method: str,
+               substeps: int, mujoco: MujocoSettings) -> Plant | MujocoPlant:
+    """The plant of `plant.engine` (at q = 0; reset it)."""
+    if engine == "mujoco":
+        return MujocoPlant(system, disturbance, mujoco)
+    return Plant(system, disturbance, method, substeps)
+
+
+def build_plant(values: Mapping[str, Any], system: NonholonomicSystem) -> Plant | MujocoPlant:
+    """The plant of the resolved parameters `values` for the true `system`."""
+    return make_plant(values["plant.engine"], system, build_disturbance(values, system.n),
+                      values["plant.method"], values["plant.substeps"],
+                      build_mujoco_settings(values))
+
+
 def build_reference(values: Mapping[str, Any], system: NonholonomicSystem,
                     cmd_vel_timeout: float = 0.5) -> Reference:
     """z_d of `reference.type`; navigation: a NavigationReference (to be started at the
@@ -493,6 +553,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
     gains = build_controller_gains(values, model)
     q0, qd0 = initial_state(values, truth)
     Sensor(build_sensor_model(values), truth.n)  # checks the noise sizes
+    mujoco = build_mujoco_settings(values)
     steps = values["simulation.duration"] * values["simulation.rate"]
     if steps > MAX_STEPS:
         raise ConfigError(f"simulation.duration x simulation.rate = {steps:.3g} control periods, "
@@ -501,7 +562,8 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     values["plant.method"], values["plant.substeps"], q0, qd0,
                     build_reference(values, model), values["simulation.duration"],
                     values["simulation.rate"], values["metrics.threshold"],
-                    values["metrics.settle_s"], build_sensor_model(values))
+                    values["metrics.settle_s"], build_sensor_model(values),
+                    values["plant.engine"], mujoco)
 
 
 SCENARIO_NAMES = set().union(*(all_specs(kind) for kind in SYSTEMS))

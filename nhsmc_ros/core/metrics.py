@@ -234,3 +234,35 @@ class LoopHealth:
         return {keys.PERIODS: self.periods, keys.ANSWERED_IN_TIME: self.answered,
                 "on_time_share": f"{self.answered / self.periods:.5f}" if self.periods
                 else "n/a", **self.latency.summary()}
+
+
+SLIP_TOLERANCE = 0.01
+"""m/s of slip above which a sample counts as slipping (slip_metrics' slipping_share)."""
+
+
+@np.errstate(all="ignore")
+def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float
+                 ) -> dict[str, Any]:
+    """A MuJoCo plant's slip (m/s; lateral, then each wheel's longitudinal): max_abs over the
+    run and after settle_s, rms after settle_s, and the share of samples in which any slip
+    exceeds SLIP_TOLERANCE (the constraints broken, not only the contacts' compliance)."""
+    slip = np.asarray(slip, float).reshape(len(t), -1)
+    known = np.isfinite(slip).all(axis=1)
+    after = known & ((np.asarray(t, float) - t[0]) >= settle_s) if len(t) else known
+    mag = np.abs(slip)
+
+    def per(rows: Array, rms: bool = False) -> dict[str, float | None] | None:
+        if not rows.any():
+            return None
+        values = np.sqrt(np.mean(mag[rows] ** 2, axis=0)) if rms else mag[rows].max(axis=0)
+        return {n: float(v) for n, v in zip(names, values)}
+
+    return {
+        "max_abs": per(known),
+        "max_abs_after_settle": per(after),
+        "rms_after_settle": per(after, rms=True),
+        "slipping_share": float((mag[known].max(axis=1) > SLIP_TOLERANCE).mean())
+        if known.any() else None,
+        "tolerance": SLIP_TOLERANCE,
+        "samples": int(known.sum()),
+    }

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import compute_metrics
+from .metrics import compute_metrics, slip_metrics
 from .systems import Array, NonholonomicSystem
 
 
@@ -36,6 +36,10 @@ class RunRecord:
     constraint_residual: float | None = None
     internal: Array | None = None
     internal_names: tuple[str, ...] = ()
+    slip: Array | None = None
+    """A MuJoCo plant's slip in m/s on the axis t (columns `slip_names`: lateral, then each
+    wheel's longitudinal slip)."""
+    slip_names: tuple[str, ...] = ()
 
     @property
     def z(self) -> Array:
@@ -53,6 +57,8 @@ class RunRecord:
             out["constraint_residual_max"] = self.constraint_residual
         if self.saturated is not None:
             out["torque_limit_hit"] = bool(np.any(self.saturated))
+        if self.slip is not None:
+            out["slip"] = slip_metrics(self.t, self.slip, self.slip_names, settle_s)
         out["system"] = sysm.name
         return out
 
@@ -62,6 +68,8 @@ class RunRecord:
         sysm = self.system
         series = {"t": self.t, "e": self.e, "e_dot": self.e_dot, "s": self.s,
                   "pose": np.array([sysm.planar_pose(q) for q in self.q]).reshape(-1, 3)}
+        if self.slip is not None:
+            series.update(slip=self.slip, slip_names=np.array(self.slip_names))
         if sysm.planar_outputs:
             series.update(z=self.z, zd=self.zd)
         return series
@@ -86,6 +94,9 @@ class RunRecord:
         if self.internal is not None:
             cols.update({name.replace("/", "_"): self.internal[:, i]
                          for i, name in enumerate(self.internal_names)})
+        if self.slip is not None:
+            cols.update({f"slip_{name}": self.slip[:, i]
+                         for i, name in enumerate(self.slip_names)})
         return cols
 
     def torque_columns(self) -> dict[str, Array]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .controller import SlidingModeController
+from .mujoco_plant import MujocoPlant
 from .plant import Plant
 from .record import RunRecord
 from .references import Reference
@@ -13,13 +14,13 @@ from .sensor import Sensor
 from .errors import ConfigError
 
 
-def simulate(controller: SlidingModeController, plant: Plant, reference: Reference,
+def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, reference: Reference,
              duration: float, rate: float = 1000.0, t0: float = 0.0,
              sensor: Sensor | None = None) -> RunRecord:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state.
 
     The controller sees what `sensor` measures (by default the exact state); the record holds
-    the true state and its errors."""
+    the true state and its errors, and the slip of a MuJoCo plant."""
     if not (duration > 0.0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be positive, got {duration!r}")
     if not (rate > 0.0 and np.isfinite(rate)):
@@ -34,6 +35,8 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
     eta = np.empty(steps)
     internal = np.empty((steps, len(controller.internal_names)))
     saturated = np.zeros(steps, dtype=bool)
+    slip_names: tuple[str, ...] = getattr(plant, "slip_names", ())
+    slip = np.empty((steps, len(slip_names))) if slip_names else None
     t = t0 + dt * np.arange(steps)
     worst = 0.0
     exact = sensor is None or sensor.model.exact
@@ -58,6 +61,8 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
         eta[k] = step.eta
         internal[k] = step.internal
         saturated[k] = step.saturated
+        if slip is not None:
+            slip[k] = plant.slip()  # type: ignore[union-attr]
         if k + 1 < steps:
             plant.step(tk, dt, step.tau)
             if k % 100 == 0:
@@ -65,4 +70,4 @@ def simulate(controller: SlidingModeController, plant: Plant, reference: Referen
     worst = max(worst, plant.constraint_residual())
     return RunRecord(sysm, t, out["q"], out["qd"], out["zd"], out["zd_dot"], out["e"],
                      out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst,
-                     internal, controller.internal_names)
+                     internal, controller.internal_names, slip, slip_names)

@@ -2,8 +2,9 @@
 node: it steps only while active).
 
 Subscribes `wheel_torques` (sensor_msgs/JointState, effort); publishes `state`
-(sensor_msgs/JointState: q, q'), `odom` (nav_msgs/Odometry, odom -> base_link) and, with
-`publish_clock`, `/clock` (the plant then owns time: stamps are simulation time). How time
+(sensor_msgs/JointState: q, q'), `odom` (nav_msgs/Odometry, odom -> base_link), with
+`plant.engine: mujoco` `slip` (sensor_msgs/JointState: velocity = lateral slip and each wheel's
+longitudinal slip in m/s, stamped as the state) and, with `publish_clock`, `/clock` (the plant then owns time: stamps are simulation time). How time
 advances is decided by the core's plant clocks (real time, own clock, lockstep).
 """
 
@@ -21,10 +22,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ..core import diagnostic_keys as keys
-from ..core.config import build_disturbance, build_sensor_model, build_system, initial_state
+from ..core.config import build_plant, build_sensor_model, build_system, initial_state
 from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
-from ..core.plant import Plant
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
@@ -64,8 +64,7 @@ class PlantNode(ManagedNode):
     def configure(self) -> None:
         values = self.read(self.specs)
         sysm = build_system(values, outputs=False)
-        plant = Plant(sysm, build_disturbance(values, sysm.n), values["plant.method"],
-                      values["plant.substeps"])
+        plant = build_plant(values, sysm)
         q0, qd0 = initial_state(values, sysm)
         plant.reset(q0, qd0)
         self.values, self.system, self.plant = values, sysm, plant
@@ -89,7 +88,14 @@ class PlantNode(ManagedNode):
                                                         overridable(STREAM_QOS), **opts)
         self.pub_clock = (self.create_lifecycle_publisher(Clock, "/clock", STREAM_QOS)
                           if values["publish_clock"] or self.lockstep else None)
-        self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_clock) if p]
+        slip_names: tuple[str, ...] = getattr(plant, "slip_names", ())
+        self.pub_slip = (self.create_lifecycle_publisher(JointState, "slip",
+                                                         overridable(STREAM_QOS), **opts)
+                         if slip_names else None)
+        self._slip_cdr = JointStateEncoder(list(slip_names), 0, len(slip_names), 0)
+        self._slip_peak = np.zeros(len(slip_names))
+        self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_clock,
+                                        self.pub_slip) if p]
         self.drops = DropCounter(self, "wheel_torques")
         self._torques = JointStateReader(sysm.actuator_names, ("effort",))
         self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
@@ -275,6 +281,10 @@ class PlantNode(ManagedNode):
         """The state as measured (plant.noise.*, plant.delay_samples) on `state` and `odom`."""
         q, qd = self.sensor.measure(stamp_ns, self.plant.q, self.plant.qd)
         self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
+        if self.pub_slip is not None:
+            slip = self.plant.slip()  # type: ignore[union-attr]
+            self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
+            self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
         if stamp_ns < self._next_odom_ns:
             return
         stamp = ns_to_stamp(stamp_ns)
@@ -291,7 +301,8 @@ class PlantNode(ManagedNode):
 
     def _publish_diagnostics(self) -> None:
         residual = self.plant.constraint_residual()
-        level = OK if residual < 1e-6 and not self.drops.total else WARN
+        slipping = self.pub_slip is not None
+        level = OK if (slipping or residual < 1e-6) and not self.drops.total else WARN
         if not np.all(np.isfinite(self.plant.q)):
             level = ERROR
         degraded = self._health.close_window()
@@ -305,6 +316,10 @@ class PlantNode(ManagedNode):
                                   "torque_drops": self.drops.total,
                                   "holding": self.hold.holding}
         values.update({f"torque_drop.{k}": v for k, v in sorted(self.drops.counts.items())})
+        if slipping:
+            values.update({f"slip_peak.{n}": f"{v:.3g}" for n, v in zip(
+                self.plant.slip_names, self._slip_peak)})  # type: ignore[union-attr]
+            self._slip_peak[:] = 0.0
         if self.guard.total:
             values["callback_errors"] = self.guard.total
         message = "holding for the first torque" if self.hold.holding else "integrating"

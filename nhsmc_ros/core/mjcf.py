@@ -1,0 +1,160 @@
+"""The MuJoCo model of a planar wheeled robot of the class, generated from the system's own
+parameters (no MuJoCo import here), and the settings of the MuJoCo plant (`plant.mujoco.*`).
+
+The model: a floor; a chassis `base_link` on a free joint, its frame at the axle midpoint
+(REP-103: x forward, z up), with the robot's mass and yaw inertia; two wheels on hinge joints
+`<actuator>_joint` about the axle, driven by torque motors named as the controller's actuators,
+each touching the floor at one point (a sphere of the wheel radius: the thin rolling disc of the
+kinematics; a cylinder's two rim contacts scrub against each other in every turn); two
+frictionless ball casters ahead of and behind the axle. Nothing imposes the nonholonomic
+constraints: the wheels roll and do not slide sideways only as far as contact friction holds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import ConfigError
+from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot
+
+INTEGRATORS = ("implicitfast", "Euler", "RK4", "implicit")
+CONES = ("elliptic", "pyramidal")
+WMR_WHEEL_MASS_SHARE = 0.01
+"""The Section IV robot's model has massless wheels; its MuJoCo wheels each carry this share of
+its mass (solid discs), taken from the chassis so that mass and yaw inertia stay the paper's."""
+CASTER_GAP = 0.002
+"""m between the floor and a caster the centre of mass does not lean on (the chassis rocks
+onto it under pitching moments only)."""
+
+
+@dataclass(frozen=True)
+class MujocoSettings:
+    """How the MuJoCo plant is built and stepped (README: the MuJoCo plant)."""
+
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """Sliding, torsional (m) and rolling (m) friction of the wheel-floor contact."""
+    timestep: float = 0.0005
+    """Longest MuJoCo step in s: a control period is split into equal steps no longer."""
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    solref: tuple[float, float] = (0.01, 1.0)
+    """Contact time constant (s) and damping ratio (MuJoCo's solref)."""
+    noslip_iterations: int = 0
+    com_height: float = 0.0
+    """Height of the chassis's centre of mass above the floor in m (generated model): at 0 the
+    drive forces, which act at the floor, transfer no load between wheels and casters, as the
+    planar model assumes; higher, the chassis pitches and rolls onto its casters."""
+    model_file: str = ""
+    """A user's MJCF or URDF instead of the generated model."""
+    base_body: str = "base_link"
+    wheel_joints: tuple[str, ...] = ()
+    """Hinge joints of the driven wheels, one per actuator (default <actuator>_joint)."""
+    actuators: tuple[str, ...] = ()
+    """The model's actuators for the system's (default: the same names)."""
+
+    def __post_init__(self) -> None:
+        if len(self.friction) != 3 or not all(math.isfinite(f) and f >= 0.0
+                                              for f in self.friction):
+            raise ConfigError(f"plant.friction needs 3 finite values >= 0 (sliding, torsional, "
+                              f"rolling), got {list(self.friction)}")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"plant.mujoco.integrator must be one of {INTEGRATORS}, got "
+                              f"{self.integrator!r}")
+        if self.cone not in CONES:
+            raise ConfigError(f"plant.mujoco.cone must be one of {CONES}, got {self.cone!r}")
+        if not (math.isfinite(self.com_height) and self.com_height >= 0.0):
+            raise ConfigError(f"plant.mujoco.com_height must be >= 0 m, got {self.com_height}")
+        if len(self.solref) != 2 or not all(math.isfinite(v) and v > 0 for v in self.solref):
+            raise ConfigError(f"plant.mujoco.solref needs 2 positive values (time constant s, "
+                              f"damping ratio), got {list(self.solref)}")
+
+    def condim(self) -> int:
+        """3 (sliding), 4 (and torsional) or 6 (and rolling friction)."""
+        return 6 if self.friction[2] > 0 else 4 if self.friction[1] > 0 else 3
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The planar robot's physical layout as the generated model builds it."""
+
+    wheel_radius: float
+    half_axle: float
+    chassis_mass: float
+    chassis_yaw_inertia: float
+    com_offset: float
+    wheel_mass: float
+    wheel_spin_inertia: float
+    wheel_diameter_inertia: float
+    yaw_offset: float
+    """Body yaw minus the system's heading coordinate (Section IV: pi/2)."""
+
+
+def geometry(system: NonholonomicSystem) -> Geometry:
+    """The layout of a built-in robot (ConfigError for a system without one)."""
+    base = getattr(system, "base", system)
+    if isinstance(base, DifferentialDriveRobot):
+        return Geometry(base.wheel_radius, base.half_axle, base.mass, base.inertia,
+                        base.com_offset, base.wheel_mass, base.wheel_inertia,
+                        base.wheel_inertia_diameter, 0.0)
+    if isinstance(base, WheeledMobileRobot):
+        r, b = base.wheel_radius, base.half_axle
+        mw = WMR_WHEEL_MASS_SHARE * base.mass
+        width = 0.1 * r
+        i_d = mw * (3 * r * r + width * width) / 12.0
+        return Geometry(r, b, base.mass - 2 * mw, base.inertia - 2 * (mw * b * b + i_d), 0.0,
+                        mw, 0.5 * mw * r * r, i_d, 0.5 * math.pi)
+    raise ConfigError(f"no MuJoCo model is generated for system {system.name!r}: give "
+                      "plant.model_file")
+
+
+def robot_mjcf(system: NonholonomicSystem, settings: MujocoSettings) -> str:
+    """The MJCF text of `system` (`settings` give the contact and the solver)."""
+    g = geometry(system)
+    r, b, d = g.wheel_radius, g.half_axle, g.com_offset
+    if g.chassis_mass <= 0 or g.chassis_yaw_inertia <= 0:
+        raise ConfigError(f"the chassis of {system.name!r} would have no mass or inertia left "
+                          "once the wheels are taken out")
+    caster = max(b, 2.0 * abs(d))
+    rc = 0.25 * r
+    com_z = settings.com_height - r
+    i_yaw = g.chassis_yaw_inertia
+    sliding, torsional, rolling = settings.friction
+    friction = f"{sliding:.17g} {torsional:.17g} {rolling:.17g}"
+
+    def caster_geom(name: str, x: float) -> str:
+        leans = d != 0.0 and math.copysign(1.0, x) == math.copysign(1.0, d)
+        z = -r + rc + (0.0 if leans else CASTER_GAP)
+        return (f'<geom name="{name}" type="sphere" size="{rc:.17g}" pos="{x:.17g} 0 {z:.17g}" '
+                f'condim="1" rgba="0.3 0.3 0.3 1"/>')
+
+    def wheel(actuator: str, y: float) -> str:
+        return (f'<body name="{actuator}" pos="0 {y:.17g} 0">'
+                f'<joint name="{actuator}_joint" type="hinge" axis="0 1 0"/>'
+                f'<inertial pos="0 0 0" mass="{g.wheel_mass:.17g}" diaginertia="'
+                f'{g.wheel_diameter_inertia:.17g} {g.wheel_spin_inertia:.17g} '
+                f'{g.wheel_diameter_inertia:.17g}"/>'
+                f'<geom name="{actuator}_tyre" type="sphere" size="{r:.17g}" condim="{settings.condim()}" friction="{friction}" '
+                f'rgba="0.1 0.1 0.1 1"/></body>')
+
+    right, left = system.actuator_names
+    motors = "".join(f'<motor name="{a}" joint="{a}_joint" gear="1"/>' for a in (right, left))
+    return (
+        f'<mujoco model="{system.name}">'
+        f'<compiler angle="radian" autolimits="true"/>'
+        f'<option timestep="{settings.timestep:.17g}" integrator="{settings.integrator}" '
+        f'cone="{settings.cone}" impratio="{settings.impratio:.17g}" '
+        f'noslip_iterations="{settings.noslip_iterations}"/>'
+        f'<default><geom solref="{settings.solref[0]:.17g} {settings.solref[1]:.17g}"/></default>'
+        f'<worldbody>'
+        f'<geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="{friction}"/>'
+        f'<body name="base_link" pos="0 0 {r:.17g}">'
+        f'<freejoint name="root"/>'
+        f'<inertial pos="{d:.17g} 0 {com_z:.17g}" mass="{g.chassis_mass:.17g}" '
+        f'diaginertia="{0.5 * i_yaw:.17g} {0.5 * i_yaw:.17g} {i_yaw:.17g}"/>'
+        f'<geom name="chassis" type="box" size="{0.6 * b:.17g} {0.6 * b:.17g} {0.1 * r:.17g}" '
+        f'contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>'
+        f'{caster_geom("caster_front", caster)}{caster_geom("caster_rear", -caster)}'
+        f'{wheel(right, -b)}{wheel(left, b)}'
+        f'</body></worldbody><actuator>{motors}</actuator></mujoco>')

@@ -1,0 +1,282 @@
+"""The plant as an independent physics engine: MuJoCo, wheel-floor contact with friction (the
+nonholonomic constraints hold only while traction lasts). Same interface as plant.Plant; the
+state q, q' of the system is read off MuJoCo's qpos/qvel, and the slip is what the exact plant
+cannot have (`slip()`: lateral velocity of the axle midpoint, longitudinal slip of each wheel,
+m/s). `mujoco` is imported only when this plant is built.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .disturbances import Disturbance
+from .errors import ConfigError
+from .mjcf import MujocoSettings, geometry, robot_mjcf
+from .systems import Array, NonholonomicSystem, Vector
+
+SETTLE_S = 0.3
+"""Reset lets the robot settle on its contacts for this long (pose held in the plane)."""
+
+
+class PlantUnstable(ConfigError):
+    """MuJoCo's accelerations went non-finite or huge (it would reset the robot)."""
+
+
+def import_mujoco() -> Any:
+    """The mujoco module, or a ConfigError that says how to install it."""
+    try:
+        import mujoco
+    except ImportError:
+        raise ConfigError("plant.engine mujoco needs the mujoco package (about 200 MB): "
+                          "pip install mujoco") from None
+    return mujoco
+
+
+class MujocoPlant:
+    """The robot in MuJoCo, torque held over each `step` (zero-order hold), as plant.Plant."""
+
+    method = "mujoco"
+
+    def __init__(self, system: NonholonomicSystem, disturbance: Disturbance | None = None,
+                 settings: MujocoSettings | None = None) -> None:
+        mj = self._mj = import_mujoco()
+        self.system = system
+        self.settings = settings = settings or MujocoSettings()
+        self.disturbance = disturbance or Disturbance(system.n)
+        if self.disturbance.n != system.n:
+            raise ConfigError(f"disturbance has {self.disturbance.n} entries, system has "
+                              f"{system.n}")
+        self.model = self._load(mj, system, settings)
+        self.data = mj.MjData(self.model)
+        self._bind(mj, system, settings)
+        self.reset(np.zeros(system.n), np.zeros(system.n))
+
+    # -- model ------------------------------------------------------------------------------
+    @staticmethod
+    def _load(mj: Any, system: NonholonomicSystem, s: MujocoSettings) -> Any:
+        if not s.model_file:
+            return mj.MjModel.from_xml_string(robot_mjcf(system, s))
+        path = Path(s.model_file)
+        if not path.is_file():
+            raise ConfigError(f"plant.model_file {s.model_file!r} is not a file")
+        try:
+            model = mj.MjModel.from_xml_path(str(path))
+        except ValueError as exc:
+            raise ConfigError(f"plant.model_file {s.model_file!r}: MuJoCo cannot load it: "
+                              f"{str(exc).strip()}") from None
+        model.opt.timestep = s.timestep
+        return model
+
+    def _bind(self, mj: Any, system: NonholonomicSystem, s: MujocoSettings) -> None:
+        """Find the base's free joint, the wheel joints and the actuators (ConfigError naming
+        what the model lacks)."""
+        m = self.model
+        names = {kind: [mj.mj_id2name(m, obj, i) for i in range(count)] for kind, obj, count in (
+            ("body", mj.mjtObj.mjOBJ_BODY, m.nbody), ("joint", mj.mjtObj.mjOBJ_JOINT, m.njnt),
+            ("actuator", mj.mjtObj.mjOBJ_ACTUATOR, m.nu))}
+        where = s.model_file or "the generated model"
+
+        def find(kind: str, name: str, param: str) -> int:
+            if name not in names[kind]:
+                raise ConfigError(f"{where} has no {kind} {name!r} ({param}); its {kind}s: "
+                                  f"{[n for n in names[kind] if n]}")
+            return names[kind].index(name)
+
+        body = find("body", s.base_body, "plant.mujoco.base_body")
+        free = [j for j in range(m.njnt) if m.jnt_bodyid[j] == body
+                and m.jnt_type[j] == mj.mjtJoint.mjJNT_FREE]
+        if not free:
+            raise ConfigError(f"{where}: body {s.base_body!r} (plant.mujoco.base_body) has no "
+                              "free joint: the robot must move freely on the floor")
+        self._body = body
+        self._qadr = int(m.jnt_qposadr[free[0]])
+        self._vadr = int(m.jnt_dofadr[free[0]])
+        actuators = s.actuators or system.actuator_names
+        if len(actuators) != system.r:
+            raise ConfigError(f"plant.mujoco.actuators needs {system.r} names (one per actuator "
+                              f"{list(system.actuator_names)}), got {list(actuators)}")
+        self._act = [find("actuator", a, "plant.mujoco.actuators") for a in actuators]
+        joints = s.wheel_joints or tuple(f"{a}_joint" for a in system.actuator_names)
+        if len(joints) != 2:
+            raise ConfigError(f"plant.mujoco.wheel_joints needs 2 hinge joints (right, left), "
+                              f"got {list(joints)}")
+        ids = [find("joint", j, "plant.mujoco.wheel_joints") for j in joints]
+        if any(m.jnt_type[j] != mj.mjtJoint.mjJNT_HINGE for j in ids):
+            raise ConfigError(f"{where}: plant.mujoco.wheel_joints {list(joints)} must be hinge "
+                              "joints")
+        self._wq = [int(m.jnt_qposadr[j]) for j in ids]
+        self._wv = [int(m.jnt_dofadr[j]) for j in ids]
+        self._wjnt = ids
+        extra = system.n - 3
+        if extra not in (0, 2):
+            raise ConfigError(f"the MuJoCo plant maps q = [x, y, heading] or [x, y, heading, "
+                              f"two wheel angles]; system {system.name!r} has {system.n}")
+        self._wheel_coords = extra == 2
+        g = geometry(system)
+        self._yaw_offset, self._radius = g.yaw_offset, g.wheel_radius
+        self.slip_names = ("lateral", *system.actuator_names)
+
+    # -- state ------------------------------------------------------------------------------
+    def reset(self, q0: Array, qd0: Array) -> None:
+        """Put the robot at (q, q') on the floor, settled on its contacts; q' should satisfy
+        A(q) q' = 0 (rolling without slip)."""
+        mj, m, d = self._mj, self.model, self.data
+        q0 = np.array(q0, dtype=float).ravel()
+        qd0 = np.array(qd0, dtype=float).ravel()
+        n = self.system.n
+        if q0.size != n or qd0.size != n:
+            raise ConfigError(f"q0 and qd0 need {n} values each, got {q0.size} and {qd0.size}")
+        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qd0))):
+            raise ConfigError("q0 and qd0 must be finite")
+        mj.mj_resetData(m, d)
+        self._h = m.opt.timestep
+        yaw = float(q0[2]) + self._yaw_offset
+        a, qa = self._qadr, d.qpos
+        qa[a:a + 2] = q0[:2]
+        qa[a + 3:a + 7] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+        wheels = q0[3:5] if self._wheel_coords else np.zeros(2)
+        for adr, angle in zip(self._wq, wheels):
+            qa[adr] = angle
+        held = qa.copy()
+        for _ in range(int(round(SETTLE_S / self._h))):
+            mj.mj_step(m, d)
+            qa[a:a + 2], qa[a + 3] = held[a:a + 2], held[a + 3]
+            qa[a + 6] = held[a + 6]
+            norm = math.sqrt(float(qa[a + 3:a + 7] @ qa[a + 3:a + 7]))
+            qa[a + 3:a + 7] /= norm
+            d.qvel[self._vadr:self._vadr + 2] = 0.0
+            d.qvel[self._vadr + 5] = 0.0
+            for adr, dof, angle in zip(self._wq, self._wv, wheels):
+                qa[adr], d.qvel[dof] = angle, 0.0
+        self._set_planar_velocity(qd0)
+        d.time = 0.0
+        mj.mj_forward(m, d)
+        rot = _rotation(*d.qpos[a + 3:a + 7])
+        self._wheel_at = [rot.T @ (d.xanchor[j] - d.qpos[a:a + 3]) for j in self._wjnt]
+        self._yaw = yaw
+        self._read()
+
+    def _set_planar_velocity(self, qd0: Array) -> None:
+        """x', y', heading rate and the wheels' rates (rolling: (v +- b w) / r)."""
+        d, v0 = self.data, self._vadr
+        d.qvel[v0:v0 + 2] = qd0[:2]
+        w = float(qd0[2])
+        quat = d.qpos[self._qadr + 3:self._qadr + 7]
+        d.qvel[v0 + 3:v0 + 6] = self._to_local(quat, np.array([0.0, 0.0, w]))
+        if self._wheel_coords:
+            rates = qd0[3:5]
+        else:
+            yaw = 2.0 * math.atan2(quat[3], quat[0])
+            v = math.cos(yaw) * qd0[0] + math.sin(yaw) * qd0[1]
+            b = geometry(self.system).half_axle
+            rates = np.array([v + b * w, v - b * w]) / self._radius
+        for dof, rate in zip(self._wv, rates):
+            d.qvel[dof] = rate
+
+    @staticmethod
+    def _to_local(quat: Array, vec: Array) -> Array:
+        w, x, y, z = quat
+        rot = _rotation(w, x, y, z)
+        return rot.T @ vec
+
+    def _read(self) -> None:
+        """q, q' and the slip from qpos/qvel (the heading unwrapped across +-pi)."""
+        d = self.data
+        a, v0 = self._qadr, self._vadr
+        x, y = float(d.qpos[a]), float(d.qpos[a + 1])
+        w, qx, qy, qz = (float(c) for c in d.qpos[a + 3:a + 7])
+        rot = _rotation(w, qx, qy, qz)
+        yaw_wrapped = math.atan2(rot[1, 0], rot[0, 0])
+        self._yaw += math.remainder(yaw_wrapped - self._yaw, 2.0 * math.pi)
+        xd, yd = float(d.qvel[v0]), float(d.qvel[v0 + 1])
+        omega = rot @ d.qvel[v0 + 3:v0 + 6]
+        wz = float(omega[2])
+        coords = [x, y, self._yaw - self._yaw_offset]
+        rates = [xd, yd, wz]
+        if self._wheel_coords:
+            coords += [float(d.qpos[i]) for i in self._wq]
+            rates += [float(d.qvel[i]) for i in self._wv]
+        self.q, self._qd = np.array(coords), np.array(rates)
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        slip = [-s * xd + c * yd]
+        for at, dof in zip(self._wheel_at, self._wv):
+            arm = rot @ at
+            forward = c * (xd - wz * arm[1]) + s * (yd + wz * arm[0])
+            slip.append(forward - self._radius * float(d.qvel[dof]))
+        self._slip = np.array(slip)
+
+    @property
+    def qd(self) -> Array:
+        return self._qd
+
+    def slip(self) -> Array:
+        """[lateral velocity of the axle midpoint, longitudinal slip of each wheel] in m/s
+        (wheel centre's forward speed minus r phi'), named by `slip_names`."""
+        return self._slip
+
+    def constraint_residual(self) -> float:
+        """max |A(q) q'| of the system's constraints (the exact plant's is round-off)."""
+        return float(np.abs(self.system.A(self.q) @ self._qd).max())
+
+    def snapshot(self) -> tuple[Any, ...]:
+        mj = self._mj
+        spec = mj.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mj.mj_stateSize(self.model, spec))
+        mj.mj_getState(self.model, self.data, state, spec)
+        return state, self._yaw, self.q, self._qd, self._slip
+
+    def restore(self, state: tuple[Any, ...]) -> None:
+        mj = self._mj
+        mj.mj_setState(self.model, self.data, state[0], mj.mjtState.mjSTATE_INTEGRATION)
+        self._yaw, self.q, self._qd, self._slip = state[1:]
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, t: float, dt: float, tau: Vector) -> None:
+        """Advance from t to t + dt in equal MuJoCo steps no longer than
+        plant.mujoco.timestep, tau held constant, d(t) applied at each step's start."""
+        mj, m, d = self._mj, self.model, self.data
+        count = max(1, math.ceil(dt / self.settings.timestep - 1e-9))
+        h = dt / count
+        if h != self._h:
+            m.opt.timestep = self._h = h
+        for i, adr in enumerate(self._act):
+            d.ctrl[adr] = tau[i]
+        disturbed = self.disturbance.kind != "none"
+        bad = d.warning[mj.mjtWarning.mjWARN_BADQACC]
+        for i in range(count):
+            if disturbed:
+                self._apply_disturbance(t + i * h)
+            mj.mj_step(m, d)
+            if bad.number:
+                self.q = np.full(self.system.n, np.nan)
+                self._qd, self._slip = self.q.copy(), np.full(len(self.slip_names), np.nan)
+                raise PlantUnstable(
+                    f"MuJoCo became unstable at t = {t + i * h:.4f} s under tau = "
+                    f"{np.round(np.asarray(tau, float), 3).tolist()} N m: lower "
+                    "controller.torque_limit, plant.mujoco.timestep or the gains")
+        self._read()
+
+    def _apply_disturbance(self, t: float) -> None:
+        """-d(t) as generalized forces: (d_x, d_y) at the axle midpoint, d_heading about z,
+        d of the wheel angles on the wheel joints."""
+        mj, d = self._mj, self.data
+        dist = self.disturbance.at(t)
+        d.qfrc_applied[:] = 0.0
+        point = d.qpos[self._qadr:self._qadr + 3]
+        mj.mj_applyFT(self.model, d, np.array([-dist[0], -dist[1], 0.0]),
+                      np.array([0.0, 0.0, -dist[2]]), point, self._body, d.qfrc_applied)
+        if self._wheel_coords:
+            for dof, value in zip(self._wv, dist[3:5]):
+                d.qfrc_applied[dof] -= value
+
+
+def _rotation(w: float, x: float, y: float, z: float) -> Array:
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])

@@ -28,6 +28,8 @@
        has no key for either, and mcap-ros2-support (a pip key) is the one that installs them.
        Only the recorder, the player and `nhsmc analyze/replay/recover` import them. -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- Optional: `plant.engine: mujoco` needs MuJoCo (about 200 MB), imported only then. Its
+       rosdep key is python3-mujoco-pip (pip install mujoco); it is not a dependency. -->
 
   <test_depend>ament_index_python</test_depend>
   <test_depend>python3-pytest</test_depend>

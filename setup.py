@@ -23,6 +23,7 @@ setup(
                       "lz4"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+        "mujoco": ["mujoco"],
         "test": ["pytest", "hypothesis", "mcap-ros2-support", "rosbags",
                  "colcon-common-extensions", "ruff", "mypy"],
     },

@@ -27,6 +27,9 @@ KEY_DISTRIBUTIONS = {
     "python3-rosbags-pip": "rosbags", "python3-colcon-common-extensions":
     "colcon-common-extensions",
 }
+OPTIONAL = {"mujoco": "mujoco"}
+"""Modules imported only when a feature is chosen (plant.engine: mujoco): the setup.py extra
+that installs each, never a requirement of package.xml or install_requires."""
 RECORDING = {"recorder", "player"}
 STORAGE = ["mcap", "zstandard", "lz4", "nhsmc_ros.mcap_io.bag", "nhsmc_ros.mcap_io.writer",
            "nhsmc_ros.mcap_io.recover", "nhsmc_ros.analysis"]
@@ -46,7 +49,30 @@ def imported_modules(folder: Path) -> set[str]:
                 names.update(a.name.split(".")[0] for a in node.names)
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names.add(node.module.split(".")[0])
-    return names - set(sys.stdlib_module_names) - {"nhsmc_ros", "__future__"}
+    return names - set(sys.stdlib_module_names) - {"nhsmc_ros", "__future__"} - set(OPTIONAL)
+
+
+def test_optional_modules_are_extras_imported_only_inside_functions():
+    tree = ast.parse((REPO / "setup.py").read_text())
+    call = next(n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "id", "") == "setup")
+    extras = next(ast.literal_eval(k.value) for k in call.keywords if k.arg == "extras_require")
+    found = set()
+    for path in (REPO / "nhsmc_ros").rglob("*.py"):
+        tree = ast.parse(path.read_text(), str(path))
+        top = {id(n) for n in tree.body}
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            for name in names:
+                root = name.split(".")[0]
+                if root in OPTIONAL:
+                    found.add(root)
+                    assert id(node) not in top, f"{path}: {root} imported at module level"
+    assert found == set(OPTIONAL)
+    for module, extra in OPTIONAL.items():
+        assert module in extras[extra], f"{module} is not in the {extra!r} extra"
+    assert not set(OPTIONAL) & package_xml_keys("exec_depend", "depend")
 
 
 def _norm(dist: str) -> str:

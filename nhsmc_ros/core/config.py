@@ -317,7 +317,7 @@ class Scenario:
         """Law (14) on the model."""
         return SlidingModeController(self.model, self.gains)
 
-    def plant(self) -> Plant:
+    def plant(self) -> Plant | MujocoPlant:
         """The true system with its disturbance, at (q0, q0')."""
         plant = make_plant(self.engine, self.truth, self.disturbance, self.plant_method,
                            self.substeps, self.mujoco)
@@ -479,9 +479,9 @@ def build_mujoco_settings(values: Mapping[str, Any]) -> MujocoSettings:
     """plant.friction, plant.model_file and plant.mujoco.*."""
     mj = "plant.mujoco."
     return MujocoSettings(
-        tuple(values["plant.friction"]), values[mj + "timestep"],  # type: ignore[arg-type]
+        tuple(values["plant.friction"]), values[mj + "timestep"],
         values[mj + "integrator"], values[mj + "cone"], values[mj + "impratio"],
-        tuple(values[mj + "solref"]), values[mj + "noslip_iterations"],  # type: ignore[arg-type]
+        tuple(values[mj + "solref"]), values[mj + "noslip_iterations"],
         values[mj + "com_height"], values["plant.model_file"], values[mj + "base_body"],
         tuple(values[mj + "wheel_joints"]), tuple(values[mj + "actuators"]))
 

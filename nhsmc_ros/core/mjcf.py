@@ -135,7 +135,8 @@ def robot_mjcf(system: NonholonomicSystem, settings: MujocoSettings) -> str:
                 f'<inertial pos="0 0 0" mass="{g.wheel_mass:.17g}" diaginertia="'
                 f'{g.wheel_diameter_inertia:.17g} {g.wheel_spin_inertia:.17g} '
                 f'{g.wheel_diameter_inertia:.17g}"/>'
-                f'<geom name="{actuator}_tyre" type="sphere" size="{r:.17g}" condim="{settings.condim()}" friction="{friction}" '
+                f'<geom name="{actuator}_tyre" type="sphere" size="{r:.17g}" '
+                f'condim="{settings.condim()}" friction="{friction}" '
                 f'rgba="0.1 0.1 0.1 1"/></body>')
 
     right, left = system.actuator_names

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Mapping
 
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
 
@@ -71,9 +71,14 @@ class ManagedNode(LifecycleNode):
             declare_spec(self, spec)
 
     def read(self, specs: Mapping[str, ParamSpec]) -> dict[str, Any]:
-        """The checked values of the declared `specs` (ConfigError naming a bad one)."""
-        return {name: read_value(spec, self.get_parameter(name).value)
-                for name, spec in specs.items()}
+        """The checked values of the declared `specs` (ConfigError naming a bad one; an empty
+        string list, declared typed without a value, is its default)."""
+        def value(name: str) -> Any:
+            try:
+                return self.get_parameter(name).value
+            except ParameterUninitializedException:
+                return None
+        return {name: read_value(spec, value(name)) for name, spec in specs.items()}
 
     @property
     def state_label(self) -> str:

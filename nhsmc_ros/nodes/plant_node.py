@@ -4,7 +4,8 @@ node: it steps only while active).
 Subscribes `wheel_torques` (sensor_msgs/JointState, effort); publishes `state`
 (sensor_msgs/JointState: q, q'), `odom` (nav_msgs/Odometry, odom -> base_link), with
 `plant.engine: mujoco` `slip` (sensor_msgs/JointState: velocity = lateral slip and each wheel's
-longitudinal slip in m/s, stamped as the state) and, with `publish_clock`, `/clock` (the plant then owns time: stamps are simulation time). How time
+longitudinal slip in m/s, stamped as the state) and, with `publish_clock`, `/clock` (the
+plant then owns time: stamps are simulation time). How time
 advances is decided by the core's plant clocks (real time, own clock, lockstep).
 """
 

@@ -76,13 +76,33 @@ def _fmt(v: Any) -> str:
     return f"{str(v):>18}"
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
+def _given_params(args: argparse.Namespace) -> dict[str, Any]:
+    """The parameters of --params with --system."""
     params: dict[str, Any] = load_params_file(args.params) if args.params else {}
     if args.system:
         if params.get("system.type", args.system) != args.system:
             raise UsageError(f"--system {args.system} contradicts system.type "
                              f"{params['system.type']!r} in {args.params}")
         params["system.type"] = args.system
+    return params
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    """The MJCF model the MuJoCo plant generates for these parameters."""
+    from .core.mjcf import robot_mjcf
+
+    sc = scenario_from_params(_given_params(args))
+    text = robot_mjcf(sc.truth, sc.mujoco)
+    if args.out:
+        with atomic_output(args.out) as tmp:
+            Path(tmp).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    params = _given_params(args)
     if args.law:
         params["controller.law"] = args.law
     if args.engine:
@@ -386,6 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="draw the paper's Figures 1-6")
     sim.add_argument("--csv", type=_file_name, metavar="FILE.csv", help="write the time series")
     sim.set_defaults(func=cmd_simulate)
+
+    mod = sub.add_parser("model", help="the MuJoCo model (MJCF) the plant generates from the "
+                         "system's parameters: a start for plant.model_file")
+    mod.add_argument("--system", choices=tuple(SYSTEMS))
+    mod.add_argument("--params", type=_file_name, metavar="FILE.yaml")
+    mod.add_argument("--out", type=_file_name, metavar="FILE.xml")
+    mod.set_defaults(func=cmd_model)
 
     demo = sub.add_parser("demo", help="the closed loop over ROS 2 (separate processes), recorded")
     demo.add_argument("--duration", type=float, default=10.0, metavar="S")

@@ -13,7 +13,8 @@ constraints: the wheels roll and do not slide sideways only as far as contact fr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, fields
 
 from .errors import ConfigError
 from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot
@@ -70,9 +71,33 @@ class MujocoSettings:
             raise ConfigError(f"plant.mujoco.solref needs 2 positive values (time constant s, "
                               f"damping ratio), got {list(self.solref)}")
 
+        if self.model_file:
+            own = [f.name for f in fields(self) if f.name in GENERATED_ONLY
+                   and getattr(self, f.name) != getattr(_DEFAULTS, f.name)
+                   and (f.name == "com_height" or not self.urdf)]
+            if own:
+                raise ConfigError(
+                    f"{', '.join(GENERATED_ONLY[n] for n in own)} describe the generated model "
+                    "(and complete a URDF): with an MJCF plant.model_file its own contacts and "
+                    "options apply (set them in the file)")
+
+    @property
+    def urdf(self) -> bool:
+        """plant.model_file is a URDF (which the plant completes: free joint, motors, floor)."""
+        return self.model_file.lower().endswith(".urdf")
+
     def condim(self) -> int:
         """3 (sliding), 4 (and torsional) or 6 (and rolling friction)."""
         return 6 if self.friction[2] > 0 else 4 if self.friction[1] > 0 else 3
+
+
+_DEFAULTS = MujocoSettings()
+GENERATED_ONLY = {"friction": "plant.friction", "integrator": "plant.mujoco.integrator",
+                  "cone": "plant.mujoco.cone", "impratio": "plant.mujoco.impratio",
+                  "solref": "plant.mujoco.solref",
+                  "noslip_iterations": "plant.mujoco.noslip_iterations",
+                  "com_height": "plant.mujoco.com_height"}
+"""Settings of the generated model; a model file brings its own."""
 
 
 @dataclass(frozen=True)
@@ -116,46 +141,49 @@ def robot_mjcf(system: NonholonomicSystem, settings: MujocoSettings) -> str:
     if g.chassis_mass <= 0 or g.chassis_yaw_inertia <= 0:
         raise ConfigError(f"the chassis of {system.name!r} would have no mass or inertia left "
                           "once the wheels are taken out")
-    caster = max(b, 2.0 * abs(d))
-    rc = 0.25 * r
-    com_z = settings.com_height - r
+    friction = _num(*settings.friction)
+    root = ET.Element("mujoco", model=system.name)
+    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+    ET.SubElement(root, "option", timestep=_num(settings.timestep),
+                  integrator=settings.integrator, cone=settings.cone,
+                  impratio=_num(settings.impratio),
+                  noslip_iterations=str(settings.noslip_iterations))
+    ET.SubElement(ET.SubElement(root, "default"), "geom", solref=_num(*settings.solref))
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.1", condim="1",
+                  friction=friction)
+    base = ET.SubElement(world, "body", name="base_link", pos=_num(0, 0, r))
+    ET.SubElement(base, "freejoint", name="root")
     i_yaw = g.chassis_yaw_inertia
-    sliding, torsional, rolling = settings.friction
-    friction = f"{sliding:.17g} {torsional:.17g} {rolling:.17g}"
-
-    def caster_geom(name: str, x: float) -> str:
+    ET.SubElement(base, "inertial", pos=_num(d, 0, settings.com_height - r),
+                  mass=_num(g.chassis_mass), diaginertia=_num(0.5 * i_yaw, 0.5 * i_yaw, i_yaw))
+    ET.SubElement(base, "geom", name="chassis", type="box", size=_num(0.6 * b, 0.6 * b, 0.1 * r),
+                  contype="0", conaffinity="0", rgba="0.2 0.4 0.8 1")
+    rc, reach = 0.25 * r, max(b, 2.0 * abs(d))
+    for name, x in (("caster_front", reach), ("caster_rear", -reach)):
         leans = d != 0.0 and math.copysign(1.0, x) == math.copysign(1.0, d)
-        z = -r + rc + (0.0 if leans else CASTER_GAP)
-        return (f'<geom name="{name}" type="sphere" size="{rc:.17g}" pos="{x:.17g} 0 {z:.17g}" '
-                f'condim="1" rgba="0.3 0.3 0.3 1"/>')
+        ET.SubElement(base, "geom", name=name, type="sphere", size=_num(rc),
+                      pos=_num(x, 0, -r + rc + (0.0 if leans else CASTER_GAP)), condim="1",
+                      rgba="0.3 0.3 0.3 1")
+    actuators = ET.Element("actuator")
+    for actuator, y in zip(system.actuator_names, (-b, b)):
+        wheel = ET.SubElement(base, "body", name=actuator, pos=_num(0, y, 0))
+        ET.SubElement(wheel, "joint", name=f"{actuator}_joint", type="hinge", axis="0 1 0")
+        ET.SubElement(wheel, "inertial", pos="0 0 0", mass=_num(g.wheel_mass),
+                      diaginertia=_num(g.wheel_diameter_inertia, g.wheel_spin_inertia,
+                                       g.wheel_diameter_inertia))
+        ET.SubElement(wheel, "geom", name=f"{actuator}_tyre", type="sphere", size=_num(r),
+                      condim=str(settings.condim()), friction=friction, rgba="0.1 0.1 0.1 1")
+        ET.SubElement(actuators, "motor", name=actuator, joint=f"{actuator}_joint", gear="1")
+    root.append(actuators)
+    ET.indent(root)
+    return (f"<!-- The {system.name} robot as nhsmc_ros's MuJoCo plant generates it from its "
+            "parameters (`nhsmc model`). Edit a copy and give it as plant.model_file: the "
+            "base body, the wheel joints and the actuators are found by name. -->\n"
+            + ET.tostring(root, encoding="unicode") + "\n")
 
-    def wheel(actuator: str, y: float) -> str:
-        return (f'<body name="{actuator}" pos="0 {y:.17g} 0">'
-                f'<joint name="{actuator}_joint" type="hinge" axis="0 1 0"/>'
-                f'<inertial pos="0 0 0" mass="{g.wheel_mass:.17g}" diaginertia="'
-                f'{g.wheel_diameter_inertia:.17g} {g.wheel_spin_inertia:.17g} '
-                f'{g.wheel_diameter_inertia:.17g}"/>'
-                f'<geom name="{actuator}_tyre" type="sphere" size="{r:.17g}" '
-                f'condim="{settings.condim()}" friction="{friction}" '
-                f'rgba="0.1 0.1 0.1 1"/></body>')
 
-    right, left = system.actuator_names
-    motors = "".join(f'<motor name="{a}" joint="{a}_joint" gear="1"/>' for a in (right, left))
-    return (
-        f'<mujoco model="{system.name}">'
-        f'<compiler angle="radian" autolimits="true"/>'
-        f'<option timestep="{settings.timestep:.17g}" integrator="{settings.integrator}" '
-        f'cone="{settings.cone}" impratio="{settings.impratio:.17g}" '
-        f'noslip_iterations="{settings.noslip_iterations}"/>'
-        f'<default><geom solref="{settings.solref[0]:.17g} {settings.solref[1]:.17g}"/></default>'
-        f'<worldbody>'
-        f'<geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="{friction}"/>'
-        f'<body name="base_link" pos="0 0 {r:.17g}">'
-        f'<freejoint name="root"/>'
-        f'<inertial pos="{d:.17g} 0 {com_z:.17g}" mass="{g.chassis_mass:.17g}" '
-        f'diaginertia="{0.5 * i_yaw:.17g} {0.5 * i_yaw:.17g} {i_yaw:.17g}"/>'
-        f'<geom name="chassis" type="box" size="{0.6 * b:.17g} {0.6 * b:.17g} {0.1 * r:.17g}" '
-        f'contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>'
-        f'{caster_geom("caster_front", caster)}{caster_geom("caster_rear", -caster)}'
-        f'{wheel(right, -b)}{wheel(left, b)}'
-        f'</body></worldbody><actuator>{motors}</actuator></mujoco>')
+def _num(*values: float) -> str:
+    """Numbers as MJCF writes them: shortest round-trip form, space-separated."""
+    return " ".join(repr(float(v)) if not float(v).is_integer() else str(int(v))
+                    for v in values)

@@ -64,7 +64,10 @@ class MujocoPlant:
         if not path.is_file():
             raise ConfigError(f"plant.model_file {s.model_file!r} is not a file")
         try:
-            model = mj.MjModel.from_xml_path(str(path))
+            spec = mj.MjSpec.from_file(str(path))
+            if s.urdf:
+                _complete_urdf(mj, spec, system, s)
+            model = spec.compile()
         except ValueError as exc:
             raise ConfigError(f"plant.model_file {s.model_file!r}: MuJoCo cannot load it: "
                               f"{str(exc).strip()}") from None
@@ -272,6 +275,35 @@ class MujocoPlant:
         if self._wheel_coords:
             for dof, value in zip(self._wv, dist[3:5]):
                 d.qfrc_applied[dof] -= value
+
+
+def _complete_urdf(mj: Any, spec: Any, system: NonholonomicSystem, s: MujocoSettings) -> None:
+    """What a URDF cannot say, as the generated model has it: a free joint on the base (a
+    URDF's root is fixed to the world), a torque motor on each wheel joint, a floor, the
+    contact and solver settings of plant.friction and plant.mujoco.*: the wheels' geoms grip
+    with plant.friction, every other contact (casters, chassis) is frictionless."""
+    base = spec.body(s.base_body)
+    if base is not None and not base.joints:
+        base.add_freejoint(name="root")
+    joints = s.wheel_joints or tuple(f"{a}_joint" for a in system.actuator_names)
+    have = {a.name for a in spec.actuators}
+    known = {j.name for j in spec.joints}
+    for actuator, joint in zip(s.actuators or system.actuator_names, joints):
+        if actuator not in have and joint in known:
+            spec.add_actuator(name=actuator, target=joint, trntype=mj.mjtTrn.mjTRN_JOINT,
+                              gear=[1, 0, 0, 0, 0, 0])
+    plane = mj.mjtGeom.mjGEOM_PLANE
+    if not any(g.type == plane for g in spec.worldbody.geoms):
+        spec.worldbody.add_geom(name="floor", type=plane, size=[0, 0, 0.1])
+    wheels = {j.parent.name for j in spec.joints if j.name in joints}
+    for geom in spec.geoms:
+        geom.friction = list(s.friction)
+        geom.solref = list(s.solref)
+        geom.condim = s.condim() if geom.parent.name in wheels else 1
+    opt = spec.option
+    opt.integrator = getattr(mj.mjtIntegrator, f"mjINT_{s.integrator.upper()}")
+    opt.cone = getattr(mj.mjtCone, f"mjCONE_{s.cone.upper()}")
+    opt.impratio, opt.noslip_iterations = s.impratio, s.noslip_iterations
 
 
 def _rotation(w: float, x: float, y: float, z: float) -> Array:

@@ -9,7 +9,7 @@
     system: {type: diffdrive}
     plant:
       engine: mujoco
-      friction: [1.0, 0.005, 0.0001]
+      friction: [1.0, 0.0, 0.0]
       disturbance: {type: paper}
 
 /**/smc_node:

@@ -6,7 +6,7 @@
     <geom solref="0.01 1" />
   </default>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="1 0.005 0.0001" />
+    <geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="1 0 0" />
     <body name="base_link" pos="0 0 0.05">
       <freejoint name="root" />
       <inertial pos="0.05 0 -0.05" mass="10" diaginertia="0.25 0.25 0.5" />
@@ -16,12 +16,12 @@
       <body name="wheel_right" pos="0 -0.2 0">
         <joint name="wheel_right_joint" type="hinge" axis="0 1 0" />
         <inertial pos="0 0 0" mass="0.5" diaginertia="0.0025 0.005 0.0025" />
-        <geom name="wheel_right_tyre" type="sphere" size="0.05" condim="6" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1" />
+        <geom name="wheel_right_tyre" type="sphere" size="0.05" condim="3" friction="1 0 0" rgba="0.1 0.1 0.1 1" />
       </body>
       <body name="wheel_left" pos="0 0.2 0">
         <joint name="wheel_left_joint" type="hinge" axis="0 1 0" />
         <inertial pos="0 0 0" mass="0.5" diaginertia="0.0025 0.005 0.0025" />
-        <geom name="wheel_left_tyre" type="sphere" size="0.05" condim="6" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1" />
+        <geom name="wheel_left_tyre" type="sphere" size="0.05" condim="3" friction="1 0 0" rgba="0.1 0.1 0.1 1" />
       </body>
     </body>
   </worldbody>

@@ -6,7 +6,7 @@
     <geom solref="0.01 1" />
   </default>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="1 0.005 0.0001" />
+    <geom name="floor" type="plane" size="0 0 0.1" condim="1" friction="1 0 0" />
     <body name="base_link" pos="0 0 1">
       <freejoint name="root" />
       <inertial pos="0 0 -1" mass="0.49" diaginertia="0.24374583333333333 0.24374583333333333 0.48749166666666666" />
@@ -16,12 +16,12 @@
       <body name="wheel_1" pos="0 -1 0">
         <joint name="wheel_1_joint" type="hinge" axis="0 1 0" />
         <inertial pos="0 0 0" mass="0.005" diaginertia="0.0012541666666666667 0.0025 0.0012541666666666667" />
-        <geom name="wheel_1_tyre" type="sphere" size="1" condim="6" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1" />
+        <geom name="wheel_1_tyre" type="sphere" size="1" condim="3" friction="1 0 0" rgba="0.1 0.1 0.1 1" />
       </body>
       <body name="wheel_2" pos="0 1 0">
         <joint name="wheel_2_joint" type="hinge" axis="0 1 0" />
         <inertial pos="0 0 0" mass="0.005" diaginertia="0.0012541666666666667 0.0025 0.0012541666666666667" />
-        <geom name="wheel_2_tyre" type="sphere" size="1" condim="6" friction="1 0.005 0.0001" rgba="0.1 0.1 0.1 1" />
+        <geom name="wheel_2_tyre" type="sphere" size="1" condim="3" friction="1 0 0" rgba="0.1 0.1 0.1 1" />
       </body>
     </body>
   </worldbody>

@@ -374,7 +374,8 @@ def run_metrics(run: Run, threshold: float | None = None, settle_s: float | None
     configuration unless given), plus loop health, damage and the configuration's source."""
     metrics = run.record.metrics(
         run.values["metrics.threshold"] if threshold is None else threshold,
-        run.values["metrics.settle_s"] if settle_s is None else settle_s)
+        run.values["metrics.settle_s"] if settle_s is None else settle_s,
+        run.values["metrics.slip_tolerance"])
     metrics["loop"] = run.health
     metrics["damage"] = run.integrity.as_dict()
     metrics["configuration"] = run.configuration_source

@@ -19,6 +19,7 @@ from .disturbances import Disturbance
 from .mjcf import CONES, INTEGRATORS, MujocoSettings
 from .mujoco_plant import MujocoPlant
 from .plant import METHODS, Plant
+from .metrics import SLIP_TOLERANCE
 from .record import RunRecord
 from .navigation import NavigationReference, NavigationSettings
 from .references import KINDS as REFERENCE_KINDS
@@ -205,6 +206,8 @@ RUN_PARAMS = (
               max_value=1e6),
     ParamSpec("metrics.threshold", 0.05, "||s|| threshold of reaching_time_s", min_value=0.0),
     ParamSpec("metrics.settle_s", 1.0, "start of the after-settle window in s", min_value=0.0),
+    ParamSpec("metrics.slip_tolerance", SLIP_TOLERANCE, "mujoco: m/s of slip above which a "
+              "sample counts as slipping (slip.slipping_share)", min_value=0.0),
 )
 
 
@@ -312,6 +315,7 @@ class Scenario:
     sensor: SensorModel = SensorModel()
     engine: str = "exact"
     mujoco: MujocoSettings = MujocoSettings()
+    slip_tolerance: float = SLIP_TOLERANCE
 
     def controller(self) -> SlidingModeController:
         """Law (14) on the model."""
@@ -333,7 +337,7 @@ class Scenario:
                         self.rate, sensor=Sensor(self.sensor, self.truth.n))
 
     def metrics(self, record: RunRecord) -> dict[str, Any]:
-        return record.metrics(self.threshold, self.settle_s)
+        return record.metrics(self.threshold, self.settle_s, self.slip_tolerance)
 
 
 def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any]:
@@ -563,7 +567,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     build_reference(values, model), values["simulation.duration"],
                     values["simulation.rate"], values["metrics.threshold"],
                     values["metrics.settle_s"], build_sensor_model(values),
-                    values["plant.engine"], mujoco)
+                    values["plant.engine"], mujoco, values["metrics.slip_tolerance"])
 
 
 SCENARIO_NAMES = set().union(*(all_specs(kind) for kind in SYSTEMS))

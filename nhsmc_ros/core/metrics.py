@@ -236,16 +236,17 @@ class LoopHealth:
                 else "n/a", **self.latency.summary()}
 
 
-SLIP_TOLERANCE = 0.01
-"""m/s of slip above which a sample counts as slipping (slip_metrics' slipping_share)."""
+SLIP_TOLERANCE = 0.1
+"""m/s of slip above which a sample counts as slipping (`metrics.slip_tolerance`): above the
+contacts' compliance (their creep under load, up to 0.07 m/s in these scenarios)."""
 
 
 @np.errstate(all="ignore")
-def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float
-                 ) -> dict[str, Any]:
+def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float,
+                 tolerance: float = SLIP_TOLERANCE) -> dict[str, Any]:
     """A MuJoCo plant's slip (m/s; lateral, then each wheel's longitudinal): max_abs over the
     run and after settle_s, rms after settle_s, and the share of samples in which any slip
-    exceeds SLIP_TOLERANCE (the constraints broken, not only the contacts' compliance)."""
+    exceeds `tolerance` (the constraints broken, not only the contacts' compliance)."""
     slip = np.asarray(slip, float).reshape(len(t), -1)
     known = np.isfinite(slip).all(axis=1)
     after = known & ((np.asarray(t, float) - t[0]) >= settle_s) if len(t) else known
@@ -261,8 +262,8 @@ def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float
         "max_abs": per(known),
         "max_abs_after_settle": per(after),
         "rms_after_settle": per(after, rms=True),
-        "slipping_share": float((mag[known].max(axis=1) > SLIP_TOLERANCE).mean())
+        "slipping_share": float((mag[known].max(axis=1) > tolerance).mean())
         if known.any() else None,
-        "tolerance": SLIP_TOLERANCE,
+        "tolerance": tolerance,
         "samples": int(known.sum()),
     }

@@ -33,8 +33,11 @@ onto it under pitching moments only)."""
 class MujocoSettings:
     """How the MuJoCo plant is built and stepped (README: the MuJoCo plant)."""
 
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    """Sliding, torsional (m) and rolling (m) friction of the wheel-floor contact."""
+    friction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """Sliding, torsional (m) and rolling (m) friction of the wheel-floor contact: by default
+    sliding only, the point contact of a thin rolling disc; torsional friction (a contact
+    patch's radius) adds a scrub torque against every turn, rolling friction a rolling
+    resistance."""
     timestep: float = 0.0005
     """Longest MuJoCo step in s: a control period is split into equal steps no longer."""
     integrator: str = "implicitfast"

@@ -85,7 +85,8 @@ class MujocoPlant:
 
         def find(kind: str, name: str, param: str) -> int:
             if name not in names[kind]:
-                raise ConfigError(f"{where} has no {kind} {name!r} ({param}); its {kind}s: "
+                plural = "bodies" if kind == "body" else kind + "s"
+                raise ConfigError(f"{where} has no {kind} {name!r} ({param}); its {plural}: "
                                   f"{[n for n in names[kind] if n]}")
             return names[kind].index(name)
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import compute_metrics, slip_metrics
+from .metrics import SLIP_TOLERANCE, compute_metrics, slip_metrics
 from .systems import Array, NonholonomicSystem
 
 
@@ -45,7 +45,8 @@ class RunRecord:
     def z(self) -> Array:
         return self.e + self.zd
 
-    def metrics(self, threshold: float = 0.05, settle_s: float = 1.0) -> dict[str, Any]:
+    def metrics(self, threshold: float = 0.05, settle_s: float = 1.0,
+                slip_tolerance: float = SLIP_TOLERANCE) -> dict[str, Any]:
         """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`."""
         sysm = self.system
         out = compute_metrics(self.t, self.e, self.e_dot, self.s, self.tau,
@@ -58,7 +59,8 @@ class RunRecord:
         if self.saturated is not None:
             out["torque_limit_hit"] = bool(np.any(self.saturated))
         if self.slip is not None:
-            out["slip"] = slip_metrics(self.t, self.slip, self.slip_names, settle_s)
+            out["slip"] = slip_metrics(self.t, self.slip, self.slip_names, settle_s,
+                                       slip_tolerance)
         out["system"] = sysm.name
         return out
 

@@ -1,6 +1,7 @@
 """Core benchmark: one law-(14) step (fast path, general path, look-ahead outputs) and one step
 of each other law against plain baselines measured in the same run, the paper's 10 s run at
-1 kHz with RK4, and the cost of splicing a long path into a navigation reference.
+1 kHz with RK4, the cost of splicing a long path into a navigation reference, and one 1 ms
+plant period on the exact plant and on MuJoCo (when the mujoco package is installed).
 
     python benchmarks/bench_core.py
 """
@@ -114,6 +115,34 @@ def main() -> None:
               f"({us / general:.1f}x law (14)'s general path)")
     print(f"navigation: a 31 m path of 400 poses spliced in: {statistics.median(splices):7.1f} ms"
           f" (median of 5); one z_d sample: {sample:.1f} us")
+    plant_periods()
+
+
+def plant_periods() -> None:
+    """One 1 ms period of each plant (the torque held), as plant_node integrates it."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        print("MuJoCo plant: not measured (the mujoco package is not installed)")
+        return
+    for kind in ("wmr", "diffdrive"):
+        costs = {}
+        for engine in ("exact", "mujoco"):
+            plant = scenario_from_params({"system.type": kind, "plant.engine": engine}).plant()
+            tau = np.array([0.3, 0.2])
+            costs[engine] = per_call_us(lambda p=plant: p.step(0.0, 1e-3, tau), n=2000)
+        print(f"plant period of 1 ms ({kind}): exact {costs['exact']:6.1f} us, MuJoCo "
+              f"{costs['mujoco']:6.1f} us ({costs['mujoco'] / costs['exact']:.1f}x; two 0.5 ms "
+              "MuJoCo steps and the state read back)")
+    sc = scenario_from_params({"system.type": "diffdrive", "plant.engine": "mujoco"})
+    walls = []
+    for _ in range(3):
+        ctrl, plant = sc.controller(), sc.plant()
+        t0 = time.perf_counter()
+        simulate(ctrl, plant, sc.reference, sc.duration, sc.rate)
+        walls.append(time.perf_counter() - t0)
+    print(f"diffdrive run on MuJoCo, 10 s at 1 kHz (median of 3): {statistics.median(walls):.3f}"
+          " s wall")
 
 
 if __name__ == "__main__":

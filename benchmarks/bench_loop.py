@@ -4,7 +4,12 @@ On time and latency come from the recording (the recorder's receive time of each
 plant also counts, in its /diagnostics, the periods whose torque arrived before its next tick
 and the latency from each state's stamp to the arrival of its answer (10 us bins).
 
-    ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py [--duration 60]
+    ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py [--duration 60] [--params FILE.yaml]
+    ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py --mujoco [--duration 60]
+
+--mujoco runs the differential-drive figure-eight on the exact plant
+(config/diffdrive_figure8.yaml) and on MuJoCo (config/mujoco_diffdrive.yaml), one after the
+other, and prints both loops' figures.
 """
 
 from __future__ import annotations
@@ -34,25 +39,42 @@ def ping_pong_floor_ms(env: dict, count: int = 3000) -> float:
         pong.wait()
 
 
+def run_loop(env: dict, duration: float, params: str | None) -> dict:
+    with tempfile.TemporaryDirectory() as d:
+        out = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration",
+                              str(duration), "--json", "--out", f"{d}/loop.mcap",
+                              *(["--params", params] if params else [])],
+                             env=env, capture_output=True, text=True, timeout=duration * 3 + 120)
+        if out.returncode != 0:
+            sys.exit(f"demo failed: {out.stderr}")
+        return json.loads(out.stdout)["loop"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--params", help="the nodes' parameter file (default: the paper's)")
+    parser.add_argument("--mujoco", action="store_true",
+                        help="the figure-eight on the exact plant, then on MuJoCo")
     args = parser.parse_args()
     env = ros_environment()
     floor_before = ping_pong_floor_ms(env)
-    with tempfile.TemporaryDirectory() as d:
-        out = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration",
-                              str(args.duration), "--json", "--out", f"{d}/loop.mcap"],
-                             env=env, capture_output=True, text=True,
-                             timeout=args.duration * 3 + 120)
-        if out.returncode != 0:
-            sys.exit(f"demo failed: {out.stderr}")
-        loop = json.loads(out.stdout)["loop"]
+    runs = ([("exact plant", str(HERE.parent / "config" / "diffdrive_figure8.yaml")),
+             ("MuJoCo plant", str(HERE.parent / "config" / "mujoco_diffdrive.yaml"))]
+            if args.mujoco else [("", args.params)])
+    loops = [(label, run_loop(env, args.duration, params)) for label, params in runs]
     floor_after = ping_pong_floor_ms(env)
     floor = 0.5 * (floor_before + floor_after)
     print(f"ping-pong floor (median round trip, two processes): {floor:.3f} ms "
           f"(before {floor_before:.3f}, after {floor_after:.3f})")
-    print(f"loop {args.duration:g} s at 1 kHz: {loop['states']} states, answered "
+    for label, loop in loops:
+        report(label, loop, args.duration, floor)
+
+
+def report(label: str, loop: dict, duration: float, floor: float) -> None:
+    if label:
+        print(f"-- {label}")
+    print(f"loop {duration:g} s at 1 kHz: {loop['states']} states, answered "
           f"{100 * loop['answered_share']:.2f}%, on time (before the next state) "
           f"{100 * loop['on_time_share']:.2f}% (target >= 99%)")
     print(f"state -> torque latency: p50 {loop['latency_p50_ms']:.3f} ms "

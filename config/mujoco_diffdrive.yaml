@@ -10,6 +10,7 @@
     plant:
       engine: mujoco
       friction: [1.0, 0.0, 0.0]
+      mujoco: {max_wheel_speed: 100.0}
       disturbance: {type: paper}
 
 /**/smc_node:

@@ -161,6 +161,9 @@ PLANT_PARAMS = (
     ParamSpec("plant.mujoco.com_height", _MJ.com_height, "mujoco, generated model: height of "
               "the chassis's centre of mass above the floor in m (0: no load transfer, as the "
               "planar model)", min_value=0.0),
+    ParamSpec("plant.mujoco.max_wheel_speed", _MJ.max_wheel_speed, "mujoco: rad/s at which "
+              "each wheel motor's driving torque has fallen linearly to zero (a DC motor's "
+              "no-load speed; 0 = an ideal torque source)", min_value=0.0),
     ParamSpec("plant.mujoco.base_body", _MJ.base_body, "mujoco: the chassis body (free joint; "
               "frame at the axle midpoint, x forward, z up)"),
     ParamSpec("plant.mujoco.wheel_joints", [], "mujoco: the driven wheels' hinge joints, right "
@@ -486,7 +489,8 @@ def build_mujoco_settings(values: Mapping[str, Any]) -> MujocoSettings:
         tuple(values["plant.friction"]), values[mj + "timestep"],
         values[mj + "integrator"], values[mj + "cone"], values[mj + "impratio"],
         tuple(values[mj + "solref"]), values[mj + "noslip_iterations"],
-        values[mj + "com_height"], values["plant.model_file"], values[mj + "base_body"],
+        values[mj + "com_height"], values[mj + "max_wheel_speed"], values["plant.model_file"],
+        values[mj + "base_body"],
         tuple(values[mj + "wheel_joints"]), tuple(values[mj + "actuators"]))
 
 

@@ -50,6 +50,9 @@ class MujocoSettings:
     """Height of the chassis's centre of mass above the floor in m (generated model): at 0 the
     drive forces, which act at the floor, transfer no load between wheels and casters, as the
     planar model assumes; higher, the chassis pitches and rolls onto its casters."""
+    max_wheel_speed: float = 0.0
+    """rad/s at which a wheel's motor has no torque left to drive it faster (the no-load
+    speed of its torque-speed line; 0 = an ideal torque source)."""
     model_file: str = ""
     """A user's MJCF or URDF instead of the generated model."""
     base_body: str = "base_link"
@@ -68,6 +71,9 @@ class MujocoSettings:
                               f"{self.integrator!r}")
         if self.cone not in CONES:
             raise ConfigError(f"plant.mujoco.cone must be one of {CONES}, got {self.cone!r}")
+        if not (math.isfinite(self.max_wheel_speed) and self.max_wheel_speed >= 0.0):
+            raise ConfigError(f"plant.mujoco.max_wheel_speed must be >= 0 rad/s (0 = no "
+                              f"limit), got {self.max_wheel_speed}")
         if not (math.isfinite(self.com_height) and self.com_height >= 0.0):
             raise ConfigError(f"plant.mujoco.com_height must be >= 0 m, got {self.com_height}")
         if len(self.solref) != 2 or not all(math.isfinite(v) and v > 0 for v in self.solref):

@@ -140,7 +140,7 @@ class MujocoPlant:
         self._h = m.opt.timestep
         yaw = float(q0[2]) + self._yaw_offset
         a, qa = self._qadr, d.qpos
-        qa[a:a + 2] = q0[:2]
+        qa[a:a + 3] = (q0[0], q0[1], self._radius)  # the base frame: at the axle, on the wheels
         qa[a + 3:a + 7] = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
         wheels = q0[3:5] if self._wheel_coords else np.zeros(2)
         for adr, angle in zip(self._wq, wheels):
@@ -247,6 +247,8 @@ class MujocoPlant:
         h = dt / count
         if h != self._h:
             m.opt.timestep = self._h = h
+        tau = [float(v) for v in tau]
+        limited = self.settings.max_wheel_speed > 0.0
         for i, adr in enumerate(self._act):
             d.ctrl[adr] = tau[i]
         disturbed = self.disturbance.kind != "none"
@@ -254,6 +256,8 @@ class MujocoPlant:
         for i in range(count):
             if disturbed:
                 self._apply_disturbance(t + i * h)
+            if limited:
+                self._motor_envelope(tau)
             mj.mj_step(m, d)
             if bad.number:
                 self.q = np.full(self.system.n, np.nan)
@@ -263,6 +267,15 @@ class MujocoPlant:
                     f"{np.round(np.asarray(tau, float), 3).tolist()} N m: lower "
                     "controller.torque_limit, plant.mujoco.timestep or the gains")
         self._read()
+
+    def _motor_envelope(self, tau: list[float]) -> None:
+        """A DC motor's torque-speed line: the torque driving a wheel the way it turns falls
+        linearly to zero at plant.mujoco.max_wheel_speed (braking torque is whole)."""
+        d, top = self.data, self.settings.max_wheel_speed
+        for adr, dof, command in zip(self._act, self._wv, tau):
+            speed = float(d.qvel[dof])
+            d.ctrl[adr] = (command * max(0.0, 1.0 - abs(speed) / top) if command * speed > 0
+                           else command)
 
     def _apply_disturbance(self, t: float) -> None:
         """-d(t) as generalized forces: (d_x, d_y) at the axle midpoint, d_heading about z,

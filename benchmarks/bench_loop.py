@@ -7,9 +7,8 @@ and the latency from each state's stamp to the arrival of its answer (10 us bins
     ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py [--duration 60] [--params FILE.yaml]
     ROS_DOMAIN_ID=45 python benchmarks/bench_loop.py --mujoco [--duration 60]
 
---mujoco runs the differential-drive figure-eight on the exact plant
-(config/diffdrive_figure8.yaml) and on MuJoCo (config/mujoco_diffdrive.yaml), one after the
-other, and prints both loops' figures.
+--mujoco runs the loop of config/mujoco_paper.yaml (Section IV, |tau| <= 2 N m) on the exact
+plant and then on MuJoCo, and prints both loops' figures.
 """
 
 from __future__ import annotations
@@ -59,10 +58,13 @@ def main() -> None:
     args = parser.parse_args()
     env = ros_environment()
     floor_before = ping_pong_floor_ms(env)
-    runs = ([("exact plant", str(HERE.parent / "config" / "diffdrive_figure8.yaml")),
-             ("MuJoCo plant", str(HERE.parent / "config" / "mujoco_diffdrive.yaml"))]
-            if args.mujoco else [("", args.params)])
-    loops = [(label, run_loop(env, args.duration, params)) for label, params in runs]
+    mujoco = HERE.parent / "config" / "mujoco_paper.yaml"
+    with tempfile.TemporaryDirectory() as d:
+        exact = Path(d) / "exact.yaml"
+        exact.write_text(mujoco.read_text().replace("engine: mujoco", "engine: exact"))
+        runs = ([("exact plant", str(exact)), ("MuJoCo plant", str(mujoco))] if args.mujoco
+                else [("", args.params)])
+        loops = [(label, run_loop(env, args.duration, params)) for label, params in runs]
     floor_after = ping_pong_floor_ms(env)
     floor = 0.5 * (floor_before + floor_after)
     print(f"ping-pong floor (median round trip, two processes): {floor:.3f} ms "

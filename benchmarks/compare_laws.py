@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from generated import rewrite
 from nhsmc_ros import suite
 from nhsmc_ros.plotting import comparison_grid
 
@@ -49,11 +50,7 @@ def main() -> int:
     if args.no_write:
         return 0
     comparison_grid(ROOT / "docs" / "compare", cells)
-    generated = "\n".join([BEGIN, "", suite.markdown_table(cells), "", *goal_lines(result), "",
-                           END])
-    text = DOC.read_text()
-    start, end = text.index(BEGIN), text.index(END) + len(END)
-    DOC.write_text(text[:start] + generated + text[end:])
+    rewrite(DOC, BEGIN, END, [suite.markdown_table(cells), "", *goal_lines(result)])
     print(f"wrote {DOC.relative_to(ROOT)} and docs/compare/*.png")
     return 0
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from generated import rewrite
 
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.mujoco_plant import PlantUnstable
@@ -173,10 +174,7 @@ def main() -> int:
     if args.no_write:
         return 0
     plot(rows, exact)
-    generated = "\n".join([BEGIN, "", need_line, "", *lines, "", END])
-    text = DOC.read_text()
-    start, end = text.index(BEGIN), text.index(END) + len(END)
-    DOC.write_text(text[:start] + generated + text[end:])
+    rewrite(DOC, BEGIN, END, [need_line, "", *lines])
     print(f"wrote {DOC.relative_to(ROOT)} and {PLOT.relative_to(ROOT)}")
     return 0
 

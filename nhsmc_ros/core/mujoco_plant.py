@@ -16,6 +16,7 @@ import numpy as np
 from .disturbances import Disturbance
 from .errors import ConfigError
 from .mjcf import MujocoSettings, geometry, robot_mjcf
+from .plant import initial_vectors
 from .systems import Array, NonholonomicSystem, Vector
 
 SETTLE_S = 0.3
@@ -129,13 +130,7 @@ class MujocoPlant:
         """Put the robot at (q, q') on the floor, settled on its contacts; q' should satisfy
         A(q) q' = 0 (rolling without slip)."""
         mj, m, d = self._mj, self.model, self.data
-        q0 = np.array(q0, dtype=float).ravel()
-        qd0 = np.array(qd0, dtype=float).ravel()
-        n = self.system.n
-        if q0.size != n or qd0.size != n:
-            raise ConfigError(f"q0 and qd0 need {n} values each, got {q0.size} and {qd0.size}")
-        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qd0))):
-            raise ConfigError("q0 and qd0 must be finite")
+        q0, qd0 = initial_vectors(self.system.n, q0, qd0)
         mj.mj_resetData(m, d)
         self._h = m.opt.timestep
         yaw = float(q0[2]) + self._yaw_offset

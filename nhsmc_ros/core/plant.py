@@ -46,13 +46,7 @@ class Plant:
 
     def reset(self, q0: Array, qd0: Array) -> None:
         """Set (q, q'); q' must satisfy A(q) q' = 0 (2)."""
-        q0 = np.array(q0, dtype=float).ravel()
-        qd0 = np.array(qd0, dtype=float).ravel()
-        n = self.system.n
-        if q0.size != n or qd0.size != n:
-            raise ConfigError(f"q0 and qd0 need {n} values each, got {q0.size} and {qd0.size}")
-        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qd0))):
-            raise ConfigError("q0 and qd0 must be finite")
+        q0, qd0 = initial_vectors(self.system.n, q0, qd0)
         residual = float(np.abs(self.system.A(q0) @ qd0).max())
         if residual > 1e-9 * (1.0 + float(np.abs(qd0).max())):
             raise ConfigError(f"qd0 violates the constraint A(q0) qd0 = 0 (residual "
@@ -183,6 +177,16 @@ class Plant:
         self.q = np.array((x, y, th))
         self._nu = np.array((v, w))
         self._qd = np.array((-math.sin(th) * v, math.cos(th) * v, w))
+
+
+def initial_vectors(n: int, q0: Vector, qd0: Vector) -> tuple[Array, Array]:
+    """(q0, q0') as float arrays of n finite values each (ConfigError otherwise)."""
+    q, qd = np.array(q0, dtype=float).ravel(), np.array(qd0, dtype=float).ravel()
+    if q.size != n or qd.size != n:
+        raise ConfigError(f"q0 and qd0 need {n} values each, got {q.size} and {qd.size}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        raise ConfigError("q0 and qd0 must be finite")
+    return q, qd
 
 
 def _rk4(f: Callable[[float, Array, Array], Array], t: float, x: Array, h: float,

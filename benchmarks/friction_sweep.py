@@ -39,7 +39,7 @@ CASES: dict[str, tuple[dict[str, Any], list[float]]] = {
          "controller.torque_limit": [1.0]}, [0.05, 0.1, 0.2, 0.3, 0.5, 1.0]),
     "Section IV, torque limit 2 N m": (
         {"plant.engine": "mujoco", "controller.torque_limit": [2.0], "metrics.settle_s": 3.0},
-        [0.5, 0.8, 1.0, 1.2, 1.3, 1.5, 2.0, 5.0, 20.0]),
+        [0.5, 0.8, 1.0, 1.2, 1.3, 1.4, 1.5, 2.0, 5.0, 20.0]),
     "Section IV, no limit": (
         {"plant.engine": "mujoco", "metrics.settle_s": 3.0}, [1.0, 5.0, 20.0, 100.0]),
 }

@@ -124,6 +124,8 @@ class MujocoPlant:
         g = geometry(system)
         self._yaw_offset, self._radius = g.yaw_offset, g.wheel_radius
         self.slip_names = ("lateral", *system.actuator_names)
+        self._disturbed = self.disturbance.kind != "none"
+        self._limited = s.max_wheel_speed > 0.0
 
     # -- state ------------------------------------------------------------------------------
     def reset(self, q0: Array, qd0: Array) -> None:
@@ -155,7 +157,8 @@ class MujocoPlant:
         d.time = 0.0
         mj.mj_forward(m, d)
         rot = _rotation(*d.qpos[a + 3:a + 7])
-        self._wheel_at = [rot.T @ (d.xanchor[j] - d.qpos[a:a + 3]) for j in self._wjnt]
+        self._wheel_at = [tuple(float(c) for c in rot.T @ (d.xanchor[j] - d.qpos[a:a + 3]))
+                          for j in self._wjnt]
         self._yaw = yaw
         self._read()
 
@@ -186,26 +189,29 @@ class MujocoPlant:
         """q, q' and the slip from qpos/qvel (the heading unwrapped across +-pi)."""
         d = self.data
         a, v0 = self._qadr, self._vadr
-        x, y = float(d.qpos[a]), float(d.qpos[a + 1])
-        w, qx, qy, qz = (float(c) for c in d.qpos[a + 3:a + 7])
-        rot = _rotation(w, qx, qy, qz)
-        yaw_wrapped = math.atan2(rot[1, 0], rot[0, 0])
-        self._yaw += math.remainder(yaw_wrapped - self._yaw, 2.0 * math.pi)
-        xd, yd = float(d.qvel[v0]), float(d.qvel[v0 + 1])
-        omega = rot @ d.qvel[v0 + 3:v0 + 6]
-        wz = float(omega[2])
+        pos, vel = d.qpos.tolist(), d.qvel.tolist()
+        x, y = pos[a], pos[a + 1]
+        w, qx, qy, qz = pos[a + 3:a + 7]
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)
+        r10, r11, r12 = 2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)
+        r20, r21, r22 = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
+        self._yaw += math.remainder(math.atan2(r10, r00) - self._yaw, 2.0 * math.pi)
+        xd, yd = vel[v0], vel[v0 + 1]
+        wx, wy, wl = vel[v0 + 3:v0 + 6]
+        wz = r20 * wx + r21 * wy + r22 * wl  # the world z of the body's angular velocity
         coords = [x, y, self._yaw - self._yaw_offset]
         rates = [xd, yd, wz]
         if self._wheel_coords:
-            coords += [float(d.qpos[i]) for i in self._wq]
-            rates += [float(d.qvel[i]) for i in self._wv]
+            coords += [pos[i] for i in self._wq]
+            rates += [vel[i] for i in self._wv]
         self.q, self._qd = np.array(coords), np.array(rates)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         slip = [-s * xd + c * yd]
-        for at, dof in zip(self._wheel_at, self._wv):
-            arm = rot @ at
-            forward = c * (xd - wz * arm[1]) + s * (yd + wz * arm[0])
-            slip.append(forward - self._radius * float(d.qvel[dof]))
+        for (ax, ay, az), dof in zip(self._wheel_at, self._wv):
+            arm_x = r00 * ax + r01 * ay + r02 * az
+            arm_y = r10 * ax + r11 * ay + r12 * az
+            forward = c * (xd - wz * arm_y) + s * (yd + wz * arm_x)
+            slip.append(forward - self._radius * vel[dof])
         self._slip = np.array(slip)
 
     @property
@@ -243,17 +249,16 @@ class MujocoPlant:
         if h != self._h:
             m.opt.timestep = self._h = h
         tau = [float(v) for v in tau]
-        limited = self.settings.max_wheel_speed > 0.0
         for i, adr in enumerate(self._act):
             d.ctrl[adr] = tau[i]
-        disturbed = self.disturbance.kind != "none"
         bad = d.warning[mj.mjtWarning.mjWARN_BADQACC]
-        for i in range(count):
-            if disturbed:
+        per_step = self._disturbed or self._limited
+        for i in range(count if per_step else 1):
+            if self._disturbed:
                 self._apply_disturbance(t + i * h)
-            if limited:
+            if self._limited:
                 self._motor_envelope(tau)
-            mj.mj_step(m, d)
+            mj.mj_step(m, d, 1 if per_step else count)
             if bad.number:
                 self.q = np.full(self.system.n, np.nan)
                 self._qd, self._slip = self.q.copy(), np.full(len(self.slip_names), np.nan)
@@ -273,17 +278,19 @@ class MujocoPlant:
                            else command)
 
     def _apply_disturbance(self, t: float) -> None:
-        """-d(t) as generalized forces: (d_x, d_y) at the axle midpoint, d_heading about z,
-        d of the wheel angles on the wheel joints."""
-        mj, d = self._mj, self.data
+        """-d(t) as generalized forces: (d_x, d_y) a world force at the axle midpoint (the free
+        joint's origin), d_heading a torque about the world z (in the joint's body frame: the
+        rotation's third row), d of the wheel angles on the wheel joints."""
+        d, v = self.data, self._vadr
         dist = self.disturbance.at(t)
-        d.qfrc_applied[:] = 0.0
-        point = d.qpos[self._qadr:self._qadr + 3]
-        mj.mj_applyFT(self.model, d, np.array([-dist[0], -dist[1], 0.0]),
-                      np.array([0.0, 0.0, -dist[2]]), point, self._body, d.qfrc_applied)
+        w, qx, qy, qz = d.qpos[self._qadr + 3:self._qadr + 7].tolist()
+        turn = -dist[2]
+        frc = d.qfrc_applied
+        frc[v:v + 6] = (-dist[0], -dist[1], 0.0, turn * 2 * (qx * qz - w * qy),
+                        turn * 2 * (qy * qz + w * qx), turn * (1 - 2 * (qx * qx + qy * qy)))
         if self._wheel_coords:
             for dof, value in zip(self._wv, dist[3:5]):
-                d.qfrc_applied[dof] -= value
+                frc[dof] = -value
 
 
 def _complete_urdf(mj: Any, spec: Any, system: NonholonomicSystem, s: MujocoSettings) -> None:

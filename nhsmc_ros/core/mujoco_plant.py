@@ -42,6 +42,12 @@ class MujocoPlant:
 
     method = "mujoco"
 
+    def describe(self) -> str:
+        """The plant in the log's words."""
+        s = self.settings
+        return (f"MuJoCo ({s.model_file or 'generated model'}, friction "
+                f"{list(s.friction)}, step {s.timestep * 1e3:g} ms)")
+
     def __init__(self, system: NonholonomicSystem, disturbance: Disturbance | None = None,
                  settings: MujocoSettings | None = None) -> None:
         mj = self._mj = import_mujoco()

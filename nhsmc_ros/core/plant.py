@@ -55,6 +55,10 @@ class Plant:
         self._nu = np.linalg.lstsq(self.system.S(q0), qd0, rcond=None)[0]
         self._qd = qd0
 
+    def describe(self) -> str:
+        """The plant in the log's words."""
+        return f"method {self.method}"
+
     def snapshot(self) -> tuple[Array, Array, Array]:
         """The integrator's state (steps replace its arrays, never change them in place)."""
         return self.q, self._nu, self._qd

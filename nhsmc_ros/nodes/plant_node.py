@@ -124,7 +124,7 @@ class PlantNode(ManagedNode):
         self._torque_topic = self.resolve_topic_name("wheel_torques")
         follows = bool(self.get_parameter("use_sim_time").value)
         self.get_logger().info(
-            f"plant {self.kind} at {values['rate']:g} Hz, method {plant.method}, disturbance "
+            f"plant {self.kind} at {values['rate']:g} Hz, {plant.describe()}, disturbance "
             f"{plant.disturbance.kind}, "
             f"{'lockstep' if self.lockstep else 'sim time' if owns_time else 'wall time'}"
             f"{' (on /clock)' if follows and not owns_time else ''}"

@@ -20,3 +20,5 @@ ANSWERED_IN_TIME = "answered_in_time"
 LATENCY_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms")
 """Plant: stamp-to-torque latency of the answers."""
 LOOP_DEGRADED = "loop_degraded"
+PLANT_FAILED = "plant_failed"
+"""Plant: why it stopped integrating (MuJoCo became unstable); ERROR until configured again."""

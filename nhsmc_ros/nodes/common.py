@@ -343,7 +343,8 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
 
     A node that cannot start (bad parameters) logs the reason and exits with code 2, one whose
     input file is unusable with code 1. A node with a `play(should_stop, spin_once)` method
-    runs it instead of spinning (the player, the lockstep plant).
+    runs it instead of spinning (the player, the lockstep plant); its `exit_code` after play
+    is the process's.
     """
     from .lifecycle import ManagedNode, start_managed
 
@@ -397,6 +398,7 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
         if play is not None:
             play(lambda: stop["flag"] or not rclpy.ok(),
                  lambda timeout: executor.spin_once(timeout_sec=timeout))
+            code = getattr(node, "exit_code", 0)  # a play that failed (the lockstep plant)
         while play is None and not stop["flag"] and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)

@@ -26,6 +26,7 @@ from ..core import diagnostic_keys as keys
 from ..core.config import build_plant, build_sensor_model, build_system, initial_state
 from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
+from ..core.mujoco_plant import PlantUnstable
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
@@ -49,6 +50,7 @@ class PlantNode(ManagedNode):
         self._now = clock_ns(self)
         self.values: dict[str, Any] = {}
         self.lockstep = False
+        self.exit_code = 0
         self._entities: list[Any] = []
         self._publishers: list[Any] = []
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -80,6 +82,9 @@ class PlantNode(ManagedNode):
         self.lockstep = bool(values["lockstep"])
         self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
         self._degraded: list[str] = []
+        self.failure: str | None = None
+        """Why the plant stopped (MuJoCo became unstable): it integrates and publishes no more
+        until it is configured again."""
         self._degraded_said = 0.0
         self.counts = {"commands": 0}
         opts = {"qos_overriding_options": QOS_OVERRIDES}
@@ -228,7 +233,9 @@ class PlantNode(ManagedNode):
             elif self.hold.accept(list(tau), self._now()):
                 self.get_logger().info("first torque received: integrating")
             self.hold.tau = tau
-            self.plant.step(steps.t_ns * 1e-9, self._dt, tau)
+            if not self._integrate(steps.t_ns * 1e-9, tau):
+                self.exit_code = 1
+                return
             if steps.stepped():
                 c = steps.counts
                 self.get_logger().info(
@@ -241,7 +248,22 @@ class PlantNode(ManagedNode):
                 next_diag = time.monotonic() + self.values["diagnostics_period"]
                 self._publish_diagnostics()
 
+    def _integrate(self, t: float, tau: Any) -> bool:
+        """One period; False once the plant has failed (logged once, ERROR in diagnostics)."""
+        if self.failure is not None:
+            return False
+        try:
+            self.plant.step(t, self._dt, tau)
+            return True
+        except PlantUnstable as exc:
+            self.failure = str(exc)
+            self.get_logger().error(f"the plant stopped: {exc} (configure again to restart it)")
+            self._publish_diagnostics()
+            return False
+
     def _tick(self) -> None:
+        if self.failure is not None:
+            return
         steps = self.steps
         if isinstance(steps, SimTimeSteps):
             tick = steps.tick(self.hold.holding)
@@ -265,17 +287,17 @@ class PlantNode(ManagedNode):
         for i in range(periods):
             if i == 0 and ahead is not None and ahead[0] is tau:
                 self.plant.restore(ahead[1])
-            else:
-                self.plant.step((from_ns + i * self._dt_ns) * 1e-9, self._dt, tau)
+            elif not self._integrate((from_ns + i * self._dt_ns) * 1e-9, tau):
+                return
 
     def _step_ahead(self) -> None:
         """Integrate the coming period as soon as the torque answering the last state is in,
         so that the next tick only publishes; kept only if that torque is still the one held
         (the same zero-order hold as integrating at the tick)."""
         start = self.plant.snapshot()
-        self.plant.step(self.steps.t_ns * 1e-9, self._dt, self.hold.tau)
-        self._ahead = (self.hold.tau, self.plant.snapshot())
-        self.plant.restore(start)
+        if self._integrate(self.steps.t_ns * 1e-9, self.hold.tau):
+            self._ahead = (self.hold.tau, self.plant.snapshot())
+            self.plant.restore(start)
 
     # -- output -----------------------------------------------------------------------------
     def _publish_state(self, stamp_ns: int) -> None:
@@ -304,7 +326,7 @@ class PlantNode(ManagedNode):
         residual = self.plant.constraint_residual()
         slipping = self.pub_slip is not None
         level = OK if (slipping or residual < 1e-6) and not self.drops.total else WARN
-        if not np.all(np.isfinite(self.plant.q)):
+        if not np.all(np.isfinite(self.plant.q)) or self.failure is not None:
             level = ERROR
         degraded = self._health.close_window()
         steps = self.steps
@@ -324,6 +346,8 @@ class PlantNode(ManagedNode):
         if self.guard.total:
             values["callback_errors"] = self.guard.total
         message = "holding for the first torque" if self.hold.holding else "integrating"
+        if self.failure is not None:
+            message = values[keys.PLANT_FAILED] = f"stopped: {self.failure}"
         if degraded:
             level = max(level, WARN)
             message = "loop degraded: " + "; ".join(degraded)

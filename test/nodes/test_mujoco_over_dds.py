@@ -111,3 +111,27 @@ def test_the_real_time_loop_on_mujoco_tracks_within_twice_the_exact_plants_error
     else:
         assert m["max_cross_track_after_settle"] <= bound, m
         assert max(m["slip"]["max_abs_after_settle"].values()) < 0.05
+
+
+def test_an_unstable_mujoco_plant_stops_says_why_and_fails_the_lockstep_run(tmp_path, ros_env):
+    """The paper's torques on mu = 1 without a limit: MuJoCo's accelerations blow up at
+    0.34 s. The plant stops (it would otherwise be reset to its start without a word), says
+    why in its log and as ERROR on /diagnostics, and the lockstep run fails."""
+    params = tmp_path / "unstable.yaml"
+    params.write_text("\n".join(
+        f"/**/{node}:\n  ros__parameters:\n    system: {{type: wmr}}"
+        + ("\n    plant: {engine: mujoco}" if node == "plant_node" else "")
+        for node in ("plant_node", "smc_node", "reference_node")) + "\n")
+    out, logs = tmp_path / "unstable.mcap", tmp_path / "logs"
+    proc = subprocess.run(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--lockstep", "--duration", "2",
+         "--params", str(params), "--out", str(out), "--log-dir", str(logs)],
+        capture_output=True, text=True, timeout=180, env=ros_env)
+    assert proc.returncode == 1, proc.stderr
+    assert "node(s) failed: plant_node (exit 1)" in proc.stderr
+    log = (logs / "plant_node.log").read_text()
+    assert "the plant stopped: MuJoCo became unstable at t = 0.3" in log
+    errors = [s for _, _, msg in read_decoded(out, ["/diagnostics"]) for s in msg.status
+              if any(v.key == "plant_failed" for v in s.values)]
+    assert errors and errors[-1].level == 2
+    assert "MuJoCo became unstable" in errors[-1].message

@@ -314,3 +314,17 @@ def test_without_mujoco_the_engine_is_a_one_line_error_and_exact_still_runs(tmp_
         "mujoco"]
     proc = subprocess.run(run, capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_measurement_noise_and_delay_apply_to_the_mujoco_plant_as_to_the_exact_one():
+    """plant.noise.* and plant.delay_samples are the sensor's, whatever the engine: the
+    controller sees the noisy, delayed state, the record holds the true one."""
+    params = {**load_params_file(package_file(FIGURE8)), "simulation.duration": 1.0}
+    clean = scenario_from_params(params).simulate()
+    noisy = scenario_from_params({**params, "plant.noise.q_std": [0.001],
+                                  "plant.delay_samples": 1}).simulate()
+    assert not np.array_equal(clean.tau, noisy.tau)
+    again = scenario_from_params({**params, "plant.noise.q_std": [0.001],
+                                  "plant.delay_samples": 1}).simulate()
+    assert np.array_equal(noisy.tau, again.tau)  # seeded
+    assert np.abs(noisy.q - clean.q).max() < 0.05  # still tracking: the truth, not the noise

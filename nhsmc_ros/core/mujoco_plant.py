@@ -45,8 +45,10 @@ class MujocoPlant:
     def describe(self) -> str:
         """The plant in the log's words."""
         s = self.settings
-        return (f"MuJoCo ({s.model_file or 'generated model'}, friction "
-                f"{list(s.friction)}, step {s.timestep * 1e3:g} ms)")
+        contacts = ("its own contacts" if s.model_file and not s.urdf
+                    else f"friction {list(s.friction)}")
+        return f"MuJoCo ({s.model_file or 'generated model'}, {contacts}, step " \
+               f"{s.timestep * 1e3:g} ms)"
 
     def __init__(self, system: NonholonomicSystem, disturbance: Disturbance | None = None,
                  settings: MujocoSettings | None = None) -> None:

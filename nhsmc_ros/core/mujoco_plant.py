@@ -8,6 +8,7 @@ m/s). `mujoco` is imported only when this plant is built.
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,9 @@ from .systems import Array, NonholonomicSystem, Vector
 
 SETTLE_S = 0.3
 """Reset lets the robot settle on its contacts for this long (pose held in the plane)."""
+WARNINGS: deque[str] = deque(maxlen=8)
+"""MuJoCo's last warnings. Taken over from its default handler, which prints them and writes
+MUJOCO_LOG.TXT into the working directory; an unstable run's error quotes them."""
 
 
 class PlantUnstable(ConfigError):
@@ -34,6 +38,8 @@ def import_mujoco() -> Any:
     except ImportError:
         raise ConfigError("plant.engine mujoco needs the mujoco package (about 200 MB): "
                           "pip install mujoco") from None
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(WARNINGS.append)
     return mujoco
 
 
@@ -270,9 +276,10 @@ class MujocoPlant:
             if bad.number:
                 self.q = np.full(self.system.n, np.nan)
                 self._qd, self._slip = self.q.copy(), np.full(len(self.slip_names), np.nan)
+                said = f" (MuJoCo: {WARNINGS[-1].strip()})" if WARNINGS else ""
                 raise PlantUnstable(
                     f"MuJoCo became unstable at t = {t + i * h:.4f} s under tau = "
-                    f"{np.round(np.asarray(tau, float), 3).tolist()} N m: lower "
+                    f"{np.round(np.asarray(tau, float), 3).tolist()} N m{said}: lower "
                     "controller.torque_limit, plant.mujoco.timestep or the gains")
         self._read()
 

@@ -169,11 +169,15 @@ def test_section_iv_tracks_with_traction_and_recovers_after_slipping():
     assert m_slip["slip"]["slipping_share"] > m_grip["slip"]["slipping_share"]
 
 
-def test_an_unstable_simulation_is_a_clear_error_not_a_reset_robot():
+def test_an_unstable_simulation_is_a_clear_error_not_a_reset_robot(tmp_path, monkeypatch):
+    """MuJoCo's own warning is quoted, not printed, and no MUJOCO_LOG.TXT is left behind."""
+    monkeypatch.chdir(tmp_path)
     sc = scenario_from_params({"plant.engine": "mujoco"})  # the paper's torques on mu = 1
-    with pytest.raises(PlantUnstable, match="MuJoCo became unstable at t = .* lower "
+    with pytest.raises(PlantUnstable, match=r"MuJoCo became unstable at t = .* \(MuJoCo: Nan, "
+                                            r"Inf or huge value in QACC.*lower "
                                             "controller.torque_limit"):
         sc.simulate()
+    assert list(tmp_path.iterdir()) == []
 
 
 def renamed_model(tmp_path, drop: str = "") -> str:

@@ -225,13 +225,22 @@ def _slip_at(stream: Any, stamps: np.ndarray, actuators: Sequence[str]
         return None, ()
     names = ("lateral", *actuators)
     decoded = decode_joint_states(stream.data)
-    values = decoded.matrix("velocity", names)
-    order = np.argsort(decoded.stamp_ns, kind="stable")
-    sorted_stamps = decoded.stamp_ns[order]
-    at = np.clip(np.searchsorted(sorted_stamps, stamps), 0, len(order) - 1)
-    out = values[order][at]
-    out[sorted_stamps[at] != stamps] = np.nan
+    row, hit = first_at(decoded.stamp_ns, stamps)
+    out = decoded.matrix("velocity", names)[row]
+    out[~hit] = np.nan
     return out, names
+
+
+def first_at(stamps: np.ndarray, wanted: np.ndarray, by: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """For each wanted stamp, the index of the first message carrying it (first by `by`, e.g.
+    receive time, else in order) and whether there is one (False: the index is meaningless)."""
+    if not len(stamps):
+        return np.zeros(len(wanted), dtype=int), np.zeros(len(wanted), dtype=bool)
+    order = np.lexsort((np.arange(len(stamps)) if by is None else by, stamps))
+    unique, first = np.unique(stamps[order], return_index=True)
+    at = np.clip(np.searchsorted(unique, wanted), 0, len(unique) - 1)
+    return order[first][at], unique[at] == wanted
 
 
 def _damage_note(integrity: Integrity) -> str:
@@ -294,14 +303,9 @@ def answer_latency(state_stamps: np.ndarray, torque_stamps: np.ndarray,
                    torque_log: np.ndarray) -> np.ndarray:
     """Per state: the receive time of the first torque answering it (same stamp) minus its
     stamp, in s; NaN where no torque answers it."""
-    order = np.lexsort((torque_log, torque_stamps))
-    stamps, first = np.unique(torque_stamps[order], return_index=True)
-    rx = torque_log[order][first]
-    at = np.clip(np.searchsorted(stamps, state_stamps), 0, max(len(stamps) - 1, 0))
+    row, hit = first_at(torque_stamps, state_stamps, torque_log)
     out = np.full(len(state_stamps), np.nan)
-    if len(stamps):
-        hit = stamps[at] == state_stamps
-        out[hit] = (rx[at[hit]] - state_stamps[hit]) * 1e-9
+    out[hit] = (torque_log[row[hit]] - state_stamps[hit]) * 1e-9
     return out
 
 

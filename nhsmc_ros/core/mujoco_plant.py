@@ -136,7 +136,8 @@ class MujocoPlant:
                               f"two wheel angles]; system {system.name!r} has {system.n}")
         self._wheel_coords = extra == 2
         g = geometry(system)
-        self._yaw_offset, self._radius = g.yaw_offset, g.wheel_radius
+        self._yaw_offset, self._radius, self._half_axle = g.yaw_offset, g.wheel_radius, \
+            g.half_axle
         self.slip_names = ("lateral", *system.actuator_names)
         self._disturbed = self.disturbance.kind != "none"
         self._limited = s.max_wheel_speed > 0.0
@@ -188,7 +189,7 @@ class MujocoPlant:
         else:
             yaw = 2.0 * math.atan2(quat[3], quat[0])
             v = math.cos(yaw) * qd0[0] + math.sin(yaw) * qd0[1]
-            b = geometry(self.system).half_axle
+            b = self._half_axle
             rates = np.array([v + b * w, v - b * w]) / self._radius
         for dof, rate in zip(self._wv, rates):
             d.qvel[dof] = rate

@@ -25,6 +25,9 @@ METHODS = ("auto", "reduced", "constrained", "fast")
 class Plant:
     """The true robot: state (q, q'), torque held constant over each `step` (zero-order hold)."""
 
+    slip_names: tuple[str, ...] = ()
+    """What `slip()` gives: nothing, the constraints are imposed (MujocoPlant's can slip)."""
+
     def __init__(self, system: NonholonomicSystem, disturbance: Disturbance | None = None,
                  method: str = "auto", substeps: int = 1) -> None:
         if method not in METHODS:
@@ -78,6 +81,9 @@ class Plant:
         if self.method == "constrained":
             return np.linalg.lstsq(self.system.S(self.q), self._qd, rcond=None)[0]
         return self._nu
+
+    def slip(self) -> Array:
+        return np.zeros(0)
 
     def constraint_residual(self) -> float:
         """max |A(q) q'|."""

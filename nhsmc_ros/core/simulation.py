@@ -35,8 +35,7 @@ def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, refe
     eta = np.empty(steps)
     internal = np.empty((steps, len(controller.internal_names)))
     saturated = np.zeros(steps, dtype=bool)
-    slip_names: tuple[str, ...] = getattr(plant, "slip_names", ())
-    slip = np.empty((steps, len(slip_names))) if slip_names else None
+    slip = np.empty((steps, len(plant.slip_names))) if plant.slip_names else None
     t = t0 + dt * np.arange(steps)
     worst = 0.0
     exact = sensor is None or sensor.model.exact
@@ -62,7 +61,7 @@ def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, refe
         internal[k] = step.internal
         saturated[k] = step.saturated
         if slip is not None:
-            slip[k] = plant.slip()  # type: ignore[union-attr]
+            slip[k] = plant.slip()
         if k + 1 < steps:
             plant.step(tk, dt, step.tau)
             if k % 100 == 0:
@@ -70,4 +69,4 @@ def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, refe
     worst = max(worst, plant.constraint_residual())
     return RunRecord(sysm, t, out["q"], out["qd"], out["zd"], out["zd_dot"], out["e"],
                      out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst,
-                     internal, controller.internal_names, slip, slip_names)
+                     internal, controller.internal_names, slip, plant.slip_names)

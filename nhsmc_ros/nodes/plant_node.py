@@ -94,7 +94,7 @@ class PlantNode(ManagedNode):
                                                         overridable(STREAM_QOS), **opts)
         self.pub_clock = (self.create_lifecycle_publisher(Clock, "/clock", STREAM_QOS)
                           if values["publish_clock"] or self.lockstep else None)
-        slip_names: tuple[str, ...] = getattr(plant, "slip_names", ())
+        slip_names = plant.slip_names
         self.pub_slip = (self.create_lifecycle_publisher(JointState, "slip",
                                                          overridable(STREAM_QOS), **opts)
                          if slip_names else None)
@@ -305,7 +305,7 @@ class PlantNode(ManagedNode):
         q, qd = self.sensor.measure(stamp_ns, self.plant.q, self.plant.qd)
         self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
         if self.pub_slip is not None:
-            slip = self.plant.slip()  # type: ignore[union-attr]
+            slip = self.plant.slip()
             self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
             self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
         if stamp_ns < self._next_odom_ns:
@@ -324,8 +324,8 @@ class PlantNode(ManagedNode):
 
     def _publish_diagnostics(self) -> None:
         residual = self.plant.constraint_residual()
-        slipping = self.pub_slip is not None
-        level = OK if (slipping or residual < 1e-6) and not self.drops.total else WARN
+        can_slip = self.pub_slip is not None
+        level = OK if (can_slip or residual < 1e-6) and not self.drops.total else WARN
         if not np.all(np.isfinite(self.plant.q)) or self.failure is not None:
             level = ERROR
         degraded = self._health.close_window()
@@ -339,9 +339,9 @@ class PlantNode(ManagedNode):
                                   "torque_drops": self.drops.total,
                                   "holding": self.hold.holding}
         values.update({f"torque_drop.{k}": v for k, v in sorted(self.drops.counts.items())})
-        if slipping:
+        if can_slip:
             values.update({f"slip_peak.{n}": f"{v:.3g}" for n, v in zip(
-                self.plant.slip_names, self._slip_peak)})  # type: ignore[union-attr]
+                self.plant.slip_names, self._slip_peak)})
             self._slip_peak[:] = 0.0
         if self.guard.total:
             values["callback_errors"] = self.guard.total

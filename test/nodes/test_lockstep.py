@@ -34,19 +34,26 @@ def lockstep_run(tmp_path, env, name, params="config/paper.yaml"):
     return json.loads(proc.stdout), series
 
 
-@pytest.fixture(scope="module")
-def two_runs(tmp_path_factory):
+def lockstep_pair(tmp_path_factory, label, params="config/paper.yaml"):
+    """Two lockstep runs "a" and "b" of `params`, each on its own domain: (metrics, series,
+    recording, environment) each."""
     from conftest import next_domain_id
     from nhsmc_ros.launcher import ros_environment
     from pathlib import Path
 
-    tmp = tmp_path_factory.mktemp("lockstep")
+    tmp = tmp_path_factory.mktemp(label)
     runs = []
     for name in ("a", "b"):
         env = ros_environment(log_dir=tmp / name / "ros", domain_id=next_domain_id())
         env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
-        runs.append(lockstep_run(tmp, env, name))
+        runs.append((*lockstep_run(tmp, env, name, params), tmp / f"{name}.mcap", env))
     return runs
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    return [(metrics, series) for metrics, series, *_ in lockstep_pair(tmp_path_factory,
+                                                                       "lockstep")]
 
 
 def recorded(series, topic, steps=int(DURATION * 1000)):

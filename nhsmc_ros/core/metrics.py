@@ -10,7 +10,6 @@ from . import diagnostic_keys as keys
 from .systems import Array
 
 
-@np.errstate(all="ignore")
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),
@@ -24,55 +23,148 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
     max_abs_tau: per actuator; chattering_tv_per_s: total variation of tau per second;
     control_energy: integral of tau^2 dt per actuator (tau held between its samples).
     tau may have its own time axis `t_tau` (a recording); by default it is sampled at t.
+    One run of `TrackingMetrics`, which computes them.
     """
     t = np.asarray(t, float)
-    e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1) for a in (e, e_dot, s))
+    e, e_dot, s = (np.asarray(a, float).reshape(1, len(t), -1) for a in (e, e_dot, s))
     t_tau = t if t_tau is None else np.asarray(t_tau, float)
-    tau = np.asarray(tau, float).reshape(len(t_tau), -1)
-    if not len(t):
-        raise ValueError("no tracking sample: nothing to compute metrics from")
-    t_rel = t - t[0]
-    norm_s = np.linalg.norm(s, axis=1)
-    reached = np.flatnonzero(norm_s < threshold)
-    after = t_rel >= settle_s
-    span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
-    tau_span = float(t_tau[-1] - t_tau[0]) if len(t_tau) > 1 else 0.0
-    tv = (np.abs(np.diff(tau, axis=0)).sum(axis=0) / tau_span if tau_span > 0
-          else np.zeros(tau.shape[1]))
-    settled = after.any()
-    metrics: dict[str, Any] = {
-        "reaching_time_s": float(t_rel[reached[0]]) if reached.size else None,
-        "rms_e": _per(np.sqrt(np.mean(e[after] ** 2, axis=0)) if settled else None,
-                      output_names, e.shape[1]),
-        "max_abs_e_after_settle": _per(np.abs(e[after]).max(axis=0) if settled else None,
-                                       output_names, e.shape[1]),
-        "max_abs_edot_after_settle": _per(np.abs(e_dot[after]).max(axis=0) if settled
-                                          else None, output_names, e.shape[1]),
-        "max_abs_tau": _per(np.abs(tau).max(axis=0), actuator_names),
-        "chattering_tv_per_s": _per(tv, actuator_names),
-        "control_energy": _per((tau[:-1] ** 2 * np.diff(t_tau)[:, None]).sum(axis=0),
-                               actuator_names),
-        "threshold": threshold,
-        "settle_s": settle_s,
-        "duration_s": span,
-        "samples": int(len(t)),
-    }
-    unavailable = {}
-    if not settled:
-        why = f"the run ({span:g} s) is not longer than settle_s ({settle_s:g} s)"
-        unavailable = {k: why for k in ("rms_e", "max_abs_e_after_settle",
-                                        "max_abs_edot_after_settle")}
-    if reached.size == 0:
-        unavailable["reaching_time_s"] = f"||s|| never fell below threshold {threshold:g}"
-    bad = ~(np.isfinite(e).all(axis=1) & np.isfinite(e_dot).all(axis=1))
-    if bad.any():
-        metrics["diverged_at_s"] = float(t_rel[np.argmax(bad)])
-    for key, value in metrics.items():
-        if isinstance(value, dict) and None in value.values() and key not in unavailable:
-            unavailable[key] = "not finite: the run diverged" + (
-                f" (the state at t = {metrics['diverged_at_s']:g} s)" if bad.any() else "")
-    metrics["unavailable"] = unavailable or None
-    return metrics
+    tau = np.asarray(tau, float).reshape(1, len(t_tau), -1)
+    acc = TrackingMetrics(1, threshold, settle_s, output_names, actuator_names)
+    acc.add_tracking(t, e, e_dot, s)
+    acc.add_torque(t_tau, tau)
+    return acc.result(0)
+
+
+class TrackingMetrics:
+    """The metrics of `compute_metrics` for a batch of N runs, accumulated chunk by chunk:
+    tracking samples with `add_tracking` (t of shape (C,), e, e' and s of shape (N, C, p)),
+    torques with `add_torque` (on their own axis), then `result(i)` per run. threshold and
+    settle_s may differ per run."""
+
+    def __init__(self, runs: int, threshold: Array | float = 0.05, settle_s: Array | float = 1.0,
+                 output_names: Sequence[str] = (), actuator_names: Sequence[str] = ()) -> None:
+        self.runs = runs
+        self.threshold = np.broadcast_to(np.asarray(threshold, float), (runs,))
+        self.settle_s = np.broadcast_to(np.asarray(settle_s, float), (runs,))
+        self.output_names, self.actuator_names = list(output_names), list(actuator_names)
+        self.t_first: float | None = None
+        self.t_last = 0.0
+        self.samples = 0
+        self.reached = np.full(runs, np.nan)
+        self.diverged = np.full(runs, np.nan)
+        self._e2 = self._e_max = self._edot_max = np.zeros((runs, 0))
+        self._after = np.zeros(runs, dtype=np.int64)
+        self.tau_first: float | None = None
+        self._tau_prev: Array | None = None
+        self._t_tau_prev = 0.0
+        self._tau_max = self._tv = self._energy = np.zeros((runs, 0))
+
+    @np.errstate(all="ignore")
+    def add_tracking(self, t: Array, e: Array, e_dot: Array, s: Array) -> None:
+        t = np.asarray(t, float)
+        if not len(t):
+            return
+        if self.t_first is None:
+            self.t_first = float(t[0])
+            p = e.shape[2]
+            self._e2 = np.zeros((self.runs, p))
+            self._e_max = np.zeros((self.runs, p))
+            self._edot_max = np.zeros((self.runs, p))
+        t_rel = t - self.t_first
+        ones = np.ones(e.shape[2])
+        norm_s = np.sqrt((s * s) @ ones)
+        pending = np.isnan(self.reached)
+        if pending.any():
+            below = norm_s < self.threshold[:, None]
+            hit = below.any(axis=1) & pending
+            self.reached[hit] = t_rel[np.argmax(below[hit], axis=1)]
+        if not np.isfinite((e @ ones + e_dot @ ones).sum()):
+            bad = ~(np.isfinite(e).all(axis=2) & np.isfinite(e_dot).all(axis=2))
+            new = bad.any(axis=1) & np.isnan(self.diverged)
+            self.diverged[new] = t_rel[np.argmax(bad[new], axis=1)]
+        for settle in np.unique(self.settle_s):
+            after = t_rel >= settle
+            if not after.any():
+                continue
+            rows = self.settle_s == settle
+            ea, eda = (x[:, after] if rows.all() else x[rows][:, after] for x in (e, e_dot))
+            self._e2[rows] += (ea * ea).sum(axis=1)
+            self._e_max[rows] = np.maximum(self._e_max[rows], np.abs(ea).max(axis=1))
+            self._edot_max[rows] = np.maximum(self._edot_max[rows], np.abs(eda).max(axis=1))
+            self._after[rows] += int(after.sum())
+        self.samples += len(t)
+        self.t_last = float(t[-1])
+
+    @np.errstate(all="ignore")
+    def add_torque(self, t_tau: Array, tau: Array) -> None:
+        """tau of shape (N, C, r) at the instants t_tau (held until the next one)."""
+        t_tau = np.asarray(t_tau, float)
+        if not len(t_tau):
+            return
+        if self._tau_prev is None:
+            self.tau_first = float(t_tau[0])
+            r = tau.shape[2]
+            self._tau_max = np.zeros((self.runs, r))
+            self._tv = np.zeros((self.runs, r))
+            self._energy = np.zeros((self.runs, r))
+        else:
+            prev = self._tau_prev
+            self._tv += np.abs(tau[:, 0] - prev)
+            self._energy += prev ** 2 * (float(t_tau[0]) - self._t_tau_prev)
+        self._tau_max = np.maximum(self._tau_max, np.abs(tau).max(axis=1))
+        if len(t_tau) > 1:
+            self._tv += np.abs(np.diff(tau, axis=1)).sum(axis=1)
+            self._energy += np.einsum("ncr,c->nr", tau[:, :-1] ** 2, np.diff(t_tau))
+        self._tau_prev = tau[:, -1].copy()
+        self._t_tau_prev = float(t_tau[-1])
+
+    @np.errstate(all="ignore")
+    def result(self, i: int) -> dict[str, Any]:
+        """The metric object of run i (as `compute_metrics` gives it)."""
+        if self.t_first is None:
+            raise ValueError("no tracking sample: nothing to compute metrics from")
+        if self.tau_first is None:
+            raise ValueError("no torque sample: nothing to compute metrics from")
+        threshold, settle_s = float(self.threshold[i]), float(self.settle_s[i])
+        p = self._e2.shape[1]
+        count = int(self._after[i])
+        settled = count > 0
+        span = self.t_last - self.t_first if self.samples > 1 else 0.0
+        tau_span = self._t_tau_prev - self.tau_first
+        tv = self._tv[i] / tau_span if tau_span > 0 else np.zeros(self._tv.shape[1])
+        reached = float(self.reached[i])
+        metrics: dict[str, Any] = {
+            "reaching_time_s": None if np.isnan(reached) else reached,
+            "rms_e": _per(np.sqrt(self._e2[i] / count) if settled else None,
+                          self.output_names, p),
+            "max_abs_e_after_settle": _per(self._e_max[i] if settled else None,
+                                           self.output_names, p),
+            "max_abs_edot_after_settle": _per(self._edot_max[i] if settled else None,
+                                              self.output_names, p),
+            "max_abs_tau": _per(self._tau_max[i], self.actuator_names),
+            "chattering_tv_per_s": _per(tv, self.actuator_names),
+            "control_energy": _per(self._energy[i], self.actuator_names),
+            "threshold": threshold,
+            "settle_s": settle_s,
+            "duration_s": span,
+            "samples": self.samples,
+        }
+        unavailable = {}
+        if not settled:
+            why = f"the run ({span:g} s) is not longer than settle_s ({settle_s:g} s)"
+            unavailable = {k: why for k in ("rms_e", "max_abs_e_after_settle",
+                                            "max_abs_edot_after_settle")}
+        if np.isnan(reached):
+            unavailable["reaching_time_s"] = f"||s|| never fell below threshold {threshold:g}"
+        diverged = not np.isnan(self.diverged[i])
+        if diverged:
+            metrics["diverged_at_s"] = float(self.diverged[i])
+        for key, value in metrics.items():
+            if isinstance(value, dict) and None in value.values() and key not in unavailable:
+                unavailable[key] = "not finite: the run diverged" + (
+                    f" (the state at t = {metrics['diverged_at_s']:g} s)" if diverged else "")
+        metrics["unavailable"] = unavailable or None
+        return metrics
 
 
 @np.errstate(all="ignore")

@@ -47,6 +47,9 @@ class NonholonomicSystem(ABC):
     """Default look-ahead distance b in m (`system.lookahead_distance`)."""
     planar_outputs: bool = False
     """z is a point [x, y] in the plane (odom frame): paths, cross-track errors."""
+    run_metrics_path: ClassVar[bool] = False
+    """`run_metrics` needs every row of q (else only its first and last: core/batch.py keeps
+    no path then)."""
 
     @property
     def n(self) -> int:
@@ -404,6 +407,7 @@ class LookaheadPoint(NonholonomicSystem):
     output = "lookahead"
     output_names = ("x", "y")
     planar_outputs = True
+    run_metrics_path = True
 
     def __init__(self, base: NonholonomicSystem, distance: float) -> None:
         if not (isinstance(distance, (int, float)) and math.isfinite(distance)

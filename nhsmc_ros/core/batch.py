@@ -1,0 +1,557 @@
+"""Batched offline closed loop: N scenarios of one system type, law and duration as one array
+program (states, gains, plant parameters, disturbances, measurement noise as arrays with a
+leading batch axis), stepped together. Each run equals `Scenario.simulate` of its scenario to
+round-off: the same operations in the same order as `simulation.simulate`, `Plant.step` and
+`SlidingModeController.step_general` (tests check 1e-9 on random scenarios).
+
+Metrics are accumulated as the runs go (`metrics.TrackingMetrics`), so a batch keeps no time
+series unless `records` is asked for. Scenarios the batch does not cover (the MuJoCo plant, the
+plant's non-default integration forms, navigation references) run one by one with `simulate`:
+`run_scenarios` takes any list.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Hashable, Sequence
+
+import numpy as np
+
+from .batch_systems import BatchSystem, batch_system, batchable
+from .config import Scenario
+from .controller import NonFiniteInput
+from .errors import ConfigError
+from .laws import MAX_DT
+from .metrics import TrackingMetrics
+from .mujoco_plant import PlantUnstable
+from .navigation import NavigationReference
+from .record import RunRecord
+from .systems import Array, WheeledMobileRobot
+
+CHUNK = 256
+"""Control periods per metrics update and per block of noise draws."""
+
+
+@dataclass
+class Outcome:
+    """One run: its metrics (as `Scenario.metrics`), or the error that stopped it."""
+
+    metrics: dict[str, Any] | None
+    error: str | None = None
+    record: RunRecord | None = None
+
+
+def plant_form(sc: Scenario) -> str | None:
+    """The exact plant's integration form the batch runs, None if it has no batched form."""
+    method = sc.plant_method
+    if isinstance(sc.truth, WheeledMobileRobot):
+        return "fast" if method in ("auto", "fast") else None
+    return "reduced" if method in ("auto", "reduced") else None
+
+
+def batch_key(sc: Scenario) -> Hashable | None:
+    """Scenarios with equal keys run as one batch; None: this one runs alone with `simulate`."""
+    if (sc.engine != "exact" or isinstance(sc.reference, NavigationReference)
+            or not batchable(sc.model) or plant_form(sc) is None):
+        return None
+    g, d = sc.gains, sc.disturbance
+    return (type(sc.model), sc.model.output, type(sc.truth), plant_form(sc), sc.substeps,
+            sc.reference, sc.duration, sc.rate, g.law, g.switching, g.eta_mode, g.eps_mode,
+            g.super_twisting.linear_term, g.super_twisting.robust_term, d.kind,
+            d.components if d.kind == "random" else 0, sc.sensor.exact)
+
+
+def run_one(sc: Scenario, record: bool = False) -> Outcome:
+    """One scenario with `Scenario.simulate`; a run the controller or plant cannot continue
+    (non-finite state or torque, an unstable MuJoCo step) is an Outcome with its error."""
+    try:
+        rec = sc.simulate()
+    except (NonFiniteInput, PlantUnstable) as exc:
+        return Outcome(None, str(exc))
+    return Outcome(sc.metrics(rec), None, rec if record else None)
+
+
+def run_scenarios(scenarios: Sequence[Scenario], records: bool = False) -> list[Outcome]:
+    """Every scenario, in batches where they share a key (`batch_key`), the others alone."""
+    out: list[Outcome | None] = [None] * len(scenarios)
+    groups: dict[Hashable, list[int]] = {}
+    for i, sc in enumerate(scenarios):
+        key = batch_key(sc)
+        if key is None:
+            out[i] = run_one(sc, records)
+        else:
+            groups.setdefault(key, []).append(i)
+    for members in groups.values():
+        for i, res in zip(members, simulate_batch([scenarios[i] for i in members], records)):
+            out[i] = res
+    return out  # type: ignore[return-value]
+
+
+def simulate_batch(scenarios: Sequence[Scenario], records: bool = False) -> list[Outcome]:
+    """The closed loops of scenarios sharing one `batch_key`, stepped together."""
+    keys = {batch_key(sc) for sc in scenarios}
+    if len(keys) != 1 or None in keys:
+        raise ConfigError("simulate_batch needs scenarios of one batch key (run_scenarios "
+                          "groups them)")
+    return _Batch(scenarios, records).run()
+
+
+def _stack(values: Sequence[Any], width: int | None = None) -> Array:
+    arr = np.array([np.asarray(v, float).ravel() for v in values])
+    return arr if width is None else arr.reshape(len(values), width)
+
+
+def _mv(mat: Array, vec: Array) -> Array:
+    """Matrix times vector per run: (N, a, b) @ (N, b) -> (N, a)."""
+    return np.matmul(mat, vec[:, :, None])[:, :, 0]
+
+
+def _finite_rows(a: Array) -> Array:
+    """Rows of (N, k) whose values are all finite (a sum first: one pass in the common case)."""
+    ok = np.isfinite(a @ np.ones(a.shape[1]))
+    return ok if ok.all() else np.isfinite(a).all(axis=1)
+
+
+class _Gain:
+    """A p x p gain per run: times a vector as a matrix, or elementwise when every run's is
+    diagonal (the same products: the off-diagonal terms are exact zeros)."""
+
+    def __init__(self, matrices: Array) -> None:
+        p = matrices.shape[1]
+        self.diagonal = not np.any(matrices * (1.0 - np.eye(p)))
+        self.matrix, self.diag = matrices, matrices[:, np.arange(p), np.arange(p)].copy()
+
+    def __matmul__(self, vec: Array) -> Array:
+        return self.diag * vec if self.diagonal else _mv(self.matrix, vec)
+
+
+class _Integrator:
+    """laws.Integrator for N runs at one common sample time."""
+
+    def __init__(self, x0: Array, lo: Array, hi: Array) -> None:
+        self.x, self.lo, self.hi = x0.copy(), lo, hi
+        self.rate: Array | None = None
+        self.t: float | None = None
+
+    def advance(self, t: float) -> Array:
+        if self.t is not None and self.rate is not None:
+            dt = min(max(t - self.t, 0.0), MAX_DT)
+            self.x = np.clip(self.x + dt * self.rate, self.lo, self.hi)
+        self.t = t
+        self.rate = None
+        return self.x
+
+    def hold_deepening(self, u: Array, sign: float, saturated: Array) -> None:
+        if self.rate is not None:
+            self.rate = np.where(saturated[:, None] & (sign * self.rate * u > 0.0), 0.0,
+                                 self.rate)
+
+
+class _Law:
+    """SlidingModeController.step_general for N runs of one law."""
+
+    def __init__(self, scenarios: Sequence[Scenario], model: BatchSystem) -> None:
+        gains = [sc.gains for sc in scenarios]
+        g = gains[0]
+        self.model, self.law, self.switching = model, g.law, g.switching
+        self.eta_mode, self.eps_mode = g.eta_mode, g.eps_mode
+        p, runs = model.p, len(gains)
+        self.lam, self.k, self.k_d = (_Gain(_stack([getattr(x, f) for x in gains]).reshape(
+            runs, p, p)) for f in ("lambda_", "k", "k_d"))
+        col = (lambda f: _stack([f(x) for x in gains]))  # noqa: E731
+        self.eta = col(lambda x: x.eta)[:, 0]
+        self.bbar = col(lambda x: x.bbar)
+        self.eps0, self.eps_decay, self.phi = (col(lambda x, f=f: getattr(x, f))[:, 0]
+                                               for f in ("eps0", "eps_decay", "boundary_layer"))
+        self.limit = col(lambda x: x.torque_limit)
+        self.limited = bool(np.isfinite(self.limit).any())
+        st = g.super_twisting
+        self.linear_term = st.linear_term
+        self.uses_eta = g.law == "smc" or (g.law == "super_twisting" and st.robust_term)
+        self.k1, self.k2, v_max = (col(lambda x, f=f: getattr(x.super_twisting, f))
+                                   for f in ("k1", "k2", "v_max"))
+        self.gamma, self.beta0, beta_max = (col(lambda x, f=f: getattr(x.adaptive, f))
+                                            for f in ("gamma", "beta0", "beta_max"))
+        self.sigma = col(lambda x: x.adaptive.sigma)
+        self.pid = {f: col(lambda x, f=f: getattr(x.pid, f)) for f in (
+            "kp", "ki", "kd", "ff_velocity_scale", "i_clamp")}
+        self.ct_kp, self.ct_kd = (col(lambda x, f=f: getattr(x.computed_torque, f))
+                                  for f in ("kp", "kd"))
+        zeros = np.zeros((runs, p))
+        self.v = _Integrator(zeros, -v_max, v_max) if g.law == "super_twisting" else None
+        self.beta = _Integrator(self.beta0, np.zeros((runs, 4)), beta_max) \
+            if self.uses_eta and g.eta_mode == "adaptive" else None
+        i_clamp = self.pid["i_clamp"]
+        self.i_term = _Integrator(zeros, -i_clamp, i_clamp) if g.law == "pid" else None
+
+    @property
+    def integrators(self) -> tuple[_Integrator, ...]:
+        return tuple(x for x in (self.v, self.beta, self.i_term) if x is not None)
+
+    def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
+                ) -> tuple[Array, Array, Array]:
+        e = self.model.z(q) - zd
+        e_dot = self.model.z_dot(q, qd) - zd_dot
+        return e, e_dot, e_dot + self.lam @ e
+
+    def switch(self, s: Array) -> Array:
+        if self.switching == "sign":
+            return np.sign(s)
+        if self.switching == "saturation":
+            return np.clip(s / self.phi[:, None], -1.0, 1.0)
+        return np.tanh(s / self.phi[:, None])
+
+    def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array, zd_ddot: Array
+             ) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
+        """(tau, e, e', s, u, eta, saturated); tau is NaN in the rows of a non-finite torque."""
+        e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
+        norm_s = np.hypot(s[:, 0], s[:, 1]) if s.shape[1] == 2 else np.sqrt((s * s).sum(1))
+        eta = np.zeros(len(s))
+        robust = np.zeros_like(s)
+        rates: list[tuple[_Integrator, Array]] = []
+        if self.uses_eta:
+            zr_dot, zr_ddot = zd_dot - (s - e_dot), zd_ddot - self.lam @ e_dot
+            if self.beta is not None:
+                beta = self.beta.advance(t)
+                phi = _regressor(zr_dot, zr_ddot, qd)
+                eta = (beta * phi).sum(axis=1)
+                rates.append((self.beta, self.gamma * (phi * norm_s[:, None] - self.sigma * (
+                    beta - self.beta0))))
+            elif self.eta_mode == "constant":
+                eta = self.eta
+            else:
+                b1, b2, b3, b4 = self.bbar.T
+                nzr = np.linalg.norm(zr_dot, axis=1)
+                eta = (b1 * np.linalg.norm(zr_ddot, axis=1) + b2 * nzr
+                       + b3 * nzr * np.linalg.norm(qd, axis=1) + b4)
+            eps = self.eps0 if self.eps_mode == "constant" else self.eps0 * np.exp(
+                -self.eps_decay * max(t, 0.0))
+            denom = norm_s * eta + eps
+            with np.errstate(divide="ignore", invalid="ignore"):
+                robust = np.where(denom > 0.0, eta * eta / denom, 0.0)[:, None] * s
+        if self.law == "smc":
+            u = -(self.k @ s) - robust - self.k_d @ self.switch(s)
+        elif self.law == "super_twisting":
+            v = self.v.advance(t)  # type: ignore[union-attr]
+            sign = np.sign(s)
+            u_st = -self.k1 * np.sqrt(np.abs(s)) * sign + v
+            if self.linear_term:
+                u_st = u_st - self.k @ s
+            u = u_st - robust
+            rates.append((self.v, -self.k2 * sign))  # type: ignore[arg-type]
+        elif self.law == "pid":
+            pid = self.pid
+            i_term = self.i_term.advance(t)  # type: ignore[union-attr]
+            u = pid["ff_velocity_scale"] * zd_dot - pid["kp"] * e - i_term - pid["kd"] * e_dot
+            rates.append((self.i_term, pid["ki"] * e))  # type: ignore[arg-type]
+        else:
+            m = self.model
+            u = (_mv(m.Mbar(q), zd_ddot - self.ct_kd * e_dot - self.ct_kp * e)
+                 + _mv(m.Cbar(q, qd), e_dot + zd_dot)
+                 + _mv(m.R(q).transpose(0, 2, 1), m.G(q)))
+        tau = self.model.solve_input(q, u)
+        finite = _finite_rows(tau)
+        if self.limited:
+            saturated = (np.abs(tau) > self.limit).any(axis=1)
+            tau = np.where(saturated[:, None], np.clip(tau, -self.limit, self.limit), tau)
+        else:
+            saturated = np.zeros(len(tau), bool)
+        for state, rate in rates:
+            state.rate = rate
+        for integrator, sign in ((self.v, 1.0), (self.i_term, -1.0)):
+            if integrator is not None:
+                integrator.hold_deepening(u, sign, saturated)
+        if not finite.all():
+            tau = np.where(finite[:, None], tau, np.nan)
+        return tau, e, e_dot, s, u, eta, saturated
+
+
+def _regressor(zr_dot: Array, zr_ddot: Array, qd: Array) -> Array:
+    """laws.lemma1_regressor per run."""
+    nzr = np.linalg.norm(zr_dot, axis=1)
+    return np.stack([np.linalg.norm(zr_ddot, axis=1), nzr, nzr * np.linalg.norm(qd, axis=1),
+                     np.ones(len(nzr))], axis=1)
+
+
+class _Disturbance:
+    """d(t) of N runs of one kind, (N, n)."""
+
+    def __init__(self, scenarios: Sequence[Scenario], n: int) -> None:
+        ds = [sc.disturbance for sc in scenarios]
+        self.kind, self.n, runs = ds[0].kind, n, len(ds)
+        self.scale = np.array([d.scale for d in ds], float)[:, None]
+        if self.kind == "constant":
+            self.value = np.array([d.value or (0.0,) * n for d in ds], float) * self.scale
+        elif self.kind == "sinusoid":
+            self.amp = np.array([d.amplitude or (0.0,) * n for d in ds], float)
+            self.w = 2.0 * math.pi * np.array([d.frequency for d in ds], float)
+            self.phase = np.array([d.phase for d in ds], float)
+        elif self.kind == "random":
+            self.rw = np.array([d._w for d in ds])  # type: ignore[attr-defined]
+            self.rph = np.array([d._ph for d in ds])  # type: ignore[attr-defined]
+            self.gain = np.array([d._gain for d in ds])[:, None]  # type: ignore[attr-defined]
+        self.zero = np.zeros((runs, n))
+        scales = np.unique(self.scale)
+        self.common_scale = float(scales[0]) if len(scales) == 1 else None
+
+    def columns(self, t: float) -> list[Any]:
+        """d(t) per coordinate: an (N,) array, a float shared by every run, or None for an
+        exact zero (the fast plant's terms then drop out, as its scalar path does)."""
+        if self.kind == "none":
+            return [None] * self.n
+        if self.kind == "paper" and self.common_scale is not None:
+            scale = self.common_scale
+            return ([None, math.sin(t) * scale, math.cos(t) * scale] + [None] * self.n)[:self.n]
+        d = self(t)
+        return [d[:, i] for i in range(self.n)]
+
+    def __call__(self, t: float) -> Array:
+        if self.kind == "none":
+            return self.zero
+        if self.kind == "paper":
+            d = self.zero.copy()
+            d[:, 1] = math.sin(t)
+            if self.n > 2:
+                d[:, 2] = math.cos(t)
+        elif self.kind == "constant":
+            return self.value
+        elif self.kind == "sinusoid":
+            d = self.amp * np.sin(self.w * t + self.phase)[:, None]
+        else:
+            d = self.gain * np.sin(self.rw * t + self.rph).sum(axis=2)
+        return d * self.scale
+
+
+class _Plant:
+    """Plant.step for N runs: the Section IV fast path or the reduced form."""
+
+    def __init__(self, scenarios: Sequence[Scenario], form: str) -> None:
+        self.truth = batch_system([sc.truth for sc in scenarios])
+        self.form, self.substeps = form, scenarios[0].substeps
+        self.dist = _Disturbance(scenarios, self.truth.n)
+        self.q = _stack([sc.q0 for sc in scenarios])
+        self._qd = _stack([sc.qd0 for sc in scenarios])
+        self.nu = np.array([np.linalg.lstsq(sc.truth.S(sc.q0), sc.qd0, rcond=None)[0]
+                            for sc in scenarios])
+        self._trig: tuple[Array, Array] | None = None
+
+    @property
+    def qd(self) -> Array:
+        return self._qd if self.form == "fast" else _mv(self.truth.S(self.q), self.nu)
+
+    def residual(self) -> Array:
+        return np.abs(_mv(self.truth.A(self.q), self.qd)).max(axis=1)
+
+    def reset_rows(self, rows: Array, q0: Array, qd0: Array, nu0: Array) -> None:
+        self.q[rows], self._qd[rows], self.nu[rows] = q0[rows], qd0[rows], nu0[rows]
+        self._trig = None
+
+    def step(self, t: float, dt: float, tau: Array) -> None:
+        h = dt / self.substeps
+        if self.form == "fast":
+            self._step_fast(t, h, tau[:, 0], tau[:, 1])
+            return
+        n = self.truth.n
+        x = np.concatenate([self.q, self.nu], axis=1)
+        for i in range(self.substeps):
+            t0 = t + i * h
+            k1 = self._rhs(t0, x, tau)
+            k2 = self._rhs(t0 + 0.5 * h, x + 0.5 * h * k1, tau)
+            k3 = self._rhs(t0 + 0.5 * h, x + 0.5 * h * k2, tau)
+            k4 = self._rhs(t0 + h, x + h * k3, tau)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.q, self.nu = x[:, :n], x[:, n:]
+
+    def _rhs(self, t: float, x: Array, tau: Array) -> Array:
+        sysm = self.truth
+        n = sysm.n
+        q, nu = x[:, :n], x[:, n:]
+        S = sysm.S(q)
+        qd = _mv(S, nu)
+        M = sysm.M(q)
+        force = _mv(sysm.E(q), tau) - sysm.G(q) - self.dist(t) - _mv(
+            np.matmul(M, sysm.S_dot(q, qd)) + np.matmul(sysm.C(q, qd), S), nu)
+        St = S.transpose(0, 2, 1)
+        nu_dot = np.linalg.solve(np.matmul(np.matmul(St, M), S), _mv(St, force)[:, :, None])
+        return np.concatenate([qd, nu_dot[:, :, 0]], axis=1)
+
+    def _step_fast(self, t: float, h: float, tau1: Array, tau2: Array) -> None:
+        """Plant._step_fast per run; sin and cos of theta are kept from one step to the next."""
+        sysm = self.truth
+        inv_m, inv_i = 1.0 / sysm.mass, 1.0 / sysm.inertia  # type: ignore[attr-defined]
+        P, L = sysm.wheel_radius, sysm.half_axle  # type: ignore[attr-defined]
+        f_v = (tau1 + tau2) / P
+        f_w = L * (tau1 - tau2) / P
+        dist = self.dist
+        x, y, th = self.q[:, 0], self.q[:, 1], self.q[:, 2]
+        v, w = self.nu[:, 0], self.nu[:, 1]
+        if self._trig is None:
+            self._trig = np.sin(th), np.cos(th)
+        s1, c1 = self._trig
+
+        def rhs(tt: float, s: Array, c: Array, v_: Array, w_: Array) -> tuple[Array, ...]:
+            d0, d1, d2 = dist.columns(tt)
+            dv = f_v if d0 is None else f_v + s * d0
+            if d1 is not None:
+                dv = dv - c * d1
+            dw = f_w if d2 is None else f_w - d2
+            return -s * v_, c * v_, w_, dv * inv_m, dw * inv_i
+
+        half, c6 = 0.5 * h, h / 6.0
+        for i in range(self.substeps):
+            t0 = t + i * h
+            k1 = rhs(t0, s1, c1, v, w)
+            th2 = th + half * k1[2]
+            k2 = rhs(t0 + half, np.sin(th2), np.cos(th2), v + half * k1[3], w + half * k1[4])
+            th3 = th + half * k2[2]
+            k3 = rhs(t0 + half, np.sin(th3), np.cos(th3), v + half * k2[3], w + half * k2[4])
+            th4 = th + h * k3[2]
+            k4 = rhs(t0 + h, np.sin(th4), np.cos(th4), v + h * k3[3], w + h * k3[4])
+            x = x + c6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            y = y + c6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            th = th + c6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+            v = v + c6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+            w = w + c6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+            s1, c1 = np.sin(th), np.cos(th)
+        self._trig = s1, c1
+        self.q = np.stack([x, y, th], axis=1)
+        self.nu = np.stack([v, w], axis=1)
+        self._qd = np.stack([-s1 * v, c1 * v, w], axis=1)
+
+
+class _Sensor:
+    """sensor.Sensor for N runs: the same seeded draws (in blocks of CHUNK samples) and
+    delays."""
+
+    def __init__(self, scenarios: Sequence[Scenario], n: int) -> None:
+        from .sensor import Sensor
+
+        sensors = [Sensor(sc.sensor, n) for sc in scenarios]
+        self.n = n
+        self.q_std = np.array([s._std[0] for s in sensors])
+        self.qd_std = np.array([s._std[1] for s in sensors])
+        self.rngs = [np.random.default_rng(sc.sensor.seed) for sc in scenarios]
+        self.delay = np.array([sc.sensor.delay for sc in scenarios], dtype=np.int64)
+        self.line = np.zeros((int(self.delay.max()) + 1, len(scenarios), 2 * n))
+        self.rows = np.arange(len(scenarios))
+        self._draws = np.zeros((len(scenarios), 0, 2 * n))
+
+    def measure(self, k: int, q: Array, qd: Array) -> tuple[Array, Array]:
+        j = k % CHUNK
+        if j == 0:
+            self._draws = np.stack([rng.standard_normal((CHUNK, 2 * self.n))
+                                    for rng in self.rngs])
+        z = self._draws[:, j]
+        n, depth = self.n, len(self.line)
+        self.line[k % depth] = np.concatenate([q + self.q_std * z[:, :n],
+                                               qd + self.qd_std * z[:, n:]], axis=1)
+        out = self.line[np.maximum(k - self.delay, 0) % depth, self.rows]
+        return out[:, :n], out[:, n:]
+
+
+class _Batch:
+    def __init__(self, scenarios: Sequence[Scenario], records: bool) -> None:
+        self.scenarios, self.records = scenarios, records
+        first = scenarios[0]
+        self.model = batch_system([sc.model for sc in scenarios])
+        self.law = _Law(scenarios, self.model)
+        self.plant = _Plant(scenarios, plant_form(first))  # type: ignore[arg-type]
+        self.sensor = None if first.sensor.exact else _Sensor(scenarios, first.truth.n)
+        self.rate, self.duration = first.rate, first.duration
+
+    def run(self) -> list[Outcome]:
+        scs, law, plant = self.scenarios, self.law, self.plant
+        runs = len(scs)
+        first = scs[0]
+        dt = 1.0 / self.rate
+        steps = int(round(self.duration * self.rate)) + 1
+        t = dt * np.arange(steps)
+        ref = [first.reference(float(tk)) for tk in t]
+        zd_all, zd_dot_all, zd_ddot_all = (np.array([r[i] for r in ref], float) for i in range(3))
+        p, r, n = self.model.p, self.model.r, self.plant.truth.n
+        acc = TrackingMetrics(runs, np.array([sc.threshold for sc in scs]),
+                              np.array([sc.settle_s for sc in scs]),
+                              first.model.output_names, first.model.actuator_names)
+        buf = {k: np.empty((CHUNK, runs, w)) for k, w in (("e", p), ("e_dot", p), ("s", p),
+                                                           ("tau", r))}
+        keep_path = self.records or first.model.run_metrics_path
+        path = np.empty((runs, steps, n)) if keep_path else None
+        series = {k: np.empty((runs, steps, w)) for k, w in (
+            ("qd", n), ("e", p), ("e_dot", p), ("s", p), ("tau", r), ("u", p), ("eta", 1),
+            ("saturated", 1),
+            ("internal", sum(x.x.shape[1] for x in law.integrators)))} if self.records else {}
+        q0, qd0, nu0 = plant.q.copy(), plant.qd.copy(), plant.nu.copy()
+        failed: list[str | None] = [None] * runs
+        alive, all_alive = np.ones(runs, bool), True
+        saturated_any = np.zeros(runs, bool)
+        worst = np.zeros(runs)
+        with np.errstate(all="ignore"):
+            for k in range(steps):
+                tk = float(t[k])
+                q, qd = plant.q, plant.qd
+                zd, zd_dot, zd_ddot = zd_all[k], zd_dot_all[k], zd_ddot_all[k]
+                mq, mqd = (q, qd) if self.sensor is None else self.sensor.measure(k, q, qd)
+                tau, e, e_dot, s, u, eta, sat = law.step(tk, mq, mqd, zd, zd_dot, zd_ddot)
+                if not all_alive:
+                    tau = np.where(alive[:, None], tau, 0.0)
+                if not np.isfinite(mq.sum() + mqd.sum() + tau.sum()):
+                    bad_in = ~(_finite_rows(mq) & _finite_rows(mqd))
+                    bad = alive & (bad_in | ~_finite_rows(tau))
+                    for row in np.flatnonzero(bad):
+                        failed[row] = (f"state not finite at t = {tk:g} s" if bad_in[row] else
+                                       f"torque not finite at t = {tk:g} s (inputs too large)")
+                    alive &= ~bad
+                    all_alive = False
+                    tau = np.where(alive[:, None], tau, 0.0)
+                if self.sensor is not None:
+                    e, e_dot, s = law.sliding(q, qd, zd, zd_dot)
+                j = k % CHUNK
+                buf["e"][j], buf["e_dot"][j], buf["s"][j], buf["tau"][j] = e, e_dot, s, tau
+                if law.limited:
+                    saturated_any |= sat & alive
+                if path is not None:
+                    path[:, k] = q
+                if self.records:
+                    for key, value in (("qd", qd), ("e", e), ("e_dot", e_dot), ("s", s),
+                                       ("tau", tau), ("u", u)):
+                        series[key][:, k] = value
+                    series["eta"][:, k, 0], series["saturated"][:, k, 0] = eta, sat
+                    if law.integrators:
+                        series["internal"][:, k] = np.concatenate(
+                            [x.x for x in law.integrators], axis=1)
+                if j == CHUNK - 1 or k == steps - 1:
+                    lo = k - j
+                    chunk = {key: b[:j + 1].transpose(1, 0, 2) for key, b in buf.items()}
+                    acc.add_tracking(t[lo:k + 1], chunk["e"], chunk["e_dot"], chunk["s"])
+                    acc.add_torque(t[lo:k + 1], chunk["tau"])
+                if k + 1 < steps:
+                    if not all_alive:
+                        plant.reset_rows(~alive, q0, qd0, nu0)
+                    plant.step(tk, dt, tau)
+                    if k % 100 == 0:
+                        worst = np.maximum(worst, plant.residual())
+            worst = np.maximum(worst, plant.residual())
+        q_end = plant.q
+        out = []
+        for i, sc in enumerate(scs):
+            if failed[i] is not None:
+                out.append(Outcome(None, failed[i]))
+                continue
+            m = acc.result(i)
+            q_rows = path[i] if path is not None else np.stack([q0[i], q_end[i]])
+            m.update(sc.model.run_metrics(t, q_rows, zd_all, zd_dot_all, sc.settle_s))
+            m["constraint_residual_max"] = float(worst[i])
+            m["torque_limit_hit"] = bool(saturated_any[i])
+            m["system"] = sc.model.name
+            rec = None
+            if self.records:
+                at = {key: value[i] for key, value in series.items()}
+                rec = RunRecord(sc.model, t, path[i], at["qd"],  # type: ignore[index]
+                                zd_all, zd_dot_all, at["e"], at["e_dot"], at["s"], t, at["tau"],
+                                at["u"], series["eta"][i, :, 0],
+                                series["saturated"][i, :, 0] > 0.5, float(worst[i]),
+                                series["internal"][i], sc.controller().internal_names)
+            out.append(Outcome(m, None, rec))
+        return out
+

@@ -18,7 +18,7 @@ $(VENV)/.installed: setup.py setup.cfg package.xml
 	  else echo "python3-venv is missing: sudo apt-get install python3-venv" >&2; exit 1; fi; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[ros,test,mujoco]'
+	$(PY) -m pip install -q -e '.[ros,test,mujoco,sweep]'
 	@touch $@
 
 demo: $(VENV)/.installed

@@ -30,6 +30,9 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <!-- Optional: `plant.engine: mujoco` needs MuJoCo (about 200 MB), imported only then. Its
        rosdep key is python3-mujoco-pip (pip install mujoco); it is not a dependency. -->
+  <!-- Optional: `nhsmc sweep` on Dask needs dask.distributed, and writes Parquet with pyarrow
+       (pip install 'dask[distributed]' pyarrow, the setup.py extra `sweep`); imported only
+       then, not dependencies (a sweep with 0 workers runs without Dask). -->
 
   <test_depend>ament_index_python</test_depend>
   <test_depend>python3-pytest</test_depend>

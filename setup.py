@@ -25,6 +25,7 @@ setup(
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "mujoco": ["mujoco"],
+        "sweep": ["dask[distributed]", "pyarrow"],
         "test": ["pytest", "hypothesis", "mcap-ros2-support", "rosbags",
                  "colcon-common-extensions", "ruff", "mypy"],
     },

@@ -379,6 +379,46 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A sweep file's runs on Dask (or in this process), their rows, summary and figures."""
+    from . import sweep as sw
+
+    if args.workers is not None and args.scheduler:
+        raise UsageError("nhsmc sweep: --workers starts a local cluster; with --scheduler the "
+                         "cluster's workers run it")
+    if args.workers is not None and args.workers < 0:
+        raise UsageError(f"nhsmc sweep: --workers must be >= 0, got {args.workers}")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise UsageError(f"nhsmc sweep: --scheduler is an address tcp://HOST:PORT, got "
+                         f"{args.scheduler!r}")
+    spec = sw.load_sweep(args.sweep)
+    out = Path(args.out or f"{Path(args.sweep).stem}_sweep")
+    workers = sw.runner.default_workers() if args.workers is None else args.workers
+    t0 = time.monotonic()
+    try:
+        result = sw.run_sweep(spec, out, workers, args.scheduler, args.plot, args.overwrite,
+                              None if args.quiet else sys.stderr)
+    except sw.SweepError as exc:
+        print(f"nhsmc sweep: {exc} (the finished runs are kept in {out}; rerun to resume)",
+              file=sys.stderr)
+        return 1
+    elapsed = time.monotonic() - t0
+    if args.json:
+        print(dumps(result.summary))
+    else:
+        print(sw.table.summary_text(result.summary, spec))
+        ran = result.summary["finished"] - result.resumed
+        where = f" {result.execution.where}" if result.execution else ""
+        print(f"{ran} runs in {elapsed:.1f} s{where}; wrote "
+              + ", ".join(str(f) for f in result.files))
+    if result.interrupted:
+        print(f"nhsmc sweep: interrupted: {result.summary['finished']} of "
+              f"{result.summary['runs']} runs kept in {out}; the same command resumes",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
 def _names(text: str | None) -> list[str] | None:
     return [n.strip() for n in text.split(",") if n.strip()] if text else None
 
@@ -457,6 +497,24 @@ def build_parser() -> argparse.ArgumentParser:
                      help="default: the package's config/suite/scenarios/")
     cmp.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp.set_defaults(func=cmd_compare)
+
+    swp = sub.add_parser("sweep", help="a grid or Monte Carlo study of many offline runs on "
+                         "Dask (docs/sweeps.md)")
+    swp.add_argument("sweep", type=_file_name, metavar="SWEEP.yaml")
+    swp.add_argument("--out", type=_file_name, metavar="DIR",
+                     help="output folder (default: <sweep file name>_sweep); a rerun into "
+                     "the same folder resumes")
+    swp.add_argument("--workers", type=int, metavar="N", help="worker processes of the local "
+                     "cluster (default: one per core; 0: no Dask, in this process)")
+    swp.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                     help="run on this existing Dask cluster instead")
+    swp.add_argument("--plot", action="store_true", help="heatmaps (grid) and histograms "
+                     "(Monte Carlo) of the metrics into DIR")
+    swp.add_argument("--overwrite", action="store_true",
+                     help="start again: remove what DIR holds")
+    swp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=cmd_sweep)
 
     rep = sub.add_parser("replay", help="republish a recording with its original timing")
     rep.add_argument("bag", type=_file_name, metavar="BAG.mcap")

@@ -27,9 +27,10 @@ KEY_DISTRIBUTIONS = {
     "python3-rosbags-pip": "rosbags", "python3-colcon-common-extensions":
     "colcon-common-extensions",
 }
-OPTIONAL = {"mujoco": "mujoco"}
-"""Modules imported only when a feature is chosen (plant.engine: mujoco): the setup.py extra
-that installs each, never a requirement of package.xml or install_requires."""
+OPTIONAL = {"mujoco": "mujoco", "dask": "sweep", "pyarrow": "sweep"}
+"""Modules imported only when a feature is chosen (plant.engine: mujoco, nhsmc sweep on Dask,
+Parquet output): the setup.py extra that installs each, never a requirement of package.xml or
+install_requires."""
 RECORDING = {"recorder", "player"}
 STORAGE = ["mcap", "zstandard", "lz4", "nhsmc_ros.mcap_io.bag", "nhsmc_ros.mcap_io.writer",
            "nhsmc_ros.mcap_io.recover", "nhsmc_ros.analysis"]
@@ -71,7 +72,8 @@ def test_optional_modules_are_extras_imported_only_inside_functions():
                     assert id(node) not in top, f"{path}: {root} imported at module level"
     assert found == set(OPTIONAL)
     for module, extra in OPTIONAL.items():
-        assert module in extras[extra], f"{module} is not in the {extra!r} extra"
+        assert module in {_norm(e.split("[")[0]) for e in extras[extra]}, \
+            f"{module} is not in the {extra!r} extra"
     assert not set(OPTIONAL) & package_xml_keys("exec_depend", "depend")
 
 

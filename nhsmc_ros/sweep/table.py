@@ -1,0 +1,194 @@
+"""The rows of a sweep in its output folder: a journal written as batches finish
+(runs.jsonl: a header line with the sweep's fingerprint, then one JSON object per run), the
+table runs.csv (and runs.parquet with pyarrow) in run order, and the summary."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import IO, Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ..core.errors import ConfigError
+from ..outputs import atomic_output, dumps
+from .spec import Metric, Sweep
+
+JOURNAL, CSV, PARQUET, SUMMARY = "runs.jsonl", "runs.csv", "runs.parquet", "summary.json"
+QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95, 0.99)
+
+
+def flat_row(metrics: Mapping[str, Any] | None, prefix: str = "") -> dict[str, Any]:
+    """A metric object as columns: nested groups as `group.entry`; numbers, booleans and
+    None only (the reasons of `unavailable` and the system's name stay out)."""
+    out: dict[str, Any] = {}
+    for key, value in (metrics or {}).items():
+        if key in ("unavailable", "system"):
+            continue
+        if isinstance(value, Mapping):
+            out.update(flat_row(value, f"{prefix}{key}."))
+        elif value is None or isinstance(value, (bool, int, float)):
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+class Journal:
+    """runs.jsonl of one sweep: the rows already there (a torn last line from an interrupted
+    write is dropped), and appends that reach the disk batch by batch."""
+
+    def __init__(self, folder: Path, sweep: Sweep, resume: bool) -> None:
+        self.path = folder / JOURNAL
+        self.rows: dict[int, dict[str, Any]] = {}
+        header = {"sweep": sweep.name, "fingerprint": sweep.fingerprint(),
+                  "runs": len(sweep.runs())}
+        if resume and self.path.exists():
+            self._read(header)
+        else:
+            self.path.write_text(json.dumps(header) + "\n")
+        self._fh: IO[str] = self.path.open("a")
+
+    def _read(self, header: Mapping[str, Any]) -> None:
+        lines = self.path.read_text().split("\n")
+        try:
+            found = json.loads(lines[0])
+        except ValueError:
+            found = None
+        if not isinstance(found, dict) or found.get("fingerprint") != header["fingerprint"]:
+            raise ConfigError(f"{self.path.parent} holds the results of another sweep (or "
+                              f"of this file before it changed): give another --out or "
+                              f"--overwrite")
+        good = [lines[0]]
+        for line in lines[1:]:
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue  # the torn end of an interrupted write
+            if isinstance(row, dict) and isinstance(row.get("run"), int):
+                self.rows[row["run"]] = row
+                good.append(line)
+        self.path.write_text("\n".join(good) + "\n")
+
+    def add(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        rows = list(rows)
+        self._fh.write("".join(json.dumps(r, allow_nan=False, default=_json) + "\n"
+                               for r in rows))
+        self._fh.flush()
+        for r in rows:
+            self.rows[int(r["run"])] = dict(r)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    raise TypeError(f"not JSON: {value!r}")
+
+
+def columns(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """run, the axes, every metric column that any row has (sorted), error."""
+    head = ["run", *sweep.axes]
+    seen = sorted({k for r in rows for k in r} - set(head) - {"error"})
+    return head + seen + ["error"]
+
+
+def write_tables(folder: Path, sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
+    """runs.csv (and runs.parquet when pyarrow is installed) in run order."""
+    rows = sorted(rows, key=lambda r: r["run"])
+    cols = columns(sweep, rows)
+    with atomic_output(folder / CSV) as tmp:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(cols)
+            writer.writerows([[_cell(r.get(c)) for c in cols] for r in rows])
+    written = [folder / CSV]
+    try:
+        import pyarrow as pa  # optional
+        import pyarrow.parquet as pq
+    except ImportError:
+        return written
+    table = pa.table({c: [_parquet(r.get(c)) for r in rows] for c in cols})
+    with atomic_output(folder / PARQUET) as tmp:
+        pq.write_table(table, tmp)
+    return written + [folder / PARQUET]
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return json.dumps(list(value))
+    return value
+
+
+def _parquet(value: Any) -> Any:
+    return json.dumps(list(value)) if isinstance(value, (list, tuple)) else value
+
+
+def summarize(sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Per metric: worst case (its run and axes), quantiles, the share within tolerance;
+    overall and per case of the case axis."""
+    rows = sorted(rows, key=lambda r: r["run"])
+    out: dict[str, Any] = {
+        "sweep": sweep.name, "runs": len(sweep.runs()), "finished": len(rows),
+        "failed": sum(1 for r in rows if r.get("error")),
+        "metrics": {m.name: _stats(m, rows, sweep) for m in sweep.metrics},
+    }
+    if sweep.case_axis:
+        out["by_" + sweep.case_axis] = {
+            case: {m.name: _stats(m, [r for r in rows if r.get(sweep.case_axis) == case], sweep)
+                   for m in sweep.metrics} for case, _ in sweep.cases}
+    return out
+
+
+def _stats(metric: Metric, rows: Sequence[Mapping[str, Any]], sweep: Sweep) -> dict[str, Any]:
+    values = np.array([metric.value(r) for r in rows], float)
+    ok = ~np.isnan(values)
+    stats: dict[str, Any] = {"runs": len(rows), "not_computed": int((~ok).sum()),
+                             "tolerance": metric.tolerance}
+    if metric.tolerance is not None:
+        stats["within_tolerance"] = int(sum(metric.within(v) for v in values))
+        stats["within_tolerance_share"] = stats["within_tolerance"] / len(rows) if rows \
+            else None
+    if ok.any():
+        good = values[ok]
+        worst = int(np.flatnonzero(ok)[np.argmax(good)])
+        stats.update(min=float(good.min()), max=float(good.max()), mean=float(good.mean()),
+                     quantiles={f"p{round(q * 100)}": float(np.quantile(good, q))
+                                for q in QUANTILES},
+                     worst={"run": rows[worst]["run"], "value": float(values[worst]),
+                            **{a: rows[worst].get(a) for a in sweep.axes}})
+    return stats
+
+
+def summary_text(summary: Mapping[str, Any], sweep: Sweep) -> str:
+    """The summary in a few lines for the terminal."""
+    lines = [f"{summary['sweep']}: {summary['finished']} of {summary['runs']} runs"
+             + (f", {summary['failed']} failed" if summary["failed"] else "")]
+    groups = [("", summary["metrics"])]
+    if sweep.case_axis:
+        groups += [(f"{sweep.case_axis} {case}: ", stats)
+                   for case, stats in summary["by_" + sweep.case_axis].items()]
+    for label, metrics in groups:
+        for name, s in metrics.items():
+            text = f"  {label}{name}:"
+            if "max" in s:
+                q = s["quantiles"]
+                text += f" median {q['p50']:.4g}, p95 {q['p95']:.4g}, worst {s['max']:.4g}" \
+                        f" (run {s['worst']['run']})"
+            if s.get("within_tolerance_share") is not None:
+                text += f"; {s['within_tolerance_share']:.1%} within {s['tolerance']:g}"
+            if s["not_computed"]:
+                text += f"; {s['not_computed']} not computed"
+            lines.append(text)
+    return "\n".join(lines)
+
+
+def write_summary(folder: Path, summary: Mapping[str, Any]) -> Path:
+    with atomic_output(folder / SUMMARY) as tmp:
+        Path(tmp).write_text(dumps(summary) + "\n")
+    return folder / SUMMARY

@@ -291,7 +291,9 @@ class _Disturbance:
             self.rw = np.array([d._w for d in ds])  # type: ignore[attr-defined]
             self.rph = np.array([d._ph for d in ds])  # type: ignore[attr-defined]
             self.gain = np.array([d._gain for d in ds])[:, None]  # type: ignore[attr-defined]
+            self._phase = np.empty_like(self.rw)  # reused: no large temporary per call
         self.zero = np.zeros((runs, n))
+        self._t_last, self._d_last = math.nan, self.zero
         scales = np.unique(self.scale)
         self.common_scale = float(scales[0]) if len(scales) == 1 else None
 
@@ -307,6 +309,13 @@ class _Disturbance:
         return [d[:, i] for i in range(self.n)]
 
     def __call__(self, t: float) -> Array:
+        """d(t); the last value is kept (RK4's two middle stages share their time)."""
+        if t == self._t_last:
+            return self._d_last
+        self._t_last, self._d_last = t, self._evaluate(t)
+        return self._d_last
+
+    def _evaluate(self, t: float) -> Array:
         if self.kind == "none":
             return self.zero
         if self.kind == "paper":
@@ -319,7 +328,9 @@ class _Disturbance:
         elif self.kind == "sinusoid":
             d = self.amp * np.sin(self.w * t + self.phase)[:, None]
         else:
-            d = self.gain * np.sin(self.rw * t + self.rph).sum(axis=2)
+            arg = np.multiply(self.rw, t, out=self._phase)
+            arg += self.rph
+            d = self.gain * np.sin(arg, out=arg).sum(axis=2)
         return d * self.scale
 
 

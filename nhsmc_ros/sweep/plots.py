@@ -74,8 +74,7 @@ def heatmaps(folder: Path, sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> l
         cols = min(len(panels), 3)
         nrows = math.ceil(len(panels) / cols)
         fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 4.2 * nrows), squeeze=False)
-        cmap = plt.get_cmap("viridis").copy()
-        cmap.set_bad("0.75")
+        cmap = plt.get_cmap("viridis").with_extremes(bad="0.75")
         mesh = None
         for ax, panel, z in zip(axes.flat, panels, grids):
             mesh = ax.pcolormesh(xs, ys, np.ma.masked_invalid(z), cmap=cmap, norm=norm,
@@ -86,10 +85,14 @@ def heatmaps(folder: Path, sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> l
                            colors="white", linewidths=2.0)
                 ax.contour(xs, ys, np.minimum(beyond, 1e300), levels=[metric.tolerance],
                            colors="black", linewidths=0.8)
+            if _geometric(xs):
+                ax.set_xscale("log")
+            if _geometric(ys):
+                ax.set_yscale("log")
             ax.set_xlabel(sweep.plot_x)
             ax.set_ylabel(sweep.plot_y)
-            ax.set_title(", ".join(f"{k} {v}" for k, v in panel.items()) or sweep.name,
-                         fontsize=10)
+            if panel:
+                ax.set_title(", ".join(f"{k} {v}" for k, v in panel.items()), fontsize=10)
         for ax in list(axes.flat)[len(panels):]:
             ax.set_visible(False)
         label = metric.name + (f" (contour: {metric.tolerance:g})"
@@ -102,6 +105,15 @@ def heatmaps(folder: Path, sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> l
         plt.close(fig)
         written.append(path)
     return written
+
+
+def _geometric(values: Sequence[float]) -> bool:
+    """An axis of a log range (drawn on a log scale)."""
+    v = np.asarray(values, float)
+    if len(v) < 3 or np.any(v <= 0):
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(np.allclose(ratios, ratios[0], rtol=1e-9) and abs(ratios[0] - 1.0) > 1e-9)
 
 
 def histograms(folder: Path, sweep: Sweep, rows: Sequence[Mapping[str, Any]]) -> list[Path]:

@@ -234,7 +234,26 @@ def load_sweep(path: str | Path) -> Sweep:
                   metrics, plot_x, plot_y, float(task_seconds))
     if not sweep.runs():
         raise ConfigError(f"{where}: the sweep has no run")
+    _check_alone(sweep, where)
     return sweep
+
+
+def _check_alone(sweep: Sweep, where: str) -> None:
+    """Each case, each grid value and each bound of a draw on the base is a valid scenario
+    (a combination that is not is the error of its row)."""
+    from ..core.config import scenario_from_params
+
+    first = sweep.cases[0][1] if sweep.cases else {}
+    trials = [(f"{sweep.case_axis} {name}", p) for name, p in sweep.cases] or [("params", {})]
+    trials += [(f"grid {name} {v!r}", {**first, name: v}) for name, values in sweep.grid
+               for v in values]
+    trials += [(f"monte_carlo {name} {v!r}", {**first, name: v}) for name, how, args in
+               sweep.draws if how in ("uniform", "log_uniform") for v in args]
+    for what, params in trials:
+        try:
+            scenario_from_params({**sweep.base, **params})
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {what}: {exc}") from None
 
 
 def _mapping(value: Any, name: str, where: str) -> Mapping[str, Any]:

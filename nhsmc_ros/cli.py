@@ -409,8 +409,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(sw.table.summary_text(result.summary, spec))
         ran = result.summary["finished"] - result.resumed
         where = f" {result.execution.where}" if result.execution else ""
-        print(f"{ran} runs in {elapsed:.1f} s{where}; wrote "
-              + ", ".join(str(f) for f in result.files))
+        print(f"{ran} runs in {elapsed:.1f} s{where}"
+              + (f" ({result.resumed} were done in {out})" if result.resumed else "")
+              + "; wrote " + ", ".join(str(f) for f in result.files))
     if result.interrupted:
         print(f"nhsmc sweep: interrupted: {result.summary['finished']} of "
               f"{result.summary['runs']} runs kept in {out}; the same command resumes",

@@ -388,47 +388,54 @@ class _Plant:
         return np.concatenate([qd, nu_dot[:, :, 0]], axis=1)
 
     def _step_fast(self, t: float, h: float, tau1: Array, tau2: Array) -> None:
-        """Plant._step_fast per run; sin and cos of theta are kept from one step to the next."""
+        """Plant._step_fast per run, the state stacked as rows x, y, theta, v, omega (one
+        operation per stage for all five); sin and cos of theta are kept from one step to the
+        next."""
         sysm = self.truth
         inv_m, inv_i = 1.0 / sysm.mass, 1.0 / sysm.inertia  # type: ignore[attr-defined]
         P, L = sysm.wheel_radius, sysm.half_axle  # type: ignore[attr-defined]
         f_v = (tau1 + tau2) / P
         f_w = L * (tau1 - tau2) / P
         dist = self.dist
-        x, y, th = self.q[:, 0], self.q[:, 1], self.q[:, 2]
-        v, w = self.nu[:, 0], self.nu[:, 1]
+        X = np.concatenate([self.q.T, self.nu.T])
         if self._trig is None:
-            self._trig = np.sin(th), np.cos(th)
+            self._trig = np.sin(X[2]), np.cos(X[2])
         s1, c1 = self._trig
 
-        def rhs(tt: float, s: Array, c: Array, v_: Array, w_: Array) -> tuple[Array, ...]:
+        def rhs(tt: float, s: Array, c: Array, V: Array) -> Array:
+            """X' at the stage state V = (theta, v, omega) with sin, cos of its theta."""
             d0, d1, d2 = dist.columns(tt)
             dv = f_v if d0 is None else f_v + s * d0
             if d1 is not None:
                 dv = dv - c * d1
             dw = f_w if d2 is None else f_w - d2
-            return -s * v_, c * v_, w_, dv * inv_m, dw * inv_i
+            K = np.empty_like(X)
+            np.multiply(-s, V[1], out=K[0])
+            np.multiply(c, V[1], out=K[1])
+            K[2] = V[2]
+            np.multiply(dv, inv_m, out=K[3])
+            np.multiply(dw, inv_i, out=K[4])
+            return K
 
         half, c6 = 0.5 * h, h / 6.0
         for i in range(self.substeps):
             t0 = t + i * h
-            k1 = rhs(t0, s1, c1, v, w)
-            th2 = th + half * k1[2]
-            k2 = rhs(t0 + half, np.sin(th2), np.cos(th2), v + half * k1[3], w + half * k1[4])
-            th3 = th + half * k2[2]
-            k3 = rhs(t0 + half, np.sin(th3), np.cos(th3), v + half * k2[3], w + half * k2[4])
-            th4 = th + h * k3[2]
-            k4 = rhs(t0 + h, np.sin(th4), np.cos(th4), v + h * k3[3], w + h * k3[4])
-            x = x + c6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            y = y + c6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            th = th + c6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-            v = v + c6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-            w = w + c6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-            s1, c1 = np.sin(th), np.cos(th)
+            k1 = rhs(t0, s1, c1, X[2:])
+            V = X[2:] + half * k1[2:]
+            k2 = rhs(t0 + half, np.sin(V[0]), np.cos(V[0]), V)
+            V = X[2:] + half * k2[2:]
+            k3 = rhs(t0 + half, np.sin(V[0]), np.cos(V[0]), V)
+            V = X[2:] + h * k3[2:]
+            k4 = rhs(t0 + h, np.sin(V[0]), np.cos(V[0]), V)
+            X = X + c6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            s1, c1 = np.sin(X[2]), np.cos(X[2])
         self._trig = s1, c1
-        self.q = np.stack([x, y, th], axis=1)
-        self.nu = np.stack([v, w], axis=1)
-        self._qd = np.stack([-s1 * v, c1 * v, w], axis=1)
+        self.q, self.nu = X[:3].T, X[3:].T
+        qd = np.empty((3, X.shape[1]))
+        np.multiply(-s1, X[3], out=qd[0])
+        np.multiply(c1, X[3], out=qd[1])
+        qd[2] = X[4]
+        self._qd = qd.T
 
 
 class _Sensor:

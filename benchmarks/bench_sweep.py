@@ -63,6 +63,22 @@ def batched_vs_scalar(runs: int, scalar_runs: int) -> dict:
             "ratio": per_scalar / per_batch, "max_metric_difference": worst}
 
 
+def only(path: str, runs: int) -> None:
+    """`runs` paper runs (masses over +-40 %) on one path: what farm-bench times from outside."""
+    import numpy as np
+
+    from nhsmc_ros.core.batch import run_one, run_scenarios
+    from nhsmc_ros.core.config import scenario_from_params
+
+    scenarios = [scenario_from_params({"plant.system.mass": float(m)})
+                 for m in np.linspace(0.3, 0.7, runs)]
+    if path == "batched":
+        run_scenarios(scenarios)
+    else:
+        for sc in scenarios:
+            run_one(sc)
+
+
 def workers_speedup(runs: int) -> dict:
     """The paper map's first `runs` runs on 1 then 2 local workers (fresh output folders)."""
     from nhsmc_ros.sweep import load_sweep, run_sweep
@@ -108,7 +124,14 @@ def main() -> None:
     parser.add_argument("--speedup-runs", type=int, default=1000)
     parser.add_argument("--skip-map", action="store_true")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--only", choices=("batched", "scalar"),
+                        help="run --runs paper runs on one path only, for farm-bench pairs: "
+                        "farm-bench --pin 0 --vs '... --only scalar --runs 32' -- ... --only "
+                        "batched --runs 1000")
     args = parser.parse_args()
+    if args.only:
+        only(args.only, args.runs)
+        return
     results: dict = {}
     if not args.skip_map:  # before pinning: the cluster has both cores
         results["paper_map"] = paper_map()

@@ -50,12 +50,23 @@ def plant_form(sc: Scenario) -> str | None:
     return "reduced" if method in ("auto", "reduced") else None
 
 
+BATCHED = {"law": ("smc", "super_twisting", "pid", "computed_torque"),
+           "switching": ("sign", "saturation", "tanh"),
+           "eta_mode": ("constant", "lemma1", "adaptive"),
+           "eps_mode": ("constant", "exponential"),
+           "disturbance": ("none", "paper", "constant", "sinusoid", "random")}
+"""The choices the batch has a form for (a new one runs alone with `simulate` until it has)."""
+
+
 def batch_key(sc: Scenario) -> Hashable | None:
     """Scenarios with equal keys run as one batch; None: this one runs alone with `simulate`."""
-    if (sc.engine != "exact" or isinstance(sc.reference, NavigationReference)
-            or not batchable(sc.model) or plant_form(sc) is None):
-        return None
     g, d = sc.gains, sc.disturbance
+    if (sc.engine != "exact" or isinstance(sc.reference, NavigationReference)
+            or not batchable(sc.model) or plant_form(sc) is None
+            or any(value not in BATCHED[name] for name, value in (
+                ("law", g.law), ("switching", g.switching), ("eta_mode", g.eta_mode),
+                ("eps_mode", g.eps_mode), ("disturbance", d.kind)))):
+        return None
     return (type(sc.model), sc.model.output, type(sc.truth), plant_form(sc), sc.substeps,
             sc.reference, sc.duration, sc.rate, g.law, g.switching, g.eta_mode, g.eps_mode,
             g.super_twisting.linear_term, g.super_twisting.robust_term, d.kind,

@@ -150,6 +150,18 @@ def test_groups_and_scalar_fallback():
         simulate_batch(scenarios[:2])
 
 
+def test_the_batch_covers_every_choice_of_the_scalar_path():
+    """Every law, switching function, eta and eps mode and disturbance the scalar path knows
+    has a batched form (a new one would run alone: batch_key None, not a wrong batch)."""
+    from nhsmc_ros.core.batch import BATCHED
+    from nhsmc_ros.core.controller import EPS_MODES, ETA_MODES, SWITCHING
+    from nhsmc_ros.core.disturbances import KINDS
+    from nhsmc_ros.core.laws import LAWS
+
+    assert BATCHED == {"law": LAWS, "switching": SWITCHING, "eta_mode": ETA_MODES,
+                       "eps_mode": EPS_MODES, "disturbance": KINDS}
+
+
 def test_tracking_metrics_in_chunks_equal_one_pass():
     """TrackingMetrics fed in uneven chunks gives compute_metrics' numbers, for runs with
     their own thresholds and settle times and a torque axis of its own."""

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-pytest.importorskip("distributed")
+pytest.importorskip("dask.distributed")
 
 BIN = Path(sys.executable).parent
 SMALL = {"name": "small", "params": {"simulation.duration": 2.0, "metrics.settle_s": 1.0},
@@ -96,7 +96,7 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 def cluster(tmp_path):
     """A `dask scheduler` and two `dask worker` processes, each in its own process group, all
     listening on 127.0.0.1 only; yields (address, [worker processes])."""
-    from distributed import Client
+    from dask.distributed import Client
 
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"

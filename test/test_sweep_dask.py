@@ -62,6 +62,24 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _start_until_rows(cmd: list[str], out: Path, rows: int = 3) -> subprocess.Popen:
+    """`nhsmc sweep` started in its own process group, returned once its journal holds
+    `rows` rows (a task or more has finished, others run)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True, env=_env())
+    journal = out / "runs.jsonl"
+    deadline = time.monotonic() + 120.0
+    try:
+        while not (journal.exists() and journal.read_text().count("\n") > rows):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no row arrived"
+            time.sleep(0.05)
+    except BaseException:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
+    return proc
+
+
 def _running_in_group(pgid: int) -> list[int]:
     """Processes of the group that are not zombies (an exited child not yet reaped)."""
     out = []
@@ -157,18 +175,10 @@ def test_a_killed_worker_s_tasks_run_again(tmp_path, cluster):
     address, workers = cluster
     sweep = _sweep_file(tmp_path, SLOW, "slow.yaml")
     out = tmp_path / "out"
-    proc = subprocess.Popen([str(BIN / "nhsmc"), "sweep", str(sweep), "--scheduler", address,
-                             "--out", str(out), "--quiet"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env=_env())
+    proc = _start_until_rows([str(BIN / "nhsmc"), "sweep", str(sweep), "--scheduler",
+                              address, "--out", str(out), "--quiet"], out)
     try:
-        journal = out / "runs.jsonl"
-        deadline = time.monotonic() + 120.0
-        while not (journal.exists() and journal.read_text().count("\n") >= 4):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no row arrived"
-            time.sleep(0.05)
-        rows_at_kill = journal.read_text().count("\n") - 1
+        rows_at_kill = (out / "runs.jsonl").read_text().count("\n") - 1
         os.killpg(workers[0].pid, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=180)
     finally:
@@ -186,15 +196,8 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(tmp_path):
     sweep = _sweep_file(tmp_path, SLOW, "slow.yaml")
     out = tmp_path / "out"
     cmd = [str(BIN / "nhsmc"), "sweep", str(sweep), "--out", str(out), "--workers", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=_env())
+    proc = _start_until_rows(cmd, out)
     try:
-        journal = out / "runs.jsonl"
-        deadline = time.monotonic() + 120.0
-        while not (journal.exists() and journal.read_text().count("\n") >= 4):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no row arrived"
-            time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
         deadline = time.monotonic() + 15.0

@@ -108,9 +108,9 @@ def simulate_batch(scenarios: Sequence[Scenario], records: bool = False) -> list
     return _Batch(scenarios, records).run()
 
 
-def _stack(values: Sequence[Any], width: int | None = None) -> Array:
-    arr = np.array([np.asarray(v, float).ravel() for v in values])
-    return arr if width is None else arr.reshape(len(values), width)
+def _stack(values: Sequence[Any]) -> Array:
+    """One row per run of the values flattened."""
+    return np.array([np.asarray(v, float).ravel() for v in values])
 
 
 def _mv(mat: Array, vec: Array) -> Array:
@@ -170,7 +170,10 @@ class _Law:
         p, runs = model.p, len(gains)
         self.lam, self.k, self.k_d = (_Gain(_stack([getattr(x, f) for x in gains]).reshape(
             runs, p, p)) for f in ("lambda_", "k", "k_d"))
-        col = (lambda f: _stack([f(x) for x in gains]))  # noqa: E731
+
+        def col(f: Any) -> Array:
+            return _stack([f(x) for x in gains])
+
         self.eta = col(lambda x: x.eta)[:, 0]
         self.bbar = col(lambda x: x.bbar)
         self.eps0, self.eps_decay, self.phi = (col(lambda x, f=f: getattr(x, f))[:, 0]

@@ -5,6 +5,8 @@ sweep gives the same rows whatever the number of workers."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import os
 import signal
@@ -16,6 +18,7 @@ from typing import IO, Any, Callable, Iterable, Mapping, Sequence
 from ..core.batch import batch_key, run_scenarios
 from ..core.config import resolve, scenario_from_params
 from ..core.errors import ConfigError
+from ..core.navigation import NavigationReference
 from .spec import Run, Sweep
 from .table import flat_row
 
@@ -44,13 +47,21 @@ def run_batch(base: Mapping[str, Any], runs: Sequence[tuple[int, Mapping[str, An
     A run whose parameters are refused or whose loop failed is a row with its error."""
     rows: dict[int, dict[str, Any]] = {}
     scenarios, order = [], []
+    references: dict[str, Any] = {}
     for index, labels, params in runs:
         row = {"run": index, **labels}
         try:
-            scenarios.append(scenario_from_params({**base, **params}))
-            order.append(index)
+            sc = scenario_from_params({**base, **params})
         except ConfigError as exc:
             row["error"] = f"invalid parameters: {exc}"
+        else:
+            if not isinstance(sc.reference, NavigationReference):  # that one has a state
+                # one object per distinct reference: runs share a batch only if they share it
+                key = json.dumps(sorted((k, v) for k, v in {**base, **params}.items()
+                                        if k.startswith(("reference.", "system."))), default=str)
+                sc = dataclasses.replace(sc, reference=references.setdefault(key, sc.reference))
+            scenarios.append(sc)
+            order.append(index)
         rows[index] = row
     for index, outcome in zip(order, run_scenarios(scenarios)):
         rows[index].update(flat_row(outcome.metrics))

@@ -18,7 +18,7 @@ from typing import Any, Hashable, Sequence
 
 import numpy as np
 
-from .batch_systems import BatchSystem, batch_system, batchable
+from .batch_systems import BatchSystem, BatchWmr, batch_system, batchable
 from .config import Scenario
 from .controller import NonFiniteInput
 from .errors import ConfigError
@@ -108,37 +108,37 @@ def simulate_batch(scenarios: Sequence[Scenario], records: bool = False) -> list
     return _Batch(scenarios, records).run()
 
 
-def _stack(values: Sequence[Any]) -> Array:
-    """One row per run of the values flattened."""
-    return np.array([np.asarray(v, float).ravel() for v in values])
+def _rows(values: Sequence[Any]) -> Array:
+    """The values of each run flattened, as rows over the runs: (k, N)."""
+    return np.array([np.asarray(v, float).ravel() for v in values]).T.copy()
 
 
 def _mv(mat: Array, vec: Array) -> Array:
-    """Matrix times vector per run: (N, a, b) @ (N, b) -> (N, a)."""
-    return np.matmul(mat, vec[:, :, None])[:, :, 0]
+    """Matrix times vector per run: (N, a, b) @ (b, N) -> (a, N) (the vectors made contiguous
+    first: the same BLAS products as the scalar path's)."""
+    return np.matmul(mat, np.ascontiguousarray(vec.T)[:, :, None])[:, :, 0].T
 
 
-def _finite_rows(a: Array) -> Array:
-    """Rows of (N, k) whose values are all finite (a sum first: one pass in the common case)."""
-    ok = np.isfinite(a @ np.ones(a.shape[1]))
-    return ok if ok.all() else np.isfinite(a).all(axis=1)
+def _finite_runs(a: Array) -> Array:
+    """Runs (columns of (k, N)) whose values are all finite."""
+    return np.isfinite(a).all(axis=0)
 
 
 class _Gain:
-    """A p x p gain per run: times a vector as a matrix, or elementwise when every run's is
+    """A p x p gain per run: times a vector as a matrix, or row by row when every run's is
     diagonal (the same products: the off-diagonal terms are exact zeros)."""
 
     def __init__(self, matrices: Array) -> None:
         p = matrices.shape[1]
         self.diagonal = not np.any(matrices * (1.0 - np.eye(p)))
-        self.matrix, self.diag = matrices, matrices[:, np.arange(p), np.arange(p)].copy()
+        self.matrix, self.diag = matrices, matrices[:, np.arange(p), np.arange(p)].T.copy()
 
     def __matmul__(self, vec: Array) -> Array:
         return self.diag * vec if self.diagonal else _mv(self.matrix, vec)
 
 
 class _Integrator:
-    """laws.Integrator for N runs at one common sample time."""
+    """laws.Integrator for N runs at one common sample time (x of shape (k, N))."""
 
     def __init__(self, x0: Array, lo: Array, hi: Array) -> None:
         self.x, self.lo, self.hi = x0.copy(), lo, hi
@@ -155,12 +155,11 @@ class _Integrator:
 
     def hold_deepening(self, u: Array, sign: float, saturated: Array) -> None:
         if self.rate is not None:
-            self.rate = np.where(saturated[:, None] & (sign * self.rate * u > 0.0), 0.0,
-                                 self.rate)
+            self.rate = np.where(saturated & (sign * self.rate * u > 0.0), 0.0, self.rate)
 
 
 class _Law:
-    """SlidingModeController.step_general for N runs of one law."""
+    """SlidingModeController.step_general for N runs of one law; vectors are (p, N) rows."""
 
     def __init__(self, scenarios: Sequence[Scenario], model: BatchSystem) -> None:
         gains = [sc.gains for sc in scenarios]
@@ -168,16 +167,24 @@ class _Law:
         self.model, self.law, self.switching = model, g.law, g.switching
         self.eta_mode, self.eps_mode = g.eta_mode, g.eps_mode
         p, runs = model.p, len(gains)
-        self.lam, self.k, self.k_d = (_Gain(_stack([getattr(x, f) for x in gains]).reshape(
-            runs, p, p)) for f in ("lambda_", "k", "k_d"))
+        self.lam, self.k, self.k_d = (_Gain(np.array([np.asarray(getattr(x, f), float)
+                                                      for x in gains]).reshape(runs, p, p))
+                                      for f in ("lambda_", "k", "k_d"))
 
         def col(f: Any) -> Array:
-            return _stack([f(x) for x in gains])
+            return _rows([f(x) for x in gains])
 
-        self.eta = col(lambda x: x.eta)[:, 0]
+        self.eta = col(lambda x: x.eta)[0]
         self.bbar = col(lambda x: x.bbar)
-        self.eps0, self.eps_decay, self.phi = (col(lambda x, f=f: getattr(x, f))[:, 0]
+        self.eps0, self.eps_decay, self.phi = (col(lambda x, f=f: getattr(x, f))[0]
                                                for f in ("eps0", "eps_decay", "boundary_layer"))
+        pairs = set(zip(self.eps0.tolist(), self.eps_decay.tolist()))
+        self._eps_common = pairs.pop() if len(pairs) == 1 else None
+        self.inv_phi = 1.0 / self.phi
+        self.kernel = (isinstance(model, BatchWmr) and g.law == "smc"
+                       and g.eta_mode != "adaptive" and all(
+                           x.diagonal for x in (self.lam, self.k, self.k_d)))
+        """The scalar path runs the Section IV kernel (controller._wmr_kernel): its forms."""
         self.limit = col(lambda x: x.torque_limit)
         self.limited = bool(np.isfinite(self.limit).any())
         st = g.super_twisting
@@ -187,14 +194,14 @@ class _Law:
                                    for f in ("k1", "k2", "v_max"))
         self.gamma, self.beta0, beta_max = (col(lambda x, f=f: getattr(x.adaptive, f))
                                             for f in ("gamma", "beta0", "beta_max"))
-        self.sigma = col(lambda x: x.adaptive.sigma)
+        self.sigma = col(lambda x: x.adaptive.sigma)[0]
         self.pid = {f: col(lambda x, f=f: getattr(x.pid, f)) for f in (
             "kp", "ki", "kd", "ff_velocity_scale", "i_clamp")}
         self.ct_kp, self.ct_kd = (col(lambda x, f=f: getattr(x.computed_torque, f))
                                   for f in ("kp", "kd"))
-        zeros = np.zeros((runs, p))
+        zeros = np.zeros((p, runs))
         self.v = _Integrator(zeros, -v_max, v_max) if g.law == "super_twisting" else None
-        self.beta = _Integrator(self.beta0, np.zeros((runs, 4)), beta_max) \
+        self.beta = _Integrator(self.beta0, np.zeros((4, runs)), beta_max) \
             if self.uses_eta and g.eta_mode == "adaptive" else None
         i_clamp = self.pid["i_clamp"]
         self.i_term = _Integrator(zeros, -i_clamp, i_clamp) if g.law == "pid" else None
@@ -205,6 +212,7 @@ class _Law:
 
     def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
                 ) -> tuple[Array, Array, Array]:
+        """(8)-(10) with z_d, z_d' of shape (p, 1)."""
         e = self.model.z(q) - zd
         e_dot = self.model.z_dot(q, qd) - zd_dot
         return e, e_dot, e_dot + self.lam @ e
@@ -212,38 +220,53 @@ class _Law:
     def switch(self, s: Array) -> Array:
         if self.switching == "sign":
             return np.sign(s)
+        scaled = s * self.inv_phi if self.kernel else s / self.phi
         if self.switching == "saturation":
-            return np.clip(s / self.phi[:, None], -1.0, 1.0)
-        return np.tanh(s / self.phi[:, None])
+            return np.clip(scaled, -1.0, 1.0)
+        return np.tanh(scaled)
+
+    def epsilon(self, t: float) -> Array | float:
+        """eps(t) of (14) per run; one float when every run has the same."""
+        if self._eps_common is not None:
+            eps0, decay = self._eps_common
+            return eps0 if self.eps_mode == "constant" or t <= 0.0 else eps0 * math.exp(
+                -decay * t)
+        if self.eps_mode == "constant":
+            return self.eps0
+        return self.eps0 * np.exp(-self.eps_decay * max(t, 0.0))
 
     def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array, zd_ddot: Array
              ) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
-        """(tau, e, e', s, u, eta, saturated); tau is NaN in the rows of a non-finite torque."""
+        """(tau, e, e', s, u, eta, saturated); tau is NaN in the runs of a non-finite
+        torque."""
         e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
-        norm_s = np.hypot(s[:, 0], s[:, 1]) if s.shape[1] == 2 else np.sqrt((s * s).sum(1))
-        eta = np.zeros(len(s))
+        if self.kernel or len(s) != 2:
+            norm_s = np.sqrt((s * s).sum(axis=0))
+        else:
+            norm_s = np.hypot(s[0], s[1])  # math.hypot in step_general
+        eta = np.zeros(s.shape[1])
         robust = np.zeros_like(s)
         rates: list[tuple[_Integrator, Array]] = []
         if self.uses_eta:
-            zr_dot, zr_ddot = zd_dot - (s - e_dot), zd_ddot - self.lam @ e_dot
+            zr_dot = zd_dot - self.lam @ e if self.kernel else zd_dot - (s - e_dot)
+            zr_ddot = zd_ddot - self.lam @ e_dot
             if self.beta is not None:
                 beta = self.beta.advance(t)
                 phi = _regressor(zr_dot, zr_ddot, qd)
-                eta = (beta * phi).sum(axis=1)
-                rates.append((self.beta, self.gamma * (phi * norm_s[:, None] - self.sigma * (
+                eta = (beta * phi).sum(axis=0)
+                rates.append((self.beta, self.gamma * (phi * norm_s - self.sigma * (
                     beta - self.beta0))))
             elif self.eta_mode == "constant":
                 eta = self.eta
             else:
-                b1, b2, b3, b4 = self.bbar.T
-                nzr = np.linalg.norm(zr_dot, axis=1)
-                eta = (b1 * np.linalg.norm(zr_ddot, axis=1) + b2 * nzr
-                       + b3 * nzr * np.linalg.norm(qd, axis=1) + b4)
-            eps = self.eps0 if self.eps_mode == "constant" else self.eps0 * np.exp(
-                -self.eps_decay * max(t, 0.0))
+                b1, b2, b3, b4 = self.bbar
+                nzr = np.linalg.norm(zr_dot, axis=0)
+                eta = (b1 * np.linalg.norm(zr_ddot, axis=0) + b2 * nzr
+                       + b3 * nzr * np.linalg.norm(qd, axis=0) + b4)
+            eps = self.epsilon(t)
             denom = norm_s * eta + eps
             with np.errstate(divide="ignore", invalid="ignore"):
-                robust = np.where(denom > 0.0, eta * eta / denom, 0.0)[:, None] * s
+                robust = np.where(denom > 0.0, eta * eta / denom, 0.0) * s
         if self.law == "smc":
             u = -(self.k @ s) - robust - self.k_d @ self.switch(s)
         elif self.law == "super_twisting":
@@ -265,62 +288,62 @@ class _Law:
                  + _mv(m.Cbar(q, qd), e_dot + zd_dot)
                  + _mv(m.R(q).transpose(0, 2, 1), m.G(q)))
         tau = self.model.solve_input(q, u)
-        finite = _finite_rows(tau)
+        finite = _finite_runs(tau)
         if self.limited:
-            saturated = (np.abs(tau) > self.limit).any(axis=1)
-            tau = np.where(saturated[:, None], np.clip(tau, -self.limit, self.limit), tau)
+            saturated = (np.abs(tau) > self.limit).any(axis=0)
+            tau = np.where(saturated, np.clip(tau, -self.limit, self.limit), tau)
         else:
-            saturated = np.zeros(len(tau), bool)
+            saturated = np.zeros(tau.shape[1], bool)
         for state, rate in rates:
             state.rate = rate
         for integrator, sign in ((self.v, 1.0), (self.i_term, -1.0)):
             if integrator is not None:
                 integrator.hold_deepening(u, sign, saturated)
         if not finite.all():
-            tau = np.where(finite[:, None], tau, np.nan)
+            tau = np.where(finite, tau, np.nan)
         return tau, e, e_dot, s, u, eta, saturated
 
 
 def _regressor(zr_dot: Array, zr_ddot: Array, qd: Array) -> Array:
-    """laws.lemma1_regressor per run."""
-    nzr = np.linalg.norm(zr_dot, axis=1)
-    return np.stack([np.linalg.norm(zr_ddot, axis=1), nzr, nzr * np.linalg.norm(qd, axis=1),
-                     np.ones(len(nzr))], axis=1)
+    """laws.lemma1_regressor per run: (4, N)."""
+    nzr = np.linalg.norm(zr_dot, axis=0)
+    return np.stack([np.linalg.norm(zr_ddot, axis=0), nzr, nzr * np.linalg.norm(qd, axis=0),
+                     np.ones(len(nzr))])
 
 
 class _Disturbance:
-    """d(t) of N runs of one kind, (N, n)."""
+    """d(t) of N runs of one kind, (n, N)."""
 
     def __init__(self, scenarios: Sequence[Scenario], n: int) -> None:
         ds = [sc.disturbance for sc in scenarios]
         self.kind, self.n, runs = ds[0].kind, n, len(ds)
-        self.scale = np.array([d.scale for d in ds], float)[:, None]
+        self.scale = np.array([d.scale for d in ds], float)
         if self.kind == "constant":
-            self.value = np.array([d.value or (0.0,) * n for d in ds], float) * self.scale
+            self.value = _rows([d.value or (0.0,) * n for d in ds]) * self.scale
         elif self.kind == "sinusoid":
-            self.amp = np.array([d.amplitude or (0.0,) * n for d in ds], float)
+            self.amp = _rows([d.amplitude or (0.0,) * n for d in ds])
             self.w = 2.0 * math.pi * np.array([d.frequency for d in ds], float)
             self.phase = np.array([d.phase for d in ds], float)
         elif self.kind == "random":
+            # (N, n, components): the sum over the components is the scalar path's
             self.rw = np.array([d._w for d in ds])  # type: ignore[attr-defined]
             self.rph = np.array([d._ph for d in ds])  # type: ignore[attr-defined]
-            self.gain = np.array([d._gain for d in ds])[:, None]  # type: ignore[attr-defined]
+            self.gain = np.array([d._gain for d in ds])  # type: ignore[attr-defined]
             self._phase = np.empty_like(self.rw)  # reused: no large temporary per call
-        self.zero = np.zeros((runs, n))
+        self.zero = np.zeros((n, runs))
         self._t_last, self._d_last = math.nan, self.zero
         scales = np.unique(self.scale)
         self.common_scale = float(scales[0]) if len(scales) == 1 else None
 
     def columns(self, t: float) -> list[Any]:
-        """d(t) per coordinate: an (N,) array, a float shared by every run, or None for an
+        """d(t) per coordinate: an (N,) row, a float shared by every run, or None for an
         exact zero (the fast plant's terms then drop out, as its scalar path does)."""
         if self.kind == "none":
             return [None] * self.n
         if self.kind == "paper" and self.common_scale is not None:
             scale = self.common_scale
             return ([None, math.sin(t) * scale, math.cos(t) * scale] + [None] * self.n)[:self.n]
-        d = self(t)
-        return [d[:, i] for i in range(self.n)]
+        return list(self(t))
 
     def __call__(self, t: float) -> Array:
         """d(t); the last value is kept (RK4's two middle stages share their time)."""
@@ -334,31 +357,32 @@ class _Disturbance:
             return self.zero
         if self.kind == "paper":
             d = self.zero.copy()
-            d[:, 1] = math.sin(t)
+            d[1] = math.sin(t)
             if self.n > 2:
-                d[:, 2] = math.cos(t)
+                d[2] = math.cos(t)
         elif self.kind == "constant":
             return self.value
         elif self.kind == "sinusoid":
-            d = self.amp * np.sin(self.w * t + self.phase)[:, None]
+            d = self.amp * np.sin(self.w * t + self.phase)
         else:
             arg = np.multiply(self.rw, t, out=self._phase)
             arg += self.rph
-            d = self.gain * np.sin(arg, out=arg).sum(axis=2)
+            d = (self.gain[:, None] * np.sin(arg, out=arg).sum(axis=2)).T
         return d * self.scale
 
 
 class _Plant:
-    """Plant.step for N runs: the Section IV fast path or the reduced form."""
+    """Plant.step for N runs: the Section IV fast path or the reduced form; q (n, N), the
+    velocities in the basis S nu (2, N)."""
 
     def __init__(self, scenarios: Sequence[Scenario], form: str) -> None:
         self.truth = batch_system([sc.truth for sc in scenarios])
         self.form, self.substeps = form, scenarios[0].substeps
         self.dist = _Disturbance(scenarios, self.truth.n)
-        self.q = _stack([sc.q0 for sc in scenarios])
-        self._qd = _stack([sc.qd0 for sc in scenarios])
-        self.nu = np.array([np.linalg.lstsq(sc.truth.S(sc.q0), sc.qd0, rcond=None)[0]
-                            for sc in scenarios])
+        self.q = _rows([sc.q0 for sc in scenarios])
+        self._qd = _rows([sc.qd0 for sc in scenarios])
+        self.nu = _rows([np.linalg.lstsq(sc.truth.S(sc.q0), sc.qd0, rcond=None)[0]
+                         for sc in scenarios])
         self._trig: tuple[Array, Array] | None = None
 
     @property
@@ -366,19 +390,20 @@ class _Plant:
         return self._qd if self.form == "fast" else _mv(self.truth.S(self.q), self.nu)
 
     def residual(self) -> Array:
-        return np.abs(_mv(self.truth.A(self.q), self.qd)).max(axis=1)
+        return np.abs(_mv(self.truth.A(self.q), self.qd)).max(axis=0)
 
-    def reset_rows(self, rows: Array, q0: Array, qd0: Array, nu0: Array) -> None:
-        self.q[rows], self._qd[rows], self.nu[rows] = q0[rows], qd0[rows], nu0[rows]
+    def reset_runs(self, runs: Array, q0: Array, qd0: Array, nu0: Array) -> None:
+        self.q, self._qd, self.nu = (np.where(runs, a0, a) for a, a0 in (
+            (self.q, q0), (self._qd, qd0), (self.nu, nu0)))
         self._trig = None
 
     def step(self, t: float, dt: float, tau: Array) -> None:
         h = dt / self.substeps
         if self.form == "fast":
-            self._step_fast(t, h, tau[:, 0], tau[:, 1])
+            self._step_fast(t, h, tau[0], tau[1])
             return
         n = self.truth.n
-        x = np.concatenate([self.q, self.nu], axis=1)
+        x = np.concatenate([self.q, self.nu])
         for i in range(self.substeps):
             t0 = t + i * h
             k1 = self._rhs(t0, x, tau)
@@ -386,20 +411,21 @@ class _Plant:
             k3 = self._rhs(t0 + 0.5 * h, x + 0.5 * h * k2, tau)
             k4 = self._rhs(t0 + h, x + h * k3, tau)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        self.q, self.nu = x[:, :n], x[:, n:]
+        self.q, self.nu = x[:n], x[n:]
 
     def _rhs(self, t: float, x: Array, tau: Array) -> Array:
         sysm = self.truth
         n = sysm.n
-        q, nu = x[:, :n], x[:, n:]
+        q, nu = x[:n], x[n:]
         S = sysm.S(q)
         qd = _mv(S, nu)
         M = sysm.M(q)
         force = _mv(sysm.E(q), tau) - sysm.G(q) - self.dist(t) - _mv(
             np.matmul(M, sysm.S_dot(q, qd)) + np.matmul(sysm.C(q, qd), S), nu)
         St = S.transpose(0, 2, 1)
-        nu_dot = np.linalg.solve(np.matmul(np.matmul(St, M), S), _mv(St, force)[:, :, None])
-        return np.concatenate([qd, nu_dot[:, :, 0]], axis=1)
+        nu_dot = np.linalg.solve(np.matmul(np.matmul(St, M), S),
+                                 _mv(St, force).T[:, :, None])[:, :, 0].T
+        return np.concatenate([qd, nu_dot])
 
     def _step_fast(self, t: float, h: float, tau1: Array, tau2: Array) -> None:
         """Plant._step_fast per run, the state stacked as rows x, y, theta, v, omega (one
@@ -411,7 +437,7 @@ class _Plant:
         f_v = (tau1 + tau2) / P
         f_w = L * (tau1 - tau2) / P
         dist = self.dist
-        X = np.concatenate([self.q.T, self.nu.T])
+        X = np.concatenate([self.q, self.nu])
         if self._trig is None:
             self._trig = np.sin(X[2]), np.cos(X[2])
         s1, c1 = self._trig
@@ -444,12 +470,12 @@ class _Plant:
             X = X + c6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             s1, c1 = np.sin(X[2]), np.cos(X[2])
         self._trig = s1, c1
-        self.q, self.nu = X[:3].T, X[3:].T
+        self.q, self.nu = X[:3], X[3:]
         qd = np.empty((3, X.shape[1]))
         np.multiply(-s1, X[3], out=qd[0])
         np.multiply(c1, X[3], out=qd[1])
         qd[2] = X[4]
-        self._qd = qd.T
+        self._qd = qd
 
 
 class _Sensor:
@@ -461,25 +487,25 @@ class _Sensor:
 
         sensors = [Sensor(sc.sensor, n) for sc in scenarios]
         self.n = n
-        self.q_std = np.array([s._std[0] for s in sensors])
-        self.qd_std = np.array([s._std[1] for s in sensors])
+        self.q_std = _rows([s._std[0] for s in sensors])
+        self.qd_std = _rows([s._std[1] for s in sensors])
         self.rngs = [np.random.default_rng(sc.sensor.seed) for sc in scenarios]
         self.delay = np.array([sc.sensor.delay for sc in scenarios], dtype=np.int64)
-        self.line = np.zeros((int(self.delay.max()) + 1, len(scenarios), 2 * n))
-        self.rows = np.arange(len(scenarios))
-        self._draws = np.zeros((len(scenarios), 0, 2 * n))
+        self.line = np.zeros((int(self.delay.max()) + 1, 2 * n, len(scenarios)))
+        self.runs = np.arange(len(scenarios))
+        self._draws = np.zeros((0, 2 * n, len(scenarios)))
 
     def measure(self, k: int, q: Array, qd: Array) -> tuple[Array, Array]:
         j = k % CHUNK
-        if j == 0:
+        if j == 0:  # (CHUNK, 2n, N): each run's generator draws its own block
             self._draws = np.stack([rng.standard_normal((CHUNK, 2 * self.n))
-                                    for rng in self.rngs])
-        z = self._draws[:, j]
+                                    for rng in self.rngs], axis=2)
+        z = self._draws[j]
         n, depth = self.n, len(self.line)
-        self.line[k % depth] = np.concatenate([q + self.q_std * z[:, :n],
-                                               qd + self.qd_std * z[:, n:]], axis=1)
-        out = self.line[np.maximum(k - self.delay, 0) % depth, self.rows]
-        return out[:, :n], out[:, n:]
+        self.line[k % depth] = np.concatenate([q + self.q_std * z[:n],
+                                               qd + self.qd_std * z[n:]])
+        out = self.line[np.maximum(k - self.delay, 0) % depth, :, self.runs].T
+        return out[:n], out[n:]
 
 
 class _Batch:
@@ -501,18 +527,19 @@ class _Batch:
         t = dt * np.arange(steps)
         ref = [first.reference(float(tk)) for tk in t]
         zd_all, zd_dot_all, zd_ddot_all = (np.array([r[i] for r in ref], float) for i in range(3))
+        columns = [a[:, :, None] for a in (zd_all, zd_dot_all, zd_ddot_all)]  # (steps, p, 1)
         p, r, n = self.model.p, self.model.r, self.plant.truth.n
         acc = TrackingMetrics(runs, np.array([sc.threshold for sc in scs]),
                               np.array([sc.settle_s for sc in scs]),
                               first.model.output_names, first.model.actuator_names)
-        buf = {k: np.empty((CHUNK, runs, w)) for k, w in (("e", p), ("e_dot", p), ("s", p),
+        buf = {k: np.empty((CHUNK, w, runs)) for k, w in (("e", p), ("e_dot", p), ("s", p),
                                                            ("tau", r))}
         keep_path = self.records or first.model.run_metrics_path
-        path = np.empty((runs, steps, n)) if keep_path else None
-        series = {k: np.empty((runs, steps, w)) for k, w in (
+        path = np.empty((steps, n, runs)) if keep_path else None
+        series = {k: np.empty((steps, w, runs)) for k, w in (
             ("qd", n), ("e", p), ("e_dot", p), ("s", p), ("tau", r), ("u", p), ("eta", 1),
             ("saturated", 1),
-            ("internal", sum(x.x.shape[1] for x in law.integrators)))} if self.records else {}
+            ("internal", sum(x.x.shape[0] for x in law.integrators)))} if self.records else {}
         q0, qd0, nu0 = plant.q.copy(), plant.qd.copy(), plant.nu.copy()
         failed: list[str | None] = [None] * runs
         alive, all_alive = np.ones(runs, bool), True
@@ -522,20 +549,20 @@ class _Batch:
             for k in range(steps):
                 tk = float(t[k])
                 q, qd = plant.q, plant.qd
-                zd, zd_dot, zd_ddot = zd_all[k], zd_dot_all[k], zd_ddot_all[k]
+                zd, zd_dot, zd_ddot = (c[k] for c in columns)
                 mq, mqd = (q, qd) if self.sensor is None else self.sensor.measure(k, q, qd)
                 tau, e, e_dot, s, u, eta, sat = law.step(tk, mq, mqd, zd, zd_dot, zd_ddot)
                 if not all_alive:
-                    tau = np.where(alive[:, None], tau, 0.0)
+                    tau = np.where(alive, tau, 0.0)
                 if not np.isfinite(mq.sum() + mqd.sum() + tau.sum()):
-                    bad_in = ~(_finite_rows(mq) & _finite_rows(mqd))
-                    bad = alive & (bad_in | ~_finite_rows(tau))
-                    for row in np.flatnonzero(bad):
-                        failed[row] = (f"state not finite at t = {tk:g} s" if bad_in[row] else
+                    bad_in = ~(_finite_runs(mq) & _finite_runs(mqd))
+                    bad = alive & (bad_in | ~_finite_runs(tau))
+                    for run in np.flatnonzero(bad):
+                        failed[run] = (f"state not finite at t = {tk:g} s" if bad_in[run] else
                                        f"torque not finite at t = {tk:g} s (inputs too large)")
                     alive &= ~bad
                     all_alive = False
-                    tau = np.where(alive[:, None], tau, 0.0)
+                    tau = np.where(alive, tau, 0.0)
                 if self.sensor is not None:
                     e, e_dot, s = law.sliding(q, qd, zd, zd_dot)
                 j = k % CHUNK
@@ -543,23 +570,22 @@ class _Batch:
                 if law.limited:
                     saturated_any |= sat & alive
                 if path is not None:
-                    path[:, k] = q
+                    path[k] = q
                 if self.records:
                     for key, value in (("qd", qd), ("e", e), ("e_dot", e_dot), ("s", s),
                                        ("tau", tau), ("u", u)):
-                        series[key][:, k] = value
-                    series["eta"][:, k, 0], series["saturated"][:, k, 0] = eta, sat
+                        series[key][k] = value
+                    series["eta"][k, 0], series["saturated"][k, 0] = eta, sat
                     if law.integrators:
-                        series["internal"][:, k] = np.concatenate(
-                            [x.x for x in law.integrators], axis=1)
+                        series["internal"][k] = np.concatenate([x.x for x in law.integrators])
                 if j == CHUNK - 1 or k == steps - 1:
                     lo = k - j
-                    chunk = {key: b[:j + 1].transpose(1, 0, 2) for key, b in buf.items()}
+                    chunk = {key: b[:j + 1].transpose(2, 0, 1) for key, b in buf.items()}
                     acc.add_tracking(t[lo:k + 1], chunk["e"], chunk["e_dot"], chunk["s"])
                     acc.add_torque(t[lo:k + 1], chunk["tau"])
                 if k + 1 < steps:
                     if not all_alive:
-                        plant.reset_rows(~alive, q0, qd0, nu0)
+                        plant.reset_runs(~alive, q0, qd0, nu0)
                     plant.step(tk, dt, tau)
                     if k % 100 == 0:
                         worst = np.maximum(worst, plant.residual())
@@ -571,19 +597,17 @@ class _Batch:
                 out.append(Outcome(None, failed[i]))
                 continue
             m = acc.result(i)
-            q_rows = path[i] if path is not None else np.stack([q0[i], q_end[i]])
+            q_rows = path[:, :, i] if path is not None else np.stack([q0[:, i], q_end[:, i]])
             m.update(sc.model.run_metrics(t, q_rows, zd_all, zd_dot_all, sc.settle_s))
             m["constraint_residual_max"] = float(worst[i])
             m["torque_limit_hit"] = bool(saturated_any[i])
             m["system"] = sc.model.name
             rec = None
             if self.records:
-                at = {key: value[i] for key, value in series.items()}
-                rec = RunRecord(sc.model, t, path[i], at["qd"],  # type: ignore[index]
+                at = {key: value[:, :, i] for key, value in series.items()}
+                rec = RunRecord(sc.model, t, path[:, :, i], at["qd"],  # type: ignore[index]
                                 zd_all, zd_dot_all, at["e"], at["e_dot"], at["s"], t, at["tau"],
-                                at["u"], series["eta"][i, :, 0],
-                                series["saturated"][i, :, 0] > 0.5, float(worst[i]),
-                                series["internal"][i], sc.controller().internal_names)
+                                at["u"], at["eta"][:, 0], at["saturated"][:, 0] > 0.5,
+                                float(worst[i]), at["internal"], sc.controller().internal_names)
             out.append(Outcome(m, None, rec))
         return out
-

@@ -1,5 +1,7 @@
 """The systems of core/systems.py for a batch of N robots of one kind whose parameters differ:
-the same functions of (q, q') with a leading batch axis, q of shape (N, n), matrices (N, a, b).
+the same functions of (q, q'), vectors as rows over the batch (q of shape (n, N): each
+coordinate one contiguous row, so an operation is one pass over N values) and matrices with a
+leading batch axis (N, a, b).
 
 Each function follows the operations of its scalar twin in the same order (a test checks the
 agreement), so a batched run equals the scalar one to round-off.
@@ -62,7 +64,7 @@ class BatchSystem:
 
     def yaw(self, q: Array) -> Array:
         """The planar pose's yaw (REP-103)."""
-        return q[:, 2]
+        return q[2]
 
     def body_twist(self, q: Array, qd: Array) -> tuple[Array, Array]:
         raise NotImplementedError
@@ -73,7 +75,7 @@ class BatchSystem:
     def solve_input(self, q: Array, u: Array) -> Array:
         """tau with Ebar tau = u (Ebar = R^T E square for the built-in systems)."""
         ebar = np.matmul(self.R(q).transpose(0, 2, 1), self.E(q))
-        return np.linalg.solve(ebar, u[:, :, None])[:, :, 0]
+        return np.linalg.solve(ebar, u.T[:, :, None])[:, :, 0].T
 
     def Mbar(self, q: Array) -> Array:
         R = self.R(q)
@@ -85,7 +87,7 @@ class BatchSystem:
                          + np.matmul(self.C(q, qd), R))
 
     def G(self, q: Array) -> Array:
-        return np.zeros((self.runs, self.n))
+        return np.zeros((self.n, self.runs))
 
 
 class BatchWmr(BatchSystem):
@@ -97,6 +99,11 @@ class BatchWmr(BatchSystem):
     half_axle: Array
     wheel_radius: Array
 
+    def __init__(self, systems: Sequence[NonholonomicSystem]) -> None:
+        super().__init__(systems)
+        self._half_p = 0.5 * self.wheel_radius  # the factors of solve_input, as the kernel's
+        self._half_p_over_l = 0.5 * self.wheel_radius / self.half_axle
+
     def M(self, q: Array) -> Array:
         out = np.zeros((self.runs, 3, 3))
         out[:, 0, 0] = out[:, 1, 1] = self.mass
@@ -107,7 +114,7 @@ class BatchWmr(BatchSystem):
         return np.zeros((self.runs, 3, 3))
 
     def E(self, q: Array) -> Array:
-        s, c = np.sin(q[:, 2]), np.cos(q[:, 2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         P, L = self.wheel_radius, self.half_axle
         out = np.empty((self.runs, 3, 2))
         out[:, 0, 0] = out[:, 0, 1] = -s / P
@@ -118,49 +125,49 @@ class BatchWmr(BatchSystem):
 
     def A(self, q: Array) -> Array:
         out = np.zeros((self.runs, 1, 3))
-        out[:, 0, 0], out[:, 0, 1] = np.cos(q[:, 2]), np.sin(q[:, 2])
+        out[:, 0, 0], out[:, 0, 1] = np.cos(q[2]), np.sin(q[2])
         return out
 
     def R(self, q: Array) -> Array:
         out = np.zeros((self.runs, 3, 2))
-        out[:, 0, 0] = -np.tan(q[:, 2])
+        out[:, 0, 0] = -np.tan(q[2])
         out[:, 1, 0] = out[:, 2, 1] = 1.0
         return out
 
     def R_dot(self, q: Array, qd: Array) -> Array:
-        c = np.cos(q[:, 2])
+        c = np.cos(q[2])
         out = np.zeros((self.runs, 3, 2))
-        out[:, 0, 0] = -qd[:, 2] / (c * c)
+        out[:, 0, 0] = -qd[2] / (c * c)
         return out
 
     def S(self, q: Array) -> Array:
         out = np.zeros((self.runs, 3, 2))
-        out[:, 0, 0], out[:, 1, 0] = -np.sin(q[:, 2]), np.cos(q[:, 2])
+        out[:, 0, 0], out[:, 1, 0] = -np.sin(q[2]), np.cos(q[2])
         out[:, 2, 1] = 1.0
         return out
 
     def S_dot(self, q: Array, qd: Array) -> Array:
-        w = qd[:, 2]
+        w = qd[2]
         out = np.zeros((self.runs, 3, 2))
-        out[:, 0, 0], out[:, 1, 0] = -np.cos(q[:, 2]) * w, -np.sin(q[:, 2]) * w
+        out[:, 0, 0], out[:, 1, 0] = -np.cos(q[2]) * w, -np.sin(q[2]) * w
         return out
 
     def z(self, q: Array) -> Array:
-        return q[:, 1:3]
+        return q[1:3]
 
     def z_dot(self, q: Array, qd: Array) -> Array:
-        return qd[:, 1:3]
+        return qd[1:3]
 
     def solve_input(self, q: Array, u: Array) -> Array:
-        a = 0.5 * self.wheel_radius * np.cos(q[:, 2]) * u[:, 0]
-        b = 0.5 * self.wheel_radius / self.half_axle * u[:, 1]
-        return np.stack([a + b, a - b], axis=1)
+        a = self._half_p * np.cos(q[2]) * u[0]
+        b = self._half_p_over_l * u[1]
+        return np.stack([a + b, a - b])
 
     def yaw(self, q: Array) -> Array:
-        return q[:, 2] + 0.5 * math.pi
+        return q[2] + 0.5 * math.pi
 
     def body_twist(self, q: Array, qd: Array) -> tuple[Array, Array]:
-        return -np.sin(q[:, 2]) * qd[:, 0] + np.cos(q[:, 2]) * qd[:, 1], qd[:, 2]
+        return -np.sin(q[2]) * qd[0] + np.cos(q[2]) * qd[1], qd[2]
 
     def twist_map(self) -> Array:
         return np.broadcast_to(np.eye(2), (self.runs, 2, 2))
@@ -180,7 +187,7 @@ class BatchDiffDrive(BatchSystem):
     com_offset: Array
 
     def M(self, q: Array) -> Array:
-        s, c = np.sin(q[:, 2]), np.cos(q[:, 2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         md = self.mass * self.com_offset
         mt = self.mass + 2.0 * self.wheel_mass
         b, d = self.half_axle, self.com_offset
@@ -195,10 +202,10 @@ class BatchDiffDrive(BatchSystem):
         return out
 
     def C(self, q: Array, qd: Array) -> Array:
-        md_w = self.mass * self.com_offset * qd[:, 2]
+        md_w = self.mass * self.com_offset * qd[2]
         out = np.zeros((self.runs, 5, 5))
-        out[:, 0, 2] = -md_w * np.cos(q[:, 2])
-        out[:, 1, 2] = -md_w * np.sin(q[:, 2])
+        out[:, 0, 2] = -md_w * np.cos(q[2])
+        out[:, 1, 2] = -md_w * np.sin(q[2])
         return out
 
     def E(self, q: Array) -> Array:
@@ -207,7 +214,7 @@ class BatchDiffDrive(BatchSystem):
         return out
 
     def A(self, q: Array) -> Array:
-        s, c = np.sin(q[:, 2]), np.cos(q[:, 2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         b, r = self.half_axle, self.wheel_radius
         out = np.zeros((self.runs, 3, 5))
         out[:, 0, 0], out[:, 0, 1] = -s, c
@@ -218,7 +225,7 @@ class BatchDiffDrive(BatchSystem):
         return out
 
     def R(self, q: Array) -> Array:
-        s, c = np.sin(q[:, 2]), np.cos(q[:, 2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         h = 0.5 * self.wheel_radius
         k = h / self.half_axle
         out = np.zeros((self.runs, 5, 2))
@@ -229,7 +236,7 @@ class BatchDiffDrive(BatchSystem):
         return out
 
     def R_dot(self, q: Array, qd: Array) -> Array:
-        s, c, w = np.sin(q[:, 2]), np.cos(q[:, 2]), qd[:, 2]
+        s, c, w = np.sin(q[2]), np.cos(q[2]), qd[2]
         h = 0.5 * self.wheel_radius
         out = np.zeros((self.runs, 5, 2))
         out[:, 0, 0] = out[:, 0, 1] = -h * s * w
@@ -237,17 +244,17 @@ class BatchDiffDrive(BatchSystem):
         return out
 
     def z(self, q: Array) -> Array:
-        return q[:, 3:5]
+        return q[3:5]
 
     def z_dot(self, q: Array, qd: Array) -> Array:
-        return qd[:, 3:5]
+        return qd[3:5]
 
     def solve_input(self, q: Array, u: Array) -> Array:
         return u.copy()
 
     def body_twist(self, q: Array, qd: Array) -> tuple[Array, Array]:
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        return c * qd[:, 0] + s * qd[:, 1], qd[:, 2]
+        c, s = np.cos(q[2]), np.sin(q[2])
+        return c * qd[0] + s * qd[1], qd[2]
 
     def twist_map(self) -> Array:
         h = 0.5 * self.wheel_radius
@@ -313,13 +320,13 @@ class BatchLookahead(BatchSystem):
 
     def z(self, q: Array) -> Array:
         yaw = self.yaw(q)
-        return np.stack([q[:, 0] + self.b * np.cos(yaw), q[:, 1] + self.b * np.sin(yaw)], 1)
+        return np.stack([q[0] + self.b * np.cos(yaw), q[1] + self.b * np.sin(yaw)])
 
     def z_dot(self, q: Array, qd: Array) -> Array:
         yaw = self.yaw(q)
         v, omega = self.base.body_twist(q, qd)
         c, s, b = np.cos(yaw), np.sin(yaw), self.b
-        return np.stack([v * c - b * omega * s, v * s + b * omega * c], axis=1)
+        return np.stack([v * c - b * omega * s, v * s + b * omega * c])
 
 
 BATCHED: dict[type, type[BatchSystem]] = {

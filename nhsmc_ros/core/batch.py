@@ -580,7 +580,7 @@ class _Batch:
                         series["internal"][k] = np.concatenate([x.x for x in law.integrators])
                 if j == CHUNK - 1 or k == steps - 1:
                     lo = k - j
-                    chunk = {key: b[:j + 1].transpose(2, 0, 1) for key, b in buf.items()}
+                    chunk = {key: b[:j + 1] for key, b in buf.items()}
                     acc.add_tracking(t[lo:k + 1], chunk["e"], chunk["e_dot"], chunk["s"])
                     acc.add_torque(t[lo:k + 1], chunk["tau"])
                 if k + 1 < steps:

@@ -26,9 +26,9 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
     One run of `TrackingMetrics`, which computes them.
     """
     t = np.asarray(t, float)
-    e, e_dot, s = (np.asarray(a, float).reshape(1, len(t), -1) for a in (e, e_dot, s))
+    e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1, 1) for a in (e, e_dot, s))
     t_tau = t if t_tau is None else np.asarray(t_tau, float)
-    tau = np.asarray(tau, float).reshape(1, len(t_tau), -1)
+    tau = np.asarray(tau, float).reshape(len(t_tau), -1, 1)
     acc = TrackingMetrics(1, threshold, settle_s, output_names, actuator_names)
     acc.add_tracking(t, e, e_dot, s)
     acc.add_torque(t_tau, tau)
@@ -37,9 +37,9 @@ def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
 
 class TrackingMetrics:
     """The metrics of `compute_metrics` for a batch of N runs, accumulated chunk by chunk:
-    tracking samples with `add_tracking` (t of shape (C,), e, e' and s of shape (N, C, p)),
-    torques with `add_torque` (on their own axis), then `result(i)` per run. threshold and
-    settle_s may differ per run."""
+    tracking samples with `add_tracking` (t of shape (C,), e, e' and s of shape (C, p, N):
+    sample, entry, run), torques with `add_torque` (on their own axis), then `result(i)` per
+    run. threshold and settle_s may differ per run."""
 
     def __init__(self, runs: int, threshold: Array | float = 0.05, settle_s: Array | float = 1.0,
                  output_names: Sequence[str] = (), actuator_names: Sequence[str] = ()) -> None:
@@ -52,12 +52,12 @@ class TrackingMetrics:
         self.samples = 0
         self.reached = np.full(runs, np.nan)
         self.diverged = np.full(runs, np.nan)
-        self._e2 = self._e_max = self._edot_max = np.zeros((runs, 0))
+        self._e2 = self._e_max = self._edot_max = np.zeros((0, runs))
         self._after = np.zeros(runs, dtype=np.int64)
         self.tau_first: float | None = None
         self._tau_prev: Array | None = None
         self._t_tau_prev = 0.0
-        self._tau_max = self._tv = self._energy = np.zeros((runs, 0))
+        self._tau_max = self._tv = self._energy = np.zeros((0, runs))
 
     @np.errstate(all="ignore")
     def add_tracking(self, t: Array, e: Array, e_dot: Array, s: Array) -> None:
@@ -66,56 +66,55 @@ class TrackingMetrics:
             return
         if self.t_first is None:
             self.t_first = float(t[0])
-            p = e.shape[2]
-            self._e2 = np.zeros((self.runs, p))
-            self._e_max = np.zeros((self.runs, p))
-            self._edot_max = np.zeros((self.runs, p))
+            p = e.shape[1]
+            self._e2 = np.zeros((p, self.runs))
+            self._e_max = np.zeros((p, self.runs))
+            self._edot_max = np.zeros((p, self.runs))
         t_rel = t - self.t_first
-        ones = np.ones(e.shape[2])
-        norm_s = np.sqrt((s * s) @ ones)
         pending = np.isnan(self.reached)
         if pending.any():
-            below = norm_s < self.threshold[:, None]
-            hit = below.any(axis=1) & pending
-            self.reached[hit] = t_rel[np.argmax(below[hit], axis=1)]
-        if not np.isfinite((e @ ones + e_dot @ ones).sum()):
-            bad = ~(np.isfinite(e).all(axis=2) & np.isfinite(e_dot).all(axis=2))
-            new = bad.any(axis=1) & np.isnan(self.diverged)
-            self.diverged[new] = t_rel[np.argmax(bad[new], axis=1)]
+            below = np.sqrt((s * s).sum(axis=1)) < self.threshold
+            hit = below.any(axis=0) & pending
+            self.reached[hit] = t_rel[np.argmax(below[:, hit], axis=0)]
+        if not np.isfinite(e.sum() + e_dot.sum()):
+            bad = ~(np.isfinite(e).all(axis=1) & np.isfinite(e_dot).all(axis=1))
+            new = bad.any(axis=0) & np.isnan(self.diverged)
+            self.diverged[new] = t_rel[np.argmax(bad[:, new], axis=0)]
         for settle in np.unique(self.settle_s):
             after = t_rel >= settle
             if not after.any():
                 continue
-            rows = self.settle_s == settle
-            ea, eda = (x[:, after] if rows.all() else x[rows][:, after] for x in (e, e_dot))
-            self._e2[rows] += (ea * ea).sum(axis=1)
-            self._e_max[rows] = np.maximum(self._e_max[rows], np.abs(ea).max(axis=1))
-            self._edot_max[rows] = np.maximum(self._edot_max[rows], np.abs(eda).max(axis=1))
-            self._after[rows] += int(after.sum())
+            runs = self.settle_s == settle
+            ea, eda = (x[after] if runs.all() else x[after][:, :, runs] for x in (e, e_dot))
+            self._e2[:, runs] += (ea * ea).sum(axis=0)
+            self._e_max[:, runs] = np.maximum(self._e_max[:, runs], np.abs(ea).max(axis=0))
+            self._edot_max[:, runs] = np.maximum(self._edot_max[:, runs],
+                                                 np.abs(eda).max(axis=0))
+            self._after[runs] += int(after.sum())
         self.samples += len(t)
         self.t_last = float(t[-1])
 
     @np.errstate(all="ignore")
     def add_torque(self, t_tau: Array, tau: Array) -> None:
-        """tau of shape (N, C, r) at the instants t_tau (held until the next one)."""
+        """tau of shape (C, r, N) at the instants t_tau (held until the next one)."""
         t_tau = np.asarray(t_tau, float)
         if not len(t_tau):
             return
         if self._tau_prev is None:
             self.tau_first = float(t_tau[0])
-            r = tau.shape[2]
-            self._tau_max = np.zeros((self.runs, r))
-            self._tv = np.zeros((self.runs, r))
-            self._energy = np.zeros((self.runs, r))
+            r = tau.shape[1]
+            self._tau_max = np.zeros((r, self.runs))
+            self._tv = np.zeros((r, self.runs))
+            self._energy = np.zeros((r, self.runs))
         else:
             prev = self._tau_prev
-            self._tv += np.abs(tau[:, 0] - prev)
+            self._tv += np.abs(tau[0] - prev)
             self._energy += prev ** 2 * (float(t_tau[0]) - self._t_tau_prev)
-        self._tau_max = np.maximum(self._tau_max, np.abs(tau).max(axis=1))
+        self._tau_max = np.maximum(self._tau_max, np.abs(tau).max(axis=0))
         if len(t_tau) > 1:
-            self._tv += np.abs(np.diff(tau, axis=1)).sum(axis=1)
-            self._energy += np.einsum("ncr,c->nr", tau[:, :-1] ** 2, np.diff(t_tau))
-        self._tau_prev = tau[:, -1].copy()
+            self._tv += np.abs(np.diff(tau, axis=0)).sum(axis=0)
+            self._energy += np.einsum("crn,c->rn", tau[:-1] ** 2, np.diff(t_tau))
+        self._tau_prev = tau[-1].copy()
         self._t_tau_prev = float(t_tau[-1])
 
     @np.errstate(all="ignore")
@@ -126,24 +125,24 @@ class TrackingMetrics:
         if self.tau_first is None:
             raise ValueError("no torque sample: nothing to compute metrics from")
         threshold, settle_s = float(self.threshold[i]), float(self.settle_s[i])
-        p = self._e2.shape[1]
+        p = self._e2.shape[0]
         count = int(self._after[i])
         settled = count > 0
         span = self.t_last - self.t_first if self.samples > 1 else 0.0
         tau_span = self._t_tau_prev - self.tau_first
-        tv = self._tv[i] / tau_span if tau_span > 0 else np.zeros(self._tv.shape[1])
+        tv = self._tv[:, i] / tau_span if tau_span > 0 else np.zeros(self._tv.shape[0])
         reached = float(self.reached[i])
         metrics: dict[str, Any] = {
             "reaching_time_s": None if np.isnan(reached) else reached,
-            "rms_e": _per(np.sqrt(self._e2[i] / count) if settled else None,
+            "rms_e": _per(np.sqrt(self._e2[:, i] / count) if settled else None,
                           self.output_names, p),
-            "max_abs_e_after_settle": _per(self._e_max[i] if settled else None,
+            "max_abs_e_after_settle": _per(self._e_max[:, i] if settled else None,
                                            self.output_names, p),
-            "max_abs_edot_after_settle": _per(self._edot_max[i] if settled else None,
+            "max_abs_edot_after_settle": _per(self._edot_max[:, i] if settled else None,
                                               self.output_names, p),
-            "max_abs_tau": _per(self._tau_max[i], self.actuator_names),
+            "max_abs_tau": _per(self._tau_max[:, i], self.actuator_names),
             "chattering_tv_per_s": _per(tv, self.actuator_names),
-            "control_energy": _per(self._energy[i], self.actuator_names),
+            "control_energy": _per(self._energy[:, i], self.actuator_names),
             "threshold": threshold,
             "settle_s": settle_s,
             "duration_s": span,

@@ -168,17 +168,17 @@ def test_tracking_metrics_in_chunks_equal_one_pass():
     rng = np.random.default_rng(3)
     t = np.linspace(0.0, 3.0, 301)
     t_tau = np.sort(rng.uniform(0.0, 3.0, 250))
-    e, ed, s = (rng.standard_normal((2, 301, 2)) * 0.1 for _ in range(3))
-    tau = rng.standard_normal((2, 250, 2))
-    e[1, 200:] = np.nan
+    e, ed, s = (rng.standard_normal((301, 2, 2)) * 0.1 for _ in range(3))  # (t, entry, run)
+    tau = rng.standard_normal((250, 2, 2))
+    e[200:, :, 1] = np.nan
     thr, settle = np.array([0.02, 0.05]), np.array([1.0, 0.5])
     acc = TrackingMetrics(2, thr, settle, ("y", "theta"), ("w1", "w2"))
     for lo, hi in ((0, 7), (7, 150), (150, 301)):
-        acc.add_tracking(t[lo:hi], e[:, lo:hi], ed[:, lo:hi], s[:, lo:hi])
+        acc.add_tracking(t[lo:hi], e[lo:hi], ed[lo:hi], s[lo:hi])
     for lo, hi in ((0, 1), (1, 90), (90, 250)):
-        acc.add_torque(t_tau[lo:hi], tau[:, lo:hi])
+        acc.add_torque(t_tau[lo:hi], tau[lo:hi])
     for i in range(2):
-        want = compute_metrics(t, e[i], ed[i], s[i], tau[i], threshold=thr[i],
+        want = compute_metrics(t, e[..., i], ed[..., i], s[..., i], tau[..., i], threshold=thr[i],
                                settle_s=settle[i], output_names=("y", "theta"),
                                actuator_names=("w1", "w2"), t_tau=t_tau)
         close(acc.result(i), want)

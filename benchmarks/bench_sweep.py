@@ -121,7 +121,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=1000)
     parser.add_argument("--scalar-runs", type=int, default=None,
                         help="scalar runs to time (default: all of --runs)")
-    parser.add_argument("--speedup-runs", type=int, default=1000)
+    parser.add_argument("--speedup-runs", type=int, default=2000)
     parser.add_argument("--skip-map", action="store_true")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--only", choices=("batched", "scalar"),

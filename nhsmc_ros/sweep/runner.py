@@ -22,10 +22,11 @@ from ..core.navigation import NavigationReference
 from .spec import Run, Sweep
 from .table import flat_row
 
-STEP_S = 150e-6
-"""Cost model of a batched task (measured, benchmarks/bench_sweep.py): seconds per control
-period of the batch, plus RUN_STEP_S per run and period."""
-RUN_STEP_S = 0.5e-6
+STEP_S = 80e-6
+"""Cost model of a batched task (measured, benchmarks/bench_sweep.py: 5.5 ms per 10 s run at
+256 runs, 3.3 ms at 1,000): seconds per control period of the batch, plus RUN_STEP_S per run
+and period."""
+RUN_STEP_S = 0.25e-6
 SCALAR_STEP_S = 30e-6
 """Seconds per control period of a run without a batched form (the MuJoCo plant)."""
 MIN_BATCH, MAX_BATCH = 256, 4000

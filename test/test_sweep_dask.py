@@ -220,3 +220,15 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(tmp_path):
     assert again.returncode == 0, again.stderr
     assert f"{len(kept) - 1} were done in {out}" in again.stdout
     assert (out / "runs.csv").read_bytes() == _reference(tmp_path, sweep)
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_1(tmp_path):
+    sweep = _sweep_file(tmp_path, SMALL, "small.yaml")
+    done = _nhsmc("sweep", str(sweep), "--scheduler", f"tcp://127.0.0.1:{_free_port()}",
+                  "--out", str(tmp_path / "out"), "--quiet", timeout=60)
+    assert done.returncode == 1
+    assert done.stderr.count("\n") == 1 and "cannot reach the Dask scheduler" in done.stderr
+    bad = _nhsmc("sweep", str(sweep), "--scheduler", "127.0.0.1:8786", "--quiet")
+    assert bad.returncode == 2 and "tcp://HOST:PORT" in bad.stderr
+    both = _nhsmc("sweep", str(sweep), "--scheduler", "tcp://127.0.0.1:8786", "--workers", "2")
+    assert both.returncode == 2 and "--workers starts a local cluster" in both.stderr

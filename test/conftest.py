@@ -26,6 +26,12 @@ signal.signal(signal.SIGTERM, _interrupt)
 _counter = [0]
 
 
+def default_sigint() -> None:
+    """preexec_fn of a child that must take Ctrl-C as a terminal gives it: a shell's background
+    job (nohup make test &) ignores SIGINT, and an ignored signal stays ignored across exec."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def next_domain_id() -> int:
     """1..101, distinct per test within a run and (by pid) across parallel runs."""
     _counter[0] += 1

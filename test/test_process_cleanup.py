@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import default_sigint
 
 INNER = '''
 import os, time
@@ -39,7 +40,8 @@ def test_no_node_outlives_an_interrupted_session(tmp_path, ros_env, how):
     session = subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                 "-p", "conftest", str(tmp_path / "test_inner.py")],
                                cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, start_new_session=True)
+                               stderr=subprocess.STDOUT, start_new_session=True,
+                               preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 60
         while not pidfile.exists() or not pidfile.read_text():

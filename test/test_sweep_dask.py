@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import default_sigint
 
 pytest.importorskip("dask.distributed")
 
@@ -66,7 +67,7 @@ def _start_until_rows(cmd: list[str], out: Path, rows: int = 3) -> subprocess.Po
     """`nhsmc sweep` started in its own process group, returned once its journal holds
     `rows` rows (a task or more has finished, others run)."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=_env())
+                            start_new_session=True, env=_env(), preexec_fn=default_sigint)
     journal = out / "runs.jsonl"
     deadline = time.monotonic() + 120.0
     try:

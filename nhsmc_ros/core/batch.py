@@ -22,7 +22,7 @@ from .batch_systems import BatchSystem, BatchWmr, batch_system, batchable
 from .config import Scenario
 from .controller import NonFiniteInput
 from .errors import ConfigError
-from .laws import MAX_DT
+from .laws import Integrator
 from .metrics import TrackingMetrics
 from .mujoco_plant import PlantUnstable
 from .navigation import NavigationReference
@@ -137,27 +137,6 @@ class _Gain:
         return self.diag * vec if self.diagonal else _mv(self.matrix, vec)
 
 
-class _Integrator:
-    """laws.Integrator for N runs at one common sample time (x of shape (k, N))."""
-
-    def __init__(self, x0: Array, lo: Array, hi: Array) -> None:
-        self.x, self.lo, self.hi = x0.copy(), lo, hi
-        self.rate: Array | None = None
-        self.t: float | None = None
-
-    def advance(self, t: float) -> Array:
-        if self.t is not None and self.rate is not None:
-            dt = min(max(t - self.t, 0.0), MAX_DT)
-            self.x = np.clip(self.x + dt * self.rate, self.lo, self.hi)
-        self.t = t
-        self.rate = None
-        return self.x
-
-    def hold_deepening(self, u: Array, sign: float, saturated: Array) -> None:
-        if self.rate is not None:
-            self.rate = np.where(saturated & (sign * self.rate * u > 0.0), 0.0, self.rate)
-
-
 class _Law:
     """SlidingModeController.step_general for N runs of one law; vectors are (p, N) rows."""
 
@@ -200,14 +179,14 @@ class _Law:
         self.ct_kp, self.ct_kd = (col(lambda x, f=f: getattr(x.computed_torque, f))
                                   for f in ("kp", "kd"))
         zeros = np.zeros((p, runs))
-        self.v = _Integrator(zeros, -v_max, v_max) if g.law == "super_twisting" else None
-        self.beta = _Integrator(self.beta0, np.zeros((4, runs)), beta_max) \
+        self.v = Integrator(zeros, -v_max, v_max) if g.law == "super_twisting" else None
+        self.beta = Integrator(self.beta0, np.zeros((4, runs)), beta_max) \
             if self.uses_eta and g.eta_mode == "adaptive" else None
         i_clamp = self.pid["i_clamp"]
-        self.i_term = _Integrator(zeros, -i_clamp, i_clamp) if g.law == "pid" else None
+        self.i_term = Integrator(zeros, -i_clamp, i_clamp) if g.law == "pid" else None
 
     @property
-    def integrators(self) -> tuple[_Integrator, ...]:
+    def integrators(self) -> tuple[Integrator, ...]:
         return tuple(x for x in (self.v, self.beta, self.i_term) if x is not None)
 
     def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
@@ -246,7 +225,7 @@ class _Law:
             norm_s = np.hypot(s[0], s[1])  # math.hypot in step_general
         eta = np.zeros(s.shape[1])
         robust = np.zeros_like(s)
-        rates: list[tuple[_Integrator, Array]] = []
+        rates: list[tuple[Integrator, Array]] = []
         if self.uses_eta:
             zr_dot = zd_dot - self.lam @ e if self.kernel else zd_dot - (s - e_dot)
             zr_ddot = zd_ddot - self.lam @ e_dot
@@ -295,7 +274,7 @@ class _Law:
         else:
             saturated = np.zeros(tau.shape[1], bool)
         for state, rate in rates:
-            state.rate = rate
+            state.rate(rate)
         for integrator, sign in ((self.v, 1.0), (self.i_term, -1.0)):
             if integrator is not None:
                 integrator.hold_deepening(u, sign, saturated)

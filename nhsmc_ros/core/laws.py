@@ -147,10 +147,11 @@ class Integrator:
         """x' until the next sample."""
         self._rate = rate
 
-    def hold_deepening(self, u: Array, sign: float) -> None:
-        """While a torque limit clips: no increment that grows |u| (x enters u with `sign`)."""
+    def hold_deepening(self, u: Array, sign: float, clipping: Array | bool = True) -> None:
+        """While a torque limit clips: no increment that grows |u| (x enters u with `sign`).
+        `clipping`: which of a batch's runs (core/batch.py: x of shape (k, N)) are clipped."""
         if self._rate is not None:
-            self._rate = np.where(sign * self._rate * u > 0.0, 0.0, self._rate)
+            self._rate = np.where(clipping & (sign * self._rate * u > 0.0), 0.0, self._rate)
 
 
 def lemma1_regressor(zr_dot: Array, zr_ddot: Array, qd: Array) -> Array:

@@ -10,7 +10,6 @@ import json
 import math
 import os
 import signal
-import sys
 import time
 from dataclasses import dataclass
 from typing import IO, Any, Callable, Iterable, Mapping, Sequence
@@ -217,10 +216,6 @@ def default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
-
-
-def stderr_progress(quiet: bool) -> IO[str] | None:
-    return None if quiet else sys.stderr
 
 
 def pending_runs(sweep: Sweep, done: Iterable[int]) -> list[Run]:

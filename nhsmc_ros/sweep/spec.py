@@ -60,7 +60,7 @@ class Metric:
         if self.name in row:
             v = row[self.name]
             return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) \
-                and v is not None else math.nan
+                else math.nan
         prefix = self.name + "."
         values = [row[k] for k in row if k.startswith(prefix)]
         if not values or any(not isinstance(v, (int, float)) or v is None for v in values):

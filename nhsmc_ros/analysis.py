@@ -19,8 +19,10 @@ from .core.record import RunRecord
 from .core.references import PointsTrajectory
 from .core.session import WindowClock
 from .mcap_io.bag import Bag, BagError
+from .mcap_io.errors import UnsupportedEncoding
 from .mcap_io.integrity import Integrity
-from .wire.cdr import CdrError, decode_diagnostic_array, decode_joint_states
+from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
+                       unsupported_encapsulation)
 from .wire.configuration import METADATA_NAME, TYPE_NAME, decode_string, parse_configuration
 from .wire.readers import Drop, WindowReader
 
@@ -147,6 +149,12 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
         raise BagError(f"{path}: state, reference or torque stream is empty"
                        + _damage_note(bag.integrity))
     integrity = bag.integrity
+    for key, stream in (("state", states_raw), ("reference", refs_raw), ("torque", torques_raw)):
+        encoding = unsupported_encapsulation(stream.data)
+        if encoding is not None:
+            raise UnsupportedEncoding(f"{path}: {names[key]} is {encoding}, which nhsmc does "
+                                      "not decode (it reads the little-endian CDR that ROS 2 "
+                                      "middlewares write): convert the recording first")
     states = decode_joint_states(states_raw.data)
     torques = decode_joint_states(torques_raw.data)
     st_log, tq_log = states_raw.log_ns, torques_raw.log_ns

@@ -5,18 +5,30 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from .core.batch import run_one
 from .core.config import ENGINES, scenario_from_params
 from .core.errors import ConfigError
 from .core.laws import LAWS
 from .core.systems import SYSTEMS
 from .core.param_files import load_params_file
 from .exit_codes import classify
-from .outputs import OutputError, atomic_output, dumps
+from .outputs import OutputError, atomic_output, dumps, refuse_inputs, same_file
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it stops as on Ctrl-C: what it was
+    writing is finished or removed (no temporary file is left), its children are stopped."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated(f"signal {signum}")
 
 
 class UsageError(ConfigError):
@@ -91,6 +103,7 @@ def cmd_model(args: argparse.Namespace) -> int:
     """The MJCF model the MuJoCo plant generates for these parameters."""
     from .core.mjcf import robot_mjcf
 
+    refuse_inputs([("--out", args.out)], [("--params", args.params)])
     sc = scenario_from_params(_given_params(args))
     text = robot_mjcf(sc.truth, sc.mujoco)
     if args.out:
@@ -102,6 +115,7 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    refuse_inputs([("--csv", args.csv), ("--plot", args.plot)], [("--params", args.params)])
     params = _given_params(args)
     if args.law:
         params["controller.law"] = args.law
@@ -112,8 +126,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.rate is not None:
         params["simulation.rate"] = args.rate
     sc = scenario_from_params(params)
-    record = sc.simulate()
-    metrics = sc.metrics(record)
+    outcome = run_one(sc, record=True)
+    if outcome.record is None or outcome.metrics is None:
+        why = f"the run diverged: {outcome.error}"
+        skipped = [o for o in ("--csv", "--plot") if getattr(args, o[2:])]
+        print(f"nhsmc simulate: {why}" + (f"; {' and '.join(skipped)} not written (no record)"
+                                          if skipped else ""), file=sys.stderr)
+        print(dumps({"error": why}) if args.json else why)
+        return 0
+    record, metrics = outcome.record, outcome.metrics
     if args.csv:
         _write_csv(args.csv, record.columns())
     if args.plot:
@@ -137,6 +158,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise UsageError(f"nhsmc demo: --duration must be positive and finite, got "
                          f"{args.duration}")
     params = Path(args.params) if args.params else package_file("config/paper.yaml")
+    refuse_inputs([("--out", args.out)], [("--params", params)])
     load_params_file(params)
     out = Path(args.out)
     if out.exists() and not args.overwrite:
@@ -239,6 +261,12 @@ def _demo_failure(group, reason: str) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import load_run, run_metrics
 
+    inputs = [("BAG", args.bag), ("--compare", args.compare), ("--params", args.params)]
+    refuse_inputs([("--plot", args.plot)], inputs)
+    if args.csv:
+        refuse_inputs([(f"--csv {args.csv}:", Path(args.csv) / name)
+                       for label in (args.bag, args.compare) if label
+                       for name in _run_csv_names(label)], inputs)
     params = load_params_file(args.params) if args.params else None
     runs = [(Path(args.bag).name, load_run(args.bag, params))]
     if args.compare:
@@ -274,9 +302,14 @@ def _write_run_csv(folder: Path, runs) -> None:
     except OSError as exc:
         raise OutputError(f"cannot create {folder}: {exc.strerror}") from None
     for label, run in runs:
-        stem = Path(label).stem
-        _write_csv(folder / f"{stem}_tracking.csv", run.record.tracking_columns())
-        _write_csv(folder / f"{stem}_torques.csv", run.record.torque_columns())
+        tracking, torques = _run_csv_names(label)
+        _write_csv(folder / tracking, run.record.tracking_columns())
+        _write_csv(folder / torques, run.record.torque_columns())
+
+
+def _run_csv_names(bag: str) -> tuple[str, str]:
+    stem = Path(bag).stem
+    return f"{stem}_tracking.csv", f"{stem}_torques.csv"
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -303,7 +336,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_recover(args: argparse.Namespace) -> int:
     from .mcap_io.errors import BagError
-    from .mcap_io.recover import recover, same_file
+    from .mcap_io.recover import recover
 
     src, dst = Path(args.src), Path(args.dst)
     if same_file(src, dst):
@@ -347,10 +380,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not 0 < args.duration < math.inf:
         raise UsageError(f"nhsmc compare: --duration must be positive, got {args.duration}")
+    refuse_inputs([("--markdown", args.markdown), ("--plot", args.plot)],
+                  [("--laws-file", args.laws_file), ("--scenarios-dir", args.scenarios_dir)]
+                  + [("a scenario file", f) for f in suite.scenario_files(args.scenarios_dir)])
     laws = suite.load_laws(args.laws_file)
-    chosen = suite.select(laws.laws, _names(args.laws), "law(s)")
-    scenarios = suite.select(suite.load_scenarios(args.scenarios_dir), _names(args.scenarios),
-                             "scenario(s)")
+    chosen = suite.select(laws.laws, _names(args.laws, "--laws"), "law(s)")
+    scenarios = suite.select(suite.load_scenarios(args.scenarios_dir),
+                             _names(args.scenarios, "--scenarios"), "scenario(s)")
     t0 = time.monotonic()
 
     def progress(done: int, total: int, cell) -> None:
@@ -403,6 +439,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     elapsed = time.monotonic() - t0
+    for warning in result.warnings:
+        print(f"nhsmc sweep: warning: {warning}", file=sys.stderr)
     if args.json:
         print(dumps(result.summary))
     else:
@@ -416,12 +454,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"nhsmc sweep: interrupted: {result.summary['finished']} of "
               f"{result.summary['runs']} runs kept in {out}; the same command resumes",
               file=sys.stderr)
-        return 130
+        raise result.interrupted
     return 0
 
 
-def _names(text: str | None) -> list[str] | None:
-    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+def _names(text: str | None, option: str) -> list[str] | None:
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise UsageError(f"nhsmc compare: {option} needs names separated by commas, got "
+                         f"{text!r}")
+    return names
 
 
 def _goal_text(g: dict[str, Any]) -> str:
@@ -538,10 +582,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; Ctrl-C exits 130 and SIGTERM 143, each after the command cleaned up."""
     parser = build_parser()
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
+    except Terminated:
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         return 130
     except Exception as exc:  # noqa: BLE001 - classified: a bug keeps its traceback
@@ -551,6 +600,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         code, message = known
         print(message if isinstance(exc, UsageError) else f"nhsmc: {message}", file=sys.stderr)
         return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import math
 import os
 import stat
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
 
 class OutputError(Exception):
@@ -49,6 +49,37 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
     finally:
         with contextlib.suppress(OSError):
             tmp.unlink()
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file (the same path, or links to one file)."""
+    a, b = Path(a), Path(b)
+    try:
+        if a.resolve() == b.resolve():
+            return True
+    except (OSError, RuntimeError):  # a symlink loop: compared by the links below
+        pass
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except (OSError, RuntimeError):
+        return False
+
+
+def refuse_inputs(outputs: Iterable[tuple[str, str | Path | None]],
+                  inputs: Iterable[tuple[str, str | Path | None]]) -> None:
+    """OutputError (a bad argument) when an output would replace an input or another output:
+    a command never overwrites what it reads."""
+    given_in = [(what, Path(p)) for what, p in inputs if p]
+    seen: list[tuple[str, Path]] = []
+    for what, p in outputs:
+        if not p:
+            continue
+        path = Path(p)
+        for other, q in given_in + seen:
+            if same_file(path, q):
+                raise OutputError(f"{what} {path} is also {other} {q}: refusing to overwrite "
+                                  "it (give another name)", True)
+        seen.append((what, path))
 
 
 def finite(obj: Any) -> Any:

@@ -55,6 +55,9 @@ def _entry(name: str, data: Any, where: str, keys: set[str]) -> Entry:
                           f"{''.join(', ' + k for k in sorted(keys))}, got {data!r}")
     params: dict[str, Any] = {}
     if "params_file" in data:
+        if not isinstance(data["params_file"], str) or not data["params_file"].strip():
+            raise ConfigError(f"{where}: params_file of {name} must be a file name under the "
+                              f"package's config/, got {data['params_file']!r}")
         params.update(load_params_file(package_file(f"config/{data['params_file']}")))
     extra = data.get("params") or {}
     if not isinstance(extra, Mapping):
@@ -83,18 +86,29 @@ def load_laws(path: str | Path | None = None) -> Laws:
             raise ConfigError(f"{path}: law {law.name} sets {other}: a law sets controller.* "
                               "parameters only")
     for key in ("recommended", "baseline"):
-        if data.get(key) not in laws:
+        if not isinstance(data.get(key), str) or data[key] not in laws:
             raise ConfigError(f"{path}: {key} must name one of the laws {sorted(laws)}, got "
                               f"{data.get(key)!r}")
     return Laws(laws, data["recommended"], data["baseline"])
+
+
+def scenario_files(folder: str | Path | None = None) -> list[Path]:
+    """The scenario files of a folder (default: the package's), in file-name order."""
+    folder = Path(folder) if folder else package_file("config/suite/scenarios")
+    return sorted(folder.glob("*.yaml"))
 
 
 def load_scenarios(folder: str | Path | None = None) -> dict[str, Entry]:
     """The scenarios, in file-name order; a name is the file's stem without its number."""
     folder = Path(folder) if folder else package_file("config/suite/scenarios")
     out: dict[str, Entry] = {}
-    for path in sorted(folder.glob("*.yaml")):
+    files: dict[str, Path] = {}
+    for path in scenario_files(folder):
         name = path.stem.split("_", 1)[1] if path.stem[:2].isdigit() else path.stem
+        if name in files:
+            raise ConfigError(f"{path} and {files[name]} both name the scenario {name!r} "
+                              "(a scenario's name is its file name without the number)")
+        files[name] = path
         data = read_yaml(path)
         entry = _entry(name, data, str(path), {"params_file"})
         entry.params.setdefault("metrics.settle_s", SETTLE_S)

@@ -49,6 +49,8 @@ class ParamSpec:
 
 
 INF = math.inf
+SEED_MAX = 2 ** 63 - 1
+"""Largest seed (a ROS integer parameter is 64-bit)."""
 
 _PAPER = ControllerGains()
 """Section IV's gains: the one home of the controller defaults."""
@@ -135,12 +137,13 @@ PLANT_PARAMS = (
     ParamSpec("plant.disturbance.phase", 0.0, "sinusoid phase in rad"),
     ParamSpec("plant.disturbance.std", 0.1, "random: RMS per coordinate", min_value=0.0),
     ParamSpec("plant.disturbance.cutoff", 5.0, "random: band limit in Hz", min_value=1e-9),
-    ParamSpec("plant.disturbance.seed", 0, "random: seed"),
+    ParamSpec("plant.disturbance.seed", 0, "random: seed", min_value=0, max_value=SEED_MAX),
     ParamSpec("plant.disturbance.scale", 1.0, "factor on d(t) of any type (the paper's too)"),
     ParamSpec("plant.noise.q_std", [], "measurement noise: std of q per coordinate (1 or n "
               "values; empty = none), in the units of q"),
     ParamSpec("plant.noise.qd_std", [], "measurement noise: std of q' (1 or n values)"),
-    ParamSpec("plant.noise.seed", 0, "measurement noise: seed"),
+    ParamSpec("plant.noise.seed", 0, "measurement noise: seed", min_value=0,
+              max_value=SEED_MAX),
     ParamSpec("plant.engine", "exact", "exact: the model's equations (1)-(2) integrated, the "
               "constraints imposed; mujoco: MuJoCo physics, the constraints held by wheel-floor "
               "friction (needs the mujoco package)", ENGINES),
@@ -373,10 +376,9 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
             if not all(isinstance(v, str) for v in value):
                 raise ConfigError(f"{name} must be a list of strings, got {_short(value)}")
             return list(value)
-        try:
-            out = [float(v) for v in value]
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name} must be a list of numbers, got {_short(value)}") from None
+        if not all(_is_number(v) for v in value):
+            raise ConfigError(f"{name} must be a list of numbers, got {_short(value)}")
+        out = [float(v) for v in value]
         if any(math.isnan(v) for v in out):
             raise ConfigError(f"{name} must not contain NaN, got {_short(out)}")
         if not spec.allow_inf and not all(math.isfinite(v) for v in out):
@@ -392,17 +394,14 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{name} must be true or false, got {value!r}")
         return value
-    if isinstance(value, bool):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
+    if not _is_number(value):
+        raise ConfigError(f"{name} must be a number, got {_short(value)}")
     if isinstance(default, int):
         if not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
             raise ConfigError(f"{name} must be an integer, got {value!r}")
         value = int(value)
     else:
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{name} must be a number, got {value!r}") from None
+        value = float(value)
         if not math.isfinite(value):
             raise ConfigError(f"{name} must be finite, got {value!r}")
     if spec.min_value is not None and value < spec.min_value:
@@ -410,6 +409,13 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
     if spec.max_value is not None and value > spec.max_value:
         raise ConfigError(f"{name} must be <= {spec.max_value}, got {value!r}")
     return value
+
+
+def _is_number(value: Any) -> bool:
+    """An int or a float (numpy's too), never a bool, a string or bytes: YAML's `true`, "2"
+    and !!binary are not numbers."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
 
 
 def _short(value: Any, limit: int = 80) -> str:

@@ -9,6 +9,7 @@ the nodes will read it; in that form `system.*` of the plant_node section is the
 
 from __future__ import annotations
 
+import re
 import stat
 from pathlib import Path
 from typing import Any, Mapping
@@ -49,6 +50,12 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[mi
 
 
 _Loader.add_constructor("tag:yaml.org,2002:map", _Loader.construct_mapping)
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
+"""1e-3 and 1.0e308 are numbers, as in ROS 2's parameter files (YAML 1.1 wants 1.0e-3 and
+1.0e+308): a quoted "2" stays a string."""
 
 
 def _check_graph(root: yaml.Node) -> None:

@@ -86,8 +86,9 @@ class Plant:
         return np.zeros(0)
 
     def constraint_residual(self) -> float:
-        """max |A(q) q'|."""
-        return float(np.abs(self.system.A(self.q) @ self.qd).max())
+        """max |A(q) q'| (NaN once the state is not finite)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            return float(np.abs(self.system.A(self.q) @ self.qd).max())
 
     def step(self, t: float, dt: float, tau: Vector) -> None:
         """Advance from t to t + dt with `substeps` RK4 steps, tau held constant."""

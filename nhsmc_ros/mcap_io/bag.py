@@ -1,11 +1,15 @@
 """Reading recorded MCAP files: every CRC the file carries is checked, the summary is
 cross-checked against the records it points at, and whatever cannot be used is reported in
-`Bag.integrity` (never silently skipped). A file that is not usable at all is a BagError."""
+`Bag.integrity` (never silently skipped). A file that is not usable at all is a BagError.
+
+A summary may leave out any of its optional parts (schemas and channels, statistics, chunk
+indexes): that is not damage. A message stored twice (the same channel, log time, publish time
+and bytes, as `cat a.mcap a.mcap` or a chunk written twice makes) is damage: it is used once."""
 
 from __future__ import annotations
 
 import copy
-import mmap
+import os
 import stat
 import struct
 import zlib
@@ -21,6 +25,10 @@ from .integrity import Integrity
 from .records import MAGIC, Channel, Frame, RecordError, Schema
 
 _U64 = struct.Struct("<Q")
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+"""The start of a zstd frame: a message compressed on its own (rosbag2's and rosbags'
+compression mode `message`); a CDR message starts with its encapsulation, 0x00 first."""
+MAX_MESSAGE_BYTES = 1 << 28
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,10 @@ class RawMessage:
     log_time_ns: int
     publish_time_ns: int
     data: bytes
+
+
+_Part = tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes]]
+"""Messages of one topic from one chunk: channel ids, log and publish times, data."""
 
 
 @dataclass(frozen=True)
@@ -112,13 +124,51 @@ def check_file(path: str | Path) -> Path:
     return path
 
 
-def map_file(path: Path):
-    """The file's bytes, memory-mapped read-only."""
+def read_file(path: Path) -> bytes:
+    """The file's bytes, read into memory (not mapped: a file that shrinks under a mapping
+    kills the reader with SIGBUS); BagError if it shrinks while it is read."""
     try:
         with path.open("rb") as fh:
-            return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    except (OSError, ValueError) as exc:
-        raise BagError(f"{path}: {getattr(exc, 'strerror', None) or exc}") from None
+            size = os.fstat(fh.fileno()).st_size
+            data = fh.read(size)
+    except OSError as exc:
+        raise BagError(f"{path}: {exc.strerror}") from None
+    except MemoryError:
+        raise BagError(f"{path}: {size} bytes do not fit in memory") from None
+    if len(data) != size:
+        raise BagError(f"{path} shrank from {size} to {len(data)} bytes while it was read "
+                       "(is it being written or truncated?)")
+    return data
+
+
+def inflate(data: bytes) -> bytes:
+    """A message's CDR bytes: as stored, or decompressed where the message is a zstd frame
+    of its own; RecordError if such a frame does not decompress."""
+    if data[:4] != ZSTD_MAGIC:
+        return data
+    return rec.decompress_frame(data, MAX_MESSAGE_BYTES)
+
+
+def duplicates(cid: np.ndarray, log: np.ndarray, pub: np.ndarray, data: Sequence[bytes]
+               ) -> np.ndarray:
+    """Which messages repeat an earlier one: the same channel, log time, publish time and
+    bytes (a boolean mask; the first of each stays False)."""
+    out = np.zeros(len(log), dtype=bool)
+    if len(log) < 2:
+        return out
+    order = np.lexsort((pub, log, cid))
+    key = np.stack([cid[order], log[order], pub[order]])
+    same = np.flatnonzero((key[:, 1:] == key[:, :-1]).all(axis=0))
+    seen: dict[tuple[int, int, int], list[bytes]] = {}
+    for j in np.unique(np.concatenate([same, same + 1])).tolist():
+        i = int(order[j])
+        k = (int(cid[i]), int(log[i]), int(pub[i]))
+        earlier = seen.setdefault(k, [])
+        if data[i] in earlier:
+            out[i] = True
+        else:
+            earlier.append(data[i])
+    return out
 
 
 @dataclass
@@ -186,18 +236,46 @@ def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Sectio
     return sec
 
 
+def embedded_chunks(buf, f: Frame) -> list[Frame]:
+    """Whole chunks inside the span of a damaged chunk `f` (pages of a file moved by damage):
+    those that decompress and pass their CRC."""
+    out: list[Frame] = []
+    at = f.start
+    while (m := rec.CANDIDATE.search(buf, at, f.end)) is not None:
+        at = m.start() + 1
+        if buf[m.start()] != rec.OP_CHUNK:
+            continue
+        try:
+            inner = rec.frame_at(buf, m.start(), f.end)
+            rec.chunk_records(rec.parse_chunk(inner, buf), inner.offset)
+        except (RecordError, struct.error):
+            continue
+        out.append(inner)
+        at = inner.end
+    return out
+
+
 def sort_chunks(buf, sec: Section, integrity: Integrity
                 ) -> tuple[list[Frame], list[tuple[Frame, str]]]:
     """The chunks of `sec` that decompress to their declared size and pass their CRC, and the
-    others with the reason; schemas and channels written inside chunks (as mcap's C++ writer,
-    so rosbag2's, writes them) are added to `sec`."""
+    others with the reason (whole chunks found inside a damaged one's span are added to
+    `sec.chunks` and are good); schemas and channels written inside chunks (as mcap's C++
+    writer, so rosbag2's, writes them) are added to `sec`."""
     good, bad = [], []
-    for f in sec.chunks:
+    pending = list(sec.chunks)
+    while pending:
+        f = pending.pop(0)
         try:
             records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
             others = chunk_messages(records).others
         except (RecordError, struct.error) as exc:
             bad.append((f, str(exc)))
+            inner = embedded_chunks(buf, f)
+            if inner:
+                integrity.problem(f"{len(inner)} whole chunk(s) found inside the damaged chunk "
+                                  f"at offset {f.offset} (first at {inner[0].offset}): kept")
+            sec.chunks.extend(inner)
+            pending.extend(inner)
             continue
         good.append(f)
         for o in others:
@@ -246,13 +324,16 @@ class Bag:
     def __init__(self, path: str | Path) -> None:
         self.path = check_file(path)
         self.integrity = Integrity()
-        self._buf = map_file(self.path)
+        self._buf = read_file(self.path)
         self.size = len(self._buf)
+        if self._buf[:8] != MAGIC or self._buf[-8:] != MAGIC:
+            check_file(self.path)  # it changed since: say how it is now
+            raise BagError(f"{self.path} changed while it was read")
         self.profile = self._header()
         summary = self._summary()
         self.section = walk(self._buf, self._data_start, self._data_stop, self.integrity,
                             "data section")
-        if summary is None:  # the schemas and channels may be only inside the chunks
+        if summary is None or not summary.channels:  # they may be only inside the chunks
             sort_chunks(self._buf, self.section, self.integrity)
         self._check_data_crc()
         self.schemas = {**self.section.schemas, **(summary.schemas if summary else {})}
@@ -295,17 +376,18 @@ class Bag:
             self.integrity.problem(f"footer: summary offset {start} is outside the file; read "
                                    "from the data section")
             return None
-        self._data_stop = start
         if crc and zlib.crc32(memoryview(self._buf)[start:footer_pos + 9 + 16]) != crc:
             self.integrity.problem("the summary section fails its CRC; read from the data "
                                    "section")
-            return None
+            return None  # and the data section is read to the footer
         try:
-            return Summary.parse(self._buf, start, footer_pos)
+            summary = Summary.parse(self._buf, start, footer_pos)
         except (RecordError, struct.error) as exc:
             self.integrity.problem(f"summary section unreadable ({exc}); read from the data "
                                    "section")
             return None
+        self._data_stop = start
+        return summary
 
     def _check_data_crc(self) -> None:
         end = self.section.data_end
@@ -327,11 +409,11 @@ class Bag:
             for key in ours.keys() & theirs.keys():
                 if ours[key] != theirs[key]:
                     say(f"{kind} {key} differs between the data section and the summary")
-            for key in ours.keys() - theirs.keys():
+            for key in ours.keys() - theirs.keys() if theirs else ():  # none: left out
                 say(f"the summary lacks {kind} {key}")
         found = {f.offset: f for f in self.section.chunks}
         indexed = {ix.offset: ix for ix in summary.chunk_indexes}
-        if missing := sorted(found.keys() - indexed.keys()):
+        if (missing := sorted(found.keys() - indexed.keys())) and indexed:
             say(f"the summary's chunk index lacks {len(missing)} of {len(found)} chunk(s) "
                 f"(first at offset {missing[0]}); they were read from the data section")
         if stray := sorted(indexed.keys() - found.keys()):
@@ -355,12 +437,14 @@ class Bag:
         self.integrity = copy.deepcopy(self._opened)  # what this read finds, once
         wanted = set(self.topics) if topics is None else set(topics)
         topic_of = {cid: c.topic for cid, c in self.channels.items()}
-        parts: dict[str, list[tuple[np.ndarray, np.ndarray, list[bytes]]]] = {
-            t: [] for t in wanted}
+        parts: dict[str, list[_Part]] = {t: [] for t in wanted}
         counted: dict[int, int] = {}
         dropped: dict[int, int] | None = {}
-        chunks = self.section.chunks
-        for n, f in enumerate(chunks):
+        chunks = list(self.section.chunks)
+        known = {f.offset for f in chunks}
+        n = 0
+        while n < len(chunks):
+            f = chunks[n]
             got = self._read_chunk(f)
             if isinstance(got, tuple):
                 self._take(*got, topic_of, wanted, parts, counted, f)
@@ -368,24 +452,54 @@ class Bag:
                 lost = got
                 dropped = None if lost is None or dropped is None else {
                     c: dropped.get(c, 0) + lost.get(c, 0) for c in dropped.keys() | lost.keys()}
+                inner = [g for g in embedded_chunks(self._buf, f) if g.offset not in known]
+                if inner:
+                    self.integrity.problem(f"{len(inner)} whole chunk(s) found inside the "
+                                           f"damaged chunk at offset {f.offset}: used")
+                chunks += inner
+                known.update(g.offset for g in inner)
+            n += 1
             if progress is not None:
-                progress((n + 1) / len(chunks))
+                progress(n / len(chunks))
         for f in self.section.messages:
             self._loose_message(f, topic_of, wanted, parts, counted)
         if dropped is not None:
             self._check_counts({c: counted.get(c, 0) + dropped.get(c, 0)
                                 for c in counted.keys() | dropped.keys()})
-        out = {}
-        for t in wanted:
-            got_parts = parts[t]
-            log = np.concatenate([p[0] for p in got_parts]) if got_parts else np.zeros(0, np.int64)
-            pub = np.concatenate([p[1] for p in got_parts]) if got_parts else np.zeros(0, np.int64)
-            data = [d for p in got_parts for d in p[2]]
-            if np.any(np.diff(log) < 0):
-                order = np.argsort(log, kind="stable")
-                log, pub, data = log[order], pub[order], [data[i] for i in order.tolist()]
-            out[t] = TopicData(log, pub, data)
-        return out
+        return {t: self._topic_data(t, parts[t]) for t in wanted}
+
+    def _topic_data(self, topic: str, got: list["_Part"]) -> TopicData:
+        """One topic's messages in log-time order, each stored message used once, each
+        compressed one decompressed."""
+        empty = np.zeros(0, np.int64)
+        cid = np.concatenate([p[0] for p in got]) if got else empty
+        log = np.concatenate([p[1] for p in got]) if got else empty
+        pub = np.concatenate([p[2] for p in got]) if got else empty
+        data = [d for p in got for d in p[3]]
+        twice = duplicates(cid, log, pub, data)
+        if twice.any():
+            self.integrity.problem(f"{int(twice.sum())} {topic} message(s) are stored twice "
+                                   "(the same channel, log time and bytes): each is used once")
+            keep = np.flatnonzero(~twice)
+            log, pub, data = log[keep], pub[keep], [data[i] for i in keep.tolist()]
+        if np.any(np.diff(log) < 0):
+            order = np.argsort(log, kind="stable")
+            log, pub, data = log[order], pub[order], [data[i] for i in order.tolist()]
+        if any(d[:4] == ZSTD_MAGIC for d in data):
+            data, log, pub = self._inflate(topic, data, log, pub)
+        return TopicData(log, pub, data)
+
+    def _inflate(self, topic: str, data: list[bytes], log: np.ndarray, pub: np.ndarray
+                 ) -> tuple[list[bytes], np.ndarray, np.ndarray]:
+        out, keep = [], []
+        for i, d in enumerate(data):
+            try:
+                out.append(inflate(d))
+                keep.append(i)
+            except RecordError as exc:
+                self.integrity.problem(f"{topic}: {exc}")
+                self.integrity.lose(topic, 1, int(log[i]), int(log[i]))
+        return out, log[keep], pub[keep]
 
     def _read_chunk(self, f: Frame
                     ) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | dict[int, int] | None:
@@ -433,7 +547,7 @@ class Bag:
             if topic not in wanted:
                 continue
             b, e = msgs.start[sel].tolist(), msgs.stop[sel].tolist()
-            parts[topic].append((msgs.log_ns[sel], msgs.publish_ns[sel],
+            parts[topic].append((msgs.cid[sel], msgs.log_ns[sel], msgs.publish_ns[sel],
                                  [records[i:j] for i, j in zip(b, e)]))
 
     def _loose_message(self, f: Frame, topic_of, wanted, parts, counted) -> None:
@@ -448,8 +562,8 @@ class Bag:
             self.integrity.problem(f"message on channel {cid}, which the file does not define")
             self.integrity.lose(f"(channel {cid})", 1, log, log)
         elif topic in wanted:
-            parts[topic].append((np.array([log], np.int64), np.array([pub], np.int64),
-                                 [bytes(self._buf[data:f.end])]))
+            parts[topic].append((np.array([cid], np.int64), np.array([log], np.int64),
+                                 np.array([pub], np.int64), [bytes(self._buf[data:f.end])]))
 
     def _check_counts(self, counted: dict[int, int]) -> None:
         """The statistics against the messages found (and counted in dropped chunks)."""

@@ -4,3 +4,8 @@
 class BagError(Exception):
     """A recording that cannot be read or written; the message names the file and what is
     wrong."""
+
+
+class UnsupportedEncoding(BagError):
+    """A valid recording in an encoding this package does not decode (big-endian CDR, say):
+    not damage; the message names the topic and the encoding."""

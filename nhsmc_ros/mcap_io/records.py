@@ -333,6 +333,11 @@ def frame_checked(buf, pos: int, stop: int) -> tuple[Frame, str]:
         return Frame(pos, buf[pos], pos + 9, ie), note
     if f is not None and starts_record(buf, f.end, stop):
         return f, ""
+    if f is not None and f.op == OP_MESSAGE:
+        # the damage may be the next record's: this one stands if no record starts inside it
+        nxt = resync(buf, pos, stop)
+        if nxt is None or nxt.offset >= f.end:
+            return f, ""
     raise RecordError(err or f"the record at offset {pos} is not followed by a record")
 
 
@@ -345,7 +350,7 @@ def frames(buf, start: int, end: int) -> Iterator[Frame]:
         pos = f.end
 
 
-_CANDIDATE = re.compile(rb"[\x01-\x0f][\x00-\xff]{4}\x00\x00\x00\x00", re.DOTALL)
+CANDIDATE = re.compile(rb"[\x01-\x0f][\x00-\xff]{4}\x00\x00\x00\x00", re.DOTALL)
 """Where a record header may start."""
 
 
@@ -364,7 +369,7 @@ def resync(buf, pos: int, end: int) -> Frame | None:
     """The first plausible frame after `pos` (a record shorter than 4 GiB, its successor framing
     too), found by a compiled scan: linear in the bytes skipped."""
     at = pos + 1
-    while (m := _CANDIDATE.search(buf, at, end)) is not None:
+    while (m := CANDIDATE.search(buf, at, end)) is not None:
         f = plausible(buf, m.start(), end)
         if f is not None:
             return f
@@ -400,6 +405,17 @@ def decompress(compression: str, data, size: int) -> bytes:
     if len(out) != size:
         raise RecordError(f"chunk decompresses to {len(out)}{'+' if len(out) > size else ''} "
                           f"bytes, not the {size} it declares")
+    return out
+
+
+def decompress_frame(data: bytes, limit: int) -> bytes:
+    """A zstd frame of its own (a message compressed alone), at most `limit` bytes."""
+    try:
+        out = _bounded_zstd(bytes(data), limit)
+    except (zstandard.ZstdError, MemoryError) as exc:
+        raise RecordError(f"a zstd-compressed message does not decompress ({exc})") from None
+    if len(out) > limit:
+        raise RecordError(f"a zstd-compressed message is over {limit} bytes")
     return out
 
 

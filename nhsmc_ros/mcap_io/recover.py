@@ -9,20 +9,20 @@ type hash or the rosbag2 metadata.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
+import numpy as np
 import yaml
 
 from . import records as rec
-from .bag import chunk_messages, lose_chunk, map_file, sort_chunks, walk
+from .bag import Section, chunk_messages, lose_chunk, read_file, sort_chunks, walk
 from .errors import BagError
 from .integrity import Integrity, Loss
 from ..wire.msgdefs import DefinitionNotFound, message_definition, type_of_hash
-from .records import MAGIC, Channel, RecordError, Schema
-from .writer import BagWriter
+from .records import MAGIC, Channel, Frame, RecordError, Schema
+from .writer import BagWriter, SchemaDef
 
 
 @dataclass
@@ -43,16 +43,11 @@ class Salvage:
                 "damage": self.integrity.as_dict()}
 
 
-def same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (b.exists() and os.path.samefile(a, b))
-    except OSError:
-        return False
-
-
 def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> Salvage:
     """Write every intact message of `src` into a complete file `dst` (replaced if it exists;
-    `file_name`: the name its rosbag2 metadata gives it); BagError if `src` is unusable."""
+    `file_name`: the name its rosbag2 metadata gives it); BagError if `src` is unusable.
+    Every channel and schema is kept as written (its encodings, its metadata); a message
+    stored twice is written once."""
     src = Path(src)
     buf = _open(src)
     out = Salvage()
@@ -72,26 +67,59 @@ def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> S
         integrity.problem(f"chunk at offset {f.offset} dropped: {why}")
         lose_chunk(buf, f, sec.message_indexes.get(f.offset, []),
                    lambda c: channels[c].topic if c in channels else f"(channel {c})", integrity)
-    types = _types(schemas, channels, sec.metadata, integrity)
-    with BagWriter(dst, overwrite=True, file_name=file_name) as writer:
-        for f in good:  # decompressed again: one chunk in memory at a time
-            records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
-            msgs = chunk_messages(records)
-            for cid, log, pub, a, b in zip(msgs.cid.tolist(), msgs.log_ns.tolist(),
-                                           msgs.publish_ns.tolist(), msgs.start.tolist(),
-                                           msgs.stop.tolist()):
-                _write(writer, cid, log, pub, records[a:b], channels, types, out)
-        for f in sec.messages:
-            try:
-                cid, log, pub, data = rec.message_header(f, buf)
-            except RecordError as exc:
-                integrity.problem(str(exc))
-                continue
-            _write(writer, cid, log, pub, bytes(buf[data:f.end]), channels, types, out)
+    info = rosbag2_info(sec.metadata)
+    types = _types(schemas, channels, info, integrity)
+    suspects = _repeated_keys(_messages(buf, good, sec, Integrity()))
+    written: dict[int, list[tuple[int, int, int, bytes]]] = {}
+    twice: dict[str, int] = {}
+    new_ids: dict[int, int] = {}
+    with BagWriter(dst, overwrite=True, file_name=file_name,
+                   message_compression=info.compression) as writer:
+        for cid, log, pub, data in _messages(buf, good, sec, integrity):
+            key = hash((cid, log, pub, data))
+            if key in suspects:
+                same = written.setdefault(key, [])
+                if (cid, log, pub, data) in same:
+                    topic = channels[cid].topic if cid in channels else f"(channel {cid})"
+                    twice[topic] = twice.get(topic, 0) + 1
+                    continue
+                same.append((cid, log, pub, data))
+            _write(writer, cid, log, pub, data, channels, types, new_ids, out)
         for name, meta in sec.metadata:
             if name != "rosbag2":
                 writer.add_metadata(name, meta)
+    for topic, n in sorted(twice.items()):
+        integrity.problem(f"{n} {topic} message(s) were stored twice (the same channel, log "
+                          "time and bytes): each is kept once")
     return out
+
+
+def _messages(buf, good: list[Frame], sec: Section, integrity: Integrity
+              ) -> Iterator[tuple[int, int, int, bytes]]:
+    """(channel id, log ns, publish ns, data) of every message of the good chunks (one chunk
+    decompressed at a time) and of every message outside chunks."""
+    for f in good:
+        records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
+        msgs = chunk_messages(records)
+        for cid, log, pub, a, b in zip(msgs.cid.tolist(), msgs.log_ns.tolist(),
+                                       msgs.publish_ns.tolist(), msgs.start.tolist(),
+                                       msgs.stop.tolist()):
+            yield cid, log, pub, records[a:b]
+    for f in sec.messages:
+        try:
+            cid, log, pub, data = rec.message_header(f, buf)
+        except RecordError as exc:
+            integrity.problem(str(exc))
+            continue
+        yield cid, log, pub, bytes(buf[data:f.end])
+
+
+def _repeated_keys(messages: Iterator[tuple[int, int, int, bytes]]) -> set[int]:
+    """The hashes that more than one message has (8 bytes a message while counting): only
+    their messages can be stored twice, and only they are compared byte by byte."""
+    keys = np.fromiter((hash(m) for m in messages), dtype=np.int64)
+    values, counts = np.unique(keys, return_counts=True)
+    return set(values[counts > 1].tolist())
 
 
 def _open(src: Path):
@@ -105,7 +133,7 @@ def _open(src: Path):
         raise BagError(f"{src} is not a regular file")
     if st.st_size < 8:
         raise BagError(f"{src} is not an MCAP file (shorter than the MCAP magic)")
-    buf = map_file(src)
+    buf = read_file(src)
     if buf[:8] != MAGIC and not (_near_magic(buf[:8]) or buf[-8:] == MAGIC):
         raise BagError(f"{src} is not an MCAP file (no MCAP magic at either end)")
     return buf
@@ -115,28 +143,53 @@ def _near_magic(head: bytes) -> bool:
     return sum(a == b for a, b in zip(head, MAGIC)) >= 6
 
 
-def _types(schemas: dict[int, Schema], channels: dict[int, Channel],
-           metadata: list[tuple[str, dict[str, str]]], integrity: Integrity
-           ) -> dict[int, tuple[str, bytes] | None]:
-    """Per channel: (type name, definition), from its schema, else from its type hash or the
-    rosbag2 metadata and the installed definitions; None where no source is left."""
-    by_topic: dict[str, str] = {}
+@dataclass
+class Rosbag2Info:
+    """What a file's rosbag2 metadata record says that recover keeps: each topic's type, and
+    how the messages' bytes are compressed (format, mode)."""
+
+    types: dict[str, str] = field(default_factory=dict)
+    compression: tuple[str, str] = ("", "")
+
+
+def rosbag2_info(metadata: list[tuple[str, dict[str, str]]]) -> Rosbag2Info:
+    out = Rosbag2Info()
     for name, data in metadata:
-        if name == "rosbag2":
-            try:
-                info = yaml.safe_load(data.get("serialized_metadata", ""))
-                for entry in info["rosbag2_bagfile_information"]["topics_with_message_count"]:
-                    meta = entry["topic_metadata"]
-                    by_topic[str(meta["name"])] = str(meta["type"])
-            except (yaml.YAMLError, KeyError, TypeError):
-                pass
-    out: dict[int, tuple[str, bytes] | None] = {}
-    for cid, ch in channels.items():
-        schema = schemas.get(ch.schema_id)
-        if schema is not None and schema.name:
-            out[cid] = (schema.name, schema.data)
+        if name != "rosbag2":
             continue
-        type_name = type_of_hash(ch.metadata.get("topic_type_hash", "")) or by_topic.get(ch.topic)
+        try:
+            info = yaml.safe_load(data.get("serialized_metadata", ""))[
+                "rosbag2_bagfile_information"]
+            out.compression = (str(info.get("compression_format") or ""),
+                               str(info.get("compression_mode") or ""))
+            for entry in info["topics_with_message_count"]:
+                meta = entry["topic_metadata"]
+                out.types[str(meta["name"])] = str(meta["type"])
+        except (yaml.YAMLError, KeyError, TypeError, AttributeError):
+            pass
+    return out
+
+
+NO_SCHEMA = "no schema"
+"""A channel written without a schema (schema id 0, e.g. JSON): kept so."""
+
+
+def _types(schemas: dict[int, Schema], channels: dict[int, Channel], info: Rosbag2Info,
+           integrity: Integrity) -> dict[int, SchemaDef | str | None]:
+    """Per channel: its schema as written, else one restored from its type hash or the
+    rosbag2 metadata and the installed definitions; NO_SCHEMA for a channel written without
+    one; None where no source is left."""
+    out: dict[int, SchemaDef | str | None] = {}
+    for cid, ch in channels.items():
+        if ch.schema_id == 0:
+            out[cid] = NO_SCHEMA
+            continue
+        schema = schemas.get(ch.schema_id)
+        if schema is not None:
+            out[cid] = SchemaDef(schema.name, schema.encoding, schema.data)
+            continue
+        type_name = type_of_hash(ch.metadata.get("topic_type_hash", "")) or info.types.get(
+            ch.topic)
         try:
             definition = message_definition(type_name).encode() if type_name else None
         except (DefinitionNotFound, ValueError):
@@ -144,7 +197,7 @@ def _types(schemas: dict[int, Schema], channels: dict[int, Channel],
         if type_name and definition is not None:
             integrity.problem(f"topic {ch.topic}: schema {ch.schema_id} is lost; its type "
                               f"{type_name} was restored from the installed definition")
-            out[cid] = (type_name, definition)
+            out[cid] = SchemaDef(type_name, "ros2msg", definition)
         else:
             integrity.problem(f"topic {ch.topic}: schema {ch.schema_id} is lost and its type is "
                               "unknown; its messages are dropped")
@@ -153,8 +206,8 @@ def _types(schemas: dict[int, Schema], channels: dict[int, Channel],
 
 
 def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
-           channels: dict[int, Channel], types: dict[int, tuple[str, bytes] | None],
-           out: Salvage) -> None:
+           channels: dict[int, Channel], types: dict[int, SchemaDef | str | None],
+           new_ids: dict[int, int], out: Salvage) -> None:
     ch = channels.get(cid)
     kind = types.get(cid)
     if ch is None or kind is None:
@@ -164,7 +217,8 @@ def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
                                   "are dropped")
         out.integrity.lose(topic, 1, log, log)
         return
-    if ch.topic not in writer.topics:
-        writer.add_topic(ch.topic, kind[0], definition=kind[1], metadata=dict(ch.metadata))
-    writer.write(ch.topic, data, log, pub)
+    if cid not in new_ids:
+        new_ids[cid] = writer.add_channel(ch.topic, kind if isinstance(kind, SchemaDef) else
+                                          None, ch.message_encoding, dict(ch.metadata))
+    writer.write_channel(new_ids[cid], data, log, pub)
     out.kept.setdefault(ch.topic, Loss()).add(1, log, log)

@@ -50,6 +50,15 @@ def _record(op: str, body: bytes) -> bytes:
 
 
 @dataclass(frozen=True)
+class SchemaDef:
+    """A schema as written: its name, encoding (ros2msg, ros2idl, jsonschema, ...) and data."""
+
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
 class TopicInfo:
     name: str
     type_name: str
@@ -64,13 +73,17 @@ class BagWriter:
 
     def __init__(self, path: str | Path, compression: str = "zstd",
                  chunk_size: int = 4 * 1024 * 1024, overwrite: bool = False,
-                 file_name: str | None = None) -> None:
+                 file_name: str | None = None, message_compression: tuple[str, str] = ("", "")
+                 ) -> None:
         """BagError if `path` exists and not `overwrite` (checked and created atomically);
-        `file_name` is the name the rosbag2 metadata gives the file (default: its own)."""
+        `file_name` is the name the rosbag2 metadata gives the file (default: its own);
+        `message_compression`: the rosbag2 compression format and mode of the messages'
+        bytes as they are given (a copy of a file whose messages are compressed one by one)."""
         if compression not in ("zstd", "none"):
             raise ConfigError(f"compression must be zstd or none, got {compression!r}")
         self.path = Path(path)
         self.file_name = file_name or self.path.name
+        self.message_compression = message_compression
         self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             self._file = open(self.path, "wb" if overwrite else "xb")
@@ -85,8 +98,10 @@ class BagWriter:
         self._summary_channels: list[bytes] = []
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
-        self._schemas: dict[str, int] = {}
+        self._schemas: dict[SchemaDef, int] = {}
+        self._channels: dict[int, TopicInfo] = {}
         self.topics: dict[str, TopicInfo] = {}
+        """The topics of `add_topic`, by name."""
         self._channel_counts: dict[int, int] = defaultdict(int)
         self._pending: list[bytes] = []
         self._pending_size = 0
@@ -115,31 +130,46 @@ class BagWriter:
         channel metadata are built from the installed interfaces unless given)."""
         if topic in self.topics:
             return self.topics[topic].channel_id
-        schema_id = self._schemas.get(type_name)
-        if schema_id is None:
-            schema_id = len(self._schemas) + 1
-            data = definition if definition is not None else message_definition(
-                type_name).encode()
-            rec = _record("schema", struct.pack("<H", schema_id) + _str(type_name)
-                          + _str("ros2msg") + struct.pack("<I", len(data)) + data)
-            self._schemas[type_name] = schema_id
-            self._summary_schemas.append(rec)
-            self._emit(rec)
-        channel_id = len(self.topics) + 1
         meta = metadata if metadata is not None else {
             "offered_qos_profiles": metadata_yaml(list(qos_profiles)),
             "topic_type_hash": type_hash(type_name)}
+        data = definition if definition is not None else message_definition(type_name).encode()
+        channel_id = self.add_channel(topic, SchemaDef(type_name, "ros2msg", data), "cdr", meta)
+        self.topics[topic] = self._channels[channel_id]
+        return channel_id
+
+    def add_channel(self, topic: str, schema: "SchemaDef | None", message_encoding: str,
+                    metadata: dict[str, str]) -> int:
+        """A new channel of `topic` with `schema` as given (None: a channel without one, as
+        JSON channels are) and its encoding and metadata as given; its id. `write_channel`
+        writes to it (a topic may have several, of one type or of different ones)."""
+        schema_id = 0
+        if schema is not None:
+            schema_id = self._schemas.get(schema, 0)
+            if not schema_id:
+                schema_id = len(self._schemas) + 1
+                rec = _record("schema", struct.pack("<H", schema_id) + _str(schema.name)
+                              + _str(schema.encoding) + struct.pack("<I", len(schema.data))
+                              + schema.data)
+                self._schemas[schema] = schema_id
+                self._summary_schemas.append(rec)
+                self._emit(rec)
+        channel_id = len(self._channels) + 1
         rec = _record("channel", struct.pack("<HH", channel_id, schema_id) + _str(topic)
-                      + _str("cdr") + _map(meta))
+                      + _str(message_encoding) + _map(metadata))
         self._summary_channels.append(rec)
         self._emit(rec)
-        self.topics[topic] = TopicInfo(topic, type_name, channel_id)
+        self._channels[channel_id] = TopicInfo(topic, schema.name if schema else "", channel_id)
         return channel_id
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one message to the open chunk."""
-        cid = self.topics[topic].channel_id
+        self.write_channel(self.topics[topic].channel_id, data, log_time_ns, publish_time_ns)
+
+    def write_channel(self, cid: int, data: bytes, log_time_ns: int,
+                      publish_time_ns: int | None = None) -> None:
+        """Append one message of channel `cid` to the open chunk."""
         seq = self._channel_counts[cid]
         self._channel_counts[cid] = seq + 1
         self._index[cid].append((log_time_ns, self._pending_size))
@@ -197,7 +227,10 @@ class BagWriter:
 
     @property
     def counts(self) -> dict[str, int]:
-        return {t.name: self._channel_counts[t.channel_id] for t in self.topics.values()}
+        out: dict[str, int] = {}
+        for t in self._channels.values():
+            out[t.name] = out.get(t.name, 0) + self._channel_counts[t.channel_id]
+        return out
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._finish_chunk()
@@ -238,7 +271,7 @@ class BagWriter:
     def _statistics(self) -> bytes:
         counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in self._channel_counts.items())
         return _record("statistics", struct.pack(
-            "<QHIIIIQQ", self.message_count, len(self._schemas), len(self.topics), 0,
+            "<QHIIIIQQ", self.message_count, len(self._schemas), len(self._channels), 0,
             len(self._metadata_indexes), self._chunks, self._first_ns or 0, self._last_ns)
             + struct.pack("<I", len(counts)) + counts)
 
@@ -256,9 +289,9 @@ class BagWriter:
                                     "serialization_format": "cdr",
                                     "type_description_hash": type_hash(t.type_name)},
                  "message_count": self._channel_counts[t.channel_id]}
-                for t in self.topics.values()],
-            "compression_format": "",
-            "compression_mode": "",
+                for t in self._channels.values()],
+            "compression_format": self.message_compression[0],
+            "compression_mode": self.message_compression[1],
             "relative_file_paths": [self.file_name],
             "files": [{"path": self.file_name,
                        "starting_time": {"nanoseconds_since_epoch": start},

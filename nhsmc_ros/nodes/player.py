@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ..mcap_io.bag import Bag
+from ..mcap_io.errors import BagError
 from ..wire.qos import matching_profile, profiles_from_metadata
 from ..core.node_params import PLAYER_PARAMS as NODE_PARAMS
 from .common import STREAM_QOS, declare_specs, ns_to_stamp, run_node
@@ -42,7 +43,7 @@ class Player(Node):
                         dict(channel.metadata).get("offered_qos_profiles", "")), 100))
         self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
         if not self.messages:
-            raise ConfigError(f"{self.bag.path}: nothing to play on {chosen}")
+            raise BagError(f"{self.bag.path} holds no message to play on {chosen}")
         if not self.bag.integrity.whole:
             self.get_logger().warning(f"{self.bag.path} is damaged, playing what is intact: "
                                       f"{self.bag.integrity.describe()}")

@@ -5,15 +5,16 @@ Imports go one way: core <- sweep; nothing in core or the nodes imports it."""
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 from ..core.errors import ConfigError
+from ..outputs import same_file
 from .runner import Execution, Progress, SweepError, execute, pending_runs
 from .spec import Sweep, load_sweep
-from .table import Journal, summarize, write_summary, write_tables
+from .table import (CSV, JOURNAL, PARQUET, SUMMARY, Journal, journal_header, own_files,
+                    summarize, write_summary, write_tables)
 
 __all__ = ["Result", "Sweep", "SweepError", "load_sweep", "run_sweep"]
 
@@ -27,8 +28,11 @@ class Result:
     files: list[Path] = field(default_factory=list)
     resumed: int = 0
     """Runs found done in the folder (a rerun resumes)."""
-    interrupted: bool = False
+    interrupted: KeyboardInterrupt | None = None
+    """What stopped the sweep early (Ctrl-C, or the command line's SIGTERM)."""
     execution: Execution | None = None
+    warnings: list[str] = field(default_factory=list)
+    """Rows of the journal that were not the sweep's, dropped."""
 
     @property
     def complete(self) -> bool:
@@ -40,11 +44,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, scheduler: str | None = Non
               ) -> Result:
     """Run what `out` does not hold yet, write the tables and the summary (and the figures);
     Ctrl-C stops it with what finished written (Result.interrupted)."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder")
-    if overwrite and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_folder(sweep, out, overwrite)
     journal = Journal(out, sweep, resume=True)
     resumed = len(journal.rows)
     pending = pending_runs(sweep, journal.rows)
@@ -57,12 +57,13 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, scheduler: str | None = Non
         journal.add(rows)
         progress.add(len(rows))
 
-    interrupted, execution = False, None
+    interrupted: KeyboardInterrupt | None = None
+    execution = None
     try:
         if pending:
             execution = execute(sweep, pending, on_rows, workers, scheduler)
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:
+        interrupted = exc
     finally:
         progress.close()
         journal.close()
@@ -74,4 +75,27 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, scheduler: str | None = Non
 
         files += heatmaps(out, sweep, rows) + histograms(out, sweep, rows)
     return Result(sorted(rows, key=lambda r: r["run"]), summary, files, resumed, interrupted,
-                  execution)
+                  execution, [f"{journal.path}: {d}" for d in journal.dropped])
+
+
+def prepare_folder(sweep: Sweep, out: Path, overwrite: bool) -> None:
+    """Make `out` ready: a new or empty folder, or a sweep's (it holds a sweep journal). Only
+    the files a sweep writes are ever replaced, and `overwrite` removes only those, only in a
+    sweep's folder; anything else in the folder is never touched. ConfigError otherwise."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file, not a folder")
+    ours = own_files(out) if out.is_dir() else []
+    for path in [out / n for n in (JOURNAL, CSV, PARQUET, SUMMARY)] + ours:
+        for what, given in (("the sweep file", sweep.path), *(("the base file", b)
+                                                             for b in sweep.inputs)):
+            if same_file(path, given):
+                raise ConfigError(f"--out {out}: the sweep writes {path.name}, which is "
+                                  f"{what} {given}: give another --out")
+    if ours and journal_header(out) is None:
+        raise ConfigError(f"--out {out} is not a sweep's folder (no sweep journal {JOURNAL}) "
+                          f"but holds {', '.join(p.name for p in ours)}: refusing to replace "
+                          "them; give another --out")
+    if overwrite:
+        for path in ours:
+            path.unlink()
+    out.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -44,6 +45,19 @@ from ..core.param_files import load_params_file, read_yaml
 KEYS = {"name", "description", "base", "params", "laws", "cases", "grid", "monte_carlo",
         "metrics", "plot", "task_seconds"}
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "relative", "integers", "choice")
+MAX_RUNS = 200_000
+"""Runs of one sweep at most (counted before any is built): a run's parameters take about a
+kilobyte, its row as much again; a larger study is several sweeps (or a coarser grid)."""
+_INT64 = 2 ** 63
+METRIC_NAME = re.compile(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*")
+
+
+def _integer(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass(frozen=True)
@@ -97,6 +111,8 @@ class Sweep:
     plot_x: str | None
     plot_y: str | None
     task_seconds: float
+    inputs: tuple[str, ...] = field(default=(), compare=False)
+    """The files the sweep reads besides its own (the base file)."""
     _runs: list[Run] = field(default_factory=list, compare=False, repr=False)
 
     @property
@@ -176,9 +192,17 @@ def load_sweep(path: str | Path) -> Sweep:
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {unknown}; a sweep has {sorted(KEYS)}")
     base: dict[str, Any] = {}
-    if data.get("base"):
-        base_path = (path.parent / str(data["base"])).resolve()
+    inputs: tuple[str, ...] = ()
+    if data.get("base") is not None:
+        if not isinstance(data["base"], str) or not data["base"].strip():
+            raise ConfigError(f"{where}: base must be a parameter file's name, got "
+                              f"{data['base']!r}")
+        try:
+            base_path = (path.parent / data["base"]).resolve()
+        except (OSError, RuntimeError) as exc:
+            raise ConfigError(f"{where}: base {data['base']}: {exc}") from None
         base.update(load_params_file(base_path))
+        inputs = (str(base_path),)
     base.update(flatten(_mapping(data.get("params"), "params", where)))
     kind = str(base.get("system.type", SYSTEM_TYPE.default))
     specs = _specs(kind, where)
@@ -201,12 +225,16 @@ def load_sweep(path: str | Path) -> Sweep:
                  for name, spec in _mapping(data.get("grid"), "grid", where).items())
     mc = _mapping(data.get("monte_carlo"), "monte_carlo", where)
     samples = mc.get("samples", 0)
-    if mc and not (isinstance(samples, int) and samples >= 1):
-        raise ConfigError(f"{where}: monte_carlo.samples must be an integer >= 1, got "
-                          f"{samples!r}")
+    if mc and not (_integer(samples) and 1 <= samples <= MAX_RUNS):
+        raise ConfigError(f"{where}: monte_carlo.samples must be an integer >= 1 (at most "
+                          f"{MAX_RUNS:,}), got {samples!r}")
     seed = mc.get("seed", 0)
-    if not isinstance(seed, int) or seed < 0:
+    if not (_integer(seed) and 0 <= seed < _INT64):
         raise ConfigError(f"{where}: monte_carlo.seed must be an integer >= 0, got {seed!r}")
+    count = max(len(cases), 1) * max(samples, 1) * math.prod(len(v) for _, v in grid)
+    if count > MAX_RUNS:
+        raise ConfigError(f"{where}: the sweep has {count:,} runs, more than the {MAX_RUNS:,} "
+                          "one sweep may have: split it, or give coarser axes")
     draws = tuple(_draw(str(n), d, specs, base, kind, where)
                   for n, d in _mapping(mc.get("params"), "monte_carlo.params", where).items())
     if mc and not draws:
@@ -227,15 +255,36 @@ def load_sweep(path: str | Path) -> Sweep:
             raise ConfigError(f"{where}: plot axis {axis!r} must be a numeric grid axis "
                               f"({numeric})")
     task_seconds = data.get("task_seconds", 1.0)
-    if not (isinstance(task_seconds, (int, float)) and 0.0 < task_seconds <= 3600.0):
+    if not (_number(task_seconds) and 0.0 < task_seconds <= 3600.0):
         raise ConfigError(f"{where}: task_seconds must be in (0, 3600], got {task_seconds!r}")
     sweep = Sweep(where, str(data.get("name", path.stem)), str(data.get("description", "")),
                   base, kind, case_axis, cases, grid, samples if mc else 0, seed, draws,
-                  metrics, plot_x, plot_y, float(task_seconds))
+                  metrics, plot_x, plot_y, float(task_seconds), inputs)
     if not sweep.runs():
         raise ConfigError(f"{where}: the sweep has no run")
     _check_alone(sweep, where)
+    _check_metrics(sweep, where)
     return sweep
+
+
+def _check_metrics(sweep: Sweep, where: str) -> None:
+    """Every metric names a column (or a group of columns) of the rows: a short run of each
+    case gives the columns."""
+    from ..core.config import scenario_from_params
+    from .table import flat_row
+
+    names: set[str] = set()
+    for _, case in sweep.cases or (("", {}),):
+        params = {**sweep.base, **case}
+        rate = float(resolve(params, sweep.kind)["simulation.rate"])
+        sc = scenario_from_params({**params, "simulation.duration": 20.0 / rate,
+                                   "metrics.settle_s": 0.0})
+        names.update(flat_row(sc.metrics(sc.simulate())))
+    groups = {n.rsplit(".", 1)[0] for n in names if "." in n}
+    unknown = [m.name for m in sweep.metrics if m.name not in names | groups]
+    if unknown:
+        raise ConfigError(f"{where}: unknown metric(s) {unknown}; the rows have "
+                          f"{sorted(names | groups)}")
 
 
 def _check_alone(sweep: Sweep, where: str) -> None:
@@ -305,7 +354,7 @@ def _values(name: Any, spec: Any, specs: Mapping[str, Any], where: str) -> tuple
             raise ConfigError(f"{where}: grid {name}: a range is {{start, stop, num[, log]}}, "
                               f"got {dict(spec)}")
         start, stop, num = spec["start"], spec["stop"], spec["num"]
-        if not (isinstance(num, int) and 1 <= num <= 100_000):
+        if not (_integer(num) and 1 <= num <= 100_000):
             raise ConfigError(f"{where}: grid {name}: num must be an integer in [1, 100000]")
         try:
             if spec.get("log"):
@@ -337,7 +386,7 @@ def _draw(name: str, dist: Any, specs: Mapping[str, Any], base: Mapping[str, Any
                           f"{{uniform: [lo, hi]}}, got {dist!r}")
     (how, args), = dist.items()
     if how == "relative":
-        if not (isinstance(args, (int, float)) and 0.0 <= args < 1.0):
+        if not (_number(args) and 0.0 <= args < 1.0):
             raise ConfigError(f"{where}: monte_carlo {name}: relative is a fraction in [0, 1)")
         centre = resolve(base, kind)[name]
         if isinstance(centre, str) or (isinstance(centre, list) and not centre):
@@ -350,10 +399,17 @@ def _draw(name: str, dist: Any, specs: Mapping[str, Any], base: Mapping[str, Any
         for v in args:
             _check({name: v}, specs, where, "monte_carlo")
         return name, how, tuple(args)
-    if not (isinstance(args, Sequence) and len(args) == 2
-            and all(isinstance(a, (int, float)) and math.isfinite(a) for a in args)):
+    if not (isinstance(args, Sequence) and len(args) == 2 and all(_number(a) for a in args)):
         raise ConfigError(f"{where}: monte_carlo {name}: {how} needs two finite numbers")
     lo, hi = float(args[0]), float(args[1])
+    if how in ("uniform", "normal") and not math.isfinite(hi - lo if how == "uniform" else
+                                                           lo + 8.0 * hi):
+        raise ConfigError(f"{where}: monte_carlo {name}: {how} {[lo, hi]} spans more than a "
+                          "float holds")
+    if how == "integers" and not all(float(a).is_integer() and -_INT64 <= a < _INT64
+                                     for a in args):
+        raise ConfigError(f"{where}: monte_carlo {name}: integers needs two integers within "
+                          f"+-2^63, got {list(args)}")
     if how in ("uniform", "log_uniform", "integers") and not lo < hi:
         raise ConfigError(f"{where}: monte_carlo {name}: {how} needs lo < hi")
     if how == "log_uniform" and lo <= 0.0:
@@ -372,6 +428,9 @@ def _metric(spec: Any, where: str) -> Metric:
     if not (isinstance(spec, Mapping) and set(spec) <= {"name", "tolerance"} and "name" in spec):
         raise ConfigError(f"{where}: a metric is {{name[, tolerance]}}, got {spec!r}")
     tol = spec.get("tolerance")
-    if tol is not None and not (isinstance(tol, (int, float)) and math.isfinite(tol)):
+    if tol is not None and not _number(tol):
         raise ConfigError(f"{where}: metric {spec['name']}: tolerance must be a number")
+    if not (isinstance(spec["name"], str) and METRIC_NAME.fullmatch(spec["name"])):
+        raise ConfigError(f"{where}: a metric's name is a metric of the rows "
+                          f"(e.g. max_abs_e_after_settle, rms_e.y), got {spec['name']!r}")
     return Metric(str(spec["name"]), None if tol is None else float(tol))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import stat
 from pathlib import Path
 from typing import IO, Any, Iterable, Mapping, Sequence
 
@@ -16,6 +18,9 @@ from ..outputs import atomic_output, dumps
 from .spec import Metric, Sweep
 
 JOURNAL, CSV, PARQUET, SUMMARY = "runs.jsonl", "runs.csv", "runs.parquet", "summary.json"
+PLOTS = ("heatmap_*.png", "hist_*.png")
+"""The figures `plots` writes: with the files above, everything a sweep puts in its folder."""
+HEADER_BYTES = 1 << 16
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95, 0.99)
 
 
@@ -33,41 +38,77 @@ def flat_row(metrics: Mapping[str, Any] | None, prefix: str = "") -> dict[str, A
     return out
 
 
+def own_files(folder: Path) -> list[Path]:
+    """The files of `folder` that have the names a sweep writes."""
+    fixed = [folder / n for n in (JOURNAL, CSV, PARQUET, SUMMARY)]
+    return [p for p in fixed if os.path.lexists(p)] + sorted(
+        p for pattern in PLOTS for p in folder.glob(pattern))
+
+
+def journal_header(folder: Path) -> dict[str, Any] | None:
+    """The header of the sweep journal in `folder`, None if there is none; ConfigError for a
+    journal that is not a regular file (a link, a FIFO, a device)."""
+    path = folder / JOURNAL
+    try:
+        mode = path.lstat().st_mode
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+    if not stat.S_ISREG(mode):
+        raise ConfigError(f"{path} is not a regular file (a link, a FIFO or a device): a sweep "
+                          "journal is a file the sweep wrote; give another --out")
+    try:
+        with path.open("rb") as fh:
+            first = fh.readline(HEADER_BYTES)
+        found = json.loads(first)
+    except (OSError, ValueError):
+        return None
+    return found if isinstance(found, dict) and isinstance(found.get("fingerprint"), str) \
+        else None
+
+
 class Journal:
-    """runs.jsonl of one sweep: the rows already there (a torn last line from an interrupted
-    write is dropped), and appends that reach the disk batch by batch."""
+    """runs.jsonl of one sweep: the rows already there, each checked against the sweep (a
+    torn last line from an interrupted write, or a row that is not one of the sweep's runs,
+    is dropped: `dropped` says why), and appends that reach the disk batch by batch."""
 
     def __init__(self, folder: Path, sweep: Sweep, resume: bool) -> None:
         self.path = folder / JOURNAL
         self.rows: dict[int, dict[str, Any]] = {}
+        self.dropped: list[str] = []
         header = {"sweep": sweep.name, "fingerprint": sweep.fingerprint(),
                   "runs": len(sweep.runs())}
-        if resume and self.path.exists():
-            self._read(header)
+        found = journal_header(folder) if resume else None
+        if found is not None or (resume and self.path.exists()):
+            if found is None or found.get("fingerprint") != header["fingerprint"]:
+                raise ConfigError(f"{folder} holds the results of another sweep (or of this "
+                                  "file before it changed): give another --out or --overwrite")
+            self._read(sweep)
         else:
             self.path.write_text(json.dumps(header) + "\n")
         self._fh: IO[str] = self.path.open("a")
 
-    def _read(self, header: Mapping[str, Any]) -> None:
+    def _read(self, sweep: Sweep) -> None:
         lines = self.path.read_text().split("\n")
-        try:
-            found = json.loads(lines[0])
-        except ValueError:
-            found = None
-        if not isinstance(found, dict) or found.get("fingerprint") != header["fingerprint"]:
-            raise ConfigError(f"{self.path.parent} holds the results of another sweep (or "
-                              f"of this file before it changed): give another --out or "
-                              f"--overwrite")
+        runs = sweep.runs()
         good = [lines[0]]
-        for line in lines[1:]:
+        for n, line in enumerate(lines[1:], 2):
+            if not line.strip():
+                continue
             try:
                 row = json.loads(line)
             except ValueError:
-                continue  # the torn end of an interrupted write
-            if isinstance(row, dict) and isinstance(row.get("run"), int):
-                self.rows[row["run"]] = row
-                good.append(line)
-        self.path.write_text("\n".join(good) + "\n")
+                self.dropped.append(f"line {n} is not JSON (an interrupted write?)")
+                continue
+            why = _foreign(row, runs, self.rows)
+            if why:
+                self.dropped.append(f"line {n} dropped: {why}")
+                continue
+            self.rows[row["run"]] = row
+            good.append(line)
+        with atomic_output(self.path) as tmp:
+            Path(tmp).write_text("\n".join(good) + "\n")
 
     def add(self, rows: Iterable[Mapping[str, Any]]) -> None:
         rows = list(rows)
@@ -79,6 +120,22 @@ class Journal:
 
     def close(self) -> None:
         self._fh.close()
+
+
+def _foreign(row: Any, runs: Sequence[Any], rows: Mapping[int, Any]) -> str:
+    """Why a journal row is not a row of this sweep ('' if it is)."""
+    if not isinstance(row, dict):
+        return "not an object"
+    index = row.get("run")
+    if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(runs):
+        return f"run {index!r} is not a run of this sweep (0 to {len(runs) - 1})"
+    if index in rows:
+        return f"run {index} is there twice"
+    labels = runs[index].labels
+    wrong = sorted(k for k, v in labels.items() if k not in row or row[k] != v)
+    if wrong:
+        return f"run {index}'s {wrong} differ from the sweep's"
+    return ""
 
 
 def _json(value: Any) -> Any:

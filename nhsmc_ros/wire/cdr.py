@@ -21,6 +21,26 @@ class CdrError(ValueError):
     pass
 
 
+ENCAPSULATIONS = {b"\x00\x00": "big-endian CDR", b"\x00\x01": "little-endian CDR",
+                  b"\x00\x02": "big-endian PL_CDR", b"\x00\x03": "little-endian PL_CDR",
+                  b"\x00\x06": "big-endian XCDR2", b"\x00\x07": "little-endian XCDR2",
+                  b"\x00\x08": "big-endian delimited XCDR2",
+                  b"\x00\x09": "little-endian delimited XCDR2",
+                  b"\x00\x0a": "big-endian PL_CDR2", b"\x00\x0b": "little-endian PL_CDR2"}
+"""The encapsulations of RTPS serialized data; this module decodes little-endian CDR (what
+every ROS 2 middleware writes) only."""
+
+
+def unsupported_encapsulation(buffers: Sequence[bytes]) -> str | None:
+    """The name of the encapsulation every buffer shares when it is a valid one this module
+    does not decode (a writer's choice, not damage); None otherwise."""
+    heads = {bytes(b[:2]) for b in buffers}
+    if len(heads) != 1:
+        return None
+    (head,) = heads
+    return None if head == b"\x00\x01" else ENCAPSULATIONS.get(head)
+
+
 def padding(pos: int, align: int) -> int:
     """Bytes before a field of alignment `align` at byte `pos`: CDR aligns relative to the
     byte after the 4-byte encapsulation header."""

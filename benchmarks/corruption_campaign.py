@@ -1,13 +1,17 @@
 """The full corruption campaign on the sample recording (with and without a data-section CRC):
-writes the summary table to docs/corruption-campaign.md and exits 1 on any bad outcome.
+damage of every kind, valid files of other writers, messages stored twice, pages swapped, and
+files that shrink under the reader; writes the summary table to docs/corruption-campaign.md and
+exits 1 on any bad outcome.
 
-    python benchmarks/corruption_campaign.py [--flips 200] [--truncations 67] [--jobs 2]
+    python benchmarks/corruption_campaign.py [--flips 200] [--truncations 67] [--swaps 40]
+        [--shrinks 12] [--jobs 2]
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing
+import random
 import sys
 import tempfile
 import time
@@ -30,7 +34,11 @@ def _run(i: int) -> tuple[str, cc.Outcome, float]:
     variant, case = _JOBS[i]
     where = _FOLDER[0] / f"case-{i}"
     t0 = time.monotonic()
-    out = cc.run_case(case, _REFS[variant], where)
+    if case.kind == "shrinking":
+        command, delay, size = case.special.split(":")  # type: ignore[union-attr]
+        out = cc.shrinking(_REFS[variant].buf * 4, where, command, float(delay), int(size))
+    else:
+        out = cc.run_case(case, _REFS[variant], where)
     cc.cleanup(where)
     where.rmdir()
     return variant, out, time.monotonic() - t0
@@ -41,6 +49,8 @@ def main() -> int:
     ap.add_argument("--flips", type=int, default=200)
     ap.add_argument("--truncations", type=int, default=67)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--swaps", type=int, default=40)
+    ap.add_argument("--shrinks", type=int, default=12)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=str(ROOT / "docs" / "corruption-campaign.md"))
     args = ap.parse_args()
@@ -50,8 +60,14 @@ def main() -> int:
         for n, (variant, buf) in enumerate((("rosbag2 (no data CRC)", base),
                                             ("data CRC", cc.with_data_crc(base)))):
             _REFS[variant] = cc.Reference.of(buf, Path(folder) / f"ref-{n}")
-            _JOBS.extend((variant, c) for c in cc.all_cases(buf, args.flips, args.truncations,
-                                                             args.seed, zeros_mb=100))
+            _JOBS.extend((variant, c) for c in cc.all_cases(
+                buf, args.flips, args.truncations, args.seed, zeros_mb=100,
+                folder=Path(folder) / f"writers-{n}", n_swaps=args.swaps))
+            rng = random.Random(args.seed + n)
+            for k in range(args.shrinks):  # the file (4 copies) cut while a reader reads it
+                size = rng.choice([0, 100, 4096, rng.randrange(4 * len(buf))])
+                _JOBS.append((variant, cc.Case("shrinking", "shrinking", special=(
+                    f"{('analyze', 'recover')[k % 2]}:{rng.uniform(0.0, 1.5):.2f}:{size}"))))
         t0 = time.monotonic()
         results = []
         with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
@@ -66,13 +82,27 @@ def main() -> int:
     slowest = max(results, key=lambda r: r[2])
     lines = ["# Corruption campaign", "",
              f"`python benchmarks/corruption_campaign.py --flips {args.flips} --truncations "
-             f"{args.truncations} --seed {args.seed}` on `bags/paper_demo.mcap`, as shipped "
+             f"{args.truncations} --swaps {args.swaps} --shrinks {args.shrinks} --seed "
+             f"{args.seed}` on `bags/paper_demo.mcap`, as shipped "
              "(no data-section CRC, like rosbag2's writer) and with its data-section CRC filled "
              f"in: {len(results)} cases, each bounded at {cc.BOUND_S:g} s per command.", "",
              "analyze: `equal` = the undamaged result, `warned` = exit 0 with the damage "
              "warning and JSON `damage`, `refused` = one line, exit 1/2. recover: `kept` = "
-             "every message of every intact chunk kept and nothing invented (counted by the "
-             "`mcap` library).", "",
+             "every message of every intact chunk (wherever damage moved it) kept, once, and "
+             "nothing invented (counted by the `mcap` library).", "",
+             "Kinds beside damage: `valid` = the recording as other writers write it (the "
+             "`mcap` Writer with lz4, no compression, no chunks, no summary, no statistics, "
+             "channels only in chunks, no chunk or no message index, small chunks, shuffled, "
+             "two channels per topic; rosbags with zstd per message; ros2idl, protobuf and "
+             "schemaless JSON channels and two types on one topic): analyze must be `equal` "
+             "with no damage and recover `kept whole` (every message, every channel and schema "
+             "as written). `duplicates` = messages stored twice (the file three times in a "
+             "row, a chunk after itself; `two files glued` is among the structural cases): "
+             "analyze `equal, warned`, recover keeps each once. `swapped pages` = two 4 KiB "
+             "pages swapped in the recording rewritten in 1.5 KiB chunks. `shrinking` = "
+             "`analyze` or `recover` in a process of its own while the file (the recording "
+             "four times) is cut: `answered` (a result) or `refused` (one line), never a "
+             "signal.", "",
              "| file | damage | analyze | recover | cases |", "| --- | --- | --- | --- | ---: |"]
     for (v, kind, a, r), n in sorted(table.items()):
         lines.append(f"| {v} | {kind} | {a} | {r} | {n} |")

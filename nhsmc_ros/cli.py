@@ -556,7 +556,8 @@ def build_parser() -> argparse.ArgumentParser:
     swp.add_argument("--plot", action="store_true", help="heatmaps (grid) and histograms "
                      "(Monte Carlo) of the metrics into DIR")
     swp.add_argument("--overwrite", action="store_true",
-                     help="start again: remove what DIR holds")
+                     help="start again: remove the files an earlier sweep wrote in DIR "
+                     "(nothing else in it is touched)")
     swp.add_argument("--json", action="store_true", help="print the summary as JSON")
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
     swp.set_defaults(func=cmd_sweep)

@@ -49,8 +49,8 @@ class ParamSpec:
 
 
 INF = math.inf
-SEED_MAX = 2 ** 63 - 1
-"""Largest seed (a ROS integer parameter is 64-bit)."""
+SEED_MAX = 2 ** 62
+"""Largest seed: the upper end of a node's integer range (nodes.common)."""
 
 _PAPER = ControllerGains()
 """Section IV's gains: the one home of the controller defaults."""

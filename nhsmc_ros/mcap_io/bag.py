@@ -56,6 +56,15 @@ _Part = tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes]]
 
 
 @dataclass(frozen=True)
+class _Dropped:
+    """A chunk that could not be used: its messages per channel by its message index (None if
+    unknown), and the whole chunks found inside its span."""
+
+    counts: dict[int, int] | None
+    inner: list[Frame]
+
+
+@dataclass(frozen=True)
 class ChunkMessages:
     """The message records of one chunk: channel ids, times and the data's [start, stop)."""
 
@@ -236,26 +245,34 @@ def walk(buf, start: int, stop: int, integrity: Integrity, where: str) -> Sectio
     return sec
 
 
-def embedded_chunks(buf, f: Frame) -> list[Frame]:
-    """Whole chunks inside the span of a damaged chunk `f` (pages of a file moved by damage):
-    those that decompress and pass their CRC."""
+def embedded_chunks(buf, f: Frame, stop: int, sec: Section, integrity: Integrity,
+                    known: set[int]) -> list[Frame]:
+    """Whole chunks that start inside the span of the damaged chunk `f` (pages of a file moved
+    by damage; they may end past it) and decompress and pass their CRC, other than those at
+    the offsets `known`. The message index records after such a span are not `f`'s."""
     out: list[Frame] = []
     at = f.start
-    while (m := rec.CANDIDATE.search(buf, at, f.end)) is not None:
+    while (m := rec.CANDIDATE.search(buf, at, min(f.end + 9, stop))) is not None:
+        if m.start() >= f.end:
+            break
         at = m.start() + 1
-        if buf[m.start()] != rec.OP_CHUNK:
+        if buf[m.start()] != rec.OP_CHUNK or m.start() in known:
             continue
         try:
-            inner = rec.frame_at(buf, m.start(), f.end)
+            inner = rec.frame_at(buf, m.start(), stop)
             rec.chunk_records(rec.parse_chunk(inner, buf), inner.offset)
         except (RecordError, struct.error):
             continue
         out.append(inner)
         at = inner.end
+    if out:
+        sec.message_indexes.pop(f.offset, None)
+        integrity.problem(f"{len(out)} whole chunk(s) found inside the damaged chunk at offset "
+                          f"{f.offset} (first at {out[0].offset}): used")
     return out
 
 
-def sort_chunks(buf, sec: Section, integrity: Integrity
+def sort_chunks(buf, sec: Section, integrity: Integrity, stop: int
                 ) -> tuple[list[Frame], list[tuple[Frame, str]]]:
     """The chunks of `sec` that decompress to their declared size and pass their CRC, and the
     others with the reason (whole chunks found inside a damaged one's span are added to
@@ -270,10 +287,7 @@ def sort_chunks(buf, sec: Section, integrity: Integrity
             others = chunk_messages(records).others
         except (RecordError, struct.error) as exc:
             bad.append((f, str(exc)))
-            inner = embedded_chunks(buf, f)
-            if inner:
-                integrity.problem(f"{len(inner)} whole chunk(s) found inside the damaged chunk "
-                                  f"at offset {f.offset} (first at {inner[0].offset}): kept")
+            inner = embedded_chunks(buf, f, stop, sec, integrity, {g.offset for g in sec.chunks})
             sec.chunks.extend(inner)
             pending.extend(inner)
             continue
@@ -334,7 +348,7 @@ class Bag:
         self.section = walk(self._buf, self._data_start, self._data_stop, self.integrity,
                             "data section")
         if summary is None or not summary.channels:  # they may be only inside the chunks
-            sort_chunks(self._buf, self.section, self.integrity)
+            sort_chunks(self._buf, self.section, self.integrity, self._data_stop)
         self._check_data_crc()
         self.schemas = {**self.section.schemas, **(summary.schemas if summary else {})}
         self.channels = {**self.section.channels, **(summary.channels if summary else {})}
@@ -445,17 +459,13 @@ class Bag:
         n = 0
         while n < len(chunks):
             f = chunks[n]
-            got = self._read_chunk(f)
-            if isinstance(got, tuple):
+            got = self._read_chunk(f, known)
+            if not isinstance(got, _Dropped):
                 self._take(*got, topic_of, wanted, parts, counted, f)
             else:
-                lost = got
+                lost, inner = got.counts, got.inner
                 dropped = None if lost is None or dropped is None else {
                     c: dropped.get(c, 0) + lost.get(c, 0) for c in dropped.keys() | lost.keys()}
-                inner = [g for g in embedded_chunks(self._buf, f) if g.offset not in known]
-                if inner:
-                    self.integrity.problem(f"{len(inner)} whole chunk(s) found inside the "
-                                           f"damaged chunk at offset {f.offset}: used")
                 chunks += inner
                 known.update(g.offset for g in inner)
             n += 1
@@ -501,18 +511,20 @@ class Bag:
                 self.integrity.lose(topic, 1, int(log[i]), int(log[i]))
         return out, log[keep], pub[keep]
 
-    def _read_chunk(self, f: Frame
-                    ) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | dict[int, int] | None:
+    def _read_chunk(self, f: Frame, known: set[int]
+                    ) -> tuple[rec.ChunkHeader, bytes, ChunkMessages] | "_Dropped":
         """The chunk's header, records and messages; for a dropped chunk, what it held per
-        channel (None if unknown)."""
+        channel (None if unknown) and the whole chunks found inside its span."""
         try:
             header = rec.parse_chunk(f, self._buf)
             records = rec.chunk_records(header, f.offset)
             return header, records, chunk_messages(records)
         except (RecordError, struct.error) as exc:
             self.integrity.problem(f"chunk at offset {f.offset} dropped: {exc}")
-            return lose_chunk(self._buf, f, self.section.message_indexes.get(f.offset, []),
-                              self._topic_name, self.integrity)
+            inner = embedded_chunks(self._buf, f, self._data_stop, self.section,
+                                    self.integrity, known)
+            return _Dropped(lose_chunk(self._buf, f, self.section.message_indexes.get(
+                f.offset, []), self._topic_name, self.integrity), inner)
 
     def _index_counts(self, f: Frame) -> dict[int, int] | None:
         return index_counts(self._buf, self.section.message_indexes.get(f.offset, []))

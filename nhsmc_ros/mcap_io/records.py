@@ -355,14 +355,15 @@ CANDIDATE = re.compile(rb"[\x01-\x0f][\x00-\xff]{4}\x00\x00\x00\x00", re.DOTALL)
 
 
 def plausible(buf, pos: int, end: int) -> Frame | None:
-    """The frame at `pos` if it fits and is followed by the end or another frame that fits."""
+    """The frame at `pos` if it fits and is followed by the end or another frame that fits, or
+    its own fields end it where its length does (a chunk followed by damage)."""
     try:
         f = frame_at(buf, pos, end)
-        if f.end < end:
-            frame_at(buf, f.end, end)
     except (RecordError, struct.error):
         return None
-    return f
+    if f.end == end or starts_record(buf, f.end, end) or implied_end(buf, pos, end) == f.end:
+        return f
+    return None
 
 
 def resync(buf, pos: int, end: int) -> Frame | None:

@@ -61,7 +61,7 @@ def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> S
     except RecordError:
         start = 8
     sec = walk(buf, start, stop, integrity, src.name)
-    good, bad = sort_chunks(buf, sec, integrity)
+    good, bad = sort_chunks(buf, sec, integrity, stop)
     schemas, channels = sec.schemas, sec.channels
     for f, why in bad:
         integrity.problem(f"chunk at offset {f.offset} dropped: {why}")

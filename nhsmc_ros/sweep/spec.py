@@ -269,17 +269,26 @@ def load_sweep(path: str | Path) -> Sweep:
 
 def _check_metrics(sweep: Sweep, where: str) -> None:
     """Every metric names a column (or a group of columns) of the rows: a short run of each
-    case gives the columns."""
+    case, and of each value of an axis of names (an engine, an output), gives the columns."""
+    from ..core.batch import run_one
     from ..core.config import scenario_from_params
     from .table import flat_row
 
+    named = [(n, v) for n, values in sweep.grid for v in values if isinstance(v, str)]
+    named += [(n, v) for n, how, args in sweep.draws if how == "choice" for v in args
+              if isinstance(v, str)]
     names: set[str] = set()
+    extras: list[dict[str, Any]] = [{}, *({n: v} for n, v in named)]
     for _, case in sweep.cases or (("", {}),):
-        params = {**sweep.base, **case}
-        rate = float(resolve(params, sweep.kind)["simulation.rate"])
-        sc = scenario_from_params({**params, "simulation.duration": 20.0 / rate,
-                                   "metrics.settle_s": 0.0})
-        names.update(flat_row(sc.metrics(sc.simulate())))
+        for extra in extras:
+            params = {**sweep.base, **case, **extra}
+            rate = float(resolve(params, sweep.kind)["simulation.rate"])
+            try:
+                sc = scenario_from_params({**params, "simulation.duration": 20.0 / rate,
+                                           "metrics.settle_s": 0.0})
+            except ConfigError:
+                continue  # an impossible combination: its row's error
+            names.update(flat_row(run_one(sc).metrics))
     groups = {n.rsplit(".", 1)[0] for n in names if "." in n}
     unknown = [m.name for m in sweep.metrics if m.name not in names | groups]
     if unknown:

@@ -4,8 +4,14 @@ in every region, structural lies with consistent CRCs, special files), each case
 
 - analyze: exit 0 with the undamaged result, exit 0 with the damage warning (JSON `damage`), or
   a one-line refusal; never a traceback, a hang, or a different result without the warning;
-- recover: every message of every chunk the damage left intact is kept, nothing else is
-  invented (both counted by the independent `mcap` library), or a one-line refusal.
+- recover: every message of every chunk the damage left intact (where it lies now) is kept,
+  once, nothing else is invented (all counted by the independent `mcap` library), or a
+  one-line refusal.
+
+Beside damage: valid files of other writers (`valid`: analyze gives the original's result with
+no damage, recover keeps every message and every channel and schema as written), files that
+hold messages twice (`duplicates`: analyze gives the original's result and says so, recover
+keeps each message once), and 4 KiB pages swapped in a file of small chunks (`swapped pages`).
 
 Used by test/test_corruption.py (reduced) and benchmarks/corruption_campaign.py (full).
 """
@@ -17,8 +23,12 @@ import io
 import json
 import os
 import random
+import shutil
 import signal
 import struct
+import subprocess
+import sys
+import time
 import zlib
 from collections import Counter
 from dataclasses import dataclass, field
@@ -38,6 +48,8 @@ class Case:
     special: str | None = None
     own_reference: bool = False
     """The case is a whole file of its own (rewritten): judge it against itself."""
+    original: bytes | None = None
+    """The undamaged file the case was made from, when it is not the campaign's."""
 
     @property
     def data(self) -> bytes | None:
@@ -269,10 +281,53 @@ def specials() -> list[Case]:
             ("fifo", "directory", "missing", "dangling symlink", "char device")]
 
 
+def valid_files(buf: bytes, folder: Path) -> list[Case]:
+    """The recording as other writers write it, with the options a valid file may use."""
+    import other_writers as ow
+
+    msgs = ow.messages_of(buf)
+    cases = [Case(f"other writer: {name}", "valid", make(msgs))
+             for name, make in ow.VARIANTS.items()]
+    cases.append(Case("other writer: rosbags, zstd per message", "valid",
+                      ow.rosbags_zstd(msgs, folder)))
+    cases.append(Case("other writer: ros2idl, protobuf, JSON without schema, two types on a "
+                      "topic", "valid", ow.write(ow.with_extras(msgs))))
+    return cases
+
+
+def duplicate_files(buf: bytes) -> list[Case]:
+    import other_writers as ow
+
+    return [Case("the file three times in a row", "duplicates", buf + buf + buf),
+            Case("a chunk after itself", "duplicates", ow.chunk_after_itself(buf))]
+
+
+def swapped_pages(buf: bytes, n: int, seed: int, page: int = 4096) -> list[Case]:
+    """`n` pairs of 4 KiB pages swapped in the recording rewritten in small chunks (so that
+    whole chunks move into the span of others)."""
+    import other_writers as ow
+
+    small = ow.write(ow.messages_of(buf), chunk_size=1500)
+    rng = random.Random(seed)
+    pages = len(small) // page
+    cases = []
+    for _ in range(n):
+        a, b = sorted(rng.sample(range(1, pages - 1), 2))
+        out = bytearray(small)
+        out[a * page:(a + 1) * page], out[b * page:(b + 1) * page] = \
+            small[b * page:(b + 1) * page], small[a * page:(a + 1) * page]
+        cases.append(Case(f"pages {a} and {b} swapped", "swapped pages", bytes(out),
+                          original=small))
+    return cases
+
+
 def all_cases(buf: bytes, n_flips: int, n_truncations: int, seed: int = 1,
-              zeros_mb: int = 8) -> list[Case]:
+              zeros_mb: int = 8, folder: Path | None = None, n_swaps: int = 4) -> list[Case]:
+    """Every kind; the valid files of other writers need a `folder` to write in."""
     return [*truncations(buf, n_truncations, seed), *flips(buf, n_flips, seed),
-            *structural(buf, zeros_mb), garbage_payloads(buf), *specials()]
+            *structural(buf, zeros_mb), garbage_payloads(buf), *specials(),
+            *duplicate_files(buf), *swapped_pages(buf, n_swaps, seed),
+            *(valid_files(buf, folder) if folder is not None else [])]
 
 
 class Bounded(Exception):
@@ -309,10 +364,11 @@ def run_cli(argv: list[str], bound: float = BOUND_S) -> tuple[int | str, str, st
 
 
 def messages_of(data: bytes) -> Counter:
-    """(topic, log time, data) of every message, read by the independent mcap library."""
-    from mcap.reader import make_reader
+    """(topic, log time, data) of every message, read by the independent mcap library (from
+    the start: its seeking reader needs every channel in the summary, which no writer owes)."""
+    from mcap.reader import NonSeekingReader
 
-    reader = make_reader(io.BytesIO(data))
+    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
     return Counter((c.topic, m.log_time, bytes(m.data))
                    for _, c, m in reader.iter_messages(log_time_order=False))
 
@@ -392,9 +448,10 @@ def judge_recover(code, out_file: Path, err: str, damaged: bytes | None, ref: Re
         return code, err
     intact = Counter()
     if damaged is not None:
-        for offset, (end, msgs) in ref.chunks.items():
-            if damaged[offset:end] == ref.buf[offset:end]:
+        for offset, (end, msgs) in ref.chunks.items():  # where damage left it, or moved it
+            if damaged[offset:end] == ref.buf[offset:end] or ref.buf[offset:end] in damaged:
                 intact.update(msgs)
+        intact = Counter(set(intact))  # a chunk held twice still holds its messages once
     if code != 0:
         if not _one_line(err):
             return "bad-refusal", f"exit {code}: {err[:300]}"
@@ -411,11 +468,33 @@ def judge_recover(code, out_file: Path, err: str, damaged: bytes | None, ref: Re
     invented = set(kept) - set(ref.messages)
     if invented:
         return "invented", f"{len(invented)} messages not in the original"
+    twice = sum(n - ref.messages[m] for m, n in kept.items() if n > ref.messages[m])
+    if twice:
+        return "duplicated", f"{twice} messages kept more often than the original has them"
     return "kept", f"{sum(kept.values())} kept, {sum(intact.values())} intact"
 
 
+def judge_valid(code, out: str, err: str, ref: Reference, data: bytes, fixed: Path
+                ) -> tuple[str, str, str]:
+    """A valid file: analyze gives the original's result without damage; recover keeps every
+    message and every channel and schema as written."""
+    import other_writers as ow
+
+    a = "equal" if code == 0 and _result(json.loads(out)) == ref.metrics and \
+        json.loads(out).get("damage") is None else "misjudged"
+    if not fixed.exists():
+        return a, "not recovered", err[:200]
+    try:
+        same = messages_of(fixed.read_bytes()) == messages_of(data) and \
+            ow.channels_of(fixed.read_bytes()) == ow.channels_of(data)
+    except Exception as exc:  # noqa: BLE001 - an unreadable output is the finding
+        return a, "bad-output", f"{type(exc).__name__}: {exc}"
+    return a, "kept whole" if same else "changed", "" if a == "equal" else (out + err)[:300]
+
+
 BAD = {"hang", "traceback", "silent-wrong", "bad-json", "bad-refusal", "lost-intact",
-       "invented", "bad-output"}
+       "invented", "bad-output", "duplicated", "misjudged", "not recovered", "changed",
+       "not equal"}
 
 
 def materialise(case: Case, data: bytes | None, folder: Path) -> Path:
@@ -439,9 +518,18 @@ def run_case(case: Case, ref: Reference, folder: Path) -> Outcome:
     data = case.data
     path = materialise(case, data, folder)
     own = Reference.of(data) if case.own_reference and data else None
+    if case.original is not None:
+        ref = Reference.of(case.original, folder / "original")
     code, out, err = run_cli(["analyze", str(path), "--json"])
-    a, a_detail = judge_analyze(code, out, err, ref if case.kind != "special" else None)
     fixed = folder / "fixed.mcap"
+    if case.kind == "valid" and data is not None:
+        a_code, a_out, a_err = code, out, err
+        code, out, err = run_cli(["recover", str(path), str(fixed), "--overwrite"])
+        a, r, detail = judge_valid(a_code, a_out, a_err + err, ref, data, fixed)
+        return Outcome(case.name, case.kind, a, r, detail, ok=a not in BAD and r not in BAD)
+    a, a_detail = judge_analyze(code, out, err, ref if case.kind != "special" else None)
+    if case.kind == "duplicates" and a != "equal, warned":
+        a, a_detail = "not equal", f"analyze gave {a}, not the original's result and a warning"
     code, out, err = run_cli(["recover", str(path), str(fixed), "--overwrite"])
     r, r_detail = judge_recover(code, fixed, err, data, own or ref)
     if r == "refused" and a.startswith("equal"):
@@ -450,9 +538,51 @@ def run_case(case: Case, ref: Reference, folder: Path) -> Outcome:
                    ok=a not in BAD and r not in BAD)
 
 
+def shrinking(buf: bytes, folder: Path, command: str, delay: float, size: int) -> Outcome:
+    """`nhsmc analyze` or `recover` in a process of its own on a file cut to `size` bytes
+    `delay` seconds after the start: a reader may see the file whole, cut, or changing, and
+    must answer with a result or one line, never die of a signal (a mapped file that shrinks
+    raises SIGBUS)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path, fixed = folder / "shrinking.mcap", folder / "fixed.mcap"
+    path.write_bytes(buf)
+    argv = ["analyze", str(path), "--json"] if command == "analyze" else [
+        "recover", str(path), str(fixed), "--overwrite"]
+    repo = Path(__file__).resolve().parents[2]
+    proc = subprocess.Popen([sys.executable, "-m", "nhsmc_ros.cli", *argv],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(repo)})
+    time.sleep(delay)
+    os.truncate(path, size)
+    try:
+        out, err = proc.communicate(timeout=BOUND_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        return Outcome(f"{command}, cut to {size} after {delay:.2f} s", "shrinking", "hang",
+                       "", ok=False)
+    name = f"{command}, cut to {size} bytes after {delay:.2f} s"
+    code = proc.returncode
+    if code < 0:
+        verdict, detail = "killed", f"signal {-code}"
+    elif code == 0:
+        try:
+            json.loads(out) if command == "analyze" else messages_of(fixed.read_bytes())
+            verdict, detail = "answered", ""
+        except Exception as exc:  # noqa: BLE001 - an unreadable answer is the finding
+            verdict, detail = "bad-output", f"{type(exc).__name__}: {exc}"
+    elif code in (1, 2) and _one_line(err):
+        verdict, detail = "refused", err.strip()[:200]
+    else:
+        verdict, detail = "bad-refusal", f"exit {code}: {err[-300:]}"
+    ok = verdict in ("answered", "refused")
+    return Outcome(name, "shrinking", verdict if command == "analyze" else "-",
+                   verdict if command == "recover" else "-", detail, ok=ok)
+
+
 def cleanup(folder: Path) -> None:
     for child in folder.iterdir() if folder.is_dir() else []:
         if child.is_dir() and not child.is_symlink():
-            child.rmdir()
+            shutil.rmtree(child)
         else:
             child.unlink()

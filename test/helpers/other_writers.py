@@ -11,7 +11,7 @@ import struct
 from pathlib import Path
 from typing import Callable
 
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, IndexType, Writer
 
 Message = tuple[str, str, str, bytes, str, dict, int, int, bytes]
@@ -20,7 +20,7 @@ ns, publish ns, data."""
 
 
 def messages_of(buf: bytes) -> list[Message]:
-    reader = make_reader(io.BytesIO(buf))
+    reader = NonSeekingReader(io.BytesIO(buf), validate_crcs=True)
     out = []
     for schema, channel, msg in reader.iter_messages(log_time_order=False):
         out.append((channel.topic, schema.name if schema else "",
@@ -113,12 +113,21 @@ def with_extras(msgs: list[Message]) -> list[Message]:
 
 
 def channels_of(buf: bytes) -> list[tuple]:
-    """Every channel as written: topic, message encoding, metadata, and its schema's name,
-    encoding and data (empty for none), sorted (by the mcap library)."""
-    summary = make_reader(io.BytesIO(buf)).get_summary()
+    """Every channel as written, in the summary or only inside the chunks: topic, message
+    encoding, metadata, and its schema's name, encoding and data (empty for none), sorted
+    (read record by record by the mcap library)."""
+    from mcap.records import Channel, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas, channels = {}, {}
+    for r in StreamReader(io.BytesIO(buf)).records:
+        if isinstance(r, Schema):
+            schemas.setdefault(r.id, r)
+        elif isinstance(r, Channel):
+            channels.setdefault(r.id, r)
     out = []
-    for c in summary.channels.values():
-        s = summary.schemas.get(c.schema_id)
+    for c in channels.values():
+        s = schemas.get(c.schema_id)
         out.append((c.topic, c.message_encoding, tuple(sorted(c.metadata.items())),
                     s.name if s else "", s.encoding if s else "", bytes(s.data) if s else b""))
     return sorted(out)

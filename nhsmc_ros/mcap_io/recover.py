@@ -170,19 +170,15 @@ def rosbag2_info(metadata: list[tuple[str, dict[str, str]]]) -> Rosbag2Info:
     return out
 
 
-NO_SCHEMA = "no schema"
-"""A channel written without a schema (schema id 0, e.g. JSON): kept so."""
-
-
 def _types(schemas: dict[int, Schema], channels: dict[int, Channel], info: Rosbag2Info,
-           integrity: Integrity) -> dict[int, SchemaDef | str | None]:
+           integrity: Integrity) -> dict[int, SchemaDef | None]:
     """Per channel: its schema as written, else one restored from its type hash or the
-    rosbag2 metadata and the installed definitions; NO_SCHEMA for a channel written without
-    one; None where no source is left."""
-    out: dict[int, SchemaDef | str | None] = {}
+    rosbag2 metadata and the installed definitions; None for a channel written without one
+    (schema id 0, e.g. JSON); no entry where its schema is lost and no source is left."""
+    out: dict[int, SchemaDef | None] = {}
     for cid, ch in channels.items():
         if ch.schema_id == 0:
-            out[cid] = NO_SCHEMA
+            out[cid] = None
             continue
         schema = schemas.get(ch.schema_id)
         if schema is not None:
@@ -201,16 +197,14 @@ def _types(schemas: dict[int, Schema], channels: dict[int, Channel], info: Rosba
         else:
             integrity.problem(f"topic {ch.topic}: schema {ch.schema_id} is lost and its type is "
                               "unknown; its messages are dropped")
-            out[cid] = None
     return out
 
 
 def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
-           channels: dict[int, Channel], types: dict[int, SchemaDef | str | None],
+           channels: dict[int, Channel], types: dict[int, SchemaDef | None],
            new_ids: dict[int, int], out: Salvage) -> None:
     ch = channels.get(cid)
-    kind = types.get(cid)
-    if ch is None or kind is None:
+    if ch is None or cid not in types:
         topic = ch.topic if ch is not None else f"(channel {cid})"
         if ch is None:
             out.integrity.problem(f"messages on channel {cid}, which the file does not define, "
@@ -218,7 +212,7 @@ def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
         out.integrity.lose(topic, 1, log, log)
         return
     if cid not in new_ids:
-        new_ids[cid] = writer.add_channel(ch.topic, kind if isinstance(kind, SchemaDef) else
-                                          None, ch.message_encoding, dict(ch.metadata))
+        new_ids[cid] = writer.add_channel(ch.topic, types[cid], ch.message_encoding,
+                                          dict(ch.metadata))
     writer.write_channel(new_ids[cid], data, log, pub)
     out.kept.setdefault(ch.topic, Loss()).add(1, log, log)

@@ -138,7 +138,7 @@ class BagWriter:
         self.topics[topic] = self._channels[channel_id]
         return channel_id
 
-    def add_channel(self, topic: str, schema: "SchemaDef | None", message_encoding: str,
+    def add_channel(self, topic: str, schema: SchemaDef | None, message_encoding: str,
                     metadata: dict[str, str]) -> int:
         """A new channel of `topic` with `schema` as given (None: a channel without one, as
         JSON channels are) and its encoding and metadata as given; its id. `write_channel`
@@ -228,8 +228,16 @@ class BagWriter:
     @property
     def counts(self) -> dict[str, int]:
         out: dict[str, int] = {}
+        for (name, _), n in self._topic_counts().items():
+            out[name] = out.get(name, 0) + n
+        return out
+
+    def _topic_counts(self) -> dict[tuple[str, str], int]:
+        """Messages per topic and type (a topic's channels of one type counted together)."""
+        out: dict[tuple[str, str], int] = {}
         for t in self._channels.values():
-            out[t.name] = out.get(t.name, 0) + self._channel_counts[t.channel_id]
+            key = (t.name, t.type_name)
+            out[key] = out.get(key, 0) + self._channel_counts[t.channel_id]
         return out
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -285,11 +293,10 @@ class BagWriter:
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": self.message_count,
             "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.type_name,
+                {"topic_metadata": {"name": name, "type": type_name,
                                     "serialization_format": "cdr",
-                                    "type_description_hash": type_hash(t.type_name)},
-                 "message_count": self._channel_counts[t.channel_id]}
-                for t in self._channels.values()],
+                                    "type_description_hash": type_hash(type_name)},
+                 "message_count": n} for (name, type_name), n in self._topic_counts().items()],
             "compression_format": self.message_compression[0],
             "compression_mode": self.message_compression[1],
             "relative_file_paths": [self.file_name],

@@ -46,8 +46,8 @@ KEYS = {"name", "description", "base", "params", "laws", "cases", "grid", "monte
         "metrics", "plot", "task_seconds"}
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal", "relative", "integers", "choice")
 MAX_RUNS = 200_000
-"""Runs of one sweep at most (counted before any is built): a run's parameters take about a
-kilobyte, its row as much again; a larger study is several sweeps (or a coarser grid)."""
+"""Runs of one sweep at most (counted before any is built): a run's parameters take about 3 KB
+(200,000 runs: 0.6 GB, 6 s to expand); a larger study is several sweeps (or a coarser grid)."""
 _INT64 = 2 ** 63
 METRIC_NAME = re.compile(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)*")
 

@@ -45,7 +45,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int, scheduler: str | None = Non
     """Run what `out` does not hold yet, write the tables and the summary (and the figures);
     Ctrl-C stops it with what finished written (Result.interrupted)."""
     prepare_folder(sweep, out, overwrite)
-    journal = Journal(out, sweep, resume=True)
+    journal = Journal(out, sweep)
     resumed = len(journal.rows)
     pending = pending_runs(sweep, journal.rows)
     progress = Progress(len(sweep.runs()), resumed, stream)

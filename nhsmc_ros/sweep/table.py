@@ -73,14 +73,14 @@ class Journal:
     torn last line from an interrupted write, or a row that is not one of the sweep's runs,
     is dropped: `dropped` says why), and appends that reach the disk batch by batch."""
 
-    def __init__(self, folder: Path, sweep: Sweep, resume: bool) -> None:
+    def __init__(self, folder: Path, sweep: Sweep) -> None:
         self.path = folder / JOURNAL
         self.rows: dict[int, dict[str, Any]] = {}
         self.dropped: list[str] = []
         header = {"sweep": sweep.name, "fingerprint": sweep.fingerprint(),
                   "runs": len(sweep.runs())}
-        found = journal_header(folder) if resume else None
-        if found is not None or (resume and self.path.exists()):
+        found = journal_header(folder)
+        if os.path.lexists(self.path):
             if found is None or found.get("fingerprint") != header["fingerprint"]:
                 raise ConfigError(f"{folder} holds the results of another sweep (or of this "
                                   "file before it changed): give another --out or --overwrite")

@@ -1,7 +1,7 @@
 """Start plant_node, smc_node, reference_node (and the recorder) with one parameter file.
 
     ros2 launch nhsmc_ros nhsmc.launch.py [params:=FILE.yaml] [record:=true] [output:=run.mcap]
-        [use_sim_time:=false] [namespace:=robot1]
+        [use_sim_time:=false] [namespace:=robot1] [realtime:=true]
 
 The nodes and their parameters are decided by nhsmc_ros.launch_plan (tested without launch).
 """
@@ -12,7 +12,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-ARGUMENTS = ("params", "use_sim_time", "record", "output", "namespace")
+ARGUMENTS = ("params", "use_sim_time", "record", "output", "namespace", "realtime")
 
 
 def _nodes(context):
@@ -42,5 +42,10 @@ def generate_launch_description() -> LaunchDescription:
                                           "run on it"),
         DeclareLaunchArgument("namespace", default_value="",
                               description="namespace of every node and topic (e.g. robot1)"),
+        DeclareLaunchArgument("realtime", default_value="true",
+                              description="plant_node and smc_node at SCHED_FIFO priority "
+                                          "(their thread_priority, 50 by default) when "
+                                          "permitted, else a warning naming the fix; false: "
+                                          "normal priority"),
         OpaqueFunction(function=_nodes),
     ])

@@ -194,13 +194,10 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
 
     end_ns = int(torques.stamp_ns[tq_valid].max())
     sel = valid & (states.stamp_ns >= start_ns) & (states.stamp_ns <= end_ns)
-    which = np.searchsorted(ref_log, st_log, side="right") - 1
-    sel &= which >= 0
-    # a state past the end of the window it would be compared with came after the reference
-    # stopped (the controller was then on zero torque): not a tracking sample
-    ends = np.array([tr.t[-1] for _, tr in trajectories])
     t_ctrl = (states.stamp_ns - windows.origin_ns) * 1e-9
-    sel &= t_ctrl <= ends[np.maximum(which, 0)]
+    which = covering_windows(ref_log, np.array([tr.t[0] for _, tr in trajectories]),
+                             np.array([tr.t[-1] for _, tr in trajectories]), st_log, t_ctrl)
+    sel &= which >= 0
     idx_states = np.flatnonzero(sel)
     if not len(idx_states):
         raise BagError(f"{path}: no tracking sample (no valid state between the first and the "
@@ -214,8 +211,10 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
         e[k], e_dot[k], s[k] = controller.sliding(q[i], qd[i], ref.zd, ref.zd_dot)
     t = (states.stamp_ns[idx_states] - start_ns) * 1e-9
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
+    covered = valid & (which >= 0)
+    first_state = int(states.stamp_ns[covered].min()) if covered.any() else start_ns
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
-                         tau[tq_valid])
+                         tau[tq_valid], first_state)
     health.update(plant_timing(raw.get("/diagnostics"), integrity))
     slip, slip_names = _slip_at(raw.get(names["slip"]), states.stamp_ns[idx_states],
                                 system.actuator_names)
@@ -223,6 +222,36 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
                        t_tau, tau[tq_valid], slip=slip, slip_names=slip_names)
     return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
                values, source)
+
+
+def covering_windows(ref_log: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+                     state_log: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per state, the reference window it is compared with (-1: none): the last one recorded
+    before it, as the controller takes the newest; if that one does not reach back to the
+    state's time t, the newest earlier one that does, else the first later one (the recorder
+    may receive a window and a state in another order than the controller did: under load,
+    and with log times on a simulated clock that moves in steps of its period). A state past
+    the end of its window came after the reference stopped (the controller was then on zero
+    torque): none, unless the window is a setpoint (one point, held)."""
+    which = np.searchsorted(ref_log, state_log, side="right") - 1
+    setpoint = starts == ends
+
+    def covers(w: int, tt: float) -> bool:
+        return bool(starts[w] <= tt and (tt <= ends[w] or setpoint[w]))
+
+    at = np.maximum(which, 0)
+    early = (which >= 0) & (t < starts[at])
+    which[(which >= 0) & ~early & (t > ends[at]) & ~setpoint[at]] = -1
+    for i in np.flatnonzero(early).tolist():
+        w = int(which[i])
+        near = [*range(w - 1, max(w - SEARCH_WINDOWS, 0) - 1, -1),
+                *range(w + 1, min(w + SEARCH_WINDOWS, len(starts)))]
+        which[i] = next((j for j in near if covers(j, t[i])), -1)
+    return which
+
+
+SEARCH_WINDOWS = 50
+"""How many windows before and after the recorded order `covering_windows` looks through."""
 
 
 def _slip_at(stream: Any, stamps: np.ndarray, actuators: Sequence[str]
@@ -280,8 +309,10 @@ def _usable(integrity: Integrity, topic: str, stamps: np.ndarray, log: np.ndarra
 def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
     """The plant's own count of control periods whose state was answered before its next
     tick, and its stamp-to-arrival latency of those answers (its last /diagnostics), where it
-    was recorded."""
+    was recorded; the scheduling the plant's and the controller's processes had
+    (`plant_realtime`, `controller_realtime`)."""
     last: dict[str, str] = {}
+    realtime: dict[str, str] = {}
     for log_ns, data in (zip(diagnostics.log_ns.tolist(), diagnostics.data)
                          if diagnostics is not None else []):
         try:
@@ -295,11 +326,14 @@ def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
                 keys.ROLE not in values and name.split(":")[0] == "plant_node")  # before 0.5
             if plant and keys.PERIODS in values:
                 last = values
+            if keys.REALTIME in values and values.get(keys.ROLE) in (keys.PLANT,
+                                                                     keys.CONTROLLER):
+                realtime[f"{values[keys.ROLE]}_realtime"] = values[keys.REALTIME]
     try:
         periods, in_time = int(last[keys.PERIODS]), int(last[keys.ANSWERED_IN_TIME])
     except (KeyError, ValueError):
-        return {}
-    out: dict[str, Any] = {"plant_periods": periods,
+        return dict(realtime)
+    out: dict[str, Any] = {**realtime, "plant_periods": periods,
                            "plant_on_time_share": in_time / periods if periods else None}
     for key in keys.LATENCY_KEYS:
         if key in last:
@@ -322,13 +356,14 @@ INTERRUPTION_PERIODS = 20
 interruption of the loop (a stalled process): the tracking figures then include its effect."""
 
 
-def interruptions(streams: Sequence[np.ndarray], longer_than_s: float
-                  ) -> list[tuple[int, int]]:
+def interruptions(streams: Sequence[np.ndarray], longer_than_s: float,
+                  extra: Sequence[tuple[int, int]] = ()) -> list[tuple[int, int]]:
     """The spans (start, end in ns) in which some stream (sorted times, ns) has a gap longer
-    than `longer_than_s`, overlapping gaps merged: a stalled plant leaves a gap in the states
-    and in the torques answering them, one interruption."""
-    spans = sorted((int(times[i]), int(times[i + 1])) for times in streams
-                   for i in np.flatnonzero(np.diff(times) * 1e-9 > longer_than_s))
+    than `longer_than_s`, and the `extra` spans, overlapping ones merged: a stalled plant
+    leaves a gap in the states and in the torques answering them, one interruption."""
+    spans = sorted([(int(times[i]), int(times[i + 1])) for times in streams
+                    for i in np.flatnonzero(np.diff(times) * 1e-9 > longer_than_s)]
+                   + [(int(a), int(b)) for a, b in extra])
     merged: list[tuple[int, int]] = []
     for a, b in spans:
         if merged and a <= merged[-1][1]:
@@ -339,9 +374,13 @@ def interruptions(streams: Sequence[np.ndarray], longer_than_s: float
 
 
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
-                tau: np.ndarray) -> dict[str, Any]:
+                tau: np.ndarray, first_state_ns: int | None = None) -> dict[str, Any]:
     """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
-    the time spent on zero torque (stale input) or without any torque, and interruptions."""
+    the time spent on zero torque (stale input) or without any torque, and interruptions: a
+    gap in the state stamps or in the stamps the torques answer (the stamps, not the
+    recorder's receive times, so a slow recorder is not taken for a stalled loop), and a start
+    in which the first state a reference covered (`first_state_ns`) was answered, or a later
+    one first, more than INTERRUPTION_PERIODS late (a controller that stalled at its start)."""
     period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
     latency = answer_latency(state_stamps, torque_stamps, torque_log)
     answered = ~np.isnan(latency)
@@ -350,9 +389,17 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
     big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)
     state_gaps = np.diff(state_stamps) * 1e-9 if len(state_stamps) > 1 else np.zeros(0)
-    stalls = [(b - a) * 1e-9 for a, b in interruptions([state_stamps, torque_log],
-                                                        INTERRUPTION_PERIODS * period)] \
-        if period > 0 else []
+    late = INTERRUPTION_PERIODS * period
+    start = first_state_ns if first_state_ns is not None else (
+        int(state_stamps[0]) if len(state_stamps) else 0)
+    first_answer = start
+    if len(state_stamps) and len(lat_ans):
+        at = int(np.flatnonzero(answered)[0])
+        first_answer = max(int(state_stamps[at]), int(state_stamps[at] + latency[at] * 1e9))
+    extra = [(start, first_answer)] if period > 0 and (first_answer - start) * 1e-9 > late \
+        else []
+    stalls = [(b - a) * 1e-9 for a, b in interruptions([state_stamps, np.sort(torque_stamps)],
+                                                        late, extra)] if period > 0 else []
     zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
         else 0.0
     return {
@@ -374,6 +421,45 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
         "interruptions": len(stalls),
         "longest_interruption_s": max(stalls, default=0.0),
     }
+
+
+ON_TIME_WARN = 0.95
+"""The on-time share below which a run's loop is said to be degraded (plant_node's
+on_time_warn default); its p99 latency must stay within one period."""
+
+
+def degradation(health: Mapping[str, Any]) -> str | None:
+    """One line when the loop's on-time share or p99 latency was past the thresholds, with the
+    figure and the advice (None: within them, or a loop not on real time, as in lockstep).
+    The plant's own figures where it recorded them, else the recorder's."""
+    period = health.get("state_period_s") or 0.0
+    if "plant_periods" in health:
+        if not health["plant_periods"]:
+            return None  # lockstep or simulated time: its time waits for the answers
+        share, p99, where = (health.get("plant_on_time_share"),
+                             health.get("plant_latency_p99_ms"), "at the plant")
+    else:
+        share, p99, where = (health.get("on_time_share"), health.get("latency_p99_ms"),
+                             "at the recorder")
+    problems = []
+    if share is not None and share < ON_TIME_WARN:
+        problems.append(f"{share:.1%} of the periods answered in time (< {ON_TIME_WARN:.0%})")
+    if p99 is not None and period > 0 and p99 * 1e-3 > period:
+        problems.append(f"p99 latency {p99:.2f} ms (> one period, {period * 1e3:.3g} ms)")
+    if not problems:
+        return None
+    said = {k: health[k] for k in ("plant_realtime", "controller_realtime") if k in health}
+    normal = [k.split("_")[0] for k, v in said.items() if not v.startswith("SCHED_FIFO")]
+    if normal:
+        advice = (f"the {' and the '.join(normal)} ran at normal priority: give them real-time "
+                  "priority (thread_priority, permitted by `ulimit -r 99` or a realtime group "
+                  "in /etc/security/limits.conf; README, Real-time), or lower the rate")
+    elif said:
+        advice = ("the loop already ran at real-time priority: lower the rate or the load on "
+                  "this computer")
+    else:
+        advice = "give the loop real-time priority (thread_priority) or lower the rate"
+    return f"the loop kept time poorly {where}: {'; '.join(problems)}; {advice}"
 
 
 def _pct(values: np.ndarray, q: float) -> float | None:

@@ -167,6 +167,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     env = ros_environment(log_dir=log_dir / "ros")
     say = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     say(f"nhsmc demo: {args.duration:g} s closed loop, recording to {out}, logs in {log_dir}")
+    say(f"nhsmc demo: {_realtime_said(args)}")
     extra: dict[str, dict[str, Any]] = {
         "recorder": {"topics": LOOP_TOPICS, "overwrite": args.overwrite},
         "plant_node": {"lockstep": True, "stop_after": args.duration, "clock_period": 0.02}
@@ -174,7 +175,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "smc_node": {"reference_wait": True, "reference_timeout": 0.0} if args.lockstep else {},
     }
     with ProcessGroup(log_dir, env) as group:
-        loop = Loop(group, str(params), lockstep=args.lockstep, output=str(out), extra=extra)
+        loop = Loop(group, str(params), lockstep=args.lockstep, output=str(out), extra=extra,
+                    realtime=not args.no_realtime)
         try:
             loop.start(tracking=not args.lockstep)  # lockstep: the plant holds until then
         except LoopError as exc:
@@ -213,6 +215,24 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _realtime_said(args: argparse.Namespace) -> str:
+    """Which scheduling the demo's plant and SMC get (the nodes log what they got)."""
+    from .core.node_params import THREAD_PRIORITY
+    from .realtime import HOW_TO_ALLOW, refusal
+
+    if args.lockstep:
+        return "plant and SMC at normal priority (lockstep: its time is simulated)"
+    if args.no_realtime:
+        return "plant and SMC at normal priority (--no-realtime)"
+    priority = int(THREAD_PRIORITY.default)
+    why = refusal(priority)
+    if why is None:
+        return (f"plant and SMC at real-time priority (SCHED_FIFO {priority}, unless --params "
+                "sets their thread_priority; --no-realtime: normal priority)")
+    return (f"real-time priority is not permitted here ({why}): the loop runs at normal "
+            f"priority and keeps time only on a quiet computer; {HOW_TO_ALLOW}")
+
+
 def _write_csv(path: str | Path, cols: dict[str, Any]) -> None:
     with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -240,7 +260,11 @@ def _warn_damage(label: str, integrity) -> None:
 
 
 def _warn_interruptions(label: str, health: dict[str, Any]) -> None:
-    from .analysis import INTERRUPTION_PERIODS
+    from .analysis import INTERRUPTION_PERIODS, degradation
+
+    degraded = degradation(health)
+    if degraded:
+        print(f"nhsmc: warning: in {label} {degraded}", file=sys.stderr)
 
     if health.get("interruptions"):
         print(f"nhsmc: warning: in {label} the loop was interrupted {health['interruptions']} "
@@ -510,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the plant owns time (/clock, use_sim_time): deterministic, and as "
                            "fast as the loop can go")
     demo.add_argument("--json", action="store_true")
+    demo.add_argument("--no-realtime", action="store_true",
+                      help="plant and SMC at normal priority (default: SCHED_FIFO "
+                      "thread_priority when permitted)")
     demo.set_defaults(func=cmd_demo)
 
     ana = sub.add_parser("analyze", help="metrics, loop health and figures of a recording")

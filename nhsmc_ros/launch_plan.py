@@ -73,9 +73,12 @@ def normalize_namespace(namespace: str) -> str:
 
 
 def launch_plan(params: str, use_sim_time: str | bool = False, record: str | bool = True,
-                output: str = "", namespace: str = "") -> list[NodePlan]:
+                output: str = "", namespace: str = "", realtime: str | bool = True
+                ) -> list[NodePlan]:
     """The nodes of the launch file; ValueError (which launch reports) for a parameter file
-    that is missing or unusable, or a bad argument."""
+    that is missing or unusable, or a bad argument. `realtime` false: the plant and the SMC
+    at normal priority (thread_priority 0) whatever the file says; true: as the file says
+    (the parameter's default is SCHED_FIFO 50, applied when permitted)."""
     path = Path(params).expanduser()
     if not path.is_file():
         raise ConfigError(f"params:={params}: no such file")
@@ -84,9 +87,11 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     ns = normalize_namespace(namespace)
     recording = parse_bool("record", record)
     follow = {"use_sim_time": True} if sim else {}
+    normal = {} if parse_bool("realtime", realtime) else {"thread_priority": 0}
     # z_d starts once the SMC (and the recorder) listen to it
-    plans = [NodePlan("plant_node", ns, str(path), {"publish_clock": True} if sim else {}),
-             NodePlan("smc_node", ns, str(path), dict(follow)),
+    plans = [NodePlan("plant_node", ns, str(path),
+                      {**({"publish_clock": True} if sim else {}), **normal}),
+             NodePlan("smc_node", ns, str(path), {**follow, **normal}),
              NodePlan("reference_node", ns, str(path),
                       {**follow, "wait_for_subscribers": 2 if recording else 1})]
     if recording:

@@ -27,18 +27,21 @@ class Loop:
     """The nodes of the launch plan for `params`, started in order in `group`.
 
     `extra` adds parameters per node, `extra_args` raw ROS arguments; `wait_subscribed`: the
-    recorder's topics that must be subscribed before the reference starts."""
+    recorder's topics that must be subscribed before the reference starts; `realtime`: the
+    plant and the SMC at their thread_priority (else normal priority). A lockstep loop runs at
+    normal priority: its time is the plant's own, and at real-time priority the two would take
+    the CPU from the recorder, which then loses samples (measured with 4 busy neighbours)."""
 
     def __init__(self, group: ProcessGroup, params: str, *, lockstep: bool = False,
                  record: bool = True, output: str = "", namespace: str = "",
                  extra: Mapping[str, Mapping[str, Any]] | None = None,
                  extra_args: Mapping[str, Sequence[str]] | None = None,
                  wait_subscribed: Sequence[str] = RECORDED_BEFORE_START,
-                 timeout: float = 30.0) -> None:
+                 timeout: float = 30.0, realtime: bool = True) -> None:
         self.group = group
-        self.plans = {p.executable: p for p in launch_plan(params, use_sim_time=lockstep,
-                                                           record=record, output=output,
-                                                           namespace=namespace)}
+        self.plans = {p.executable: p for p in launch_plan(
+            params, use_sim_time=lockstep, record=record, output=output, namespace=namespace,
+            realtime=realtime and not lockstep)}
         self.extra = {k: dict(v) for k, v in (extra or {}).items()}
         self.extra_args = {k: list(v) for k, v in (extra_args or {}).items()}
         self.wait_subscribed = tuple(wait_subscribed)

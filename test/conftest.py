@@ -32,10 +32,14 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+DOMAIN_IDS = [d for d in range(1, 102) if d not in (42, 43, 44)]
+"""1..101 without the domains of `make demo`, `make bench` and `make bag`."""
+
+
 def next_domain_id() -> int:
-    """1..101, distinct per test within a run and (by pid) across parallel runs."""
+    """One of DOMAIN_IDS, distinct per test within a run and (by pid) across parallel runs."""
     _counter[0] += 1
-    return 1 + (os.getpid() * 7 + _counter[0]) % 101
+    return DOMAIN_IDS[(os.getpid() * 7 + _counter[0]) % len(DOMAIN_IDS)]
 
 
 @pytest.fixture

@@ -45,7 +45,7 @@ class ParamSpec:
     read_only: bool = False
     """Fixed once the node has started (ROS refuses a change)."""
     item: type = float
-    """Type of a list parameter's entries: float, or str (topic names)."""
+    """Type of a list parameter's entries: float, int (CPU numbers) or str (topic names)."""
 
 
 INF = math.inf
@@ -376,6 +376,13 @@ def check_value(spec: ParamSpec, value: Any) -> Any:
             if not all(isinstance(v, str) for v in value):
                 raise ConfigError(f"{name} must be a list of strings, got {_short(value)}")
             return list(value)
+        if spec.item is int:
+            if not all(_is_number(v) and float(v).is_integer() for v in value):
+                raise ConfigError(f"{name} must be a list of integers, got {_short(value)}")
+            ints = [int(v) for v in value]
+            if spec.min_value is not None and any(v < spec.min_value for v in ints):
+                raise ConfigError(f"{name} entries must be >= {spec.min_value:g}, got {ints}")
+            return ints
         if not all(_is_number(v) for v in value):
             raise ConfigError(f"{name} must be a list of numbers, got {_short(value)}")
         out = [float(v) for v in value]

@@ -22,3 +22,6 @@ LATENCY_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms")
 LOOP_DEGRADED = "loop_degraded"
 PLANT_FAILED = "plant_failed"
 """Plant: why it stopped integrating (MuJoCo became unstable); ERROR until configured again."""
+REALTIME = "realtime"
+"""Plant and controller: the scheduling their process got (`SCHED_FIFO 50`, `normal
+priority`, with `memory locked` and the CPUs; nhsmc_ros.realtime)."""

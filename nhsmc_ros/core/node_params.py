@@ -9,8 +9,22 @@ from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_T
 AUTOSTART = ParamSpec("autostart", True, "configure and activate at start-up (false: stay "
                       "unconfigured until a lifecycle manager drives the node)", read_only=True)
 
+THREAD_PRIORITY = ParamSpec(
+    "thread_priority", 50, "SCHED_FIFO priority of the process's threads (1-99, as "
+    "controller_manager's; 0 = normal scheduling), applied at start-up when permitted, else "
+    "one warning naming the fix", min_value=0, max_value=99, read_only=True)
+REALTIME_PARAMS = (
+    THREAD_PRIORITY,
+    ParamSpec("lock_memory", False, "lock the process's pages in RAM (mlockall) at start-up, "
+              "as controller_manager's lock_memory", read_only=True),
+    ParamSpec("cpu_affinity", [], "CPUs the process's threads may run on (empty = all)",
+              item=int, min_value=0, read_only=True),
+)
+"""The loop's processes only (plant_node, smc_node): see nhsmc_ros.realtime."""
+
 PLANT_NODE_PARAMS = (
     AUTOSTART,
+    *REALTIME_PARAMS,
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
               max_value=100000.0),
     ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
@@ -44,13 +58,15 @@ PLANT_NODE_PARAMS = (
 
 SMC_NODE_PARAMS = (
     AUTOSTART,
+    *REALTIME_PARAMS,
     ParamSpec("state_timeout", 0.05, "s without a state before zero torque (0 = off)",
               min_value=0.0),
     ParamSpec("reference_timeout", 1.5, "s past the last point of a multi-point reference "
               "(a streamed trajectory that ran out) before zero torque; a one-point setpoint "
               "is held until replaced (0 = hold every reference's last point)", min_value=0.0),
-    ParamSpec("max_state_age", 0.0, "drop states whose stamp is older than this (0 = off)",
-              min_value=0.0),
+    ParamSpec("max_state_age", 0.02, "drop states whose stamp is older than this on "
+              "arrival, s (20 periods of a 1 kHz loop: a torque computed on an older state "
+              "answers a robot that is no longer there; 0 = off)", min_value=0.0),
     ParamSpec("reference_wait", False, "lockstep: answer a state past the end of the current "
               "trajectory only once a reference covering it arrives (else hold its last point), "
               "and take reference stamps as they are (else stamp 0 means: from receipt)"),

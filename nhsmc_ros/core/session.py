@@ -78,7 +78,7 @@ class SessionPolicy:
 
     state_timeout: float = 0.05
     reference_timeout: float = 1.5
-    max_state_age: float = 0.0
+    max_state_age: float = 0.02
     reference_wait: bool = False
     max_future_stamp: float = 0.5
 

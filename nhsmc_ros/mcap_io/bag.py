@@ -51,8 +51,9 @@ class RawMessage:
     data: bytes
 
 
-_Part = tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes]]
-"""Messages of one topic from one chunk: channel ids, log and publish times, data."""
+_Part = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[bytes]]
+"""Messages of one topic from one chunk: channel ids, sequence numbers, log and publish times,
+data."""
 
 
 @dataclass(frozen=True)
@@ -66,9 +67,11 @@ class _Dropped:
 
 @dataclass(frozen=True)
 class ChunkMessages:
-    """The message records of one chunk: channel ids, times and the data's [start, stop)."""
+    """The message records of one chunk: channel ids, sequence numbers, times and the data's
+    [start, stop)."""
 
     cid: np.ndarray
+    sequence: np.ndarray
     log_ns: np.ndarray
     publish_ns: np.ndarray
     start: np.ndarray
@@ -102,10 +105,11 @@ def chunk_messages(records: bytes) -> ChunkMessages:
     if np.any(stop - body < 22):
         raise RecordError("the chunk holds a message record too short for its header")
     cid = arr[body].astype(np.int64) | (arr[body + 1].astype(np.int64) << 8)
+    seq = arr[body[:, None] + np.arange(2, 6)].copy().view("<u4")[:, 0].astype(np.int64)
     times = arr[body[:, None] + np.arange(6, 22)].copy().view("<u8")
     others = [Frame(int(a), int(ops[i]), int(a) + 9, int(b)) for i, (a, b) in
               enumerate(zip(start.tolist(), nxt.tolist())) if not msg[i]] if not msg.all() else []
-    return ChunkMessages(cid, times[:, 0].astype(np.int64), times[:, 1].astype(np.int64),
+    return ChunkMessages(cid, seq, times[:, 0].astype(np.int64), times[:, 1].astype(np.int64),
                          body + 22, stop, others)
 
 
@@ -158,20 +162,22 @@ def inflate(data: bytes) -> bytes:
     return rec.decompress_frame(data, MAX_MESSAGE_BYTES)
 
 
-def duplicates(cid: np.ndarray, log: np.ndarray, pub: np.ndarray, data: Sequence[bytes]
-               ) -> np.ndarray:
-    """Which messages repeat an earlier one: the same channel, log time, publish time and
-    bytes (a boolean mask; the first of each stays False)."""
+def duplicates(cid: np.ndarray, seq: np.ndarray, log: np.ndarray, pub: np.ndarray,
+               data: Sequence[bytes]) -> np.ndarray:
+    """Which messages repeat an earlier one: the same channel, sequence number, log time,
+    publish time and bytes (a boolean mask; the first of each stays False). A message sent
+    again (a lockstep plant's state, under simulated time) has the same bytes and times, but
+    the writer gave it the next sequence number."""
     out = np.zeros(len(log), dtype=bool)
     if len(log) < 2:
         return out
-    order = np.lexsort((pub, log, cid))
-    key = np.stack([cid[order], log[order], pub[order]])
+    order = np.lexsort((seq, pub, log, cid))
+    key = np.stack([cid[order], log[order], pub[order], seq[order]])
     same = np.flatnonzero((key[:, 1:] == key[:, :-1]).all(axis=0))
-    seen: dict[tuple[int, int, int], list[bytes]] = {}
+    seen: dict[tuple[int, int, int, int], list[bytes]] = {}
     for j in np.unique(np.concatenate([same, same + 1])).tolist():
         i = int(order[j])
-        k = (int(cid[i]), int(log[i]), int(pub[i]))
+        k = (int(cid[i]), int(log[i]), int(pub[i]), int(seq[i]))
         earlier = seen.setdefault(k, [])
         if data[i] in earlier:
             out[i] = True
@@ -482,14 +488,14 @@ class Bag:
         """One topic's messages in log-time order, each stored message used once, each
         compressed one decompressed."""
         empty = np.zeros(0, np.int64)
-        cid = np.concatenate([p[0] for p in got]) if got else empty
-        log = np.concatenate([p[1] for p in got]) if got else empty
-        pub = np.concatenate([p[2] for p in got]) if got else empty
-        data = [d for p in got for d in p[3]]
-        twice = duplicates(cid, log, pub, data)
+        cid, seq, log, pub = (np.concatenate([p[k] for p in got]) if got else empty
+                              for k in range(4))
+        data = [d for p in got for d in p[4]]
+        twice = duplicates(cid, seq, log, pub, data)
         if twice.any():
             self.integrity.problem(f"{int(twice.sum())} {topic} message(s) are stored twice "
-                                   "(the same channel, log time and bytes): each is used once")
+                                   "(the same channel, sequence, times and bytes): each is "
+                                   "used once")
             keep = np.flatnonzero(~twice)
             log, pub, data = log[keep], pub[keep], [data[i] for i in keep.tolist()]
         if np.any(np.diff(log) < 0):
@@ -559,12 +565,13 @@ class Bag:
             if topic not in wanted:
                 continue
             b, e = msgs.start[sel].tolist(), msgs.stop[sel].tolist()
-            parts[topic].append((msgs.cid[sel], msgs.log_ns[sel], msgs.publish_ns[sel],
+            parts[topic].append((msgs.cid[sel], msgs.sequence[sel], msgs.log_ns[sel],
+                                 msgs.publish_ns[sel],
                                  [records[i:j] for i, j in zip(b, e)]))
 
     def _loose_message(self, f: Frame, topic_of, wanted, parts, counted) -> None:
         try:
-            cid, log, pub, data = rec.message_header(f, self._buf)
+            cid, seq, log, pub, data = rec.message_header(f, self._buf)
         except RecordError as exc:
             self.integrity.problem(str(exc))
             return
@@ -574,8 +581,9 @@ class Bag:
             self.integrity.problem(f"message on channel {cid}, which the file does not define")
             self.integrity.lose(f"(channel {cid})", 1, log, log)
         elif topic in wanted:
-            parts[topic].append((np.array([cid], np.int64), np.array([log], np.int64),
-                                 np.array([pub], np.int64), [bytes(self._buf[data:f.end])]))
+            parts[topic].append((np.array([cid], np.int64), np.array([seq], np.int64),
+                                 np.array([log], np.int64), np.array([pub], np.int64),
+                                 [bytes(self._buf[data:f.end])]))
 
     def _check_counts(self, counted: dict[int, int]) -> None:
         """The statistics against the messages found (and counted in dropped chunks)."""

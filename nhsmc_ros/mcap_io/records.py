@@ -239,12 +239,12 @@ def _channel_map(b: _Body, what: str) -> dict[int, int]:
     return out
 
 
-def message_header(f: Frame, buf) -> tuple[int, int, int, int]:
-    """(channel id, log ns, publish ns, data start) of a message record."""
+def message_header(f: Frame, buf) -> tuple[int, int, int, int, int]:
+    """(channel id, sequence, log ns, publish ns, data start) of a message record."""
     if f.end - f.start < _MESSAGE.size:
         raise RecordError(f"message record at offset {f.offset} is too short")
-    cid, _seq, log, pub = _MESSAGE.unpack_from(buf, f.start)
-    return cid, log, pub, f.start + _MESSAGE.size
+    cid, seq, log, pub = _MESSAGE.unpack_from(buf, f.start)
+    return cid, seq, log, pub, f.start + _MESSAGE.size
 
 
 def parse_metadata(f: Frame, buf) -> tuple[str, dict[str, str]]:

@@ -70,51 +70,52 @@ def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> S
     info = rosbag2_info(sec.metadata)
     types = _types(schemas, channels, info, integrity)
     suspects = _repeated_keys(_messages(buf, good, sec, Integrity()))
-    written: dict[int, list[tuple[int, int, int, bytes]]] = {}
+    written: dict[int, list[tuple[int, int, int, int, bytes]]] = {}
     twice: dict[str, int] = {}
     new_ids: dict[int, int] = {}
     with BagWriter(dst, overwrite=True, file_name=file_name,
                    message_compression=info.compression) as writer:
-        for cid, log, pub, data in _messages(buf, good, sec, integrity):
-            key = hash((cid, log, pub, data))
+        for message in _messages(buf, good, sec, integrity):
+            cid, _seq, log, pub, data = message
+            key = hash(message)
             if key in suspects:
                 same = written.setdefault(key, [])
-                if (cid, log, pub, data) in same:
+                if message in same:
                     topic = channels[cid].topic if cid in channels else f"(channel {cid})"
                     twice[topic] = twice.get(topic, 0) + 1
                     continue
-                same.append((cid, log, pub, data))
+                same.append(message)
             _write(writer, cid, log, pub, data, channels, types, new_ids, out)
         for name, meta in sec.metadata:
             if name != "rosbag2":
                 writer.add_metadata(name, meta)
     for topic, n in sorted(twice.items()):
-        integrity.problem(f"{n} {topic} message(s) were stored twice (the same channel, log "
-                          "time and bytes): each is kept once")
+        integrity.problem(f"{n} {topic} message(s) were stored twice (the same channel, "
+                          "sequence, times and bytes): each is kept once")
     return out
 
 
 def _messages(buf, good: list[Frame], sec: Section, integrity: Integrity
-              ) -> Iterator[tuple[int, int, int, bytes]]:
-    """(channel id, log ns, publish ns, data) of every message of the good chunks (one chunk
-    decompressed at a time) and of every message outside chunks."""
+              ) -> Iterator[tuple[int, int, int, int, bytes]]:
+    """(channel id, sequence, log ns, publish ns, data) of every message of the good chunks
+    (one chunk decompressed at a time) and of every message outside chunks."""
     for f in good:
         records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
         msgs = chunk_messages(records)
-        for cid, log, pub, a, b in zip(msgs.cid.tolist(), msgs.log_ns.tolist(),
-                                       msgs.publish_ns.tolist(), msgs.start.tolist(),
-                                       msgs.stop.tolist()):
-            yield cid, log, pub, records[a:b]
+        for cid, seq, log, pub, a, b in zip(msgs.cid.tolist(), msgs.sequence.tolist(),
+                                            msgs.log_ns.tolist(), msgs.publish_ns.tolist(),
+                                            msgs.start.tolist(), msgs.stop.tolist()):
+            yield cid, seq, log, pub, records[a:b]
     for f in sec.messages:
         try:
-            cid, log, pub, data = rec.message_header(f, buf)
+            cid, seq, log, pub, data = rec.message_header(f, buf)
         except RecordError as exc:
             integrity.problem(str(exc))
             continue
-        yield cid, log, pub, bytes(buf[data:f.end])
+        yield cid, seq, log, pub, bytes(buf[data:f.end])
 
 
-def _repeated_keys(messages: Iterator[tuple[int, int, int, bytes]]) -> set[int]:
+def _repeated_keys(messages: Iterator[tuple[int, int, int, int, bytes]]) -> set[int]:
     """The hashes that more than one message has (8 bytes a message while counting): only
     their messages can be stored twice, and only they are compared byte by byte."""
     keys = np.fromiter((hash(m) for m in messages), dtype=np.int64)

@@ -89,7 +89,7 @@ def ns_to_stamp(ns: int) -> TimeMsg:
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """A ParameterDescriptor with the spec's description, choices, range and read-only flag."""
     desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
-                               dynamic_typing=spec.item is not str)
+                               dynamic_typing=spec.item is float)
     if spec.choices:
         desc.additional_constraints = "one of: " + ", ".join(spec.choices)
     if spec.min_value is not None or spec.max_value is not None:
@@ -117,7 +117,8 @@ def declare_spec(node: Node, spec: ParamSpec) -> Parameter:
     """One ROS parameter from a core spec (an empty list: typed, without a value)."""
     default: Any = spec.default
     if spec.default == []:
-        default = Parameter.Type.STRING_ARRAY if spec.item is str else None
+        default = {str: Parameter.Type.STRING_ARRAY, int: Parameter.Type.INTEGER_ARRAY}.get(
+            spec.item)
     return node.declare_parameter(spec.name, default, descriptor(spec))
 
 
@@ -385,6 +386,8 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
             print(f"[FATAL] {label}{message}", file=sys.stderr, flush=True)
             return code
         warn_undeclared(node)
+        if isinstance(node, ManagedNode):
+            node.apply_realtime()
         executor = make_executor()
         executor.add_node(node)
         if isinstance(node, ManagedNode) and node.autostart:

@@ -16,7 +16,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_msgs.msg import String
 
 from ..core.config import SYSTEM_TYPE, ParamSpec, check_value
-from ..core.node_params import node_specs
+from ..core.node_params import REALTIME_PARAMS, node_specs
+from ..realtime import RealtimeReport, RealtimeSettings, apply
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
 from .common import CallbackGuard, declare_spec, descriptor, read_value, reliable_qos
@@ -44,6 +45,8 @@ class ManagedNode(LifecycleNode):
         super().__init__(name)
         self.guard = CallbackGuard(self)
         self.configure_error: str | None = None
+        self.realtime: RealtimeReport | None = None
+        """What `apply_realtime` applied (None: the node has no real-time parameters)."""
         self._pub_configuration = self.create_publisher(String, CONFIGURATION_TOPIC,
                                                         CONFIGURATION_QOS)
 
@@ -79,6 +82,27 @@ class ManagedNode(LifecycleNode):
             except ParameterUninitializedException:
                 return None
         return {name: read_value(spec, value(name)) for name, spec in specs.items()}
+
+    def apply_realtime(self) -> None:
+        """The process's real-time settings (nhsmc_ros.realtime), for a node that declares
+        them, before configure creates its publishers and subscriptions; one warning per
+        setting that may not be applied. A bad value is left to configure, which refuses it."""
+        names = {s.name for s in REALTIME_PARAMS}
+        if not names <= set(getattr(self, "specs", {})):
+            return
+        try:
+            values = self.read({n: self.specs[n] for n in names})
+        except (ConfigError, ParameterException):
+            return
+        self.realtime = report = apply(self.realtime_settings(values))
+        log = self.get_logger()
+        for warning in report.warnings:
+            log.warning(warning)
+        log.info(f"real-time: {report.said} ({report.threads} threads)")
+
+    def realtime_settings(self, values: Mapping[str, Any]) -> RealtimeSettings:
+        """The settings to apply (a node may decide it needs none)."""
+        return RealtimeSettings.from_values(values)
 
     @property
     def state_label(self) -> str:

@@ -11,9 +11,10 @@ advances is decided by the core's plant clocks (real time, own clock, lockstep).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,6 +29,7 @@ from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
 from ..core.mujoco_plant import PlantUnstable
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
+from ..realtime import RealtimeSettings
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
 from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
@@ -55,6 +57,16 @@ class PlantNode(ManagedNode):
         self._publishers: list[Any] = []
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         WaitReport(self, self._waiting_for)
+
+    def realtime_settings(self, values: Mapping[str, Any]) -> RealtimeSettings:
+        """Normal priority in lockstep: its time is its own, and at real-time priority the
+        loop would take the CPU from the recorder (which then loses samples)."""
+        settings = RealtimeSettings.from_values(values)
+        if settings.thread_priority and self.get_parameter("lockstep").value is True:
+            self.get_logger().info("lockstep: thread_priority not applied (simulated time "
+                                   "needs no real-time priority)")
+            return dataclasses.replace(settings, thread_priority=0)
+        return settings
 
     def _on_set_parameters(self, params: list[Parameter]):
         names = set(self.specs)
@@ -338,6 +350,8 @@ class PlantNode(ManagedNode):
                                   "constraint_residual": f"{residual:.3g}",
                                   "torque_drops": self.drops.total,
                                   "holding": self.hold.holding}
+        if self.realtime is not None:
+            values[keys.REALTIME] = self.realtime.said
         values.update({f"torque_drop.{k}": v for k, v in sorted(self.drops.counts.items())})
         if can_slip:
             values.update({f"slip_peak.{n}": f"{v:.3g}" for n, v in zip(

@@ -263,6 +263,8 @@ class SmcNode(ManagedNode):
         mode = session.mode if session is not None else Mode.INACTIVE
         values: dict[str, Any] = {keys.ROLE: keys.CONTROLLER, keys.LIFECYCLE: self.state_label,
                                   keys.MODE: mode.value}
+        if self.realtime is not None:
+            values[keys.REALTIME] = self.realtime.said
         if session is not None:
             now = self._now()
             values.update(session.counts)

@@ -518,6 +518,19 @@ def main() -> int:
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.05)
             print(json.dumps({**result, "diagnostics": diagnostics}))
+        elif cmd == "statuses":  # the first /diagnostics status of each named node
+            names, said = sys.argv[2:], {}
+
+            def on_status(msg: DiagnosticArray) -> None:
+                for st in msg.status:
+                    said.setdefault(st.name.split(":")[0], {kv.key: kv.value
+                                                            for kv in st.values})
+
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_status, 10)
+            end = time.monotonic() + 15.0
+            while time.monotonic() < end and not all(n in said for n in names):
+                rclpy.spin_once(node, timeout_sec=0.1)
+            print(json.dumps(said))
         elif cmd == "set":
             target, name, value = sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
             cli = node.create_client(SetParameters, f"/{target}/set_parameters")

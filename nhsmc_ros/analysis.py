@@ -214,7 +214,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     covered = valid & (which >= 0)
     first_state = int(states.stamp_ns[covered].min()) if covered.any() else start_ns
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
-                         tau[tq_valid], first_state)
+                         tau[tq_valid], first_state, start_ns)
     health.update(plant_timing(raw.get("/diagnostics"), integrity))
     slip, slip_names = _slip_at(raw.get(names["slip"]), states.stamp_ns[idx_states],
                                 system.actuator_names)
@@ -374,13 +374,16 @@ def interruptions(streams: Sequence[np.ndarray], longer_than_s: float,
 
 
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
-                tau: np.ndarray, first_state_ns: int | None = None) -> dict[str, Any]:
+                tau: np.ndarray, first_state_ns: int | None = None, origin_ns: int = 0
+                ) -> dict[str, Any]:
     """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
     the time spent on zero torque (stale input) or without any torque, and interruptions: a
     gap in the state stamps or in the stamps the torques answer (the stamps, not the
     recorder's receive times, so a slow recorder is not taken for a stalled loop), and a start
     in which the first state a reference covered (`first_state_ns`) was answered, or a later
-    one first, more than INTERRUPTION_PERIODS late (a controller that stalled at its start)."""
+    one first, more than INTERRUPTION_PERIODS late (a controller that stalled at its start).
+    `interruption_spans_s`: each one's [start, end] on the run's time axis (0 = `origin_ns`,
+    the first torque's stamp)."""
     period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
     latency = answer_latency(state_stamps, torque_stamps, torque_log)
     answered = ~np.isnan(latency)
@@ -398,8 +401,9 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
         first_answer = max(int(state_stamps[at]), int(state_stamps[at] + latency[at] * 1e9))
     extra = [(start, first_answer)] if period > 0 and (first_answer - start) * 1e-9 > late \
         else []
-    stalls = [(b - a) * 1e-9 for a, b in interruptions([state_stamps, np.sort(torque_stamps)],
-                                                        late, extra)] if period > 0 else []
+    spans = interruptions([state_stamps, np.sort(torque_stamps)], late, extra) \
+        if period > 0 else []
+    stalls = [(b - a) * 1e-9 for a, b in spans]
     zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
         else 0.0
     return {
@@ -420,6 +424,8 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
         "max_state_gap_s": float(state_gaps.max()) if len(state_gaps) else 0.0,
         "interruptions": len(stalls),
         "longest_interruption_s": max(stalls, default=0.0),
+        "interruption_spans_s": [[(a - origin_ns) * 1e-9, (b - origin_ns) * 1e-9]
+                                 for a, b in spans],
     }
 
 
@@ -431,16 +437,12 @@ on_time_warn default); its p99 latency must stay within one period."""
 def degradation(health: Mapping[str, Any]) -> str | None:
     """One line when the loop's on-time share or p99 latency was past the thresholds, with the
     figure and the advice (None: within them, or a loop not on real time, as in lockstep).
-    The plant's own figures where it recorded them, else the recorder's."""
+    Judged on the plant's own figures, where the torques act: the recorder's (its receive
+    times) include its own lateness, and it runs at normal priority."""
     period = health.get("state_period_s") or 0.0
-    if "plant_periods" in health:
-        if not health["plant_periods"]:
-            return None  # lockstep or simulated time: its time waits for the answers
-        share, p99, where = (health.get("plant_on_time_share"),
-                             health.get("plant_latency_p99_ms"), "at the plant")
-    else:
-        share, p99, where = (health.get("on_time_share"), health.get("latency_p99_ms"),
-                             "at the recorder")
+    if not health.get("plant_periods"):
+        return None  # no plant figures, or lockstep / simulated time: time waits for answers
+    share, p99 = health.get("plant_on_time_share"), health.get("plant_latency_p99_ms")
     problems = []
     if share is not None and share < ON_TIME_WARN:
         problems.append(f"{share:.1%} of the periods answered in time (< {ON_TIME_WARN:.0%})")
@@ -459,7 +461,7 @@ def degradation(health: Mapping[str, Any]) -> str | None:
                   "this computer")
     else:
         advice = "give the loop real-time priority (thread_priority) or lower the rate"
-    return f"the loop kept time poorly {where}: {'; '.join(problems)}; {advice}"
+    return f"the loop kept time poorly at the plant: {'; '.join(problems)}; {advice}"
 
 
 def _pct(values: np.ndarray, q: float) -> float | None:

@@ -183,6 +183,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             group.stop()
             return _demo_failure(group, f"the loop did not start: {exc}")
         t_start = time.monotonic()
+        cpu_start = {name: proc.cpu_s() for name, proc in group.procs.items()}
         plant = group.procs["plant_node"]
         deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)
         while time.monotonic() < deadline:
@@ -193,6 +194,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 break
             time.sleep(0.02)
         wall = time.monotonic() - t_start
+        cpu = {name: (used - before) / wall for name, proc in group.procs.items()
+               if (used := proc.cpu_s()) is not None
+               and (before := cpu_start.get(name)) is not None}
         crashed = group.crashed()
         codes = loop.stop()
     bad = {n: c for n, c in codes.items() if c not in (0, None)} | {p.name: p.returncode
@@ -206,6 +210,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     metrics = run_metrics(run)
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
+    metrics["cpu_share"] = cpu  # of one core, per node, while the loop ran
     _warn_damage(str(out), run.integrity)
     _warn_interruptions(str(out), run.health)
     if args.json:

@@ -43,6 +43,15 @@ class NodeProcess:
         except OSError:
             return ""
 
+    def cpu_s(self) -> float | None:
+        """CPU seconds (user + system, all threads) the process has used so far, from
+        /proc (None where it cannot be read: ended, not Linux)."""
+        try:
+            fields = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            return None
+
     def wait_for_log(self, needle: str, timeout: float) -> bool:
         """True once `needle` appears in the log; False on timeout or if the process ended."""
         deadline = time.monotonic() + timeout

@@ -14,6 +14,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("HOME", "/tmp")
 
 HELPERS = Path(__file__).parent / "helpers"
+sys.path.insert(0, str(HELPERS))  # tracking, corruption, other_writers: importable by tests
 
 
 def _interrupt(signum, frame):
@@ -63,3 +64,30 @@ def group(tmp_path, ros_env):
 
 def probe_cmd(*args: str) -> list[str]:
     return [sys.executable, str(HELPERS / "probe.py"), *args]
+
+
+DDS_FIXTURES = {"ros_env", "group", "recording", "two_runs", "cluster"}
+SLOW_MODULES = {"test_corruption.py", "test_other_writers.py", "test_never_destroy.py",
+                "test_sweep.py", "test_sweep_dask.py", "test_bad_input.py", "test_compare.py",
+                "test_sample_bag.py", "test_dependencies.py", "test_process_cleanup.py",
+                "test_mujoco_plant.py", "test_batch.py", "test_code_checks.py",
+                "test_packaging.py", "test_cli_simulate.py"}
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "dds: starts ROS processes (real nodes over loopback "
+                            "DDS) or Dask clusters")
+    config.addinivalue_line("markers", "slow: takes seconds to minutes (campaigns, sweeps, "
+                            "CLI processes)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """`dds` for every test that starts ROS processes or a cluster (by its fixtures, or being
+    under test/nodes), `slow` for the modules of long campaigns and CLI runs: `pytest -m "not
+    dds and not slow"` is the fast tier."""
+    for item in items:
+        path = Path(str(item.fspath))
+        if DDS_FIXTURES & set(getattr(item, "fixturenames", ())) or path.parent.name == "nodes":
+            item.add_marker(pytest.mark.dds)
+        if path.name in SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)

@@ -33,18 +33,33 @@ def test_no_torque_at_all():
 
 def test_a_stalled_process_is_an_interruption():
     """More than INTERRUPTION_PERIODS without a state (stalled plant) or without a torque
-    (stalled controller) counts; a few late periods do not."""
+    answering one (stalled controller), or a first answer that late, counts; a few late
+    periods do not, nor a recorder that received the torques late (its receive times have the
+    gap, the stamps do not)."""
     from nhsmc_ros.analysis import INTERRUPTION_PERIODS
 
     states = np.arange(200, dtype=np.int64) * MS
     states[100:] += 300 * MS  # the plant stood still for 0.3 s
     torque_log = states + 400_000
-    torque_log[150:] += 5 * MS  # one answer 5 periods late
+    torque_log[150:] += 5 * MS  # answers 5 periods late
     health = loop_health(states, states, torque_log, np.ones((200, 2)))
     assert health["interruptions"] == 1 and abs(health["max_state_gap_s"] - 0.301) < 1e-12
-    assert abs(health["longest_interruption_s"] - 0.3014) < 1e-12  # to the late torque
-    torque_log[50:] += (INTERRUPTION_PERIODS + 1) * MS  # the controller stalled too
-    health = loop_health(states, states, torque_log, np.ones((200, 2)))
-    assert health["interruptions"] == 2
+    assert abs(health["longest_interruption_s"] - 0.301) < 1e-12
+    assert np.allclose(health["interruption_spans_s"], [[0.099, 0.4]])
+    answered = np.r_[states[:50], states[50 + INTERRUPTION_PERIODS + 1:]]
+    health = loop_health(states, answered, answered + 400_000, np.ones((len(answered), 2)))
+    assert health["interruptions"] == 2  # the controller skipped 21 states too
     calm = loop_health(states[:100], states[:100], states[:100] + 400_000, np.ones((100, 2)))
     assert calm["interruptions"] == 0 and calm["longest_interruption_s"] == 0.0
+    late_recorder = states[:100] + 400_000
+    late_recorder[50:] += 200 * MS
+    assert loop_health(states[:100], states[:100], late_recorder,
+                       np.ones((100, 2)))["interruptions"] == 0
+    stalled_start = loop_health(states[:100], states[:100], states[:100] + 300 * MS,
+                                np.ones((100, 2)), first_state_ns=0)
+    assert stalled_start["interruptions"] == 1  # the first state answered 0.3 s late
+    assert np.allclose(stalled_start["interruption_spans_s"], [[0.0, 0.3]])
+    refused = loop_health(states[30:100], states[30:100], states[30:100] + 400_000,
+                          np.ones((70, 2)), first_state_ns=0, origin_ns=30 * MS)
+    assert refused["interruptions"] == 1  # old states refused: the first answer came late
+    assert np.allclose(refused["interruption_spans_s"], [[-0.03, 0.0004]])

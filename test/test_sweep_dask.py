@@ -179,8 +179,11 @@ def test_a_killed_worker_s_tasks_run_again(tmp_path, cluster):
     proc = _start_until_rows([str(BIN / "nhsmc"), "sweep", str(sweep), "--scheduler",
                               address, "--out", str(out), "--quiet"], out)
     try:
+        for worker in workers:  # stopped, no task ends between the count and the kill
+            os.killpg(worker.pid, signal.SIGSTOP)
         rows_at_kill = (out / "runs.jsonl").read_text().count("\n") - 1
         os.killpg(workers[0].pid, signal.SIGKILL)
+        os.killpg(workers[1].pid, signal.SIGCONT)
         stdout, stderr = proc.communicate(timeout=180)
     finally:
         if proc.poll() is None:
@@ -199,7 +202,10 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_resumes(tmp_path):
     cmd = [str(BIN / "nhsmc"), "sweep", str(sweep), "--out", str(out), "--workers", "2"]
     proc = _start_until_rows(cmd, out)
     try:
+        os.killpg(proc.pid, signal.SIGSTOP)  # the sweep cannot end before the Ctrl-C
+        assert (out / "runs.jsonl").read_text().count("\n") - 1 < 24, "it ended first"
         os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGCONT)
         stdout, stderr = proc.communicate(timeout=60)
         deadline = time.monotonic() + 15.0
         while _running_in_group(proc.pid) and time.monotonic() < deadline:

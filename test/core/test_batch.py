@@ -72,7 +72,8 @@ def _random_params(rng: np.random.Generator, kind: str, law: str, duration: floa
 @pytest.mark.parametrize("kind", ["wmr", "diffdrive"])
 @pytest.mark.parametrize("law", ["smc", "super_twisting", "pid", "computed_torque"])
 def test_random_scenarios_equal_scalar(kind, law):
-    rng = np.random.default_rng(hash((kind, law)) % 2**32)
+    rng = np.random.default_rng([["wmr", "diffdrive"].index(kind),
+                                 ["smc", "super_twisting", "pid", "computed_torque"].index(law)])
     params = [_random_params(rng, kind, law, 0.6) for _ in range(6)]
     out = check_equal(params)
     assert all(o.error is None for o in out)

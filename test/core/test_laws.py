@@ -80,6 +80,7 @@ def pure_super_twisting(**kw) -> ControllerGains:
                                                              robust_term=False))
 
 
+@pytest.mark.slow
 def test_super_twisting_reaches_a_second_order_band_in_finite_time():
     """The sampled super-twisting algorithm keeps |s| = O(h^2) after a finite time (Levant
     1993), where the first-order sign law keeps only O(h): the band shrinks ~4x when the rate
@@ -151,6 +152,7 @@ def test_adaptive_estimates_grow_under_an_underestimated_bound():
     assert max(m["max_abs_e_after_settle"].values()) < 0.05
 
 
+@pytest.mark.slow
 def test_adaptive_estimates_stay_bounded_under_noise_and_leak_back():
     limits = [5.0, 5.0, 5.0, 50.0]
     sc = adaptive_scenario(**{"plant.noise.q_std": [0.001], "plant.noise.qd_std": [0.05],

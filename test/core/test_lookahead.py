@@ -97,6 +97,7 @@ def test_planar_metrics_of_a_point_behind_and_beside_a_straight_path():
     assert planar_metrics(t, z, zd, zd_dot, yaw, 10.0)["max_cross_track_after_settle"] is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_spline_through_waypoints_ends_in_a_hold_at_the_last_one(kind):
     """x-y waypoints of the point (timed, degree 5: it starts and stops at rest), the robot

@@ -134,4 +134,7 @@ def test_the_record_gives_named_columns_and_the_system_hook(paper):
     assert {"e_y", "e_dot_theta", "s1", "u2", "eta", "saturated", "tau_wheel_1"} <= set(cols)
     assert m["system"] == "wmr" and m["x_drift_end"] == res.system.run_metrics(
         res.t, res.q, res.zd, res.zd_dot, 1.0)["x_drift_end"]
-    np.testing.assert_allclose(res.z, res.e + res.zd)
+    z = np.array([res.system.z(q) for q in res.q])  # the output map (5), not e + z_d
+    np.testing.assert_allclose(res.z, z, atol=1e-12)
+    np.testing.assert_allclose(res.zd, np.array([res.system.z(q) for q in res.q]) - res.e,
+                               atol=1e-12)

@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "nodes"))
 from rosbag_tools import read_decoded  # noqa: E402
+from tracking import metrics_outside_interruptions  # noqa: E402
 
 TOPICS = ["/state", "/wheel_torques", "/reference", "/smc_state", "/diagnostics", "/odom"]
 
@@ -145,7 +146,8 @@ def test_analyze_json_plot_csv_and_compare(recording, tmp_path):
         assert f"interrupted {loop['interruptions']} time(s)" in proc.stderr, proc.stderr
     else:
         assert "interrupted" not in proc.stderr, proc.stderr
-        assert m["reaching_time_s"] is not None and m["reaching_time_s"] <= 0.3, loop
+    tracked = metrics_outside_interruptions(str(recording))
+    assert tracked["reaching_time_s"] is not None and tracked["reaching_time_s"] <= 0.3, loop
     assert loop["latency_p50_ms"] > 0.0
     assert png.read_bytes()[:4] == b"\x89PNG"
     header = (tmp_path / "csv" / "demo_tracking.csv").read_text().splitlines()[0]
@@ -232,7 +234,8 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
     ros = ["--ros-args", "--params-file", str(package_file("config/paper.yaml"))]
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, "-p", f"output:={out}", "-p", "topics:=['/wheel_torques']"])
-    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", ros)
+    # on the recording's clock: on wall time each replayed state is older than max_state_age
+    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, "-p", "use_sim_time:=true"])
     ready = group.wait_ready({"/smc_node": "active"},
                              {"/recorder": ["/wheel_torques"]})
     assert ready.ready, ready.describe()
@@ -240,7 +243,7 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
     # come later, and a first window missed moves eps(t)'s time origin (as before this wait)
     time.sleep(0.5)
     player = group.start(
-        "player", [sys.executable, "-m", "nhsmc_ros.cli", "replay", str(recording),
+        "player", [sys.executable, "-m", "nhsmc_ros.cli", "replay", str(recording), "--clock",
                    "--topics", "/state", "/reference"])
     player.popen.wait(timeout=60)
     assert player.returncode == 0, player.log()

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from rosbag_tools import read_decoded
+from tracking import metrics_outside_interruptions  # noqa: E402
 from test_lockstep import DURATION, assert_matches_offline, lockstep_run, recorded
 
 LAWS = {  # law, its integral states, a bound on the cross-track error after 1 s that says it
@@ -51,10 +52,10 @@ def test_each_law_runs_in_smc_node(name, tmp_path, ros_env):
     m = json.loads(proc.stdout)
     print(f"{name}: max cross-track after 1 s {m['max_cross_track_after_settle']:.4f} m "
           f"(bound {bound}), interruptions {m['loop']['interruptions']}")
-    if m["loop"]["interruptions"]:  # a stalled process: the warning, not the bound
+    if m["loop"]["interruptions"]:
         assert "interrupted" in proc.stderr, proc.stderr
-    else:
-        assert m["max_cross_track_after_settle"] < bound, m
+    tracked = metrics_outside_interruptions(str(out))
+    assert tracked["max_cross_track_after_settle"] < bound, (tracked, m["loop"])
     smc_state = [msg for _, _, msg in read_decoded(out, ["/smc_state"])]
     assert len(smc_state) > 1000
     assert list(smc_state[-1].name) == sliding_layout(("x", "y"), internal)

@@ -11,6 +11,7 @@ import time
 
 from conftest import probe_cmd
 from rosbag_tools import read_decoded, stamp_ns
+from tracking import metrics_outside_interruptions  # noqa: E402
 
 def paper_params():
     from nhsmc_ros.resources import package_file
@@ -60,7 +61,8 @@ def test_demo_tracks_the_paper_reference(tmp_path, ros_env):
     here only say it tracks (untracked, |e| reaches ~2); the lockstep tests compare it with the
     offline simulation to 1e-9, and BENCHMARKS.md has the real-time figures. A stalled process
     (a shared machine can stop one for most of a second: |e| then reached 1.2 in CI) is an
-    interruption the analysis finds and the demo warns of; the bounds hold without one."""
+    interruption the analysis finds and the demo warns of; the bounds hold on the rest of the
+    run (at most 30 % of it may be left out)."""
     out = tmp_path / "demo.mcap"
     proc = subprocess.run(
         [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "4", "--json",
@@ -73,10 +75,11 @@ def test_demo_tracks_the_paper_reference(tmp_path, ros_env):
         assert f"interrupted {loop['interruptions']} time(s)" in proc.stderr, proc.stderr
     else:
         assert "interrupted" not in proc.stderr, proc.stderr
-        assert m["reaching_time_s"] is not None and m["reaching_time_s"] <= 0.3
-        for z in ("y", "theta"):
-            assert m["max_abs_e_after_settle"][z] < 0.5, m
-            assert m["rms_e"][z] < 0.1, m
+    tracked = metrics_outside_interruptions(str(out))  # = m without an interruption
+    assert tracked["reaching_time_s"] is not None and tracked["reaching_time_s"] <= 0.3
+    for z in ("y", "theta"):
+        assert tracked["max_abs_e_after_settle"][z] < 0.5, tracked
+        assert tracked["rms_e"][z] < 0.1, tracked
     # wall-clock figures are the benchmarks': here only that they are there
     assert 0.0 <= loop["answered_share"] <= 1.0 and 0.0 <= loop["plant_on_time_share"] <= 1.0
     assert loop["plant_periods"] > 2000

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from rosbag_tools import read_decoded, stamp_ns
+from tracking import metrics_outside_interruptions  # noqa: E402
 from test_lockstep import DURATION, assert_matches_offline, lockstep_pair, recorded
 
 pytest.importorskip("mujoco")
@@ -94,11 +95,11 @@ def test_the_real_time_loop_on_mujoco_tracks_within_twice_the_exact_plants_error
           f"m (2x exact offline: {bound:.4f}), slip after settle "
           f"{m['slip']['max_abs_after_settle']}, interruptions {m['loop']['interruptions']}")
     assert m["slip"]["samples"] > 1000  # recorded throughout (a loaded recorder loses a few)
-    if m["loop"]["interruptions"]:  # a stalled process: the warning, not the bound
+    if m["loop"]["interruptions"]:
         assert "interrupted" in proc.stderr, proc.stderr
-    else:
-        assert m["max_cross_track_after_settle"] <= bound, m
-        assert max(m["slip"]["max_abs_after_settle"].values()) < 0.05
+    tracked = metrics_outside_interruptions(str(tmp_path / "rt.mcap"))
+    assert tracked["max_cross_track_after_settle"] <= bound, (tracked, m["loop"])
+    assert max(tracked["slip"]["max_abs_after_settle"].values()) < 0.05
 
 
 def test_an_unstable_mujoco_plant_stops_says_why_and_fails_the_lockstep_run(tmp_path, ros_env):

@@ -71,16 +71,19 @@ def diffdrive(output="lookahead"):
     return with_output(make_system("diffdrive"), output, 0.2)
 
 
-def undisturbed(path, t, recover_s=0.5, gap_ns=5_000_000):
+def undisturbed(path, t, recover_s=0.5, gap_ns=5_000_000, min_share=0.6):
     """Which of the state stamps `t` are away from a hiccup of the loop (more than 5 periods
-    without a state or a torque: a process held up on a shared machine; the robot feels the
-    held torque, e.g. a yaw-rate spike of 0.46 rad/s after 10 ms gaps), and `recover_s` after."""
+    without a state or a torque answering one: a process held up on a shared machine; the
+    robot feels the held torque, e.g. a yaw-rate spike of 0.46 rad/s after 10 ms gaps), and
+    `recover_s` after; at least `min_share` of them must be (else the checks on the rest would
+    say little)."""
     from nhsmc_ros.analysis import interruptions
 
-    torques = np.array([log for _, log, _ in read_decoded(path, ["/wheel_torques"])])
+    torques = np.sort([stamp_ns(m) for _, _, m in read_decoded(path, ["/wheel_torques"])])
     keep = np.ones(len(t), bool)
     for start, end in interruptions([t, torques], gap_ns * 1e-9):
         keep &= ~((t >= start - 100_000_000) & (t <= end + recover_s * 1e9))
+    assert keep.mean() >= min_share, f"only {keep.mean():.0%} of the run is undisturbed"
     return keep
 
 
@@ -106,7 +109,7 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
 
     def at_rest_at(goal, before_ns, window_s=1.0):
         sel = (t > before_ns - window_s * 1e9) & (t < before_ns)
-        assert sel.any()
+        assert sel.any() and (sel & calm).sum() >= 0.5 * sel.sum()
         print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
               f"{np.abs(twist[sel & calm, 0]).max(initial=0.0):.2e} m/s")
         assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]
@@ -170,6 +173,7 @@ def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
         expected.append((u.v, u.omega))
     expected = np.array(expected)
     calm = undisturbed(out, t)[t >= origin]  # how much is calm depends on the machine's load
+    assert calm.mean() >= 0.6, calm.mean()
     err = np.abs(twist[t >= origin] - expected)[calm]
     print(f"twist error max {err.max(axis=0, initial=0.0)} over {calm.mean():.0%} of the run")
     assert err[:, 0].max(initial=0.0) < 0.03 and err[:, 1].max(initial=0.0) < 0.08, err.max(
@@ -179,6 +183,7 @@ def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
     after = t > rest
     assert after.any()
     steady = after & undisturbed(out, t)
+    assert steady.sum() >= 0.5 * after.sum(), (steady.sum(), after.sum())
     assert np.abs(twist[steady, 0]).max(initial=0.0) < 1e-3
     assert np.abs(twist[steady, 1]).max(initial=0.0) < 5e-3
     assert np.hypot(*(pose[after][-1, :2] - pose[after][0, :2])) < 1e-3  # and stays

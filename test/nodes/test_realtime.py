@@ -96,7 +96,7 @@ def test_without_the_permission_one_warning_each_and_the_loop_still_tracks(group
 
 
 def test_thread_priority_zero_and_a_lockstep_plant_stay_at_normal_priority(group):
-    smc = start(group, "smc_node", ["-p", "thread_priority:=0"])
+    smc = start(group, "smc_node", ["-p", "thread_priority:=0", "-p", "use_sim_time:=true"])
     plant = start(group, "plant_node", ["-p", "lockstep:=true"])
     assert group.wait_ready({"/plant_node": "active", "/smc_node": "active"}).ready
     for proc in (plant, smc):

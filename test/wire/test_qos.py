@@ -51,9 +51,11 @@ def test_a_malformed_answer_gives_defaults_never_an_exception():
 
 
 def test_unreadable_metadata_gives_no_profiles():
-    for text in ("", "{", "7", "- 3\n- [x]\n", "- {depth: x, deadline: {sec: a}}"):
-        for p in profiles_from_metadata(text):
-            assert p["depth"] == 10 and p["deadline_ns"] is None
+    for text in ("", "{", "7", "- 3\n- [x]\n"):
+        assert profiles_from_metadata(text) == [], text
+    bad_fields, = profiles_from_metadata("- {depth: x, deadline: {sec: a}, reliability: 3}")
+    assert bad_fields["depth"] == 10 and bad_fields["deadline_ns"] is None
+    assert bad_fields["reliability"] == "reliable"
 
 
 def test_matching_profile_follows_rosbag2s_rule():

@@ -164,7 +164,9 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     _match_names(path, names["state"], states, system.coordinate_names, system.name)
     _match_names(path, names["torque"], torques, system.actuator_names, system.name)
     valid = _usable(integrity, names["state"], states.stamp_ns, st_log, np.hstack([q, qd]))
+    valid &= newer_than_before(states.stamp_ns, valid)
     tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)
+    tq_valid &= newer_than_before(torques.stamp_ns, tq_valid)
     if not tq_valid.any():
         raise BagError(f"{path}: no valid torque message" + _damage_note(integrity))
     start_ns = int(torques.stamp_ns[tq_valid][0])
@@ -291,6 +293,17 @@ def _match_names(path: str, topic: str, stream: Any, wanted: Any, system: str) -
         raise BagError(f"{path}: {topic} carries joints {list(decoded[0].names)}, not the "
                        f"{list(wanted)} of system {system!r}: give the run's parameters "
                        "(--params)")
+
+
+def newer_than_before(stamps: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """Messages stamped later than every usable one received before them: one sample per
+    stamp, the first. A state sent again (a lockstep resend, the first state repeated while
+    the plant holds) is no new sample; nor is a torque answering no state of the stream (the
+    SMC's zero at deactivation carries its clock: in lockstep the last /clock, the stamp of an
+    answered state or older)."""
+    s = np.where(usable, stamps, -1)
+    before = np.maximum.accumulate(np.concatenate([[-1], s[:-1]])) if len(s) else s
+    return stamps > before
 
 
 def _usable(integrity: Integrity, topic: str, stamps: np.ndarray, log: np.ndarray,

@@ -146,6 +146,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+LOCKSTEP_WALL_PER_S = 60.0
+"""Wall s per simulated s after which `demo --lockstep` takes its plant for hung (a step
+measured 0.4-0.8 ms here: 1 ms of simulated time)."""
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The whole closed loop: recorder, plant, SMC and reference as separate processes."""
     import tempfile
@@ -185,10 +190,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         t_start = time.monotonic()
         cpu_start = {name: proc.cpu_s() for name, proc in group.procs.items()}
         plant = group.procs["plant_node"]
-        deadline = t_start + (4.0 * args.duration + 30.0 if args.lockstep else args.duration + 0.2)
+        # lockstep: the run ends when the plant has simulated it (or says why it could not),
+        # however slow the computer; the bound only catches a plant that hangs
+        deadline = t_start + (LOCKSTEP_WALL_PER_S * args.duration + 120.0 if args.lockstep
+                              else args.duration + 0.2)
+        unfinished = args.lockstep
         while time.monotonic() < deadline:
             if args.lockstep and plant.returncode == 0:
-                plant.stopped = True
+                plant.stopped, unfinished = True, False
                 break
             if group.crashed():
                 break
@@ -204,6 +213,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if bad:
         return _demo_failure(group, "node(s) failed: " + ", ".join(
             f"{n} (exit {c})" for n, c in sorted(bad.items())))
+    if unfinished:
+        return _demo_failure(group, f"the lockstep plant did not finish {args.duration:g} s of "
+                             f"simulated time within {wall:.0f} s: no result")
     from .analysis import load_run, run_metrics
 
     run = load_run(str(out))

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from nhsmc_ros.analysis import answer_latency, loop_health
+from nhsmc_ros.analysis import answer_latency, loop_health, newer_than_before
 
 MS = 1_000_000
 
@@ -63,3 +63,16 @@ def test_a_stalled_process_is_an_interruption():
                           np.ones((70, 2)), first_state_ns=0, origin_ns=30 * MS)
     assert refused["interruptions"] == 1  # old states refused: the first answer came late
     assert np.allclose(refused["interruption_spans_s"], [[-0.03, 0.0004]])
+
+
+def test_one_sample_per_stamp_the_first_and_none_older_than_one_before():
+    """A resent state, the first state repeated while a lockstep plant holds, and the SMC's
+    zero torque at deactivation (stamped with the last /clock, older than its last answer or
+    equal to it) are no samples; an unusable message does not move the bar."""
+    stamps = np.array([0, 0, 0, 1, 2, 2, 5, 3, 5, 9, 6, 7])
+    usable = np.ones(len(stamps), dtype=bool)
+    usable[9] = False  # e.g. a non-finite value
+    keep = newer_than_before(stamps, usable) & usable
+    assert stamps[keep].tolist() == [0, 1, 2, 5, 6, 7]
+    assert np.flatnonzero(keep).tolist() == [0, 3, 4, 6, 10, 11]
+    assert newer_than_before(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)).size == 0

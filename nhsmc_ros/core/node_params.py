@@ -32,10 +32,12 @@ PLANT_NODE_PARAMS = (
               "answering it (matched by stamp), then step"),
     ParamSpec("clock_period", 0.001, "s of simulated time between /clock messages",
               min_value=0.0),
-    ParamSpec("stop_after", 0.0, "lockstep: exit after this many s of simulated time "
-              "(0 = run until stopped)", min_value=0.0),
-    ParamSpec("lockstep_timeout", 0.5, "wall s to wait for that torque before stepping with "
-              "zero torque", min_value=0.001),
+    ParamSpec("stop_after", 0.0, "lockstep: exit once the state at this simulated time "
+              "is answered (0 = run until stopped)", min_value=0.0),
+    ParamSpec("lockstep_timeout", 10.0, "wall s without the torque answering a state "
+              "after which the controller is taken as gone and the lockstep run ends with an "
+              "error (a late answer is waited for: it never changes the result)",
+              min_value=0.001),
     ParamSpec("lockstep_retry", 0.02, "wall s after which an unanswered state is sent again "
               "(best-effort streams may lose a sample; the controller re-sends its answer)",
               min_value=0.0005),

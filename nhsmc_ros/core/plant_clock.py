@@ -125,7 +125,13 @@ class Next(enum.Enum):
     RESEND = "resend"
     """Publish the state again (a best-effort sample may be lost)."""
     STEP = "step"
-    """Integrate one period with `tau` (None: zero torque, the answer timed out)."""
+    """Integrate one period with `tau`."""
+    GONE = "gone"
+    """No answer within `timeout_s`: the controller is gone; the run ends with an error (a
+    torque that was not computed never enters a lockstep result)."""
+    REFUSED = "refused"
+    """The answer was refused (`reason`: e.g. out of range): no other torque answers this
+    state, so the run ends with an error at once."""
     REPEAT = "repeat"
     """Holding: publish the first state again and wait for its answer anew."""
 
@@ -135,23 +141,29 @@ class Decision:
     next: Next
     wait_s: float = 0.0
     tau: Any = None
+    reason: str = ""
 
 
 @dataclass
 class Lockstep:
     """The plant owns time: publish the state at t, wait (wall time) for the torque stamped
-    t, resending the state every `retry_s`; after `timeout_s` step with zero torque. While
-    holding, the first state is repeated until it is answered."""
+    t, resending the state every `retry_s`, however long it takes; after `timeout_s` without
+    it the controller is gone (GONE). While holding, the first state is repeated every
+    `hold_repeat_s` until it is answered. The run ends once the state at `stop_ns` is answered
+    (`done`): its record ends on the sample `simulate`'s does. The result never depends on how
+    fast the computer is."""
 
     dt_ns: int
     timeout_s: float
     retry_s: float
     clock_period_ns: int
     stop_ns: int = 0
+    hold_repeat_s: float = 0.5
     t_ns: int = 0
     counts: dict[str, int] = field(default_factory=lambda: {
         "steps": 0, "lockstep_timeouts": 0, "lockstep_retries": 0})
     _answers: dict[int, Any] = field(default_factory=dict)
+    _refused: dict[int, str] = field(default_factory=dict)
     _next_clock: int = 0
     _deadline: float = 0.0
     _resend: float = 0.0
@@ -159,6 +171,8 @@ class Lockstep:
     def begin(self, now_s: float, holding: bool) -> bool:
         """The state at t_ns is published now: True if /clock is due with it."""
         self._deadline, self._resend = now_s + self.timeout_s, now_s + self.retry_s
+        if holding:
+            self._deadline = now_s + min(self.timeout_s, self.hold_repeat_s)
         if self.t_ns >= self._next_clock or holding:
             self._next_clock = self.t_ns + self.clock_period_ns
             return True
@@ -167,16 +181,26 @@ class Lockstep:
     def answer(self, stamp: int, tau: Any) -> None:
         self._answers[stamp] = tau
 
+    def refuse(self, stamp: int, reason: str) -> None:
+        """The answer stamped `stamp` was refused (the plant says why in `reason`)."""
+        if stamp >= self.t_ns:
+            self._refused[stamp] = reason
+
     def poll(self, now_s: float, holding: bool) -> Decision:
         tau = self._answers.get(self.t_ns)
+        refused = self._refused.pop(self.t_ns, None)
+        if tau is None and refused is not None:
+            return Decision(Next.REFUSED, reason=refused)
         if tau is not None or now_s >= self._deadline:
             self._answers.pop(self.t_ns, None)
             if tau is None and holding:
                 return Decision(Next.REPEAT)
             if tau is None:
                 self.counts["lockstep_timeouts"] += 1
-            if self._answers:
+                return Decision(Next.GONE)
+            if self._answers or self._refused:
                 self._answers = {k: v for k, v in self._answers.items() if k > self.t_ns}
+                self._refused = {k: v for k, v in self._refused.items() if k > self.t_ns}
             return Decision(Next.STEP, tau=tau)
         if now_s >= self._resend and not holding:
             self._resend = now_s + self.retry_s
@@ -185,8 +209,12 @@ class Lockstep:
         until = self._deadline if holding else min(self._deadline, self._resend)
         return Decision(Next.WAIT, max(0.0, until - now_s))
 
-    def stepped(self) -> bool:
-        """One period was integrated: True when the run is done (stop_after)."""
+    def stepped(self) -> None:
+        """One period was integrated."""
         self.t_ns += self.dt_ns
         self.counts["steps"] += 1
+
+    @property
+    def done(self) -> bool:
+        """The state at t_ns is the last (stop_after): its answer ends the run."""
         return bool(self.stop_ns) and self.t_ns >= self.stop_ns

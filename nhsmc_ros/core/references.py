@@ -248,8 +248,12 @@ def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) ->
         if p != 2:
             raise ConfigError(f"the {kind} reference needs 2 outputs, the system has {p}")
         cls = CircleReference if kind == "circle" else FigureEightReference
-        center = tuple(kw.get("center") or (0.0, 0.0))
-        ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)), center)
+        center = list(kw.get("center") or (0.0, 0.0))
+        if len(center) != 2:
+            raise ConfigError(f"the {kind} reference's center is [x, y], not {center}")
+        cx, cy = center
+        ref = cls(float(kw.get("radius", 1.0)), float(kw.get("frequency", 0.1)),
+                  (float(cx), float(cy)))
     elif kind == "spline":
         times = kw.get("times") or []
         pts = np.asarray(kw.get("waypoints") or [], float)

@@ -343,9 +343,10 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
     """rclpy main loop: build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
     A node that cannot start (bad parameters) logs the reason and exits with code 2, one whose
-    input file is unusable with code 1. A node with a `play(should_stop, spin_once)` method
-    runs it instead of spinning (the player, the lockstep plant); its `exit_code` after play
-    is the process's.
+    input file is unusable with code 1. A node with a `play(should_stop, spin_once, spin_for)`
+    method runs it instead of spinning (the player, the lockstep plant): `spin_once(s)` handles
+    one event, `spin_for(s)` all that come for up to s seconds (in C++, until a signal); its
+    `exit_code` after play is the process's.
     """
     from .lifecycle import ManagedNode, start_managed
 
@@ -361,6 +362,7 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
         print(f"[FATAL] invalid ROS arguments {args[1:]}: {exc}", file=sys.stderr, flush=True)
         return 2
     stop = {"flag": False}
+    stopped = rclpy.task.Future()
 
     def on_signal(signum: int, _frame: Any) -> None:
         if not stop["flag"]:
@@ -368,6 +370,8 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
             # say where it hangs, from C: a hung call may hold the GIL
             faulthandler.register(signal.SIGTERM, all_threads=True, chain=True)
         stop["flag"] = True
+        if not stopped.done():
+            stopped.set_result(signum)
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
@@ -400,10 +404,14 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
         play = getattr(node, "play", None)
         if play is not None:
             play(lambda: stop["flag"] or not rclpy.ok(),
-                 lambda timeout: executor.spin_once(timeout_sec=timeout))
+                 lambda timeout: executor.spin_once(timeout_sec=timeout),
+                 lambda timeout: executor.spin_until_future_complete(stopped,
+                                                                     timeout_sec=timeout))
             code = getattr(node, "exit_code", 0)  # a play that failed (the lockstep plant)
         while play is None and not stop["flag"] and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            # in C++ until a signal's handler completes `stopped` (it runs in the next callback,
+            # or when the wait times out): no Python loop and no rclpy.ok() per message
+            executor.spin_until_future_complete(stopped, timeout_sec=0.5)
         drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)
         while time.monotonic() < drain_until and rclpy.ok():
             executor.spin_once(timeout_sec=0.01)

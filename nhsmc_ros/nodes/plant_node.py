@@ -198,6 +198,8 @@ class PlantNode(ManagedNode):
         problem = self.hold.problem(tau)
         if problem is not None:
             self.drops.drop(*problem)
+            if isinstance(self.steps, Lockstep):
+                self.steps.refuse(stamp, problem[1])
             return
         rx = self._now()
         self.counts["commands"] += 1
@@ -210,20 +212,19 @@ class PlantNode(ManagedNode):
             self._step_ahead()
 
     # -- time -------------------------------------------------------------------------------
-    def play(self, should_stop, spin_once) -> None:
+    def play(self, should_stop, spin_once, spin_for) -> None:
         """Lockstep: the plant owns time (see `lockstep`); without it, the timers drive."""
         next_diag = time.monotonic()
-        warned = 0.0
         while not should_stop():
             steps = self.steps if self.lockstep and self.state_label == "active" else None
             if not isinstance(steps, Lockstep):
-                spin_once(0.1)
+                spin_for(0.1)
                 continue
             self._publish_state(steps.t_ns)
             if steps.begin(time.monotonic(), self.hold.holding):  # after the state
                 self.pub_clock.publish(Clock(clock=ns_to_stamp(steps.t_ns)))  # type: ignore[union-attr]
             decision = steps.poll(time.monotonic(), self.hold.holding)
-            while decision.next is not Next.STEP and decision.next is not Next.REPEAT:
+            while decision.next is Next.WAIT or decision.next is Next.RESEND:
                 if decision.next is Next.RESEND:
                     self._publish_state(steps.t_ns)
                 else:
@@ -233,29 +234,32 @@ class PlantNode(ManagedNode):
                 decision = steps.poll(time.monotonic(), self.hold.holding)
             if decision.next is Next.REPEAT:
                 continue  # repeat the first state until a controller answers it
-            tau = decision.tau
-            if tau is None:
-                tau = np.zeros(self.system.r)
-                if time.monotonic() - warned > 2.0:
-                    warned = time.monotonic()
-                    self.get_logger().warning(
-                        f"no torque for the state at {steps.t_ns * 1e-9:.3f} s within "
-                        f"{steps.timeout_s} s: zero torque for this step "
-                        f"({steps.counts['lockstep_timeouts']} so far)")
-            elif self.hold.accept(list(tau), self._now()):
-                self.get_logger().info("first torque received: integrating")
-            self.hold.tau = tau
-            if not self._integrate(steps.t_ns * 1e-9, tau):
+            if decision.next is Next.GONE or decision.next is Next.REFUSED:
+                at = f"the state at {steps.t_ns * 1e-9:.3f} s"
+                self.failure = (
+                    f"no torque for {at} within {steps.timeout_s:g} s (lockstep_timeout): the "
+                    "controller is gone" if decision.next is Next.GONE else
+                    f"the torque answering {at} is refused ({decision.reason}): a lockstep "
+                    "step takes no other") + "; the run ends here, unfinished"
+                self.get_logger().error(self.failure)
+                self._publish_diagnostics()
                 self.exit_code = 1
                 return
-            if steps.stepped():
+            tau = decision.tau
+            if self.hold.accept(list(tau), self._now()):
+                self.get_logger().info("first torque received: integrating")
+            self.hold.tau = tau
+            if steps.done:  # the last state is answered: the record ends where simulate's does
                 c = steps.counts
                 self.get_logger().info(
                     f"simulated {steps.t_ns * 1e-9:g} s: done ({c['steps']} steps, "
-                    f"{c['lockstep_retries']} states sent again, {c['lockstep_timeouts']} "
-                    "steps with zero torque)")
+                    f"{c['lockstep_retries']} states sent again)")
                 self._publish_diagnostics()
                 return
+            if not self._integrate(steps.t_ns * 1e-9, tau):
+                self.exit_code = 1
+                return
+            steps.stepped()
             if time.monotonic() >= next_diag:
                 next_diag = time.monotonic() + self.values["diagnostics_period"]
                 self._publish_diagnostics()

@@ -52,7 +52,7 @@ class Player(Node):
         self.get_logger().info(f"playing {len(self.messages)} messages on {sorted(self.pubs)} "
                                f"from {self.bag.path} at x{self.values['rate']:g}")
 
-    def play(self, should_stop, spin_once=None) -> int:
+    def play(self, should_stop, spin_once=None, spin_for=None) -> int:
         """Publish every message at its (scaled) time; returns the number published."""
         wait = self.values["wait_for_subscribers"]
         deadline = time.monotonic() + wait

@@ -80,11 +80,12 @@ def test_lockstep_steps_on_the_answer_matched_by_stamp():
     ls.answer(0, tau)
     decision = ls.poll(100.002, holding=False)
     assert decision.next is Next.STEP and decision.tau is tau
-    assert not ls.stepped() and ls.t_ns == MS and ls.counts["steps"] == 1
+    ls.stepped()
+    assert not ls.done and ls.t_ns == MS and ls.counts["steps"] == 1
     assert not ls.begin(100.003, holding=False)  # /clock every 20 ms of simulated time
 
 
-def test_lockstep_resends_then_times_out_with_zero_torque():
+def test_lockstep_resends_then_says_the_controller_is_gone():
     ls = lockstep()
     ls.begin(0.0, holding=False)
     wait = ls.poll(0.005, holding=False)
@@ -92,17 +93,16 @@ def test_lockstep_resends_then_times_out_with_zero_torque():
     assert ls.poll(0.021, holding=False).next is Next.RESEND
     assert ls.poll(0.022, holding=False).next is Next.WAIT
     assert ls.poll(0.041, holding=False).next is Next.RESEND
-    timed_out = ls.poll(0.5, holding=False)
-    assert timed_out.next is Next.STEP and timed_out.tau is None
+    assert ls.poll(0.5, holding=False).next is Next.GONE  # never a step without its torque
     assert ls.counts == {"steps": 0, "lockstep_timeouts": 1, "lockstep_retries": 2}
 
 
 def test_lockstep_holding_repeats_the_first_state_and_never_waits_negative():
-    ls = lockstep()
+    ls = lockstep(timeout_s=10.0)
     ls.begin(0.0, holding=True)
     decision = ls.poll(0.1, holding=True)  # past the retry time: no resend while holding
     assert decision.next is Next.WAIT and decision.wait_s == pytest.approx(0.4)
-    assert ls.poll(0.6, holding=True).next is Next.REPEAT
+    assert ls.poll(0.6, holding=True).next is Next.REPEAT  # hold_repeat_s, not timeout_s
     assert ls.counts["lockstep_timeouts"] == 0 and ls.t_ns == 0
     assert ls.begin(0.6, holding=True)  # /clock again with every repeat while holding
 
@@ -113,10 +113,14 @@ def test_lockstep_stops_after_the_given_time_and_drops_old_answers():
     ls.answer(0, np.zeros(2))
     ls.answer(MS, np.zeros(2))
     ls.poll(0.0, holding=False)
-    assert not ls.stepped()
+    ls.stepped()
+    assert not ls.done
     ls.begin(0.0, holding=False)
     assert ls.poll(0.0, holding=False).next is Next.STEP
-    assert ls.stepped() and ls.t_ns == 2 * MS
+    ls.stepped()
+    assert ls.done and ls.t_ns == 2 * MS  # the state at 2 ms is published and answered, last
+    ls.begin(0.0, holding=False)
+    assert ls.poll(0.0, holding=False).next is Next.WAIT
 
 
 def test_torque_hold_refuses_implausible_torques_and_times_out():
@@ -130,3 +134,21 @@ def test_torque_hold_refuses_implausible_torques_and_times_out():
     forever = TorqueHold(2, 10.0, 0.0, holding=False)
     forever.accept([4.0, 4.0], 0)
     assert forever.current(10**12).tolist() == [4.0, 4.0]
+
+
+def test_a_refused_answer_ends_the_lockstep_run_at_once():
+    """A torque the plant refuses (out of range) answers its state with nothing it may use;
+    waiting for another would only end in GONE: REFUSED says why, at once."""
+    ls = lockstep(timeout_s=10.0)
+    ls.begin(0.0, holding=False)
+    ls.refuse(-MS, "too old: ignored")
+    ls.refuse(0, "|tau| > max_torque 1e+06")
+    refused = ls.poll(0.001, holding=False)
+    assert refused.next is Next.REFUSED and refused.reason == "|tau| > max_torque 1e+06"
+    ls.refuse(MS, "refused, then answered again within range")
+    ls.answer(MS, np.ones(2))
+    ls.answer(0, np.zeros(2))
+    assert ls.poll(0.002, holding=False).next is Next.STEP
+    ls.stepped()
+    ls.begin(0.003, holding=False)
+    assert ls.poll(0.003, holding=False).next is Next.STEP  # the answer within range counts

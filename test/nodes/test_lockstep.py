@@ -24,13 +24,20 @@ def lockstep_run(tmp_path, env, name, params="config/paper.yaml"):
          "--params", str(package_file(params))],
         capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stderr
-    series = {}
+    series: dict[str, dict[int, list[float]]] = {"/state": {}, "/wheel_torques": {}}
+    newest = -1
     for topic, _, msg in read_decoded(out, ["/state", "/wheel_torques"]):
-        values = list(msg.position) + list(msg.velocity) if topic == "/state" else list(
-            msg.effort)
-        # repeats of t = 0 collapse; a torque's first message per stamp is the answer (the
-        # one zero torque of the SMC's deactivation at exit carries the last stamp again)
-        series.setdefault(topic, {}).setdefault(stamp_ns(msg), values)
+        stamp = stamp_ns(msg)
+        if topic == "/state":
+            series[topic].setdefault(stamp, list(msg.position) + list(msg.velocity))
+            continue
+        # an answer carries the newest state's stamp (a resent state's answer, again); the
+        # SMC's zero torque at deactivation is stamped with its clock, the last /clock (2.98
+        # s): older. Taken for the answer to 2.98 when the recorder lost that one, it once
+        # failed the bit-identity test
+        if stamp >= newest:
+            newest = stamp
+            series[topic].setdefault(stamp, list(msg.effort))
     return json.loads(proc.stdout), series
 
 
@@ -83,6 +90,29 @@ def test_lockstep_matches_offline_simulation(two_runs):
     assert_matches_offline(two_runs[0][1], "config/paper.yaml")
 
 
+def test_the_analysis_of_a_lockstep_recording_gives_the_offline_metrics(two_runs):
+    """Samples equal to the offline run give its metrics; control energy checked against the
+    sum of tau^2 dt over the offline torques (held until the next sample)."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+
+    offline = scenario_from_params({**load_params_file(package_file("config/paper.yaml")),
+                                    "simulation.duration": DURATION}).simulate()
+    expected = offline.metrics()
+    energy = (offline.tau[:-1] ** 2 * np.diff(offline.t_tau)[:, None]).sum(axis=0)
+    assert np.allclose(list(expected["control_energy"].values()), energy, rtol=1e-12)
+    got = two_runs[0][0]
+    assert got["damage"] is None and got["loop"]["interruptions"] == 0, got
+    assert got["samples"] == expected["samples"] == DURATION * 1000 + 1
+    assert got["reaching_time_s"] == pytest.approx(expected["reaching_time_s"], abs=1e-12)
+    for name in ("max_abs_tau", "control_energy", "chattering_tv_per_s", "rms_e",
+                 "max_abs_e_after_settle", "max_abs_edot_after_settle"):
+        assert got[name].keys() == expected[name].keys(), name
+        for key, value in expected[name].items():
+            assert got[name][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+
+
 def test_a_planar_lockstep_run_matches_offline_and_plots_its_path(tmp_path, ros_env):
     """The look-ahead output through the nodes (z_d windows of [x, y], the general law)
     equals the offline run; `nhsmc analyze` gives its planar metrics and the top-down view."""
@@ -123,7 +153,9 @@ def assert_matches_offline(series, params):
     assert worst_tau < 1e-9, worst_tau
 
 
-def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
+def test_a_controller_that_is_gone_ends_the_run_with_an_error_not_a_different_result(group):
+    """A late answer is waited for; after lockstep_timeout the controller is gone: the plant
+    says so and exits 1 (never a step with a torque nobody computed, never a hang)."""
     import time
 
     from test_loop import paper_params
@@ -131,7 +163,7 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     ros = ["--ros-args", "--params-file", paper_params()]
     sim = ["-p", "use_sim_time:=true"]
     plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
-                               [*ros, "-p", "lockstep:=true", "-p", "lockstep_timeout:=0.02"])
+                               [*ros, "-p", "lockstep:=true", "-p", "lockstep_timeout:=1.0"])
     group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros, *sim])
     group.start_module("recorder", "nhsmc_ros.nodes.recorder",
                        [*ros, *sim, "-p", "topics:=['/state']", "-p",
@@ -146,10 +178,13 @@ def test_missing_answer_means_zero_torque_and_a_warning_not_a_hang(group):
     # would rightly keep holding (a fresh-clone run killed it that soon)
     assert plant.wait_for_log("first torque received", 10), plant.log()
     group.kill("smc_node")
-    assert plant.wait_for_log("zero torque for this step", 10), plant.log()
-    time.sleep(1.0)
-    assert plant.returncode is None and ref.returncode is None
-    codes = group.stop(["plant_node", "reference_node", "recorder"])
+    t_kill = time.monotonic()
+    assert plant.popen.wait(timeout=30) == 1, plant.log()
+    assert time.monotonic() - t_kill >= 0.9  # the timeout was waited out
+    assert "within 1 s (lockstep_timeout): the controller is gone" in plant.log()
+    assert "zero torque" not in plant.log()
+    assert ref.returncode is None
+    codes = group.stop(["reference_node", "recorder"])
     assert all(c == 0 for c in codes.values()), codes
 
 
@@ -171,7 +206,8 @@ def test_a_lost_sample_is_sent_again_not_replaced_by_zero_torque(group):
     ready = group.wait_ready({"/plant_node": "active"},
                              {"/recorder": ["/diagnostics"]})
     assert ready.ready, ready.describe() + plant.log() + rec.log()
-    probe = subprocess.run(probe_cmd("lossy_controller", "25", "500"), capture_output=True,
+    # 500 steps: the states at 0 .. 0.5 s, 501 answers (the last state's ends the run)
+    probe = subprocess.run(probe_cmd("lossy_controller", "25", "501"), capture_output=True,
                            text=True, timeout=120, env=group.env)
     assert probe.returncode == 0, probe.stderr
     ignored = json.loads(probe.stdout)["ignored"]

@@ -102,14 +102,22 @@ def test_the_real_time_loop_on_mujoco_tracks_within_twice_the_exact_plants_error
     assert max(tracked["slip"]["max_abs_after_settle"].values()) < 0.05
 
 
-def test_an_unstable_mujoco_plant_stops_says_why_and_fails_the_lockstep_run(tmp_path, ros_env):
+@pytest.mark.parametrize("max_torque,said", [
+    (1.0e300, "the plant stopped: MuJoCo became unstable at t = 0.3"),
+    (1.0e6, "the torque answering the state at 0.334 s is refused (|tau| > max_torque 1e+06)"),
+])
+def test_an_unstable_mujoco_plant_stops_says_why_and_fails_the_lockstep_run(
+        tmp_path, ros_env, max_torque, said):
     """The paper's torques on mu = 1 without a limit: MuJoCo's accelerations blow up at
     0.34 s. The plant stops (it would otherwise be reset to its start without a word), says
-    why in its log and as ERROR on /diagnostics, and the lockstep run fails."""
+    why in its log and as ERROR on /diagnostics, and the lockstep run fails. With the plant's
+    default max_torque the torques are refused first (1.8e6 N m at 0.334 s): a lockstep run
+    ends there, at once, saying so (it used to step on with zero torque)."""
     params = tmp_path / "unstable.yaml"
     params.write_text("\n".join(
         f"/**/{node}:\n  ros__parameters:\n    system: {{type: wmr}}"
-        + ("\n    plant: {engine: mujoco}" if node == "plant_node" else "")
+        + (f"\n    plant: {{engine: mujoco}}\n    max_torque: {max_torque:e}"
+           if node == "plant_node" else "")
         for node in ("plant_node", "smc_node", "reference_node")) + "\n")
     out, logs = tmp_path / "unstable.mcap", tmp_path / "logs"
     proc = subprocess.run(
@@ -119,8 +127,9 @@ def test_an_unstable_mujoco_plant_stops_says_why_and_fails_the_lockstep_run(tmp_
     assert proc.returncode == 1, proc.stderr
     assert "node(s) failed: plant_node (exit 1)" in proc.stderr
     log = (logs / "plant_node.log").read_text()
-    assert "the plant stopped: MuJoCo became unstable at t = 0.3" in log
+    assert said in log, log[-3000:]
+    assert "lockstep_timeout" not in log  # said at once, not after waiting the timeout out
     errors = [s for _, _, msg in read_decoded(out, ["/diagnostics"]) for s in msg.status
               if any(v.key == "plant_failed" for v in s.values)]
     assert errors and errors[-1].level == 2
-    assert "MuJoCo became unstable" in errors[-1].message
+    assert said.split(": ")[-1][:40] in errors[-1].message, errors[-1].message

@@ -83,24 +83,26 @@ def neighbours(env: dict, counts: list[int], duration: float, pairs: int,
     quiet = runs.get((0, "real-time"), [])
     ref = {z: min(m["max_abs_e_after_settle"][z] for m in quiet) for z in
            quiet[0]["max_abs_e_after_settle"]} if quiet else {}
+    against = ("vs quiet real-time " + ", ".join(f"{v:.4f}" for v in ref.values()) if ref
+               else "no quiet real-time run to compare with: add 0 to --neighbours")
     print(f"| neighbours | run | on time (recorder) | at the plant | p99 / max latency at the "
           f"plant (ms) | p99 / max at the recorder (ms) | interruptions | max abs e after "
-          f"settle (vs quiet real-time {', '.join(f'{v:.4f}' for v in ref.values())}) | CPU "
+          f"settle ({against}) | CPU "
           f"(share of a core) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for (count, mode), got in runs.items():
         for m in got:
             loop = m["loop"]
             err = m["max_abs_e_after_settle"]
-            worst = max(err[z] / ref[z] - 1.0 for z in ref) if ref else float("nan")
+            worst = max(err[z] / ref[z] - 1.0 for z in ref) if ref else 0.0
             cpu = ", ".join(f"{n.split('_')[0]} {v:.0%}" for n, v in m["cpu_share"].items())
             print(f"| {count} | {mode} | {loop['on_time_share']:.4f} | "
                   f"{loop.get('plant_on_time_share') or float('nan'):.4f} | "
                   f"{loop.get('plant_latency_p99_ms') or float('nan'):.2f} / "
                   f"{loop.get('plant_latency_max_ms') or float('nan'):.2f} | "
                   f"{loop['latency_p99_ms']:.2f} / {loop['latency_max_ms']:.2f} | "
-                  f"{loop['interruptions']} | {', '.join(f'{v:.4f}' for v in err.values())} "
-                  f"({worst:+.0%}) | {cpu} |")
+                  f"{loop['interruptions']} | {', '.join(f'{v:.4f}' for v in err.values())}"
+                  f"{f' ({worst:+.0%})' if ref else ''} | {cpu} |")
 
 
 def main() -> None:

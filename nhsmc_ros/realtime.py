@@ -1,9 +1,10 @@
 """Real-time scheduling of a loop process, as ros2_control's controller_manager does it for its
 control thread: a SCHED_FIFO priority (`thread_priority`), memory locking (`lock_memory`) and a
-CPU affinity (`cpu_affinity`). Applied to every thread of the process (the DDS participant's
+CPU affinity (`cpu_affinity`), applied to every thread of the process (the DDS participant's
 included) before the node creates its publishers and subscriptions; threads started later
-inherit them. What may not be set is said in one warning each, naming the fix; the process
-goes on at normal priority.
+inherit them. And, as cyclictest does, a PM QoS request that idle CPUs wake within
+`cpu_dma_latency` us (/dev/cpu_dma_latency, held while the process runs). What may not be set
+is said in one warning each, naming the fix; the process goes on at normal priority.
 
 A runaway thread at real-time priority could starve the machine: Linux's RT throttling
 (`kernel.sched_rt_runtime_us`, 950000 of 1000000 us by default) keeps 5 % of each CPU for
@@ -17,6 +18,7 @@ import ctypes
 import errno
 import os
 import resource
+import struct
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -28,6 +30,9 @@ RT_CPU_LIMIT_S = 3.0
 process (its start-up, configure included, stays far below)."""
 MCL_CURRENT, MCL_FUTURE = 1, 2
 THROTTLING = Path("/proc/sys/kernel/sched_rt_runtime_us")
+DMA_LATENCY = Path("/dev/cpu_dma_latency")
+_HELD: list[int] = []
+"""Open PM QoS requests: the kernel keeps one while its file stays open (until exit)."""
 HOW_TO_ALLOW = ("allow it with `ulimit -r 99` in the starting shell (as root), or a realtime "
                 "group in /etc/security/limits.conf (`@realtime - rtprio 99`, `@realtime - "
                 "memlock unlimited`; log in again), or in Docker `--cap-add=sys_nice --ulimit "
@@ -41,11 +46,13 @@ class RealtimeSettings:
     thread_priority: int = 0
     lock_memory: bool = False
     cpu_affinity: tuple[int, ...] = ()
+    cpu_dma_latency: int = -1
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> RealtimeSettings:
         return cls(int(values["thread_priority"]), bool(values["lock_memory"]),
-                   tuple(int(c) for c in values["cpu_affinity"]))
+                   tuple(int(c) for c in values["cpu_affinity"]),
+                   int(values["cpu_dma_latency"]))
 
 
 @dataclass
@@ -56,6 +63,7 @@ class RealtimeReport:
     priority: int = 0
     locked: bool = False
     cpus: tuple[int, ...] = ()
+    dma_latency_us: int = -1
     threads: int = 0
     warnings: list[str] = field(default_factory=list)
 
@@ -66,6 +74,8 @@ class RealtimeReport:
             parts.append("memory locked")
         if self.cpus:
             parts.append("CPUs " + ",".join(map(str, self.cpus)))
+        if self.dma_latency_us >= 0:
+            parts.append(f"idle wake-up <= {self.dma_latency_us} us")
         return ", ".join(parts)
 
 
@@ -103,6 +113,8 @@ def apply(settings: RealtimeSettings) -> RealtimeReport:
         _affinity(settings.cpu_affinity, tids, report)
     if settings.lock_memory:
         _lock_memory(report)
+    if settings.cpu_dma_latency >= 0:
+        hold_dma_latency(settings.cpu_dma_latency, report)
     if settings.thread_priority:
         _priority(settings.thread_priority, tids, report)
     return report
@@ -150,6 +162,28 @@ def _lock_memory(report: RealtimeReport) -> None:
         f"{'unlimited' if limit == resource.RLIM_INFINITY else f'{limit} bytes'}): pages may "
         "be swapped out; `ulimit -l unlimited`, or `@realtime - memlock unlimited` in "
         "/etc/security/limits.conf")
+
+
+def hold_dma_latency(us: int, report: RealtimeReport, device: Path = DMA_LATENCY) -> None:
+    """Ask the kernel (PM QoS) that idle CPUs wake within `us` us while this process runs: 0
+    makes them poll instead of halting (on a virtual machine a halted vCPU woke 1-5 ms late
+    here), at the cost of idle CPUs that never sleep."""
+    try:
+        fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+        try:
+            os.write(fd, struct.pack("i", us))
+        except OSError:
+            os.close(fd)
+            raise
+    except OSError as exc:
+        report.warnings.append(
+            f"cpu_dma_latency {us} not applied: {device}: {os.strerror(exc.errno or 1)}: idle "
+            "CPUs may sleep deeply and wake late; run the loop as root or give the realtime "
+            "group the device (udev rule `KERNEL==\"cpu_dma_latency\", GROUP=\"realtime\", "
+            "MODE=\"0660\"`)")
+        return
+    _HELD.append(fd)
+    report.dma_latency_us = us
 
 
 def _affinity(cpus: tuple[int, ...], tids: list[int], report: RealtimeReport) -> None:

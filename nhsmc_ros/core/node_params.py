@@ -19,6 +19,9 @@ REALTIME_PARAMS = (
               "as controller_manager's lock_memory", read_only=True),
     ParamSpec("cpu_affinity", [], "CPUs the process's threads may run on (empty = all)",
               item=int, min_value=0, read_only=True),
+    ParamSpec("cpu_dma_latency", -1, "us within which idle CPUs must wake while the process "
+              "runs (PM QoS, /dev/cpu_dma_latency, as cyclictest; 0 = they poll, never halt; "
+              "-1 = the system's own)", min_value=-1, max_value=2_000_000_000, read_only=True),
 )
 """The loop's processes only (plant_node, smc_node): see nhsmc_ros.realtime."""
 

@@ -6,15 +6,22 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import subprocess
 import sys
 
 from conftest import HELPERS, probe_cmd
 from test_loop import paper_params
 
-from nhsmc_ros.realtime import refusal
+from nhsmc_ros.realtime import DMA_LATENCY, refusal
 
 PERMITTED = refusal(50) is None
+DMA_WRITABLE = os.access(DMA_LATENCY, os.W_OK)
+
+
+def dma_latency_us() -> int:
+    """The PM QoS target in force: the smallest request held."""
+    return struct.unpack("i", DMA_LATENCY.read_bytes()[:4])[0]
 
 
 def threads_of(pid: int) -> dict[int, tuple[int, int, set[int]]]:
@@ -43,7 +50,9 @@ def start(group, name: str, extra: list[str], wrapper: list[str] | None = None):
 
 
 def test_the_loop_nodes_run_every_thread_at_the_priority_the_others_stay_normal(group, ros_env):
-    plant = start(group, "plant_node", ["-p", "cpu_affinity:=[0]"])
+    """... and idle CPUs wake within cpu_dma_latency while the node runs, as before after."""
+    before = dma_latency_us() if DMA_WRITABLE else None
+    plant = start(group, "plant_node", ["-p", "cpu_affinity:=[0]", "-p", "cpu_dma_latency:=0"])
     smc = start(group, "smc_node", [])
     ref = start(group, "reference_node", [])
     assert group.wait_ready({"/plant_node": "active", "/smc_node": "active",
@@ -55,7 +64,8 @@ def test_the_loop_nodes_run_every_thread_at_the_priority_the_others_stay_normal(
             assert len(got) > 3  # the DDS participant's threads too
             assert {(pol, prio) for pol, prio, _ in got.values()} == {(os.SCHED_FIFO, 50)}, got
         assert all(cpus == {0} for *_, cpus in threads_of(plant.popen.pid).values())
-        assert said["plant_node"]["realtime"] == "SCHED_FIFO 50, CPUs 0"
+        dma = ", idle wake-up <= 0 us" if DMA_WRITABLE else ""
+        assert said["plant_node"]["realtime"] == "SCHED_FIFO 50, CPUs 0" + dma
         assert said["smc_node"]["realtime"] == "SCHED_FIFO 50"
         assert "not applied" not in plant.log() + smc.log()
     else:
@@ -63,8 +73,12 @@ def test_the_loop_nodes_run_every_thread_at_the_priority_the_others_stay_normal(
         assert smc.log().count("thread_priority 50 (SCHED_FIFO) not applied") == 1
     assert {pol for pol, *_ in threads_of(ref.popen.pid).values()} == {os.SCHED_OTHER}
     assert "real-time" not in ref.log()
+    if DMA_WRITABLE:
+        assert dma_latency_us() == 0
     codes = group.stop([ref.name, smc.name, plant.name])
     assert all(c == 0 for c in codes.values()), codes
+    if DMA_WRITABLE:
+        assert dma_latency_us() == before  # the request ends with the process
 
 
 def test_without_the_permission_one_warning_each_and_the_loop_still_tracks(group, ros_env):

@@ -227,7 +227,7 @@ def test_the_readme_lower_rate_runs_the_loop(group, tmp_path):
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    section = readme[readme.index("### The CPU a 1 kHz loop needs"):]
+    section = readme[readme.index("### Real-time priority: a loop that keeps time on a busy"):]
     slower = tmp_path / "slower.yaml"
     slower.write_text(re.search(r"```yaml\n(.*?)```", section, re.S).group(1))
     out = tmp_path / "slower.mcap"

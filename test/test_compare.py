@@ -51,6 +51,25 @@ def test_every_law_on_every_scenario_is_finite_and_within_its_limits(reduced):
     assert set(result["goal"]["scenarios"]) == set(scenarios)
 
 
+def test_the_goal_is_recomputed_from_the_table(reduced):
+    """Per scenario, from the table's rows: the recommended law's max |e| and RMS e over the
+    baseline's, each <= 1, and its torque total variation at most 5 % of the baseline's."""
+    result, _, _ = reduced
+    goal = result["goal"]
+    rows = {(r["scenario"], r["law"]): r for r in result["table"]}
+    assert goal["tv_share_goal"] == 0.05
+    for scenario, got in goal["scenarios"].items():
+        rec, base = rows[scenario, goal["recommended"]], rows[scenario, goal["baseline"]]
+        met = True
+        for key in ("max_abs_e", "rms_e"):
+            for z, b in base[key].items():
+                assert got[key][z] == pytest.approx(rec[key][z] / b, rel=1e-12), (scenario, key)
+                met &= rec[key][z] <= b
+        assert got["tv_share"] == pytest.approx(rec["tv_per_s"] / base["tv_per_s"], rel=1e-12)
+        met &= rec["tv_per_s"] <= 0.05 * base["tv_per_s"]
+        assert got["met"] is met, scenario
+
+
 def test_the_recommended_parameters_select_the_law_in_a_ros_parameter_file(reduced, tmp_path):
     from nhsmc_ros.core.config import build_gains, resolve
     from nhsmc_ros.core.param_files import load_params_file

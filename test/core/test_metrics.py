@@ -1,6 +1,8 @@
-"""Latency percentiles in constant memory (the plant's /diagnostics)."""
+"""Latency percentiles in constant memory (the plant's /diagnostics); the tracking metrics
+against numpy."""
 
 import numpy as np
+import pytest
 
 from nhsmc_ros.core.metrics import LatencyHistogram
 
@@ -74,3 +76,35 @@ def test_loop_health_adds_every_window_to_the_run_totals():
     assert (summary["periods"], summary["answered_in_time"]) == (300, 225)
     assert summary["on_time_share"] == "0.75000"
     assert summary["latency_p50_ms"] == "1.505" and summary["latency_max_ms"] == "2.500"
+
+
+def test_tracking_and_torque_metrics_against_numpy_on_a_simulated_run():
+    """The metrics of a run recomputed here from its series: e' over t >= settle_s (and e'
+    is the derivative of e: its integral), tau^2 dt and |d tau| / s with tau held
+    between its samples."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+
+    sc = scenario_from_params({**load_params_file(package_file("config/paper.yaml")),
+                               "simulation.duration": 2.0})
+    rec = sc.simulate()
+    m = sc.metrics(rec)
+    after = rec.t >= rec.t[0] + m["settle_s"]
+    assert after.any() and not after.all() and m["samples"] == len(rec.t)
+    names = list(m["max_abs_edot_after_settle"])
+    for i, z in enumerate(names):
+        assert m["max_abs_edot_after_settle"][z] == np.abs(rec.e_dot[after, i]).max()
+        assert m["max_abs_e_after_settle"][z] == np.abs(rec.e[after, i]).max()
+        assert m["rms_e"][z] == pytest.approx(np.sqrt(np.mean(rec.e[after, i] ** 2)), rel=1e-12)
+        ed = rec.e_dot[:, i]  # e' integrates to e (trapezoids; measured 1e-7 and 2.4e-7)
+        integral = np.concatenate([[0.0], np.cumsum((ed[1:] + ed[:-1]) / 2 * np.diff(rec.t))])
+        assert np.abs(rec.e[:, i] - rec.e[0, i] - integral).max() < 1e-6, z
+    dt = np.diff(rec.t_tau)
+    span = rec.t_tau[-1] - rec.t_tau[0]
+    for j, a in enumerate(m["control_energy"]):
+        assert m["control_energy"][a] == pytest.approx(np.sum(rec.tau[:-1, j] ** 2 * dt),
+                                                       rel=1e-12)
+        assert m["chattering_tv_per_s"][a] == pytest.approx(
+            np.abs(np.diff(rec.tau[:, j])).sum() / span, rel=1e-12)
+        assert m["max_abs_tau"][a] == np.abs(rec.tau[:, j]).max()

@@ -335,6 +335,7 @@ def navigate(node, steps: list, stamped: bool = True) -> dict:
             plan.publish(msg)
             sent.append({"path_ns": now})
             continue
+        published = 0
         for seconds, v, omega in step["twists"]:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
@@ -345,8 +346,10 @@ def navigate(node, steps: list, stamped: bool = True) -> dict:
                     msg.header.frame_id = "base_link"
                 twist.linear.x, twist.angular.z = float(v), float(omega)
                 cmd.publish(msg)
+                published += 1
                 time.sleep(0.05)
-        sent.append({"last_twist_ns": node.get_clock().now().nanoseconds})
+        sent.append({"last_twist_ns": node.get_clock().now().nanoseconds,
+                     "twists": published})  # fewer than 20 Hz on a loaded machine
     time.sleep(0.5)  # a reliable sample sent just before exiting may not be delivered
     return {"sent": sent, "matched": [plan.get_subscription_count(),
                                       cmd.get_subscription_count()]}

@@ -125,10 +125,13 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
     record = load_run(str(out)).record  # z_d as the controller saw it, from the windows
     dt = np.diff(record.t)
     speed = np.linalg.norm(np.diff(record.zd, axis=0), axis=1) / dt
-    accel = np.linalg.norm(np.diff(record.zd_dot, axis=0), axis=1) / dt
-    print(f"z_d: max speed {speed.max():.3f} m/s, max acceleration {accel.max():.3f} m/s^2")
+    step = np.linalg.norm(np.diff(record.zd_dot, axis=0), axis=1)
+    print(f"z_d: max speed {speed.max():.3f} m/s, largest step of z_d' {step.max():.4f} m/s")
     assert speed.max() < 1.0, speed.max()  # a jump of z_d would be metres per second
-    assert accel.max() < 10.0, accel.max()
+    # a re-plan's window reaching the controller some ms late steps z_d' by its blend's
+    # acceleration times that lateness (0.012-0.021 m/s seen under load); a splice without
+    # the blend would step it by the speed (0.3 m/s)
+    assert step.max() < 0.05, step.max()
     assert [m.header.frame_id for _, _, m in read_decoded(out, ["/plan"])] == ["odom"] * 3
     errors = next(m for _, _, m in read_decoded(out, ["/smc_state"]))
     assert list(errors.name[:4]) == ["e/x", "e/y", "e_dot/x", "e_dot/y"]  # planar errors
@@ -157,7 +160,8 @@ def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
     t, pose, twist = states(out, system)
     commands = [(log, tw.linear.x, tw.angular.z) for _, log, m in read_decoded(out, ["/cmd_vel"])
                 for tw in [m.twist if message == "stamped" else m]]
-    assert len(commands) > 80
+    published = sum(step.get("twists", 0) for step in sent)
+    assert len(commands) >= 0.95 * published >= 20, (len(commands), published)
     origin = commands[0][0]
     limited = NavigationReference(system, NavigationSettings.from_values(
         _reference_values("config/teleop.yaml"), 0.5))

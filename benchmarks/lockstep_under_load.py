@@ -1,7 +1,7 @@
 """Lockstep runs beside busy neighbours (CPU-bound processes at normal priority): each run's
 recorded states and torques against `simulate` (1e-9) and against the first run, bit for bit.
 Each run is `nhsmc demo --lockstep` on its own domain; the recordings are read with the tests'
-independent reader (mcap-ros2-support) and the same sample rule as test/nodes/test_lockstep.py.
+independent reader (mcap-ros2-support) by test/nodes/test_lockstep.py's `recorded_series`.
 
     python benchmarks/lockstep_under_load.py [--runs 4] [--neighbours 4] [--duration 3]
         [--params config/super_twisting.yaml]
@@ -20,27 +20,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test" / "nodes"))
 
-from rosbag_tools import read_decoded, stamp_ns  # noqa: E402
+from test_lockstep import recorded_series  # noqa: E402
 
 from nhsmc_ros.core.config import scenario_from_params  # noqa: E402
 from nhsmc_ros.core.param_files import load_params_file  # noqa: E402
 from nhsmc_ros.launcher import ros_environment  # noqa: E402
 from nhsmc_ros.resources import package_file  # noqa: E402
-
-
-def series_of(path: Path) -> dict[str, dict[int, list[float]]]:
-    """Per topic, the first message of each stamp (a torque older than one before answers no
-    state: the SMC's zero at deactivation)."""
-    out: dict[str, dict[int, list[float]]] = {"/state": {}, "/wheel_torques": {}}
-    newest = -1
-    for topic, _, msg in read_decoded(path, list(out)):
-        stamp = stamp_ns(msg)
-        if topic == "/state":
-            out[topic].setdefault(stamp, list(msg.position) + list(msg.velocity))
-        elif stamp >= newest:
-            newest = stamp
-            out[topic].setdefault(stamp, list(msg.effort))
-    return out
 
 
 def main() -> int:
@@ -74,7 +59,7 @@ def main() -> int:
                     print(f"run {i}: demo failed: {proc.stderr[-2000:]}")
                     failed += 1
                     continue
-                got = series_of(out)
+                got = recorded_series(out)
                 worst = 0.0
                 for k in range(steps + 1):
                     s = got["/state"].get(k * 1_000_000)

@@ -24,6 +24,11 @@ def lockstep_run(tmp_path, env, name, params="config/paper.yaml"):
          "--params", str(package_file(params))],
         capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), recorded_series(out)
+
+
+def recorded_series(out) -> dict[str, dict[int, list[float]]]:
+    """Per topic, the values of the first message of each stamp."""
     series: dict[str, dict[int, list[float]]] = {"/state": {}, "/wheel_torques": {}}
     newest = -1
     for topic, _, msg in read_decoded(out, ["/state", "/wheel_torques"]):
@@ -38,7 +43,7 @@ def lockstep_run(tmp_path, env, name, params="config/paper.yaml"):
         if stamp >= newest:
             newest = stamp
             series[topic].setdefault(stamp, list(msg.effort))
-    return json.loads(proc.stdout), series
+    return series
 
 
 def lockstep_pair(tmp_path_factory, label, params="config/paper.yaml"):

@@ -197,8 +197,10 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     end_ns = int(torques.stamp_ns[tq_valid].max())
     sel = valid & (states.stamp_ns >= start_ns) & (states.stamp_ns <= end_ns)
     t_ctrl = (states.stamp_ns - windows.origin_ns) * 1e-9
-    which = covering_windows(ref_log, np.array([tr.t[0] for _, tr in trajectories]),
-                             np.array([tr.t[-1] for _, tr in trajectories]), st_log, t_ctrl)
+    starts = np.array([tr.t[0] for _, tr in trajectories])
+    ends = np.array([tr.t[-1] for _, tr in trajectories])
+    which = (stamped_windows(starts, ends, t_ctrl) if windows.take_stamps
+             else covering_windows(ref_log, starts, ends, st_log, t_ctrl))
     sel &= which >= 0
     idx_states = np.flatnonzero(sel)
     if not len(idx_states):
@@ -249,6 +251,20 @@ def covering_windows(ref_log: np.ndarray, starts: np.ndarray, ends: np.ndarray,
         near = [*range(w - 1, max(w - SEARCH_WINDOWS, 0) - 1, -1),
                 *range(w + 1, min(w + SEARCH_WINDOWS, len(starts)))]
         which[i] = next((j for j in near if covers(j, t[i])), -1)
+    return which
+
+
+def stamped_windows(starts: np.ndarray, ends: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per state, the window it is compared with when the controller waits for the window
+    covering each state's stamp (reference_wait, as in lockstep): the newest that has started
+    by t and covers it (-1: none), by the stamps alone. Receive times say nothing there: a
+    recorder behind its reliable writers logs a backlog of seconds at one time."""
+    order = np.argsort(starts, kind="stable")
+    at = np.searchsorted(starts[order], t, side="right") - 1
+    which = np.where(at >= 0, order[np.maximum(at, 0)], -1)
+    setpoint = starts == ends
+    late = (which >= 0) & (t > ends[np.maximum(which, 0)]) & ~setpoint[np.maximum(which, 0)]
+    which[late] = -1
     return which
 
 

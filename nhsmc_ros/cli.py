@@ -18,6 +18,8 @@ from .core.errors import ConfigError
 from .core.laws import LAWS
 from .core.systems import SYSTEMS
 from .core.param_files import load_params_file
+from .core.qos_overrides import (LOCKSTEP_DEPTH, LOCKSTEP_DRAIN_S, LOCKSTEP_STREAMS,
+                                 lockstep_overrides)
 from .exit_codes import classify
 from .outputs import OutputError, atomic_output, dumps, refuse_inputs, same_file
 
@@ -179,6 +181,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if args.lockstep else {},
         "smc_node": {"reference_wait": True, "reference_timeout": 0.0} if args.lockstep else {},
     }
+    if args.lockstep:  # every sample is the result: a held-up recorder must lose none
+        for node in LOCKSTEP_STREAMS:
+            extra.setdefault(node, {}).update(lockstep_overrides(node))
+        extra["recorder"].update(queue_depth=LOCKSTEP_DEPTH, stop_drain=LOCKSTEP_DRAIN_S)
     with ProcessGroup(log_dir, env) as group:
         loop = Loop(group, str(params), lockstep=args.lockstep, output=str(out), extra=extra,
                     realtime=not args.no_realtime)

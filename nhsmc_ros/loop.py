@@ -103,5 +103,6 @@ class Loop:
         codes = self.group.stop(running, timeout=timeout) if running else {}
         if "recorder" in self.group.procs:
             time.sleep(0.3)
-            codes.update(self.group.stop(["recorder"], timeout=10.0))
+            drain = float(self.extra.get("recorder", {}).get("stop_drain", 0.0))
+            codes.update(self.group.stop(["recorder"], timeout=10.0 + drain))
         return codes

@@ -111,6 +111,10 @@ RECORDER_PARAMS = (
     ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
     ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
     ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
+    ParamSpec("stop_drain", 0.3, "wall s after a stop for which what is still queued is "
+              "recorded (it ends sooner once nothing has come for 0.3 s): a recorder behind "
+              "its reliable writers, as in a lockstep run on a loaded machine, needs more",
+              min_value=0.0, max_value=3600.0),
     ParamSpec("topics", [], "topics to record (empty = all)", item=str, read_only=True),
     ParamSpec("configuration_topic", "configuration", "where the managed nodes say their "
               "resolved configuration, written into the recording's nhsmc_ros.configuration "

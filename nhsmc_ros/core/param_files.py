@@ -19,6 +19,7 @@ import yaml
 from .config import (SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section,
                      output_param_specs)
 from .node_params import NODE_PARAMS, declared_names, node_specs
+from .qos_overrides import ENTITIES, PREFIX, check_override
 from .errors import ConfigError
 
 MAX_FILE_BYTES = 1 << 20
@@ -172,6 +173,13 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
     for node, params in sections:
         targets = NODES if node == "**" else (node,)
         for name, value in params.items():
+            if name.startswith(PREFIX):  # checked for form here, by name in the node
+                for t in (t for t in targets if node != "**" or t in ENTITIES):
+                    try:
+                        check_override(t, name, value)
+                    except ConfigError as exc:
+                        raise ConfigError(f"{path}: {exc}") from None
+                continue
             owners = [t for t in targets if name in names[t]]
             if not owners:
                 raise ConfigError(f"{path}: {name!r} is not a parameter of "

@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -28,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from ..core.config import ParamSpec, check_value
+from ..core.qos_overrides import PREFIX as QOS_PREFIX
 from ..launcher import PR_SET_TIMERSLACK, prctl
 from ..exit_codes import USAGE, classify
 
@@ -319,10 +321,15 @@ def tighten_timer_slack(slack_ns: int = 1000) -> bool:
     return prctl(PR_SET_TIMERSLACK, slack_ns)
 
 
-def warn_undeclared(node: Node) -> None:
+def warn_undeclared(node: Node, qos: bool = False) -> None:
     """A warning for every parameter given to `node` (parameter file, -p) that it does not
-    declare: rclpy ignores those silently, and a typo in a gain must never pass unnoticed."""
+    declare: rclpy ignores those silently, and a typo in a gain must never pass unnoticed.
+    QoS overrides (`qos_overrides.*`) are declared with their entities: `qos` checks only
+    those (a managed node, once configured), else all others (and those too in a node that
+    is not managed)."""
     given = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public list of these
+    if qos or isinstance(node, LifecycleNode):
+        given = [n for n in given if n.startswith(QOS_PREFIX) == qos]
     for name in sorted(n for n in given if not node.has_parameter(n)):
         node.get_logger().warning(f"parameter {name!r} is not a parameter of "
                                   f"{node.get_name()}: ignored (a typo?)")
@@ -412,9 +419,8 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
             # in C++ until a signal's handler completes `stopped` (it runs in the next callback,
             # or when the wait times out): no Python loop and no rclpy.ok() per message
             executor.spin_until_future_complete(stopped, timeout_sec=0.5)
-        drain_until = time.monotonic() + getattr(node, "drain_s", 0.0)
-        while time.monotonic() < drain_until and rclpy.ok():
-            executor.spin_once(timeout_sec=0.01)
+        drain(node, executor)
+        deliver(node, DELIVERY_LIMIT_S)
         finish = getattr(node, "finish", None)
         if finish is not None:
             finish()
@@ -462,6 +468,42 @@ def ros_args_problem(args: Sequence[str]) -> str | None:
 
 
 TEARDOWN_LIMIT_S = 3.0
+DELIVERY_LIMIT_S = 3.0
+"""Wall s a stopping node waits for its reliable readers to acknowledge what it published."""
+
+
+def drain(node: Node, executor: rclpy.executors.Executor) -> None:
+    """Handle what is still queued for `node` until nothing has come for its `drain_s` (its
+    `progress()` has not changed), for at most its `drain_limit_s`: a recorder held up by a
+    loaded machine may be seconds behind its reliable writers."""
+    quiet_s = getattr(node, "drain_s", 0.0)
+    progress = getattr(node, "progress", None)
+    if quiet_s <= 0.0:
+        return
+    limit = time.monotonic() + max(quiet_s, getattr(node, "drain_limit_s", quiet_s))
+    last, quiet_until = None, time.monotonic() + quiet_s
+    while rclpy.ok() and (now := time.monotonic()) < min(quiet_until, limit):
+        executor.spin_once(timeout_sec=0.01)
+        seen = progress() if progress is not None else None
+        if seen != last:
+            last, quiet_until = seen, now + quiet_s
+
+
+def deliver(node: Node, limit_s: float) -> bool:
+    """Wait, at most `limit_s` in all, until every reliable reader has acknowledged all that
+    `node`'s publishers sent (rmw's wait_for_all_acked; best-effort publishers return at
+    once): a stopping writer takes its unacknowledged samples with it. False if it timed out."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + limit_s
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        try:
+            if left <= 0.0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                return False
+        except Exception:  # noqa: BLE001 - a publisher rmw cannot wait on: the stop goes on
+            continue
+    return True
 
 
 def _exit_if_teardown_hangs(limit_s: float, code: int) -> None:

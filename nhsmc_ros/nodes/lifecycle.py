@@ -20,7 +20,8 @@ from ..core.node_params import REALTIME_PARAMS, node_specs
 from ..realtime import RealtimeReport, RealtimeSettings, apply
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
-from .common import CallbackGuard, declare_spec, descriptor, read_value, reliable_qos
+from .common import (CallbackGuard, declare_spec, descriptor, read_value, reliable_qos,
+                     warn_undeclared)
 
 CONFIGURATION_QOS = reliable_qos(1, latched=True)
 """The `configuration` publisher: each node's last configuration, for late subscribers."""
@@ -146,6 +147,7 @@ class ManagedNode(LifecycleNode):
             self._run("cleanup after a failed configure", self.release)
             self._run("saying why on /diagnostics", self.say_configure_error)
             return FAILURE
+        warn_undeclared(self, qos=True)  # its entities, and their QoS overrides, exist now
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -122,9 +122,17 @@ class Recorder(Node):
 
     drain_s = 0.3
 
+    @property
+    def drain_limit_s(self) -> float:
+        return float(self.values["stop_drain"])
+
+    def progress(self) -> int:
+        """Messages written so far: run_node drains until it stays the same for `drain_s`."""
+        return self.bag.message_count
+
     def finish(self) -> None:
-        """Complete the file (run_node has drained the queues for `drain_s`), with the
-        configuration of each node in the `nhsmc_ros.configuration` metadata."""
+        """Complete the file (run_node has drained the queues), with the configuration of
+        each node in the `nhsmc_ros.configuration` metadata."""
         if self._configuration:
             self.bag.add_metadata(METADATA_NAME, self._configuration)
         self.bag.close()

@@ -60,7 +60,8 @@ class ReferenceNode(ManagedNode):
                                          self.values["cmd_vel_timeout"])
         self.publish_configuration({k: v for k, v in self.values.items() if k in self.specs})
         self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
-                                                   REFERENCE_QOS)
+                                                   overridable(REFERENCE_QOS),
+                                                   qos_overriding_options=QOS_OVERRIDES)
         self._t0_ns: int | None = None
         self._encoder: JointTrajectoryEncoder | None = None
         self._samples: dict[tuple[int, int], tuple[list[float], list[float], list[float]]] = {}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -138,6 +139,57 @@ def test_a_planar_lockstep_run_matches_offline_and_plots_its_path(tmp_path, ros_
     for label in ("Top-down view (odom frame)", "reference path z_d", "look-ahead point z",
                   "Position error of x", "pose every 1 s"):
         assert label in text, label
+
+
+def test_a_recorder_held_up_for_a_second_loses_nothing_of_a_lockstep_run(tmp_path, ros_env):
+    """The recorder stopped (SIGSTOP) for 1 s once the run steps, as a loaded machine may hold
+    it up: the lockstep streams are reliable with a deep history, their writers wait for its
+    acknowledgement when they stop and it records its backlog before it ends, so every sample
+    is recorded and the recording's metrics are simulate's (with best-effort streams it lost
+    a third of the states of an 8 s run, and its metrics with them)."""
+    import signal
+    import time
+
+    out, logs = tmp_path / "held.mcap", tmp_path / "held"
+    demo = subprocess.Popen(
+        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--lockstep", "--duration",
+         str(DURATION), "--json", "--out", str(out), "--log-dir", str(logs)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ros_env)
+    try:
+        deadline = time.monotonic() + 120
+        plant_log = logs / "plant_node.log"
+        while not (plant_log.exists() and "first torque received" in plant_log.read_text()):
+            assert demo.poll() is None and time.monotonic() < deadline, demo.stderr.read()
+            time.sleep(0.01)
+        pids = subprocess.run(["pgrep", "-P", str(demo.pid), "-f", "nhsmc_ros.nodes.recorder"],
+                              capture_output=True, text=True).stdout.split()
+        assert len(pids) == 1, pids
+        os.kill(int(pids[0]), signal.SIGSTOP)
+        time.sleep(1.0)
+        os.kill(int(pids[0]), signal.SIGCONT)
+        stdout, stderr = demo.communicate(timeout=180)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode == 0, stderr
+    series = recorded_series(out)
+    assert [len(series[t]) for t in series] == [DURATION * 1000 + 1] * 2
+    assert_matches_offline(series, "config/paper.yaml")
+    metrics = json.loads(stdout)
+    offline = _offline("config/paper.yaml").metrics()
+    assert metrics["samples"] == offline["samples"]
+    for name in ("rms_e", "max_abs_e_after_settle", "control_energy"):
+        for key, value in offline[name].items():
+            assert metrics[name][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+
+
+def _offline(params):
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+
+    return scenario_from_params({**load_params_file(package_file(params)),
+                                 "simulation.duration": DURATION}).simulate()
 
 
 def assert_matches_offline(series, params):

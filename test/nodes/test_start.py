@@ -32,13 +32,49 @@ def test_nothing_releases_the_plant_before_tracking_begins(group, tmp_path):
         codes.update(group.stop([rec.name], timeout=10.0))
         assert all(c == 0 for c in codes.values()), codes
         msgs = read_decoded(out)
+        # receive times at the recorder, one subscription per topic: under load their order
+        # across topics may swap by some ms (a CI run: a moved state 2.9 ms before the first
+        # window). A torque sent while waiting would come at least the 0.5 s slept before the
+        # reference started, so 0.1 s of slack still catches it
+        slack = 100_000_000
         first_ref = min(t for topic, t, _ in msgs if topic == "/reference")
         torques = [t for topic, t, _ in msgs if topic == "/wheel_torques"]
-        assert torques and min(torques) >= first_ref - 5_000_000, (start, min(torques) - first_ref)
+        assert torques and min(torques) >= first_ref - slack, (start, min(torques) - first_ref)
         states = [(t, m) for topic, t, m in msgs if topic == "/state"]
         moved = next(t for t, m in states if any(m.position) or any(m.velocity))
-        assert moved >= first_ref, (start, moved - first_ref)  # released by tracking only
+        assert moved >= first_ref - slack, (start, moved - first_ref)  # released by tracking
         assert sum(t < moved for t, _ in states) > 1000  # after > 1 s of holding
+
+
+def test_qos_overrides_in_a_parameter_file_are_applied_and_a_wrong_one_is_warned_about(
+        group, tmp_path):
+    """ROS's `qos_overrides.<topic>.publisher.<policy>` (the README's form, and what
+    `ros2 param dump` writes) is applied without a word; one naming a topic the node has no
+    entity on is warned about once the node's entities exist (after configure)."""
+    from mcap.reader import make_reader
+
+    qos = tmp_path / "qos.yaml"
+    qos.write_text("/**/plant_node:\n  ros__parameters:\n    qos_overrides:\n"
+                   "      /state:\n        publisher:\n          reliability: reliable\n"
+                   "          depth: 50\n"
+                   "      /stat:\n        publisher:\n          depth: 5\n")
+    out = tmp_path / "qos.mcap"
+    ros = ["--ros-args", "--params-file", paper_params(), "--params-file", str(qos)]
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder", [
+        *ros, "-p", f"output:={out}", "-p", "topics:=['/state']"])
+    plant = group.start_module("plant", "nhsmc_ros.nodes.plant_node", ros)
+    ready = group.wait_ready({"/plant_node": "active"}, {"/recorder": ["/state"]})
+    assert ready.ready, ready.describe() + plant.log() + rec.log()
+    assert plant.wait_for_log("'qos_overrides./stat.publisher.depth' is not a parameter of "
+                              "plant_node", 10.0), plant.log()
+    assert "/state.publisher" not in plant.log() and "not a parameter" not in rec.log()
+    codes = group.stop([plant.name])
+    codes.update(group.stop([rec.name], timeout=10.0))
+    assert all(c == 0 for c in codes.values()), codes
+    with open(out, "rb") as fh:
+        channels = make_reader(fh).get_summary().channels.values()
+    offered = next(c for c in channels if c.topic == "/state").metadata["offered_qos_profiles"]
+    assert "reliability: reliable" in offered, offered
 
 
 def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path):

@@ -211,6 +211,7 @@ class CallbackGuard:
         self.errors: Counter[str] = Counter()
         self._period = period_s
         self._said: dict[str, float] = {}
+        self._live: dict[Any, list[bool]] = {}
 
     def __call__(self, callback: Callable[..., Any], fallback: Callable[..., Any] | None = None
                  ) -> Callable[..., Any]:
@@ -239,8 +240,24 @@ class CallbackGuard:
 
     def timer(self, period_s: float, callback: Callable[[], None], clock: Clock | None = None
               ) -> Any:
-        """node.create_timer with the callback guarded."""
-        return self.node.create_timer(period_s, self(callback), clock=clock)
+        """node.create_timer with the callback guarded. End it with `destroy`: a call the
+        executor had already queued then does nothing (a plant's tick ran after its
+        deactivation had destroyed its timer, 3 times in 9)."""
+        live = [True]
+        guarded = self(callback)
+
+        def run() -> None:
+            if live[0]:
+                guarded()
+
+        timer = self.node.create_timer(period_s, run, clock=clock)
+        self._live[timer] = live
+        return timer
+
+    def destroy(self, timer: Any) -> None:
+        """Destroy a timer made by `timer`; its callback never runs again."""
+        self._live.pop(timer, [False])[0] = False
+        self.node.destroy_timer(timer)
 
 
 def diagnostic_array(node: Node, level: int, message: str, values: Mapping[str, Any]

@@ -165,7 +165,7 @@ class PlantNode(ManagedNode):
 
     def _stop_timers(self) -> None:
         for entity in [e for e in self._entities if hasattr(e, "cancel")]:
-            self.destroy_timer(entity)
+            self.guard.destroy(entity)
             self._entities.remove(entity)
         self._timer = None
 

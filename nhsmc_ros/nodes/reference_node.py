@@ -102,7 +102,7 @@ class ReferenceNode(ManagedNode):
 
     def _stop(self) -> None:
         for timer in self._entities:
-            self.destroy_timer(timer)
+            self.guard.destroy(timer)
         self._entities = []
 
     def release(self) -> None:
@@ -218,6 +218,8 @@ class ReferenceNode(ManagedNode):
             for prefix, counter in (("plan_drop.", self.plan_drops),
                                     ("cmd_vel_drop.", self.cmd_vel_drops)):
                 values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
+        if self.guard.total:
+            values["callback_errors"] = self.guard.total
         waiting = self._waiting_for()
         level = ERROR if self.configure_error else WARN if (
             self.plan_drops.total or self.cmd_vel_drops.total) else OK

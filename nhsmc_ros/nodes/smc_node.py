@@ -129,7 +129,7 @@ class SmcNode(ManagedNode):
     def release(self) -> None:
         for entity in self._entities:
             if hasattr(entity, "cancel"):
-                self.destroy_timer(entity)
+                self.guard.destroy(entity)
             else:
                 self.destroy_subscription(entity)
         self._entities = []

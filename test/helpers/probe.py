@@ -257,6 +257,28 @@ def drive_plant_lifecycle(node) -> dict:
     return {"steps": out}
 
 
+def lifecycle_cycles(node, name: str, cycles: int) -> dict:
+    """`cycles` deactivate-activate pairs of an active node, back to back, then its
+    /diagnostics status for two diagnostics periods: callbacks still queued at a transition
+    must find the node as they expect."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    said: list[dict[str, str]] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        said.extend({kv.key: kv.value for kv in st.values} for st in msg.status
+                    if st.name.split(":")[0] == name)
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    labels = []
+    for _ in range(cycles):
+        for transition in ("deactivate", "activate"):
+            labels.append(lifecycle_call(node, name, transition)[1])
+            spin_until(node, 0.05)
+    spin_until(node, 2.5)
+    return {"states": labels, "diagnostics": said[-1] if said else {}}
+
+
 def configurations(node, count: int, timeout: float = 20.0) -> dict:
     """The latched `configuration` of `count` nodes (node name -> parameters)."""
     from std_msgs.msg import String
@@ -492,6 +514,8 @@ def main() -> int:
             print(json.dumps(drive_smc_lifecycle(node)))
         elif cmd == "plant_lifecycle":
             print(json.dumps(drive_plant_lifecycle(node)))
+        elif cmd == "cycles":
+            print(json.dumps(lifecycle_cycles(node, sys.argv[2], int(sys.argv[3]))))
         elif cmd == "configurations":
             print(json.dumps(configurations(node, int(sys.argv[2]))))
         elif cmd == "odd_qos":

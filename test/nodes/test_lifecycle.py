@@ -64,6 +64,30 @@ def test_plant_node_steps_only_while_active(group):
     assert group.stop(["plant_node"])["plant_node"] == 0
 
 
+def test_transitions_never_meet_a_callback_still_queued(group):
+    """Twenty deactivate-activate pairs of each loop node while it runs (a plant's tick queued
+    before its deactivation once ran after it, with its timer gone, 3 times in 9): no
+    callback fails."""
+    ros = ["--ros-args", "--params-file", paper_params()]
+    group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                       [*ros, "-p", "wait_for_command:=false", "-p", "thread_priority:=0",
+                        "-p", "diagnostics_period:=0.5"])
+    group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
+                       [*ros, "-p", "thread_priority:=0", "-p", "diagnostics_period:=0.5"])
+    group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                       [*ros, "-p", "diagnostics_period:=0.5"])
+    ready = group.wait_ready({"/plant_node": "active", "/smc_node": "active",
+                              "/reference_node": "active"})
+    assert ready.ready, ready.describe()
+    for name in ("plant_node", "smc_node", "reference_node"):
+        out = probe(group, "cycles", name, "20")
+        assert out["states"] == ["inactive", "active"] * 20, out["states"]
+        assert out["diagnostics"].get("lifecycle") == "active", out
+        assert int(out["diagnostics"].get("callback_errors", 0)) == 0, (name, out)
+    codes = group.stop()
+    assert all(c == 0 for c in codes.values()), codes
+
+
 def test_system_type_alone_gives_every_node_the_systems_preset(group):
     """`system.type:=diffdrive` and nothing else: each node runs what `nhsmc simulate
     --system diffdrive` runs (the resolved configuration each publishes)."""

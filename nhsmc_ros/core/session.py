@@ -135,7 +135,7 @@ class TrackingSession:
         self.last_reference_rx: int | None = None
         self.compute_us = 0.0
         self.counts = {"states": 0, "references": 0, "torques": 0, "zero_torques": 0,
-                       "saturated": 0, "repeated_answers": 0}
+                       "saturated": 0, "repeated_answers": 0, "unstamped_states": 0}
         self._pending: tuple[int, int, list[float], list[float]] | None = None
         self._last_stamp: int | None = None
         self._last_values: tuple[list[float], list[float]] = ([], [])
@@ -188,9 +188,15 @@ class TrackingSession:
         return ReferenceResult(None, answer, derived)
 
     def on_state(self, stamp: int, rx_ns: int, q: list[float], qd: list[float]) -> Answer:
-        """A finite state stamped `stamp`, received at `rx_ns` (node clock, ns)."""
+        """A finite state stamped `stamp`, received at `rx_ns` (node clock, ns). A zero stamp
+        (a state published by hand, e.g. `ros2 topic pub` without a header) is taken as its
+        receipt time, as joint_trajectory_controller takes a zero stamp as "now", and
+        counted (`unstamped_states`): its measurement latency is then unknown."""
         if not self.active:
             return Answer(NOTHING, stamp, reason="inactive", answers=False)
+        if stamp == 0 and rx_ns > 0:
+            stamp = rx_ns
+            self.counts["unstamped_states"] += 1
         p = self.policy
         if rx_ns > 0 and p.max_future_stamp > 0.0 and stamp - rx_ns > p.max_future_stamp * 1e9:
             return self._refuse("future", f"stamp {(stamp - rx_ns) * 1e-9:.3f} s ahead of the "

@@ -218,6 +218,10 @@ class SmcNode(ManagedNode):
         n = len(self._coords)
         self._publish(self.session.on_state(  # type: ignore[union-attr]
             stamp, rx, values[:n], values[n:]))
+        if stamp == 0 and self.session.counts["unstamped_states"] == 1:  # type: ignore[union-attr]
+            self.get_logger().warning(
+                "a state with a zero stamp: states without one are taken as measured when they "
+                "arrive (counted as unstamped_states); stamp them with the time of measurement")
 
     def _check_stale(self) -> None:
         if self.session is not None:

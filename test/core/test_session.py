@@ -66,6 +66,19 @@ def test_future_and_old_stamps_are_dropped():
     assert s0.on_state(2000 * MS, 1000 * MS, Q0, QD0).kind is Kind.TORQUE  # check off
 
 
+def test_a_state_with_a_zero_stamp_is_taken_as_measured_at_its_receipt():
+    """A hand-published state (no header stamp): each one answered at its receipt time, with
+    the default age check on, never taken for a repeat of the one before; counted."""
+    s, _ = session(max_state_age=0.02)
+    s.on_reference(window(), 1000 * MS)
+    answers = [s.on_state(0, (1000 + 100 * k) * MS, Q0, QD0) for k in range(3)]
+    assert [a.kind for a in answers] == [Kind.TORQUE] * 3
+    assert [a.stamp for a in answers] == [1000 * MS, 1100 * MS, 1200 * MS]
+    assert s.counts["unstamped_states"] == 3 and s.counts["repeated_answers"] == 0
+    assert s.on_state(1300 * MS, 1300 * MS, Q0, QD0).kind is Kind.TORQUE
+    assert s.counts["unstamped_states"] == 3
+
+
 def test_window_time_origin_stamp_zero_means_from_receipt():
     clock = WindowClock()
     t = np.array([0, 500 * MS])

@@ -133,6 +133,28 @@ def resend(node) -> dict:
     return {"answers": answers}
 
 
+def unstamped(node, count: int) -> dict:
+    """`count` states without a stamp (as `ros2 topic pub` sends a JointState given no
+    header) at 10 Hz: the torques answering them and their stamps."""
+    answers = []
+    node.create_subscription(JointState, "wheel_torques",
+                             lambda m: answers.append(stamp_of(m)), STREAM_QOS)
+    pub = node.create_publisher(JointState, "state", STREAM_QOS)
+    end = time.monotonic() + 10.0
+    while pub.get_subscription_count() < 1 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(1.0)  # the controller has a reference by now
+    sent = []
+    for _ in range(count):
+        sent.append(node.get_clock().now().nanoseconds)
+        pub.publish(JointState(name=["x", "y", "theta"], position=[0.0, 0.0, 0.0],
+                               velocity=[0.0, 0.0, 0.0]))
+        end = time.monotonic() + 0.1
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+    return {"answers": answers, "sent": sent}
+
+
 def wait_for_loop(node, pubs, subscribers: int = 2, timeout: float = 10.0) -> None:
     """Until each topic has the loop's node and the recorder as subscribers: with only one of
     them matched (DDS discovery can be seconds late) the other would miss every message."""
@@ -529,7 +551,7 @@ def main() -> int:
             print(json.dumps({t: sorted(i.qos_profile.reliability.name.lower()
                                         for i in node.get_publishers_info_by_topic(t))
                               for t in topics}))
-        elif cmd in ("lossy_controller", "resend"):
+        elif cmd in ("lossy_controller", "resend", "unstamped"):
             diagnostics: dict[str, dict[str, str]] = {}
 
             def on_diag(msg: DiagnosticArray) -> None:
@@ -539,6 +561,8 @@ def main() -> int:
             node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
             if cmd == "lossy_controller":
                 result = lossy_controller(node, int(sys.argv[2]), int(sys.argv[3]))
+            elif cmd == "unstamped":
+                result = unstamped(node, int(sys.argv[2]))
             else:
                 result = resend(node)
             end = time.monotonic() + 2.5  # two diagnostics periods after the last answer

@@ -139,3 +139,26 @@ def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
     assert len(answers) == 2 and answers[0] == answers[1] and any(answers[0]), answers
     smc_diag = out["diagnostics"]["smc_node"]
     assert smc_diag["repeated_answers"] == "1" and smc_diag["state_drop.duplicate"] == "1"
+
+
+def test_states_without_a_stamp_are_each_answered_at_their_receipt(group):
+    """`ros2 topic pub` of a JointState without a header: every state is answered, stamped
+    with its receipt time (never taken for a repeat of the first), counted and said once."""
+    ros = ["--ros-args", "--params-file", paper_params()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-p", "wait_for_subscribers:=1"])
+    ready = group.wait_ready({"/reference_node": "active"},
+                             {"/smc_node": ["/reference"]})
+    assert ready.ready, ready.describe() + ref.log()
+    probe = subprocess.run(probe_cmd("unstamped", "10"), capture_output=True, text=True,
+                           timeout=60, env=group.env)
+    assert probe.returncode == 0, probe.stderr
+    out = json.loads(probe.stdout)
+    answered = [a for a in out["answers"] if a > 0]
+    assert len(answered) >= 10 and len(set(answered)) == len(answered), out["answers"]
+    assert answered[0] >= out["sent"][0], (answered[0], out["sent"][0])
+    smc_diag = out["diagnostics"]["smc_node"]
+    assert smc_diag["unstamped_states"] == "10" and smc_diag["repeated_answers"] == "0", smc_diag
+    assert smc.log().count("a state with a zero stamp") == 1, smc.log()

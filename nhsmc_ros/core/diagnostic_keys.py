@@ -20,6 +20,7 @@ ANSWERED_IN_TIME = "answered_in_time"
 LATENCY_KEYS = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms")
 """Plant: stamp-to-torque latency of the answers."""
 LOOP_DEGRADED = "loop_degraded"
+LOOP_UNANSWERED = "loop_unanswered"
 PLANT_FAILED = "plant_failed"
 """Plant: why it stopped integrating (MuJoCo became unstable); ERROR until configured again."""
 REALTIME = "realtime"

@@ -282,7 +282,13 @@ class LoopHealth:
     each was answered before the next tick, and the stamp-to-torque latency of the answers.
     Each window (one per diagnostics period) is judged against `min_on_time_share` (0 = not
     judged) and `max_latency_p99_s`, then added to the run's totals. The first window with
-    periods holds the loop's start (discovery, first allocations) and is not judged."""
+    periods holds the loop's start (discovery, first allocations) and is not judged.
+
+    A window without a single torque says that no controller answers (`unanswered`: it is
+    inactive, stopped or gone), not that it is late. So that a controller's deactivation or
+    return is not judged as lateness either, the periods after a window's last torque are
+    judged with the next window (if that one has torques), and those before the first torque
+    that follows an unanswered window are not judged."""
 
     def __init__(self, min_on_time_share: float, max_latency_p99_s: float) -> None:
         self.min_share, self.max_p99_s = min_on_time_share, max_latency_p99_s
@@ -291,23 +297,44 @@ class LoopHealth:
         self._window = LatencyHistogram()
         self._periods = self._answered = 0
         self._started = False
+        self.unanswered = False
+        """The last closed window had periods and no torque at all."""
+        self._quiet = 0  # periods since the last torque
+        self._torques = False  # a torque in this window
+        self._excluded = self._carried = 0
 
     def add_periods(self, periods: int, answered: bool) -> None:
         """`periods` ended; the first was answered in time or not (the others were not)."""
         self._periods += periods
         self._answered += int(answered)
+        if answered:  # the others passed without a tick: the plant's lateness, judged
+            self._torque()
+        else:
+            self._quiet += periods
 
     def add_latency(self, latency_ns: int) -> None:
         self._window.add(latency_ns)
+        self._torque()
+
+    def _torque(self) -> None:
+        if not self._torques and self.unanswered:  # no controller until now
+            self._excluded += min(self._quiet, self._periods)
+        self._torques = True
+        self._quiet = 0
 
     def close_window(self) -> list[str]:
         """What was degraded in the window now closed (empty: healthy or nothing to judge)."""
         problems: list[str] = []
-        if self._started:
-            if self._periods and self.min_share > 0.0:
-                share = self._answered / self._periods
+        self.unanswered = bool(self._started and self._periods and not self._torques)
+        tail = min(self._quiet, self._periods) if self._torques else 0
+        if self.unanswered:
+            problems.append(f"no torque for {self._periods} periods")
+        elif self._started:
+            judged = self._periods + self._carried - self._excluded - tail
+            if judged > 0 and self.min_share > 0.0:
+                share = min(self._answered / judged, 1.0)
                 if share < self.min_share:
-                    problems.append(f"{share:.1%} of {self._periods} periods answered in time "
+                    problems.append(f"{share:.1%} of {judged} periods answered in time "
                                     f"(< {self.min_share:.0%})")
             p99 = self._window.percentile_ms(99)
             if p99 is not None and p99 * 1e-3 > self.max_p99_s:
@@ -317,7 +344,9 @@ class LoopHealth:
         self.periods += self._periods
         self.answered += self._answered
         self._window = LatencyHistogram()
-        self._periods = self._answered = 0
+        self._periods = self._answered = self._excluded = 0
+        self._carried = tail
+        self._torques = False
         return problems
 
     def summary(self) -> dict[str, Any]:

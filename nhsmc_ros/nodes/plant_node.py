@@ -94,6 +94,7 @@ class PlantNode(ManagedNode):
         self.lockstep = bool(values["lockstep"])
         self._ahead: tuple[Any, tuple] | None = None  # (torque, state one period on)
         self._degraded: list[str] = []
+        self._silent = False
         self.failure: str | None = None
         """Why the plant stopped (MuJoCo became unstable): it integrates and publishes no more
         until it is configured again."""
@@ -366,7 +367,18 @@ class PlantNode(ManagedNode):
         message = "holding for the first torque" if self.hold.holding else "integrating"
         if self.failure is not None:
             message = values[keys.PLANT_FAILED] = f"stopped: {self.failure}"
-        if degraded:
+        silent = self._health.unanswered
+        if silent:
+            level = max(level, WARN)
+            message = values[keys.LOOP_UNANSWERED] = (
+                f"no controller answers: {degraded[0]}, "
+                + ("holding the last torque" if self.values["command_timeout"] <= 0.0
+                   else "zero torque after command_timeout"))
+            if not self._silent:
+                self.get_logger().warning(f"{message} (the controller is inactive, stopped or "
+                                          "gone: its torque topic has "
+                                          f"{publisher_count(self, self._torque_topic)})")
+        elif degraded:
             level = max(level, WARN)
             message = "loop degraded: " + "; ".join(degraded)
             values[keys.LOOP_DEGRADED] = "; ".join(degraded)
@@ -377,9 +389,11 @@ class PlantNode(ManagedNode):
                     f"{message} over the last {self.values['diagnostics_period']:g} s: the "
                     "controller's answers come late (CPU load? see the README on the CPU a "
                     f"{self.values['rate']:g} Hz loop needs)")
-        elif self._degraded:
+        if self._silent and not silent:
+            self.get_logger().info("a controller answers again")
+        elif self._degraded and not (degraded or silent):
             self.get_logger().info("loop healthy again")
-        self._degraded = degraded
+        self._degraded, self._silent = ([] if silent else degraded), silent
         self.pub_diag.publish(diagnostic_array(self, level, message, values))
 
 

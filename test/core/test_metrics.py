@@ -59,7 +59,59 @@ def test_loop_health_threshold_zero_share_is_off():
     health.add_periods(1, True)
     health.close_window()
     health.add_periods(100, False)
+    health.add_latency(5_000_000)  # answered, late
     assert health.close_window() == []
+
+
+def test_loop_health_tells_no_answer_at_all_from_late_answers():
+    """A window without a single torque: no controller answers (a deactivated one), said as
+    such and not as a share answered in time; late answers stay a share."""
+    from nhsmc_ros.core.metrics import LoopHealth
+
+    for share in (0.95, 0.0):
+        health = LoopHealth(share, 1.0)
+        health.add_periods(10, True)
+        health.close_window()
+        health.add_periods(1000, False)
+        assert health.close_window() == ["no torque for 1000 periods"] and health.unanswered
+        health.add_periods(300, False)  # still absent, then back: not judged
+        health.add_latency(300_000)
+        for _ in range(700):
+            health.add_periods(1, False)
+            health.add_latency(3_000_000)  # answered, late
+        said = health.close_window()
+        assert not health.unanswered
+        assert said == (["0.0% of 700 periods answered in time (< 95%)"] if share else []), said
+
+
+def test_loop_health_judges_a_controller_leaving_by_its_absence_not_as_lateness():
+    from nhsmc_ros.core.metrics import LoopHealth
+
+    health = LoopHealth(0.95, 1.0)
+    health.add_periods(10, True)
+    health.close_window()
+    for k in range(1000):  # answered until it is deactivated at k = 600
+        health.add_periods(1, k < 600)
+        if k < 600:
+            health.add_latency(300_000)
+    assert health.close_window() == []
+    health.add_periods(1000, False)
+    assert health.close_window() == ["no torque for 1000 periods"]
+    for k in range(1000):  # back at k = 250
+        health.add_periods(1, k >= 250)
+        if k >= 250:
+            health.add_latency(300_000)
+    assert health.close_window() == [] and not health.unanswered
+    for k in range(1000):  # a stall across the boundary is judged in the next window
+        health.add_periods(1, k < 800)
+        if k < 800:
+            health.add_latency(300_000)
+    assert health.close_window() == []
+    for k in range(1000):
+        health.add_periods(1, k >= 100)
+        if k >= 100:
+            health.add_latency(300_000)
+    assert health.close_window() == ["75.0% of 1200 periods answered in time (< 95%)"]
 
 
 def test_loop_health_adds_every_window_to_the_run_totals():

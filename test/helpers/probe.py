@@ -536,6 +536,10 @@ def main() -> int:
             print(json.dumps(drive_smc_lifecycle(node)))
         elif cmd == "plant_lifecycle":
             print(json.dumps(drive_plant_lifecycle(node)))
+        elif cmd == "transition":  # one lifecycle transition of a node: when, its new state
+            called = time.time()
+            ok, label = lifecycle_call(node, sys.argv[2], sys.argv[3])
+            print(json.dumps({"called": called, "done": time.time(), "ok": ok, "state": label}))
         elif cmd == "cycles":
             print(json.dumps(lifecycle_cycles(node, sys.argv[2], int(sys.argv[3]))))
         elif cmd == "configurations":

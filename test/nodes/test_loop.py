@@ -221,6 +221,42 @@ def test_a_degraded_loop_is_said_in_the_log_and_diagnostics(group, tmp_path):
     assert any(kv.key == "loop_degraded" for kv in degraded[-1].values)
 
 
+def test_a_deactivated_controller_is_not_taken_for_a_late_one(group, tmp_path):
+    """`lifecycle set /smc_node deactivate`: the plant says once that no controller answers
+    (and what it does with the torque), never that the loop is degraded by CPU load; it says
+    so again when the controller is back."""
+    out = tmp_path / "deactivated.mcap"
+    start_loop(group, out, plant_args=["-p", "diagnostics_period:=0.5"])
+    plant = group.procs["plant_node"]
+    proc = subprocess.run(probe_cmd("transition", "smc_node", "deactivate"),
+                          capture_output=True, text=True, timeout=60, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    off = json.loads(proc.stdout)
+    assert off["ok"] and off["state"] == "inactive", off
+    assert plant.wait_for_log("no controller answers", 20.0), plant.log()
+    time.sleep(1.5)
+    proc = subprocess.run(probe_cmd("transition", "smc_node", "activate"),
+                          capture_output=True, text=True, timeout=60, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    assert plant.wait_for_log("a controller answers again", 20.0), plant.log()
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+    assert plant.log().count("no controller answers") == 1, plant.log()
+    lines = [(float(line.split("[")[2].split("]")[0]), line)
+             for line in plant.log().splitlines() if line.count("[") >= 3]
+    back = next(t for t, line in lines if "a controller answers again" in line)
+    # from the first window after the deactivation (a loaded machine may make the answers
+    # before it late) to the return: the absence, never lateness
+    absent = [line for t, line in lines if off["done"] + 0.6 < t <= back]
+    assert absent and not any("degraded" in line or "CPU" in line for line in absent), absent
+    statuses = [s for _, _, m in read_decoded(out, ["/diagnostics"]) for s in m.status
+                if s.name.startswith("plant_node")]
+    silent = [s for s in statuses if s.message.startswith("no controller answers")]
+    assert len(silent) >= 2 and all(s.level in (1, b"\x01") for s in silent), statuses
+    assert "holding the last torque" in silent[0].message
+    assert any(kv.key == "loop_unanswered" for kv in silent[-1].values)
+
+
 def test_the_readme_lower_rate_runs_the_loop(group, tmp_path):
     """The README's parameters for a slower loop, as a second parameter file."""
     import re

@@ -116,12 +116,14 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
 
 
 def declare_spec(node: Node, spec: ParamSpec) -> Parameter:
-    """One ROS parameter from a core spec (an empty list: typed, without a value)."""
-    default: Any = spec.default
+    """One ROS parameter from a core spec. An empty list is declared with its value and
+    dynamic typing (the core checks the items): rclpy cannot type an empty list, and a typed
+    parameter without a value fails every get_parameters request that names it, so that
+    `ros2 param dump` of the node gave nothing."""
+    desc = descriptor(spec)
     if spec.default == []:
-        default = {str: Parameter.Type.STRING_ARRAY, int: Parameter.Type.INTEGER_ARRAY}.get(
-            spec.item)
-    return node.declare_parameter(spec.name, default, descriptor(spec))
+        desc.dynamic_typing = True
+    return node.declare_parameter(spec.name, spec.default, desc)
 
 
 def read_value(spec: ParamSpec, value: Any) -> Any:

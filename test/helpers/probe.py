@@ -155,6 +155,37 @@ def unstamped(node, count: int) -> dict:
     return {"answers": answers, "sent": sent}
 
 
+def param_dump(node, names: list[str]) -> dict:
+    """What `ros2 param dump` writes for each named node: {'/name': {'ros__parameters':
+    nested values}}, from its list_parameters and get_parameters services."""
+    from rcl_interfaces.srv import ListParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    def call(client, request):
+        assert client.wait_for_service(timeout_sec=20.0), client.srv_name
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20.0)
+        assert future.done(), client.srv_name
+        return future.result()
+
+    out = {}
+    for name in names:
+        listed = call(node.create_client(ListParameters, f"/{name}/list_parameters"),
+                      ListParameters.Request()).result.names
+        values = call(node.create_client(GetParameters, f"/{name}/get_parameters"),
+                      GetParameters.Request(names=listed)).values
+        nested: dict = {}
+        for key, value in sorted(zip(listed, values)):
+            *path, leaf = key.split(".")
+            level = nested
+            for part in path:
+                level = level.setdefault(part, {})
+            python = parameter_value_to_python(value)
+            level[leaf] = python.tolist() if hasattr(python, "tolist") else python
+        out[f"/{name}"] = {"ros__parameters": nested}
+    return out
+
+
 def wait_for_loop(node, pubs, subscribers: int = 2, timeout: float = 10.0) -> None:
     """Until each topic has the loop's node and the recorder as subscribers: with only one of
     them matched (DDS discovery can be seconds late) the other would miss every message."""
@@ -536,6 +567,12 @@ def main() -> int:
             print(json.dumps(drive_smc_lifecycle(node)))
         elif cmd == "plant_lifecycle":
             print(json.dumps(drive_plant_lifecycle(node)))
+        elif cmd == "dump":  # ros2 param dump of each named node, into one file
+            import yaml
+
+            with open(sys.argv[2], "w") as fh:
+                yaml.safe_dump(param_dump(node, sys.argv[3:]), fh)
+            print(json.dumps({"written": sys.argv[2]}))
         elif cmd == "transition":  # one lifecycle transition of a node: when, its new state
             called = time.time()
             ok, label = lifecycle_call(node, sys.argv[2], sys.argv[3])

@@ -3,8 +3,10 @@ setpoint is held until it is replaced."""
 
 from __future__ import annotations
 
+import subprocess
 import time
 
+from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params, start_reference
 
@@ -75,6 +77,38 @@ def test_qos_overrides_in_a_parameter_file_are_applied_and_a_wrong_one_is_warned
         channels = make_reader(fh).get_summary().channels.values()
     offered = next(c for c in channels if c.topic == "/state").metadata["offered_qos_profiles"]
     assert "reliability: reliable" in offered, offered
+
+
+def test_a_dump_of_the_running_nodes_starts_them_again_without_a_word(group, tmp_path):
+    """A user's habit: tune, `ros2 param dump` every node, launch with the dump. The dump
+    (QoS overrides of every entity included) is accepted by the launch plan and `simulate`'s
+    check, and the nodes started from it alone come up active with no unknown parameter."""
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.launch_plan import launch_plan
+
+    names = ("plant_node", "smc_node", "reference_node")
+    ros = ["--ros-args", "--params-file", paper_params(), "-p", "thread_priority:=0"]
+    for name in names:
+        group.start_module(name, f"nhsmc_ros.nodes.{name}", ros)
+    assert group.wait_ready({f"/{n}": "active" for n in names}).ready
+    dump = tmp_path / "dump.yaml"
+    proc = subprocess.run(probe_cmd("dump", str(dump), *names), capture_output=True,
+                          text=True, timeout=120, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    text = dump.read_text()
+    assert "qos_overrides:" in text and "/reference:" in text and "/wheel_torques:" in text
+    load_params_file(dump)
+    assert [p.executable for p in launch_plan(str(dump), record=False)] == list(names)
+    codes = group.stop(list(names))
+    assert all(c == 0 for c in codes.values()), codes
+    again = {name: group.start_module(f"{name}_again", f"nhsmc_ros.nodes.{name}",
+                                      ["--ros-args", "--params-file", str(dump)])
+             for name in names}
+    assert group.wait_ready({f"/{n}": "active" for n in names}).ready
+    codes = group.stop([p.name for p in again.values()])
+    assert all(c == 0 for c in codes.values()), codes
+    for name, proc in again.items():
+        assert "not a parameter" not in proc.log() and "typo" not in proc.log(), proc.log()
 
 
 def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path):

@@ -7,7 +7,7 @@ import struct
 import sys
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -101,14 +101,49 @@ def recorded_configuration(bag: Bag, raw: Mapping[str, Any] | None = None
     return found
 
 
+LOOP_TOPICS = ("state", "reference", "wheel_torques")
+
+
+def _namespace_of(node: str) -> str:
+    return node.rstrip("/").rsplit("/", 1)[0]
+
+
+def loop_namespace(path: str, topics: Iterable[str], recorded: Mapping[str, Mapping[str, Any]],
+                   namespace: str | None = None) -> str:
+    """The namespace ('' = none) whose state, reference and wheel_torques the recording holds:
+    `namespace` if given, else the recorded controller's, else the only one; BagError naming
+    them when several loops are recorded and none is chosen."""
+    topics = set(topics)
+    holds = sorted({t[:-len("/" + name)] for t in topics for name in LOOP_TOPICS
+                    if t.endswith("/" + name)
+                    and all(t[:-len(name)] + other in topics for other in LOOP_TOPICS)})
+    if namespace is not None:
+        ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        if ns not in holds:
+            raise BagError(f"{path} holds no loop under namespace {ns or '/'} (it holds "
+                           f"{', '.join(h or '/' for h in holds) or 'none'})")
+        return ns
+    controllers = {_namespace_of(c["node"]) for c in recorded.values()
+                   if c.get("role") == keys.CONTROLLER and "node" in c}
+    mine = [ns for ns in holds if ns in controllers]
+    if len(mine) == 1:
+        return mine[0]
+    if len(holds) > 1:
+        raise BagError(f"{path} holds the loops of namespaces "
+                       f"{', '.join(h or '/' for h in holds)}: choose one (--namespace)")
+    return holds[0] if holds else ""
+
+
 def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
-                      params: Mapping[str, Any] | None) -> tuple[dict[str, Any], str]:
+                      params: Mapping[str, Any] | None, namespace: str = ""
+                      ) -> tuple[dict[str, Any], str]:
     """The resolved parameters to analyse a run with, and where they come from: `params`
-    if given (--params), else the controller's configuration in the recording, else the
-    paper's file."""
+    if given (--params), else the configuration of the controller in `namespace` in the
+    recording, else the paper's file."""
     if params is not None:
         return resolve(params), "--params"
-    controllers = [c for c in recorded.values() if c.get("role") == keys.CONTROLLER]
+    controllers = [c for c in recorded.values() if c.get("role") == keys.CONTROLLER
+                   and _namespace_of(str(c.get("node", ""))) == namespace]
     if len(controllers) == 1:
         given = controllers[0]["parameters"]
         values = resolve({k: v for k, v in given.items() if k in SCENARIO_NAMES},
@@ -124,12 +159,13 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
 
 
 def load_run(path: str, params: Mapping[str, Any] | None = None,
-             topics: Mapping[str, str] | None = None) -> Run:
+             topics: Mapping[str, str] | None = None, namespace: str | None = None) -> Run:
     """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
-    configuration of `run_configuration`."""
-    names = {"state": "/state", "reference": "/reference", "torque": "/wheel_torques",
-             "slip": "/slip", **(topics or {})}
+    configuration of `run_configuration`; the loop's topics are those of `loop_namespace`."""
     bag = Bag(path)
+    ns = loop_namespace(path, bag.topics, recorded_configuration(bag), namespace)
+    names = {"state": f"{ns}/state", "reference": f"{ns}/reference",
+             "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip", **(topics or {})}
     missing = [t for t in (names["state"], names["reference"], names["torque"])
                if t not in bag.topics]
     if missing:
@@ -141,7 +177,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
                 and bag.topics[t] == TYPE_NAME)]
     raw = bag.read(wanted, progress)
     progress.close()
-    values, source = run_configuration(recorded_configuration(bag, raw), params)
+    values, source = run_configuration(recorded_configuration(bag, raw), params, ns)
     system = build_system(values)
     controller = SlidingModeController(system, build_controller_gains(values, system))
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
@@ -219,7 +255,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     first_state = int(states.stamp_ns[covered].min()) if covered.any() else start_ns
     health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid], first_state, start_ns)
-    health.update(plant_timing(raw.get("/diagnostics"), integrity))
+    health.update(plant_timing(raw.get("/diagnostics"), integrity, ns))
     slip, slip_names = _slip_at(raw.get(names["slip"]), states.stamp_ns[idx_states],
                                 system.actuator_names)
     record = RunRecord(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s,
@@ -335,11 +371,12 @@ def _usable(integrity: Integrity, topic: str, stamps: np.ndarray, log: np.ndarra
     return complete
 
 
-def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
+def plant_timing(diagnostics: Any, integrity: Integrity, namespace: str = "") -> dict[str, Any]:
     """The plant's own count of control periods whose state was answered before its next
     tick, and its stamp-to-arrival latency of those answers (its last /diagnostics), where it
     was recorded; the scheduling the plant's and the controller's processes had
-    (`plant_realtime`, `controller_realtime`)."""
+    (`plant_realtime`, `controller_realtime`). Only the nodes in `namespace` count (by the
+    status's hardware_id, the node's full name; one without one counts too)."""
     last: dict[str, str] = {}
     realtime: dict[str, str] = {}
     for log_ns, data in (zip(diagnostics.log_ns.tolist(), diagnostics.data)
@@ -350,7 +387,9 @@ def plant_timing(diagnostics: Any, integrity: Integrity) -> dict[str, Any]:
             integrity.problem("a /diagnostics message does not decode")
             integrity.lose("/diagnostics", 1, log_ns, log_ns)
             continue
-        for _, name, _, values in statuses:
+        for _, name, _, hardware_id, values in statuses:
+            if hardware_id and _namespace_of(hardware_id) != namespace:
+                continue
             plant = values.get(keys.ROLE) == keys.PLANT or (
                 keys.ROLE not in values and name.split(":")[0] == "plant_node")  # before 0.5
             if plant and keys.PERIODS in values:

@@ -315,9 +315,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                        for label in (args.bag, args.compare) if label
                        for name in _run_csv_names(label)], inputs)
     params = load_params_file(args.params) if args.params else None
-    runs = [(Path(args.bag).name, load_run(args.bag, params))]
+    runs = [(Path(args.bag).name, load_run(args.bag, params, namespace=args.namespace))]
     if args.compare:
-        runs.append((Path(args.compare).name, load_run(args.compare, params)))
+        runs.append((Path(args.compare).name, load_run(args.compare, params,
+                                                       namespace=args.namespace)))
     results = [(label, run_metrics(run)) for label, run in runs]
     for (_, run), path in zip(runs, (args.bag, args.compare)):
         if args.strict and not run.integrity.whole:
@@ -573,6 +574,10 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--compare", type=_file_name, metavar="OTHER.mcap")
     ana.add_argument("--strict", action="store_true",
                      help="refuse a damaged file (exit 1) instead of analysing what is intact")
+    ana.add_argument("--namespace", metavar="NS",
+                     help="the loop to analyse in a recording of several (/robot1: "
+                     "/robot1/state, ...); default: the recorded controller's, else the only "
+                     "one")
     ana.set_defaults(func=cmd_analyze)
 
     cmp = sub.add_parser("compare", help="every law on every scenario of the suite, offline "

@@ -115,7 +115,12 @@ RECORDER_PARAMS = (
               "recorded (it ends sooner once nothing has come for 0.3 s): a recorder behind "
               "its reliable writers, as in a lockstep run on a loaded machine, needs more",
               min_value=0.0, max_value=3600.0),
-    ParamSpec("topics", [], "topics to record (empty = all)", item=str, read_only=True),
+    ParamSpec("topics", [], "topics to record (empty = all, see own_namespace)", item=str,
+              read_only=True),
+    ParamSpec("own_namespace", True, "with topics empty and the recorder in a namespace: "
+              "record only the topics under it and the global /diagnostics, /rosout, /tf, "
+              "/tf_static and /clock (one robot's recorder does not record the others'); "
+              "false: every topic", read_only=True),
     ParamSpec("configuration_topic", "configuration", "where the managed nodes say their "
               "resolved configuration, written into the recording's nhsmc_ros.configuration "
               "metadata ('' = off)", read_only=True),

@@ -27,6 +27,8 @@ from .lifecycle import CONFIGURATION_READER_QOS
 
 
 _STAMP = struct.Struct("<iI")
+GLOBAL_TOPICS = frozenset(("/diagnostics", "/rosout", "/tf", "/tf_static", "/clock"))
+"""Recorded with a namespace's own topics (`own_namespace`)."""
 
 
 def starts_with_stamp(type_name: str) -> bool:
@@ -59,6 +61,8 @@ class Recorder(Node):
         self.values = declare_specs(self, NODE_PARAMS)
         self._wanted = _absolute(self.values["topics"])
         self._exclude = _absolute(self.values["exclude"])
+        ns = self.get_namespace().rstrip("/")
+        self._under = (ns + "/") if ns and self.values["own_namespace"] else ""
         output = self.values["output"] or default_output_name()
         self.bag = BagWriter(output, self.values["compression"],
                              overwrite=self.values["overwrite"])
@@ -73,15 +77,17 @@ class Recorder(Node):
             self.create_subscription(String, self.values["configuration_topic"],
                                      self._on_configuration, CONFIGURATION_READER_QOS)
         self._discover()
-        self.get_logger().info(
-            f"recording {'all topics' if not self._wanted else sorted(self._wanted)} to "
-            f"{self.bag.path}")
+        what = (sorted(self._wanted) if self._wanted else f"the topics under {self._under}"
+                if self._under else "all topics")
+        self.get_logger().info(f"recording {what} to {self.bag.path}")
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or topic in self._failed or topic in self._exclude:
                 continue
             if self._wanted and topic not in self._wanted:
+                continue
+            if self._under and not (topic.startswith(self._under) or topic in GLOBAL_TOPICS):
                 continue
             type_name = types[0]
             infos = self.get_publishers_info_by_topic(topic)

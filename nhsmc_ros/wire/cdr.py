@@ -292,21 +292,21 @@ def decode_joint_trajectory(data: bytes) -> Trajectory:
                       np.array(sizes, dtype=np.int64).reshape(count, 4), frame_id)
 
 
-def decode_diagnostic_array(data: bytes) -> list[tuple[int, str, str, dict[str, str]]]:
-    """diagnostic_msgs/DiagnosticArray: (level, name, message, values) per status."""
+def decode_diagnostic_array(data: bytes) -> list[tuple[int, str, str, str, dict[str, str]]]:
+    """diagnostic_msgs/DiagnosticArray: (level, name, message, hardware_id, values) per
+    status."""
     r = CdrReader(data)
     r.time_ns()
     r.string()
     out = []
     for _ in range(r.u32()):
         level = r.u8()
-        name, message = r.string(), r.string()
-        r.string()  # hardware_id
+        name, message, hardware_id = r.string(), r.string(), r.string()
         values = {}
         for _ in range(r.u32()):
             key = r.string()
             values[key] = r.string()
-        out.append((level, name, message, values))
+        out.append((level, name, message, hardware_id, values))
     return out
 
 

@@ -111,6 +111,32 @@ def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_p
         assert len(sliding) > 500 and sliding[0].name[0] == first, robot
 
 
+def test_each_namespaced_launch_records_its_own_robot_and_the_recording_is_analysed(
+        group, tmp_path):
+    """Two robots, each launched with its recorder in its namespace: robot1.mcap holds
+    /robot1's topics and the global ones, none of /robot2's, and `analyze` finds its loop
+    under /robot1 with the configuration of /robot1/smc_node."""
+    from nhsmc_ros.analysis import load_run
+
+    outs = {i: tmp_path / f"robot{i}.mcap" for i in (1, 2)}
+    plans = {i: launch_plan(paper_params(), output=str(outs[i]), namespace=f"robot{i}",
+                            realtime=False) for i in (1, 2)}
+    for i in (1, 2):
+        start_plan(group, plans[i], f"robot{i}_")
+    time.sleep(3.0)
+    running = [n for n in group.procs if "recorder" not in n]
+    codes = group.stop(running)
+    codes.update(group.stop([n for n in group.procs if "recorder" in n], timeout=10.0))
+    assert all(c == 0 for c in codes.values()), codes
+    for i, other in ((1, 2), (2, 1)):
+        topics = {topic for topic, _, _ in read_decoded(outs[i])}
+        assert f"/robot{i}/state" in topics and "/diagnostics" in topics, topics
+        assert not any(t.startswith(f"/robot{other}/") for t in topics), topics
+        run = load_run(str(outs[i]))
+        assert run.configuration_source == f"recording (/robot{i}/smc_node)"
+        assert len(run.record.t) > 1000
+
+
 def test_a_node_refuses_a_missing_or_broken_parameter_file(group, tmp_path):
     broken = tmp_path / "broken.yaml"
     broken.write_text("a: [\n")

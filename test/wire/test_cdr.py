@@ -154,5 +154,5 @@ def test_diagnostic_array_decode():
                                            KeyValue(key="answered_in_time", value="9")]),
                   DiagnosticStatus(level=b"\x00", name="x")]
     out = decode_diagnostic_array(serialize_message(arr))
-    assert out == [(2, "plant_node: status", "m", {"periods": "10", "answered_in_time": "9"}),
-                   (0, "x", "", {})]
+    assert out == [(2, "plant_node: status", "m", "/plant_node",
+                    {"periods": "10", "answered_in_time": "9"}), (0, "x", "", "", {})]

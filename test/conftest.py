@@ -37,8 +37,19 @@ DOMAIN_IDS = [d for d in range(1, 102) if d not in (42, 43, 44)]
 """1..101 without the domains of `make demo`, `make bench` and `make bag`."""
 
 
+CALLERS_DOMAIN = os.environ.get("ROS_DOMAIN_ID", "").strip()
+"""A caller's ROS_DOMAIN_ID (a lab's per-user domain, `colcon test` in a shared workspace): every
+test then runs on it alone, one after the other (each test's processes are gone before the
+next starts); unset, each test takes its own domain."""
+if CALLERS_DOMAIN and not (CALLERS_DOMAIN.isdigit() and int(CALLERS_DOMAIN) <= 232):
+    raise pytest.UsageError(f"ROS_DOMAIN_ID={CALLERS_DOMAIN!r} is not a domain id (0-232)")
+
+
 def next_domain_id() -> int:
-    """One of DOMAIN_IDS, distinct per test within a run and (by pid) across parallel runs."""
+    """The caller's ROS_DOMAIN_ID if set, else one of DOMAIN_IDS, distinct per test within a
+    run and (by pid) across parallel runs."""
+    if CALLERS_DOMAIN:
+        return int(CALLERS_DOMAIN)
     _counter[0] += 1
     return DOMAIN_IDS[(os.getpid() * 7 + _counter[0]) % len(DOMAIN_IDS)]
 

@@ -207,3 +207,21 @@ def test_the_declared_environment_refuses_what_is_not_declared(group):
     proc.popen.wait(timeout=60)
     assert proc.returncode != 0
     assert "must not be imported" in proc.log()
+
+
+def test_the_suite_is_collected_without_hypothesis_skipping_only_the_fuzz_test(tmp_path):
+    """`colcon test` on a machine without python3-hypothesis (and so without its pytest
+    plugin): collection succeeds and the fuzz test is skipped saying which package is
+    missing."""
+    import os
+    import subprocess
+
+    code = ("import sys; sys.modules['hypothesis'] = None; import pytest; "
+            "sys.exit(pytest.main(['-q', '-p', 'no:cacheprovider', '-rs', "
+            "'test/nodes/test_fuzz.py', 'test/nodes/test_faults.py', '--collect-only']))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=REPO,
+                          env={**os.environ, "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "python3-hypothesis (a test_depend) is not installed" in proc.stdout, proc.stdout
+    assert "test_faults.py::test_sigkill_each_node_then_restart_recovers" in proc.stdout

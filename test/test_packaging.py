@@ -114,3 +114,25 @@ def test_colcon_test_collects_every_test(install):
     assert "errors during collection" not in proc.stdout, proc.stdout
     counted = [int(n) for n in re.findall(r"^(\d+) tests? collected", proc.stdout, re.M)]
     assert counted and counted[0] > 100, proc.stdout[-2000:]
+
+
+def test_the_suite_runs_on_the_callers_domain_when_one_is_set():
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent
+    code = "import conftest; print(conftest.next_domain_id(), conftest.next_domain_id())"
+
+    def ids(domain):
+        env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+        if domain is not None:
+            env["ROS_DOMAIN_ID"] = domain
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                              cwd=root, env=env, timeout=60)
+
+    assert ids("57").stdout.split() == ["57", "57"]
+    unset = ids(None).stdout.split()
+    assert len(set(unset)) == 2 and not {"42", "43", "44"} & set(unset), unset
+    bad = ids("lab")
+    assert bad.returncode != 0 and "is not a domain id" in bad.stderr, bad.stderr

@@ -117,10 +117,6 @@ def test_colcon_test_collects_every_test(install):
 
 
 def test_the_suite_runs_on_the_callers_domain_when_one_is_set():
-    import os
-    import subprocess
-    import sys
-
     root = Path(__file__).resolve().parent
     code = "import conftest; print(conftest.next_domain_id(), conftest.next_domain_id())"
 

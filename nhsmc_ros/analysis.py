@@ -162,14 +162,15 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
              topics: Mapping[str, str] | None = None, namespace: str | None = None) -> Run:
     """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
     configuration of `run_configuration`; the loop's topics are those of `loop_namespace`."""
-    bag = Bag(path)
+    bag = Bag.salvaged(path)
     ns = loop_namespace(path, bag.topics, recorded_configuration(bag), namespace)
     names = {"state": f"{ns}/state", "reference": f"{ns}/reference",
              "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip", **(topics or {})}
     missing = [t for t in (names["state"], names["reference"], names["torque"])
                if t not in bag.topics]
     if missing:
-        raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})")
+        raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})"
+                       + _damage_note(bag.integrity))
     progress = _Progress(f"reading {path}")
     wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
               *([names["slip"]] if names["slip"] in bag.topics else []),

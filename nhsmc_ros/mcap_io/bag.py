@@ -12,6 +12,7 @@ import copy
 import os
 import stat
 import struct
+import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 
 from . import records as rec
-from .errors import BagError
+from .errors import BagError, TruncatedBag
 from .integrity import Integrity
 from .records import MAGIC, Channel, Frame, RecordError, Schema
 
@@ -131,7 +132,7 @@ def check_file(path: str | Path) -> Path:
                 if tail == MAGIC else "")
         raise BagError(f"{path} is not an MCAP file (no MCAP magic at the start){hint}")
     if st.st_size < 16 + 9 + rec.FOOTER_SIZE or tail != MAGIC:
-        raise BagError(f"{path} is truncated, was not closed or is damaged at its end (no "
+        raise TruncatedBag(f"{path} is truncated, was not closed or is damaged at its end (no "
                        f"MCAP magic after a footer); salvage it with: nhsmc recover {path} "
                        "FIXED.mcap")
     return path
@@ -369,6 +370,34 @@ class Bag:
                        else "" for c in self.channels.values()}
         self.message_count = self.statistics.message_count if self.statistics else 0
         self._opened = copy.deepcopy(self.integrity)
+
+    @classmethod
+    def salvaged(cls, path: str | Path) -> "Bag":
+        """The recording at `path`; a truncated one (TruncatedBag) read from the intact part
+        that `nhsmc recover` keeps of it, its damage in `integrity` (what was lost, and that
+        the file has no end)."""
+        try:
+            return cls(path)
+        except TruncatedBag as exc:
+            from .recover import recover
+
+            why = str(exc).split(";")[0]
+            with tempfile.TemporaryDirectory(prefix="nhsmc_salvage_") as tmp:
+                fixed = Path(tmp) / Path(path).name
+                kept = recover(path, fixed)
+                if not kept.messages:
+                    raise
+                bag = cls(fixed)  # in memory from here on
+        bag.path = Path(path)
+        found = bag.integrity
+        found.problem(f"{why}: read from its intact part "
+                      f"({kept.messages} messages, as nhsmc recover keeps them)")
+        for text in kept.integrity.problems:
+            found.problem(text)
+        for topic, loss in kept.integrity.lost.items():
+            found.lose(topic, loss.messages, loss.first_ns, loss.last_ns)
+        bag._opened = copy.deepcopy(found)
+        return bag
 
     def _header(self) -> str:
         try:

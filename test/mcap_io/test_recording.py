@@ -176,10 +176,15 @@ def test_killed_recorder_file_is_salvaged(tmp_path, group):
     t_kill = time.time_ns()
     group.kill("recorder")
     group.stop(["plant_node"])
-    bad = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(out)],
-                         capture_output=True, text=True, timeout=60)
-    assert bad.returncode != 0 and "Traceback" not in bad.stderr
-    assert "nhsmc recover" in bad.stderr and str(out) in bad.stderr
+    # the analysis reads the intact part with a warning (it has no reference and no torque
+    # here, so it then says that), --strict refuses the file for its damage
+    read = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert read.returncode != 0 and "Traceback" not in read.stderr
+    assert "has no /reference, /wheel_torques" in read.stderr, read.stderr
+    strict = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(out),
+                             "--strict"], capture_output=True, text=True, timeout=60)
+    assert strict.returncode != 0 and "Traceback" not in strict.stderr
     fixed = tmp_path / "fixed.mcap"
     proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "recover", str(out),
                            str(fixed)], capture_output=True, text=True, timeout=60)
@@ -297,3 +302,27 @@ def test_demo_refuses_an_existing_output(tmp_path, ros_env):
                           env=ros_env)
     assert proc.returncode == 2 and "refusing to overwrite" in proc.stderr, proc.stderr
     assert out.read_bytes() == b"keep me"
+
+
+def test_a_recording_cut_in_half_is_analysed_from_its_intact_part_with_a_warning(tmp_path):
+    """As the README promises for a damaged file: the intact part (what `recover` keeps) is
+    analysed, the damage said in the warning and the JSON; --strict refuses the file."""
+    from nhsmc_ros.resources import package_file
+
+    data = package_file("bags/paper_demo.mcap").read_bytes()
+    half = tmp_path / "half.mcap"
+    half.write_bytes(data[:len(data) // 2])
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(half),
+                           "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(proc.stdout)
+    assert "is truncated" in metrics["damage"]["problems"][0]
+    assert "read from its intact part" in metrics["damage"]["problems"][0]
+    assert "warning" in proc.stderr and str(half) in proc.stderr
+    whole = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze",
+                            str(package_file("bags/paper_demo.mcap")), "--json"],
+                           capture_output=True, text=True, timeout=120)
+    assert 1000 < metrics["samples"] < json.loads(whole.stdout)["samples"]
+    strict = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(half),
+                             "--strict"], capture_output=True, text=True, timeout=120)
+    assert strict.returncode == 1 and "--strict" in strict.stderr, strict.stderr

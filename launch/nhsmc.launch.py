@@ -1,28 +1,38 @@
 """Start plant_node, smc_node, reference_node (and the recorder) with one parameter file.
 
     ros2 launch nhsmc_ros nhsmc.launch.py [params:=FILE.yaml] [record:=true] [output:=run.mcap]
-        [use_sim_time:=false] [namespace:=robot1] [realtime:=true]
+        [overwrite:=false] [use_sim_time:=false] [namespace:=robot1] [realtime:=true]
 
 The nodes and their parameters are decided by nhsmc_ros.launch_plan (tested without launch).
+When any node exits, the launch ends, saying which and why (the others would wait for it).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-ARGUMENTS = ("params", "use_sim_time", "record", "output", "namespace", "realtime")
+ARGUMENTS = ("params", "use_sim_time", "record", "output", "overwrite", "namespace", "realtime")
 
 
 def _nodes(context):
     from nhsmc_ros.launch_plan import launch_plan
 
+    from nhsmc_ros.launch_plan import exit_reason
+
     plan = launch_plan(**{name: LaunchConfiguration(name).perform(context)
                           for name in ARGUMENTS})
-    return [Node(package="nhsmc_ros", executable=p.executable, name=p.executable,
-                 namespace=p.namespace, output="screen", parameters=p.parameters)
-            for p in plan]
+    actions = []
+    for p in plan:
+        node = Node(package="nhsmc_ros", executable=p.executable, name=p.executable,
+                    namespace=p.namespace, output="screen", parameters=p.parameters)
+        actions += [node, RegisterEventHandler(OnProcessExit(
+            target_action=node,
+            on_exit=lambda event, _context, name=p.executable: [
+                Shutdown(reason=exit_reason(name, event.returncode))]))]
+    return actions
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -36,7 +46,9 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("output", default_value="",
                               description="MCAP file of the recorder ('' = "
                                           "nhsmc_<date>-<time>.mcap); an existing file is "
-                                          "refused"),
+                                          "refused unless overwrite:=true"),
+        DeclareLaunchArgument("overwrite", default_value="false",
+                              description="let the recorder replace an existing output file"),
         DeclareLaunchArgument("use_sim_time", default_value="false",
                               description="the plant publishes /clock and the other nodes "
                                           "run on it"),

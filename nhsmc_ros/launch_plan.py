@@ -72,9 +72,22 @@ def normalize_namespace(namespace: str) -> str:
     return "/" + ns
 
 
+def exit_reason(name: str, returncode: int | None) -> str:
+    """Why a launch ends when one of its nodes exits: the loop needs every one of them (as
+    ros2_control's spawners end theirs), so the others are stopped rather than left waiting."""
+    from .exit_codes import FAILURE, OK, USAGE
+
+    how = {OK: "stopped", USAGE: "refused its configuration", FAILURE: "failed"}.get(
+        returncode if returncode is not None else FAILURE,
+        f"was killed by signal {-returncode}" if returncode is not None and returncode < 0
+        else "failed")
+    return (f"{name} {how} (exit code {returncode}): the loop cannot run without it, so the "
+            "launch ends (its log above says why)")
+
+
 def launch_plan(params: str, use_sim_time: str | bool = False, record: str | bool = True,
-                output: str = "", namespace: str = "", realtime: str | bool = True
-                ) -> list[NodePlan]:
+                output: str = "", namespace: str = "", realtime: str | bool = True,
+                overwrite: str | bool = False) -> list[NodePlan]:
     """The nodes of the launch file; ValueError (which launch reports) for a parameter file
     that is missing or unusable, or a bad argument. `realtime` false: the plant and the SMC
     at normal priority (thread_priority 0) whatever the file says; true: as the file says
@@ -96,5 +109,7 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
                       {**follow, "wait_for_subscribers": 2 if recording else 1})]
     if recording:
         plans.insert(0, NodePlan("recorder", ns, str(path),
-                                 {**follow, **({"output": output} if output else {})}))
+                                 {**follow, **({"output": output} if output else {}),
+                                  **({"overwrite": True} if parse_bool("overwrite", overwrite)
+                                     else {})}))
     return plans

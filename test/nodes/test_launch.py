@@ -4,10 +4,13 @@ says."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
+import pytest
 from rosbag_tools import read_decoded, stamp_ns
 from test_loop import paper_params
 
+from nhsmc_ros.core.errors import ConfigError
 from nhsmc_ros.launch_plan import launch_plan
 from nhsmc_ros.resources import package_file
 
@@ -77,6 +80,29 @@ def test_launch_plan_refuses_a_missing_parameter_file(tmp_path):
         launch_plan(str(tmp_path / "missing.yaml"))
     with pytest.raises(ValueError, match="not true or false"):
         launch_plan(str(package_file("config/paper.yaml")), use_sim_time="ture")
+
+
+def test_the_launch_ends_saying_which_node_exited_and_why():
+    from nhsmc_ros.launch_plan import exit_reason
+
+    assert exit_reason("plant_node", 2).startswith(
+        "plant_node refused its configuration (exit code 2): the loop cannot run without it")
+    assert exit_reason("recorder", 1).startswith("recorder failed (exit code 1)")
+    assert exit_reason("smc_node", -9).startswith("smc_node was killed by signal 9")
+    assert exit_reason("reference_node", 0).startswith("reference_node stopped")
+    launch_file = (Path(__file__).resolve().parents[2] / "launch" / "nhsmc.launch.py")
+    text = launch_file.read_text()
+    assert "OnProcessExit" in text and "exit_reason(name, event.returncode)" in text
+
+
+def test_overwrite_is_a_launch_argument_of_the_recorder(tmp_path):
+    plans = {p.executable: p for p in launch_plan(paper_params(), output="x.mcap",
+                                                   overwrite="true")}
+    assert plans["recorder"].overrides == {"output": "x.mcap", "overwrite": True}
+    plans = {p.executable: p for p in launch_plan(paper_params(), output="x.mcap")}
+    assert "overwrite" not in plans["recorder"].overrides
+    with pytest.raises(ConfigError, match="overwrite:='maybe' is not true or false"):
+        launch_plan(paper_params(), overwrite="maybe")
 
 
 def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_path):

@@ -21,7 +21,16 @@ from ..realtime import RealtimeReport, RealtimeSettings, apply
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
 from .common import (CallbackGuard, declare_spec, descriptor, read_value, reliable_qos,
-                     warn_undeclared)
+                     steady_clock, warn_undeclared)
+
+TYPE_CHECK_PERIOD_S = 1.0
+"""Wall s between looks at the types offered on the input topics."""
+
+
+def type_name(msg_type: Any) -> str:
+    """'pkg/msg/Name' of a message class, as the graph names types."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
 
 CONFIGURATION_QOS = reliable_qos(1, latched=True)
 """The `configuration` publisher: each node's last configuration, for late subscribers."""
@@ -50,6 +59,42 @@ class ManagedNode(LifecycleNode):
         """What `apply_realtime` applied (None: the node has no real-time parameters)."""
         self._pub_configuration = self.create_publisher(String, CONFIGURATION_TOPIC,
                                                         CONFIGURATION_QOS)
+        self.type_mismatches: dict[str, str] = {}
+        """Input topic -> the other type a publisher on it offers (said once, and on
+        /diagnostics through `health_values`)."""
+        self.guard.timer(TYPE_CHECK_PERIOD_S, self._check_input_types, steady_clock())
+
+    type_hints: Mapping[str, str] = {}
+    """Input topic (before namespace) -> the parameter that chooses its type."""
+
+    def _check_input_types(self) -> None:
+        """A publisher of another type on a subscribed topic delivers nothing to this node,
+        and DDS says nothing: say it once per topic and type, naming what to change."""
+        for sub in list(self.subscriptions):
+            topic, wanted = sub.topic_name, type_name(sub.msg_type)
+            others = sorted({i.topic_type for i in self.get_publishers_info_by_topic(topic)
+                             if i.topic_type != wanted})
+            if not others:
+                self.type_mismatches.pop(topic, None)
+                continue
+            said = ", ".join(others)
+            if self.type_mismatches.get(topic) != said:
+                base = topic.rsplit("/", 1)[-1]
+                hint = self.type_hints.get(base)
+                fix = (f"set {hint} to match, or publish {wanted}" if hint else
+                       f"publish {wanted}, or remap {base} to a topic of that type")
+                self.get_logger().warning(
+                    f"{topic} has a publisher of {said}, but this node subscribes {wanted}: "
+                    f"it receives nothing from it ({fix})")
+            self.type_mismatches[topic] = said
+
+    def health_values(self) -> dict[str, Any]:
+        """The diagnostics every managed node adds: callback errors, input type mismatches."""
+        values: dict[str, Any] = {f"type_mismatch.{t}": v
+                                  for t, v in sorted(self.type_mismatches.items())}
+        if self.guard.total:
+            values["callback_errors"] = self.guard.total
+        return values
 
     def publish_configuration(self, values: Mapping[str, Any]) -> None:
         """Say the resolved configuration (every parameter as the node applies it) on the

@@ -362,8 +362,7 @@ class PlantNode(ManagedNode):
             values.update({f"slip_peak.{n}": f"{v:.3g}" for n, v in zip(
                 self.plant.slip_names, self._slip_peak)})
             self._slip_peak[:] = 0.0
-        if self.guard.total:
-            values["callback_errors"] = self.guard.total
+        values.update(self.health_values())
         message = "holding for the first torque" if self.hold.holding else "integrating"
         if self.failure is not None:
             message = values[keys.PLANT_FAILED] = f"stopped: {self.failure}"

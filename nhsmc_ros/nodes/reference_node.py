@@ -37,6 +37,7 @@ NODE = "reference_node"
 
 class ReferenceNode(ManagedNode):
     role = keys.REFERENCE
+    type_hints = {"cmd_vel": "cmd_vel_stamped"}
 
     def __init__(self) -> None:
         super().__init__(NODE)
@@ -218,8 +219,7 @@ class ReferenceNode(ManagedNode):
             for prefix, counter in (("plan_drop.", self.plan_drops),
                                     ("cmd_vel_drop.", self.cmd_vel_drops)):
                 values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
-        if self.guard.total:
-            values["callback_errors"] = self.guard.total
+        values.update(self.health_values())
         waiting = self._waiting_for()
         level = ERROR if self.configure_error else WARN if (
             self.plan_drops.total or self.cmd_vel_drops.total) else OK

@@ -281,8 +281,7 @@ class SmcNode(ManagedNode):
             for name, last in (("state_age_s", session.last_state_rx),
                                ("reference_age_s", session.last_reference_rx)):
                 values[name] = f"{(now - last) * 1e-9:.3f}" if last is not None else "never"
-        if self.guard.total:
-            values["callback_errors"] = self.guard.total
+        values.update(self.health_values())
         message = MESSAGES[mode] if session is not None else \
             f"{self.state_label}: no torque" + (f" ({self.configure_error})"
                                                 if self.configure_error else "")

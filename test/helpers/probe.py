@@ -573,6 +573,22 @@ def main() -> int:
             with open(sys.argv[2], "w") as fh:
                 yaml.safe_dump(param_dump(node, sys.argv[3:]), fh)
             print(json.dumps({"written": sys.argv[2]}))
+        elif cmd == "offer":  # a publisher of TYPE on TOPIC for SECONDS: NAME's statuses
+            import importlib
+
+            from diagnostic_msgs.msg import DiagnosticArray as Diag
+
+            topic, type_name, seconds, watched = sys.argv[2], sys.argv[3], float(sys.argv[4]), \
+                sys.argv[5]
+            pkg, kind, name = type_name.split("/")
+            cls = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+            node.create_publisher(cls, topic, 10)
+            seen: list[dict[str, str]] = []
+            node.create_subscription(Diag, "/diagnostics", lambda m: seen.extend(
+                {kv.key: kv.value for kv in st.values} for st in m.status
+                if st.name.split(":")[0] == watched), 10)
+            spin_until(node, seconds)
+            print(json.dumps({"last": seen[-1] if seen else {}}))
         elif cmd == "transition":  # one lifecycle transition of a node: when, its new state
             called = time.time()
             ok, label = lifecycle_call(node, sys.argv[2], sys.argv[3])

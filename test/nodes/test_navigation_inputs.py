@@ -283,3 +283,26 @@ def test_the_readme_path_publisher_drives_the_robot_to_its_end(group, tmp_path):
     t, pose, _ = states(out, diffdrive())
     assert np.hypot(pose[-1, 0] - 1.5, pose[-1, 1] - 0.5) < 0.02, pose[-1]
     assert reference_diagnostics(out)["paths"] == "1"
+
+
+def test_a_publisher_of_the_other_twist_type_is_said_naming_the_parameter(group):
+    """Nav2 Jazzy's default is a plain Twist on cmd_vel; the reference node subscribes
+    TwistStamped by default: nothing arrives, and DDS says nothing. The node says it once in
+    its log, with the parameter to change, and on /diagnostics while it lasts."""
+    from nhsmc_ros.resources import package_file
+
+    ros = ["--ros-args", "--params-file", str(package_file("config/teleop.yaml")),
+           "-p", "diagnostics_period:=0.5"]
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node", ros)
+    assert group.wait_ready({"/reference_node": "active"}).ready, ref.log()
+    proc = subprocess.run(probe_cmd("offer", "cmd_vel", "geometry_msgs/msg/Twist", "4",
+                                    "reference_node"),
+                          capture_output=True, text=True, timeout=60, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    last = json.loads(proc.stdout)["last"]
+    assert last.get("type_mismatch./cmd_vel") == "geometry_msgs/msg/Twist", last
+    assert ref.wait_for_log("/cmd_vel has a publisher of geometry_msgs/msg/Twist, but this "
+                            "node subscribes geometry_msgs/msg/TwistStamped", 5.0), ref.log()
+    assert "set cmd_vel_stamped to match" in ref.log()
+    assert ref.log().count("has a publisher of") == 1, ref.log()
+    assert group.stop(["reference_node"]) == {"reference_node": 0}

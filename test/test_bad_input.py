@@ -177,6 +177,7 @@ def test_empty_paths_non_finite_durations_and_device_outputs_are_refused(argv, n
     ("plant_node", ["-p", "rate:=-5.0"]),
     ("plant_node", ["-p", "rate:=fast"]),
     ("player", ["-p", f"bag:={BAG}", "-p", "rate:=.nan"]),
+    ("smc_node", ["-p", "state_timeout:=abc"]),
 ])
 def test_a_node_given_an_out_of_range_parameter_exits_with_one_line(module, args, ros_env):
     import subprocess
@@ -185,3 +186,19 @@ def test_a_node_given_an_out_of_range_parameter_exits_with_one_line(module, args
                            *args], capture_output=True, text=True, timeout=60, env=ros_env)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and "[FATAL]" in proc.stderr, proc.stderr
+    said = [line for line in (proc.stdout + proc.stderr).splitlines()
+            if "[ERROR]" in line or "[FATAL]" in line]
+    assert len(said) == 1, said  # the FATAL line alone
+
+
+@pytest.mark.parametrize("module,needle", [("smc_node", "controller.k ["),
+                                           ("plant_node", "lockstep ["),
+                                           ("recorder", "own_namespace [")])
+def test_a_node_asked_for_help_prints_its_usage_and_starts_nothing(module, needle, ros_env):
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", f"nhsmc_ros.nodes.{module}", "--help"],
+                          capture_output=True, text=True, timeout=60, env=ros_env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: ros2 run nhsmc_ros {module}") and needle in proc.stdout
+    assert "[INFO]" not in proc.stdout + proc.stderr  # no node was made

@@ -161,3 +161,19 @@ def node_specs(node: str, kind: str) -> dict[str, ParamSpec]:
 def declared_names(node: str, kind: str) -> set[str]:
     """The names `node` declares (a parameter given to it under any other name is unknown)."""
     return set(node_specs(node, kind)) | set(ROS_BUILTIN)
+
+
+def usage(node: str, kind: str = SYSTEM_TYPE.default) -> str:
+    """`<node> --help`: how to run it, its parameters (defaults of system `kind`) and the
+    topics it takes QoS overrides on."""
+    from .qos_overrides import ENTITIES
+
+    lines = [f"usage: ros2 run nhsmc_ros {node} [--ros-args --params-file FILE.yaml "
+             "-p NAME:=VALUE -r FROM:=TO ...]", "",
+             f"parameters (system.type {kind}; `ros2 param describe` gives the ranges):"]
+    for spec in node_specs(node, kind).values():
+        ro = ", read-only" if spec.read_only else ""
+        lines.append(f"  {spec.name} [{spec.default!r}{ro}]: {spec.description}")
+    for kind_name, topics in ENTITIES.get(node, {}).items():
+        lines.append(f"{kind_name}s (relative names, remappable): {', '.join(topics)}")
+    return "\n".join(lines)

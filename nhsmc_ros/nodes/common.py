@@ -378,6 +378,13 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
 
     tighten_timer_slack()
     args = list(argv if argv is not None else sys.argv)
+    own = args[1:args.index("--ros-args")] if "--ros-args" in args else args[1:]
+    if "--help" in own or "-h" in own:
+        from ..core.node_params import usage
+
+        spec = getattr(sys.modules.get(factory.__module__), "__spec__", None)
+        print(usage((spec.name if spec else factory.__module__).rsplit(".", 1)[-1]))
+        return 0
     problem = ros_args_problem(args)
     if problem is not None:
         print(f"[FATAL] {problem}", file=sys.stderr, flush=True)

@@ -64,6 +64,8 @@ class ManagedNode(LifecycleNode):
         /diagnostics through `health_values`)."""
         self.guard.timer(TYPE_CHECK_PERIOD_S, self._check_input_types, steady_clock())
 
+    starting = False
+    """In start_managed's configure (autostart): a configuration error is the FATAL line."""
     type_hints: Mapping[str, str] = {}
     """Input topic (before namespace) -> the parameter that chooses its type."""
 
@@ -179,7 +181,8 @@ class ManagedNode(LifecycleNode):
             return True
         except (ConfigError, ParameterException) as exc:
             self.configure_error = str(exc)
-            self.get_logger().error(f"{what} failed: {exc}")
+            if not self.starting:  # at autostart the process's one FATAL line says it
+                self.get_logger().error(f"{what} failed: {exc}")
         except Exception as exc:  # noqa: BLE001 - a failed transition, never a dead node
             self.configure_error = f"{type(exc).__name__}: {exc}"
             self.get_logger().error(f"{what} failed with an internal error: "
@@ -222,7 +225,11 @@ class ManagedNode(LifecycleNode):
 
 def start_managed(node: ManagedNode) -> str | None:
     """Configure and activate (autostart); the reason if the node could not be configured."""
-    node.trigger_configure()
+    node.starting = True
+    try:
+        node.trigger_configure()
+    finally:
+        node.starting = False
     if node.state_label != "inactive":
         return node.configure_error or f"configure left the node {node.state_label}"
     node.trigger_activate()

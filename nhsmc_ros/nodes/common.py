@@ -90,8 +90,7 @@ def ns_to_stamp(ns: int) -> TimeMsg:
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """A ParameterDescriptor with the spec's description, choices, range and read-only flag."""
-    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
-                               dynamic_typing=spec.item is float)
+    desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     if spec.choices:
         desc.additional_constraints = "one of: " + ", ".join(spec.choices)
     if spec.min_value is not None or spec.max_value is not None:
@@ -123,7 +122,26 @@ def declare_spec(node: Node, spec: ParamSpec) -> Parameter:
     desc = descriptor(spec)
     if spec.default == []:
         desc.dynamic_typing = True
+    else:
+        _as_float(node, spec)
     return node.declare_parameter(spec.name, spec.default, desc)
+
+
+def _as_float(node: Node, spec: ParamSpec) -> None:
+    """A float parameter (or list of floats) given integers in a file or by -p (`k: [10,
+    10]`) takes them as floats: it keeps its type, so that a later `ros2 param set` of
+    integers is refused rather than turning it into an integer array."""
+    given = getattr(node, "_parameter_overrides", {}).get(spec.name)
+    value = given.value if given is not None else None
+    if isinstance(spec.default, float) and isinstance(value, int) and \
+            not isinstance(value, bool):
+        node._parameter_overrides[spec.name] = Parameter(
+            spec.name, Parameter.Type.DOUBLE, float(value))
+    elif isinstance(spec.default, list) and spec.item is float and \
+            isinstance(value, (list, tuple)) and value and \
+            all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        node._parameter_overrides[spec.name] = Parameter(
+            spec.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
 
 
 def read_value(spec: ParamSpec, value: Any) -> Any:

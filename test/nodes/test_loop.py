@@ -187,7 +187,27 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
     assert not set_param("controller.lambda", [1.0, 2.0, 3.0])["successful"]
     good = set_param("controller.k", [12.0, 12.0])
     assert good["successful"] and good["value"] == [12.0, 12.0]
+    # integers would turn the parameter into an integer array: refused, the type kept
+    ints = set_param("controller.k", [13, 13])
+    assert not ints["successful"] and "DOUBLE_ARRAY" in ints["reason"], ints
+    assert ints["value"] == [12.0, 12.0]
     assert smc.returncode is None
+
+
+def test_integers_in_a_file_are_taken_as_floats(group, tmp_path):
+    """`k: [10, 10]` and `state_timeout: 1` (YAML integers) configure the floats they mean,
+    so the parameters keep their types (ros2 param describe: double array, double)."""
+    ints = tmp_path / "ints.yaml"
+    ints.write_text("/**/smc_node:\n  ros__parameters:\n    controller:\n      k: [11, 11]\n"
+                    "    state_timeout: 1\n")
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [
+        "--ros-args", "--params-file", paper_params(), "--params-file", str(ints)])
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
+    proc = subprocess.run(probe_cmd("set", "smc_node", "controller.k", json.dumps([12, 12])),
+                          capture_output=True, text=True, timeout=60, env=group.env)
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert not out["successful"] and out["value"] == [11.0, 11.0], out
+    assert group.stop(["smc_node"]) == {"smc_node": 0}
 
 
 def test_streams_are_best_effort_and_ros_qos_overrides_apply(group):

@@ -42,6 +42,7 @@ class Player(Node):
                     cls, channel.topic, matching_profile(profiles_from_metadata(
                         dict(channel.metadata).get("offered_qos_profiles", "")), 100))
         self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
+        self.played: dict[str, int] = {}
         if not self.messages:
             raise BagError(f"{self.bag.path} holds no message to play on {chosen}")
         if not self.bag.integrity.whole:
@@ -53,7 +54,17 @@ class Player(Node):
                                f"from {self.bag.path} at x{self.values['rate']:g}")
 
     def play(self, should_stop, spin_once=None, spin_for=None) -> int:
-        """Publish every message at its (scaled) time; returns the number published."""
+        """Publish every message at its (scaled) time, then say what was played; returns the
+        number published."""
+        t_start = time.monotonic()
+        count = self._play(should_stop)
+        per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.played.items()))
+        self.get_logger().info(
+            f"{'stopped' if should_stop() else 'done'}: played {count} messages of "
+            f"{self.bag.path} in {time.monotonic() - t_start:.1f} s ({per_topic})")
+        return count
+
+    def _play(self, should_stop) -> int:
         wait = self.values["wait_for_subscribers"]
         deadline = time.monotonic() + wait
         while wait and time.monotonic() < deadline and not should_stop() and any(
@@ -75,6 +86,7 @@ class Player(Node):
                 if self.pub_clock is not None:
                     self.pub_clock.publish(Clock(clock=ns_to_stamp(log_ns)))
                 self.pubs[topic].publish(data)
+                self.played[topic] = self.played.get(topic, 0) + 1
                 count += 1
             if not self.values["loop"] or should_stop():
                 return count

@@ -252,6 +252,8 @@ def test_replay_into_a_fresh_controller_reproduces_the_torques(recording, tmp_pa
                    "--topics", "/state", "/reference"])
     player.popen.wait(timeout=60)
     assert player.returncode == 0, player.log()
+    done = next(line for line in player.log().splitlines() if "done: played" in line)
+    assert "/reference" in done and "/state" in done, done  # what it played, per topic
     time.sleep(0.3)
     group.stop(["smc_node"])
     group.stop(["recorder"], timeout=10)

@@ -474,7 +474,8 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
         code = 1  # a crash stays a crash, also if the teardown then hangs
         raise
     finally:
-        _exit_if_teardown_hangs(TEARDOWN_LIMIT_S, code)
+        stage = ["the executor's shutdown"]
+        _exit_if_teardown_hangs(TEARDOWN_LIMIT_S, code, stage)
         if executor is not None:  # first: entities are destroyed below, none while it runs
             if node is not None:
                 try:  # the EventsExecutor clears its callbacks on the node's entities
@@ -484,13 +485,16 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
             executor.shutdown(timeout_sec=1.0)
         if isinstance(node, ManagedNode) and node.state_label in ("unconfigured", "inactive",
                                                                   "active"):
+            stage[0] = "the lifecycle shutdown transition"
             try:
                 node.trigger_shutdown()  # an active node's deactivate: one zero torque
             except Exception:  # noqa: BLE001 - the shutdown goes on (rclpy's own errors)
                 pass
         if node is not None:
+            stage[0] = "destroy_node (the DDS entities)"
             node.destroy_node()
         if rclpy.ok():
+            stage[0] = "rclpy.shutdown (the DDS participant)"
             rclpy.shutdown()
         # Ctrl-C reaches a node twice under `ros2 launch` (the terminal's and launch's own):
         # Python's finalization would restore the default action and turn that second signal
@@ -550,13 +554,15 @@ def deliver(node: Node, limit_s: float) -> bool:
     return True
 
 
-def _exit_if_teardown_hangs(limit_s: float, code: int) -> None:
+def _exit_if_teardown_hangs(limit_s: float, code: int, stage: list[str]) -> None:
     """Fast DDS can rarely hang while a node is destroyed. The node's work is done by then
     (the recorder has closed its file), so after `limit_s` the process exits with `code` and
-    says so, instead of waiting for a SIGKILL."""
+    says so, naming the step it hung in (`stage[0]`) with every thread's stack, instead of
+    waiting for a SIGKILL."""
     def leave() -> None:
-        print(f"[WARN] DDS teardown took more than {limit_s:g} s: exiting", file=sys.stderr,
-              flush=True)
+        print(f"[WARN] DDS teardown took more than {limit_s:g} s (in {stage[0]}): exiting; "
+              "the threads were at:", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         os._exit(code)
 
     timer = threading.Timer(limit_s, leave)

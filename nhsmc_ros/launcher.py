@@ -12,7 +12,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 
 def ros_environment(base: Mapping[str, str] | None = None, log_dir: str | Path | None = None,
@@ -198,6 +198,9 @@ class ReadinessChecker:
     """A readiness process (`python -m nhsmc_ros.readiness --serve`) on the ROS domain of
     `env`: one participant answers every wait of a process group, its graph already warm."""
 
+    answer_slack_s = 30.0
+    """s past a request's timeout after which the process is taken as hung."""
+
     def __init__(self, env: Mapping[str, str]) -> None:
         self.env = dict(env)
         self._proc: subprocess.Popen | None = None
@@ -217,29 +220,45 @@ class ReadinessChecker:
         """Until each node of `states` is in its lifecycle state, each node of `subscribed`
         has subscribed its topics, each node of `modes` says that mode on /diagnostics (after
         this call began) and the nodes `exists` are in the graph; `abort()` True (a node
-        ended) stops the wait."""
-        import selectors
-
+        ended) stops the wait. A readiness process that does not answer by its own deadline
+        (its DDS participant hung: it happened once on a loaded machine) is replaced, once,
+        and asked again."""
         from .readiness import request
+
+        req = request(dict(states or {}), {k: list(v) for k, v in (subscribed or {}).items()},
+                      dict(modes or {}), list(exists), timeout)
+        result = self._ask(req, timeout, abort)
+        if result is None:
+            self.close(busy=True)
+            result = self._ask(req, timeout, abort)
+        if result is None:
+            self.close(busy=True)
+            return Readiness(False, {}, ["the readiness check did not answer (twice)"])
+        return result
+
+    def _ask(self, req: dict[str, Any], timeout: float, abort: Callable[[], bool] | None
+             ) -> Readiness | None:
+        """One request to the readiness process; None if it did not answer in time."""
+        import selectors
 
         proc = self._proc if self._proc is not None and self._proc.poll() is None \
             else self._start()
         assert proc.stdin is not None and proc.stdout is not None
-        req = request(dict(states or {}), {k: list(v) for k, v in (subscribed or {}).items()},
-                      dict(modes or {}), list(exists), timeout)
         try:
             proc.stdin.write(json.dumps(req) + "\n")
             proc.stdin.flush()
         except OSError as exc:
             self.close()
             return Readiness(False, {}, [f"the readiness check failed: {exc}"])
-        deadline = time.monotonic() + timeout + 30.0
+        deadline = time.monotonic() + timeout + self.answer_slack_s
         with selectors.DefaultSelector() as sel:
             sel.register(proc.stdout, selectors.EVENT_READ)
             while True:
-                if (abort is not None and abort()) or time.monotonic() > deadline:
+                if abort is not None and abort():
                     self.close(busy=True)  # a new one for the next wait
                     return Readiness(False, {}, ["the readiness check was stopped"])
+                if time.monotonic() > deadline:
+                    return None
                 if not sel.select(0.05):
                     continue
                 line = proc.stdout.readline()

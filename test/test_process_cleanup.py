@@ -60,3 +60,24 @@ def test_no_node_outlives_an_interrupted_session(tmp_path, ros_env, how):
         if session.poll() is None:
             os.killpg(session.pid, signal.SIGKILL)
             session.wait()
+
+
+def test_a_readiness_process_that_hangs_is_replaced_and_asked_again(ros_env):
+    """A readiness process that does not answer by its deadline (a hung DDS participant;
+    here SIGSTOP) is killed and a new one answers the same wait."""
+    from nhsmc_ros.launcher import ReadinessChecker
+
+    checker = ReadinessChecker(ros_env)
+    checker.answer_slack_s = 2.0
+    try:
+        first = checker.wait(exists=["/nobody"], timeout=0.5)
+        assert not first.ready and "/nobody is not in the ROS graph" in first.describe()
+        hung = checker._proc
+        assert hung is not None
+        os.kill(hung.pid, signal.SIGSTOP)
+        again = checker.wait(exists=["/nobody"], timeout=0.5)
+        assert hung.poll() is not None  # killed
+        assert "/nobody is not in the ROS graph" in again.describe(), again.describe()
+        assert checker._proc is not None and checker._proc.pid != hung.pid
+    finally:
+        checker.close()

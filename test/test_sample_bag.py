@@ -20,3 +20,11 @@ def test_sample_bag_is_small_and_meets_the_paper_thresholds(tmp_path):
     for z in ("y", "theta"):
         assert m["max_abs_e_after_settle"][z] < 0.02 and m["rms_e"][z] < 0.005
     assert m["loop"]["answered_share"] > 0.9
+
+
+def test_sample_bag_holds_the_configuration_it_was_run_with():
+    from nhsmc_ros.analysis import load_run
+
+    run = load_run(str(BAG))
+    assert run.configuration_source == "recording (/smc_node)"
+    assert run.values["controller.k"] == [10.0, 10.0]

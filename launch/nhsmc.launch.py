@@ -10,6 +10,7 @@ When any node exits, the launch ends, saying which and why (the others would wai
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
 from launch.event_handlers import OnProcessExit
+from launch.logging import get_logger
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
@@ -24,14 +25,20 @@ def _nodes(context):
 
     plan = launch_plan(**{name: LaunchConfiguration(name).perform(context)
                           for name in ARGUMENTS})
+    def on_exit(event, context, name):
+        if context.is_shutdown:  # stopping already (Ctrl-C, or another node's exit)
+            return []
+        reason = exit_reason(name, event.returncode)
+        get_logger("launch").error(reason)
+        return [Shutdown(reason=reason)]
+
     actions = []
     for p in plan:
         node = Node(package="nhsmc_ros", executable=p.executable, name=p.executable,
                     namespace=p.namespace, output="screen", parameters=p.parameters)
         actions += [node, RegisterEventHandler(OnProcessExit(
             target_action=node,
-            on_exit=lambda event, _context, name=p.executable: [
-                Shutdown(reason=exit_reason(name, event.returncode))]))]
+            on_exit=lambda event, context, name=p.executable: on_exit(event, context, name)))]
     return actions
 
 

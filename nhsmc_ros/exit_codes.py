@@ -22,7 +22,7 @@ def classify(exc: BaseException) -> tuple[int, str] | None:
     if isinstance(exc, OSError):
         return FAILURE, f"{exc.filename or 'I/O error'}: {exc.strerror or exc}"
     if type(exc).__name__ in ("ParameterException", "NameValidationException",
-                              "InvalidParameterValueException",
+                              "InvalidParameterValueException", "InvalidParameterTypeException",
                               "ParameterAlreadyDeclaredException"):
         return USAGE, str(exc)  # rclpy's, for a parameter or name given on the command line
     return None

@@ -401,7 +401,11 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
         from ..core.node_params import usage
 
         spec = getattr(sys.modules.get(factory.__module__), "__spec__", None)
-        print(usage((spec.name if spec else factory.__module__).rsplit(".", 1)[-1]))
+        try:
+            print(usage((spec.name if spec else factory.__module__).rsplit(".", 1)[-1]),
+                  flush=True)
+        except BrokenPipeError:  # `--help | head`
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     problem = ros_args_problem(args)
     if problem is not None:

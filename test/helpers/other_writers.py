@@ -144,13 +144,17 @@ def duplicated(buf: bytes) -> bytes:
 
 
 def chunk_after_itself(buf: bytes) -> bytes:
-    """The file with its first chunk (and message indexes) repeated right after itself."""
-    pos = 8
-    while True:
+    """The file with its largest chunk (and its message indexes) repeated right after itself:
+    a chunk of the 1 kHz streams (the first may hold only the configuration)."""
+    pos, chunks = 8, []
+    while pos < len(buf) - 8:
         op, length = struct.unpack_from("<BQ", buf, pos)
         if op == 0x06:
+            chunks.append((length, pos))
+        if op in (0x0F, 0x02):  # data end, footer
             break
         pos += 9 + length
+    length, pos = max(chunks)
     end = pos + 9 + length
     while buf[end] == 0x07:
         end += 9 + struct.unpack_from("<Q", buf, end + 1)[0]

@@ -367,6 +367,8 @@ class PlantNode(ManagedNode):
         if self.failure is not None:
             message = values[keys.PLANT_FAILED] = f"stopped: {self.failure}"
         silent = self._health.unanswered
+        if self._silent and not silent:  # before what its first window says of its timing
+            self.get_logger().info("a controller answers again")
         if silent:
             level = max(level, WARN)
             message = values[keys.LOOP_UNANSWERED] = (
@@ -388,9 +390,7 @@ class PlantNode(ManagedNode):
                     f"{message} over the last {self.values['diagnostics_period']:g} s: the "
                     "controller's answers come late (CPU load? see the README on the CPU a "
                     f"{self.values['rate']:g} Hz loop needs)")
-        if self._silent and not silent:
-            self.get_logger().info("a controller answers again")
-        elif self._degraded and not (degraded or silent):
+        if self._degraded and not (degraded or silent):
             self.get_logger().info("loop healthy again")
         self._degraded, self._silent = ([] if silent else degraded), silent
         self.pub_diag.publish(diagnostic_array(self, level, message, values))

@@ -108,17 +108,18 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
     calm = undisturbed(out, t)
 
     def at_rest_at(goal, before_ns):
-        # the last 1-3 s before `before_ns` (at rest by then), long enough to hold 300 calm
-        # samples: a loaded host's hiccups can take most of one second (0 of 804 once)
-        for window_s in (1.0, 2.0, 3.0):
-            sel = (t > before_ns - window_s * 1e9) & (t < before_ns)
-            if (sel & calm).sum() >= 300:
-                break
-        assert (sel & calm).sum() >= 300, ((sel & calm).sum(), sel.sum())
+        # the last 300 calm samples of the 3 s before `before_ns`: a loaded host's hiccups can
+        # take most of the last second (0 of 804 once), and a window of 3 s would reach back
+        # into the last millimetres of the approach (3.5e-3 m/s)
+        sel = (t > before_ns - 1e9) & (t < before_ns)
+        recent = np.flatnonzero(calm & (t > before_ns - 3e9) & (t < before_ns))[-300:]
+        assert len(recent) == 300, len(recent)
+        sel, calm_sel = sel | np.isin(np.arange(len(t)), recent), np.isin(np.arange(len(t)),
+                                                                           recent)
         print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
-              f"{np.abs(twist[sel & calm, 0]).max(initial=0.0):.2e} m/s")
+              f"{np.abs(twist[calm_sel, 0]).max(initial=0.0):.2e} m/s")
         assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]
-        speed = np.abs(twist[sel & calm, 0])  # as at rest after the commands, below
+        speed = np.abs(twist[calm_sel, 0])  # as at rest after the commands, below
         assert np.percentile(speed, 95) < 1e-3 and speed.max() < 1e-2, (
             np.percentile(speed, 95), speed.max())
 

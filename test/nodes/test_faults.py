@@ -43,9 +43,9 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
     assert norms[len(norms) // 2] < 0.3  # back near s = 0 (s(0) = 4.5; late answers add to it)
 
 
-def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
-    """A lockstep plant sends a state again when its answer may have been lost: the controller
-    answers it with the same torque; the same stamp with other values is refused."""
+def smc_with_reference(group):
+    """smc_node and reference_node (the paper's), ready: the SMC has subscribed the reference
+    and holds a window once the probe starts feeding states."""
     ros = ["--ros-args", "--params-file", paper_params()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
@@ -54,6 +54,13 @@ def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
     ready = group.wait_ready({"/reference_node": "active"},
                              {"/smc_node": ["/reference"]})
     assert ready.ready, ready.describe() + ref.log()
+    return smc
+
+
+def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
+    """A lockstep plant sends a state again when its answer may have been lost: the controller
+    answers it with the same torque; the same stamp with other values is refused."""
+    smc_with_reference(group)
     probe = subprocess.run(probe_cmd("resend"), capture_output=True, text=True, timeout=60,
                            env=group.env)
     assert probe.returncode == 0, probe.stderr
@@ -67,14 +74,7 @@ def test_a_state_sent_again_is_answered_again_and_a_changed_one_dropped(group):
 def test_states_without_a_stamp_are_each_answered_at_their_receipt(group):
     """`ros2 topic pub` of a JointState without a header: every state is answered, stamped
     with its receipt time (never taken for a repeat of the first), counted and said once."""
-    ros = ["--ros-args", "--params-file", paper_params()]
-    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
-    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
-    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
-                             [*ros, "-p", "wait_for_subscribers:=1"])
-    ready = group.wait_ready({"/reference_node": "active"},
-                             {"/smc_node": ["/reference"]})
-    assert ready.ready, ready.describe() + ref.log()
+    smc = smc_with_reference(group)
     probe = subprocess.run(probe_cmd("unstamped", "10"), capture_output=True, text=True,
                            timeout=60, env=group.env)
     assert probe.returncode == 0, probe.stderr

@@ -114,8 +114,8 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
         sel = (t > before_ns - 1e9) & (t < before_ns)
         recent = np.flatnonzero(calm & (t > before_ns - 3e9) & (t < before_ns))[-300:]
         assert len(recent) == 300, len(recent)
-        sel, calm_sel = sel | np.isin(np.arange(len(t)), recent), np.isin(np.arange(len(t)),
-                                                                           recent)
+        calm_sel = np.zeros(len(t), bool)
+        calm_sel[recent] = True
         print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
               f"{np.abs(twist[calm_sel, 0]).max(initial=0.0):.2e} m/s")
         assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]

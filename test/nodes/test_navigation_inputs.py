@@ -87,6 +87,33 @@ def undisturbed(path, t, recover_s=0.5, gap_ns=5_000_000, min_share=0.5):
     return keep
 
 
+def disturbed(path, gap_ns=5_000_000):
+    """Whether the host held the loop up (a gap of more than 5 periods in the states or the
+    torques answering them) somewhere in the recording at `path`."""
+    from nhsmc_ros.analysis import interruptions
+
+    t = np.sort([stamp_ns(m) for _, _, m in read_decoded(path, ["/state"])])
+    torques = np.sort([stamp_ns(m) for _, _, m in read_decoded(path, ["/wheel_torques"])])
+    return bool(interruptions([t, torques], gap_ns * 1e-9))
+
+
+def on_a_calm_run(tmp_path, name, run, check, attempts=3):
+    """`run(path)` records a real-time run, `check(path, result)` judges it. A check that fails
+    on a run the host disturbed says nothing of the loop (a CI host once left 38 % of a run
+    undisturbed, and a hiccup's push outlasted its recovery margin): the run is made again, up
+    to `attempts` times; a failure on an undisturbed run, or on the last, fails the test."""
+    for attempt in range(1, attempts + 1):
+        path = tmp_path / f"{name}{attempt}.mcap"
+        result = run(path)
+        try:
+            return check(path, result)
+        except AssertionError as exc:
+            if attempt == attempts or not disturbed(path):
+                raise
+            print(f"run {attempt} of {attempts} was disturbed by the host and failed ({exc}); "
+                  "again")
+
+
 def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_path,
                                                                      ros_env):
     """An untimed path (as Nav2's planners send), re-planned mid-run, then a timed one: the
@@ -95,56 +122,61 @@ def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_p
     stay continuous through every splice."""
     from nhsmc_ros.analysis import load_run
 
-    out = tmp_path / "paths.mcap"
-    loop = start(group, out, "config/path_following.yaml")
-    steps = [{"at": 1.0, "path": [[0.6, 0.0], [1.0, 0.3], [1.5, 0.3]]},
-             {"at": 3.0, "path": [[0.8, 0.1], [1.2, -0.2], [1.6, -0.2]]},  # re-plan
-             {"at": 11.0, "path": [[2.0, -0.2], [2.5, 0.1]], "times": [2.5, 5.0]}]
-    sent = drive(group, ros_env, steps, seconds_after=6.0)["sent"]
-    codes = loop.stop()
-    assert all(c == 0 for c in codes.values()), codes
-    system = diffdrive()
-    t, pose, twist = states(out, system)
-    calm = undisturbed(out, t)
+    def run(out):
+        loop = start(group, out, "config/path_following.yaml")
+        steps = [{"at": 1.0, "path": [[0.6, 0.0], [1.0, 0.3], [1.5, 0.3]]},
+                 {"at": 3.0, "path": [[0.8, 0.1], [1.2, -0.2], [1.6, -0.2]]},  # re-plan
+                 {"at": 11.0, "path": [[2.0, -0.2], [2.5, 0.1]], "times": [2.5, 5.0]}]
+        sent = drive(group, ros_env, steps, seconds_after=6.0)["sent"]
+        codes = loop.stop()
+        assert all(c == 0 for c in codes.values()), codes
+        return sent
 
-    def at_rest_at(goal, before_ns):
-        # the last 300 calm samples of the 3 s before `before_ns`: a loaded host's hiccups can
-        # take most of the last second (0 of 804 once), and a window of 3 s would reach back
-        # into the last millimetres of the approach (3.5e-3 m/s)
-        sel = (t > before_ns - 1e9) & (t < before_ns)
-        recent = np.flatnonzero(calm & (t > before_ns - 3e9) & (t < before_ns))[-300:]
-        assert len(recent) == 300, len(recent)
-        calm_sel = np.zeros(len(t), bool)
-        calm_sel[recent] = True
-        print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
-              f"{np.abs(twist[calm_sel, 0]).max(initial=0.0):.2e} m/s")
-        assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]
-        speed = np.abs(twist[calm_sel, 0])  # as at rest after the commands, below
-        assert np.percentile(speed, 95) < 1e-3 and speed.max() < 1e-2, (
-            np.percentile(speed, 95), speed.max())
+    def check(out, sent):
+        system = diffdrive()
+        t, pose, twist = states(out, system)
+        calm = undisturbed(out, t)
 
-    at_rest_at([1.6, -0.2], sent[2]["path_ns"])  # the re-planned path, to its end
-    at_rest_at([2.5, 0.1], t[-1] + 1)
-    timed = sent[2]["path_ns"]
-    for (x, y), dt in ((2.0, -0.2), 2.5), ((2.5, 0.1), 5.0):
-        k = np.searchsorted(t, timed + dt * 1e9)
-        print(f"timed pose ({x}, {y}) at +{dt} s: {pose[k, :2]}")
-        assert np.hypot(pose[k, 0] - x, pose[k, 1] - y) < 0.03, (pose[k], x, y)
-    record = load_run(str(out)).record  # z_d as the controller saw it, from the windows
-    dt = np.diff(record.t)
-    speed = np.linalg.norm(np.diff(record.zd, axis=0), axis=1) / dt
-    step = np.linalg.norm(np.diff(record.zd_dot, axis=0), axis=1)
-    print(f"z_d: max speed {speed.max():.3f} m/s, largest step of z_d' {step.max():.4f} m/s")
-    assert speed.max() < 1.0, speed.max()  # a jump of z_d would be metres per second
-    # a re-plan's window reaching the controller some ms late steps z_d' by its blend's
-    # acceleration times that lateness (0.012-0.021 m/s seen under load); a splice without
-    # the blend would step it by the speed (0.3 m/s)
-    assert step.max() < 0.05, step.max()
-    assert [m.header.frame_id for _, _, m in read_decoded(out, ["/plan"])] == ["odom"] * 3
-    errors = next(m for _, _, m in read_decoded(out, ["/smc_state"]))
-    assert list(errors.name[:4]) == ["e/x", "e/y", "e_dot/x", "e_dot/y"]  # planar errors
-    diag = reference_diagnostics(out)
-    assert diag["paths"] == "3" and not any(k.startswith("plan_drop") for k in diag), diag
+        def at_rest_at(goal, before_ns):
+            # the last 300 calm samples of the 3 s before `before_ns`: a loaded host's hiccups
+            # can take most of the last second (0 of 804 once), and a window of 3 s would reach
+            # back into the last millimetres of the approach (3.5e-3 m/s)
+            sel = (t > before_ns - 1e9) & (t < before_ns)
+            recent = np.flatnonzero(calm & (t > before_ns - 3e9) & (t < before_ns))[-300:]
+            assert len(recent) == 300, len(recent)
+            calm_sel = np.zeros(len(t), bool)
+            calm_sel[recent] = True
+            print(f"at rest at {goal}: pose {pose[sel][-1]}, max speed "
+                  f"{np.abs(twist[calm_sel, 0]).max(initial=0.0):.2e} m/s")
+            assert np.hypot(*(pose[sel][-1, :2] - goal)) < 0.02, pose[sel][-1]
+            speed = np.abs(twist[calm_sel, 0])  # as at rest after the commands, below
+            assert np.percentile(speed, 95) < 1e-3 and speed.max() < 1e-2, (
+                np.percentile(speed, 95), speed.max())
+
+        at_rest_at([1.6, -0.2], sent[2]["path_ns"])  # the re-planned path, to its end
+        at_rest_at([2.5, 0.1], t[-1] + 1)
+        timed = sent[2]["path_ns"]
+        for (x, y), dt in ((2.0, -0.2), 2.5), ((2.5, 0.1), 5.0):
+            k = np.searchsorted(t, timed + dt * 1e9)
+            print(f"timed pose ({x}, {y}) at +{dt} s: {pose[k, :2]}")
+            assert np.hypot(pose[k, 0] - x, pose[k, 1] - y) < 0.03, (pose[k], x, y)
+        record = load_run(str(out)).record  # z_d as the controller saw it, from the windows
+        dt = np.diff(record.t)
+        speed = np.linalg.norm(np.diff(record.zd, axis=0), axis=1) / dt
+        step = np.linalg.norm(np.diff(record.zd_dot, axis=0), axis=1)
+        print(f"z_d: max speed {speed.max():.3f} m/s, largest step of z_d' {step.max():.4f} m/s")
+        assert speed.max() < 1.0, speed.max()  # a jump of z_d would be metres per second
+        # a re-plan's window reaching the controller some ms late steps z_d' by its blend's
+        # acceleration times that lateness (0.012-0.021 m/s seen under load); a splice without
+        # the blend would step it by the speed (0.3 m/s)
+        assert step.max() < 0.05, step.max()
+        assert [m.header.frame_id for _, _, m in read_decoded(out, ["/plan"])] == ["odom"] * 3
+        errors = next(m for _, _, m in read_decoded(out, ["/smc_state"]))
+        assert list(errors.name[:4]) == ["e/x", "e/y", "e_dot/x", "e_dot/y"]  # planar errors
+        diag = reference_diagnostics(out)
+        assert diag["paths"] == "3" and not any(k.startswith("plan_drop") for k in diag), diag
+
+    on_a_calm_run(tmp_path, "paths", run, check)
 
 
 @pytest.mark.parametrize("message", ["stamped", "plain"])
@@ -157,55 +189,62 @@ def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
     rest by cmd_vel_timeout plus the deceleration time and stays at rest."""
     from nhsmc_ros.core.navigation import NavigationReference, NavigationSettings
 
-    out = tmp_path / "teleop.mcap"
-    loop = start(group, out, "config/teleop.yaml",
-                 {"cmd_vel_stamped": message == "stamped"})
-    steps = [{"at": 1.0, "twists": [[2.0, 0.3, 0.0], [2.0, 0.2, 0.6], [0.5, 0.0, 0.0]]}]
-    sent = drive(group, ros_env, steps, seconds_after=5.0, message=message)["sent"]
-    codes = loop.stop()
-    assert all(c == 0 for c in codes.values()), codes
-    system = diffdrive("wheels")
-    t, pose, twist = states(out, system)
-    commands = [(log, tw.linear.x, tw.angular.z) for _, log, m in read_decoded(out, ["/cmd_vel"])
-                for tw in [m.twist if message == "stamped" else m]]
-    published = sum(step.get("twists", 0) for step in sent)
-    assert len(commands) >= 0.95 * published >= 20, (len(commands), published)
-    origin = commands[0][0]
-    limited = NavigationReference(system, NavigationSettings.from_values(
-        _reference_values("config/teleop.yaml"), 0.5))
-    limited.start(0.0, np.zeros(5))
-    expected = []
-    pending = list(commands)
-    for stamp in t[t >= origin]:
-        x = (stamp - origin) * 1e-9
-        while pending and (pending[0][0] - origin) * 1e-9 <= x:
-            log, v, w = pending.pop(0)
-            limited.on_twist((log - origin) * 1e-9, v, w)
-        u = limited._segment.at(x)
-        expected.append((u.v, u.omega))
-    expected = np.array(expected)
-    calm = undisturbed(out, t)[t >= origin]  # how much is calm depends on the machine's load
-    assert calm.mean() >= 0.5, calm.mean()
-    err = np.abs(twist[t >= origin] - expected)[calm]
-    print(f"twist error max {err.max(axis=0, initial=0.0)} over {calm.mean():.0%} of the run")
-    assert err[:, 0].max(initial=0.0) < 0.03 and err[:, 1].max(initial=0.0) < 0.08, err.max(
-        axis=0, initial=0.0)
-    last = sent[0]["last_twist_ns"]
-    rest = last + (0.5 + 0.3 / 0.5 + 0.6 / 2.0 + 0.5) * 1e9  # timeout + decelerations + margin
-    after = t > rest
-    assert after.any()
-    steady = after & undisturbed(out, t)
-    # about 4 s at rest; one hiccup on a loaded machine takes 0.6 s of it (a CI run: 848 of
-    # 1953 samples calm in a 2 s window): at least 0.5 s must be calm
-    assert steady.sum() >= 500, (steady.sum(), after.sum())
-    # at rest: late answers under 5 ms (not hiccups) still make the held torque nudge it (a
-    # slow host: 2.5e-3 m/s in one sample, every torque a period late), so 95 % of the calm
-    # samples within the bound and none ten times over it
-    for axis, bound in ((0, 1e-3), (1, 5e-3)):
-        speed = np.abs(twist[steady, axis])
-        assert np.percentile(speed, 95) < bound and speed.max() < 10 * bound, (
-            axis, np.percentile(speed, 95), speed.max())
-    assert np.hypot(*(pose[after][-1, :2] - pose[after][0, :2])) < 1e-3  # and stays
+    def run(out):
+        loop = start(group, out, "config/teleop.yaml",
+                     {"cmd_vel_stamped": message == "stamped"})
+        steps = [{"at": 1.0, "twists": [[2.0, 0.3, 0.0], [2.0, 0.2, 0.6], [0.5, 0.0, 0.0]]}]
+        sent = drive(group, ros_env, steps, seconds_after=5.0, message=message)["sent"]
+        codes = loop.stop()
+        assert all(c == 0 for c in codes.values()), codes
+        return sent
+
+    def check(out, sent):
+        system = diffdrive("wheels")
+        t, pose, twist = states(out, system)
+        commands = [(log, tw.linear.x, tw.angular.z)
+                    for _, log, m in read_decoded(out, ["/cmd_vel"])
+                    for tw in [m.twist if message == "stamped" else m]]
+        published = sum(step.get("twists", 0) for step in sent)
+        assert len(commands) >= 0.95 * published >= 20, (len(commands), published)
+        origin = commands[0][0]
+        limited = NavigationReference(system, NavigationSettings.from_values(
+            _reference_values("config/teleop.yaml"), 0.5))
+        limited.start(0.0, np.zeros(5))
+        expected = []
+        pending = list(commands)
+        for stamp in t[t >= origin]:
+            x = (stamp - origin) * 1e-9
+            while pending and (pending[0][0] - origin) * 1e-9 <= x:
+                log, v, w = pending.pop(0)
+                limited.on_twist((log - origin) * 1e-9, v, w)
+            u = limited._segment.at(x)
+            expected.append((u.v, u.omega))
+        expected = np.array(expected)
+        calm = undisturbed(out, t)[t >= origin]  # how much is calm depends on the host's load
+        assert calm.mean() >= 0.5, calm.mean()
+        err = np.abs(twist[t >= origin] - expected)[calm]
+        print(f"twist error max {err.max(axis=0, initial=0.0)} over {calm.mean():.0%} of the "
+              "run")
+        assert err[:, 0].max(initial=0.0) < 0.03 and err[:, 1].max(initial=0.0) < 0.08, err.max(
+            axis=0, initial=0.0)
+        last = sent[0]["last_twist_ns"]
+        rest = last + (0.5 + 0.3 / 0.5 + 0.6 / 2.0 + 0.5) * 1e9  # timeout, decelerations, margin
+        after = t > rest
+        assert after.any()
+        steady = after & undisturbed(out, t)
+        # about 4 s at rest; one hiccup on a loaded machine takes 0.6 s of it (a CI run: 848 of
+        # 1953 samples calm in a 2 s window): at least 0.5 s must be calm
+        assert steady.sum() >= 500, (steady.sum(), after.sum())
+        # at rest: late answers under 5 ms (not hiccups) still make the held torque nudge it (a
+        # slow host: 2.5e-3 m/s in one sample, every torque a period late), so 95 % of the calm
+        # samples within the bound and none ten times over it
+        for axis, bound in ((0, 1e-3), (1, 5e-3)):
+            speed = np.abs(twist[steady, axis])
+            assert np.percentile(speed, 95) < bound and speed.max() < 10 * bound, (
+                axis, np.percentile(speed, 95), speed.max())
+        assert np.hypot(*(pose[after][-1, :2] - pose[after][0, :2])) < 1e-3  # and stays
+
+    on_a_calm_run(tmp_path, "teleop", run, check)
 
 
 def _reference_values(params):

@@ -16,6 +16,7 @@ from .core.config import (SCENARIO_NAMES, SYSTEM_TYPE, build_controller_gains, b
                           resolve)
 from .core.controller import SlidingModeController
 from .core.record import RunRecord
+from .core.robot_state import wheel_joints
 from .core.references import PointsTrajectory
 from .core.session import WindowClock
 from .mcap_io.bag import Bag, BagError
@@ -149,6 +150,7 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
         values = resolve({k: v for k, v in given.items() if k in SCENARIO_NAMES},
                          str(given.get("system.type", SYSTEM_TYPE.default)))
         values["reference_wait"] = bool(given.get("reference_wait", False))
+        values["wheel_joints"] = list(given.get("wheel_joints", []))
         return values, f"recording ({controllers[0]['node']})"
     from .core.param_files import load_params_file
     from .resources import package_file
@@ -197,9 +199,10 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
     q = states.matrix("position", system.coordinate_names)
     qd = states.matrix("velocity", system.coordinate_names)
-    tau = torques.matrix("effort", system.actuator_names)
+    actuators = wheel_joints({"wheel_joints": values.get("wheel_joints", [])}, system)
+    tau = torques.matrix("effort", actuators)
     _match_names(path, names["state"], states, system.coordinate_names, system.name)
-    _match_names(path, names["torque"], torques, system.actuator_names, system.name)
+    _match_names(path, names["torque"], torques, actuators, system.name)
     valid = _usable(integrity, names["state"], states.stamp_ns, st_log, np.hstack([q, qd]))
     valid &= newer_than_before(states.stamp_ns, valid)
     tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)

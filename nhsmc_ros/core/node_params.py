@@ -3,6 +3,7 @@ command line checks a ROS parameter file exactly as the nodes will read it."""
 
 from __future__ import annotations
 
+from .robot_state import SOURCES
 from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec,
                      output_param_specs, system_param_specs, with_presets)
 
@@ -25,9 +26,38 @@ REALTIME_PARAMS = (
 )
 """The loop's processes only (plant_node, smc_node): see nhsmc_ros.realtime."""
 
+WHEEL_JOINTS = ParamSpec(
+    "wheel_joints", [], "the robot's joint of each actuator, in the system's actuator order "
+    "(diffdrive: right, left): the entries of wheel_torques, and the joints smc_node reads "
+    "from joint_states (empty = the actuator names)", item=str, read_only=True)
+
+ROBOT_INTERFACE_PARAMS = (
+    ParamSpec("state_source", "state", "state: q and q' on `state` (sensor_msgs/JointState, "
+              "every coordinate, as plant_node publishes); robot: from the robot's own "
+              "`joint_states` (wheel_joints) and `odom` (nav_msgs/Odometry), and `imu` with "
+              "use_imu, as ros2_control's joint_state_broadcaster and diff_drive_controller "
+              "publish them", SOURCES, read_only=True),
+    WHEEL_JOINTS,
+    ParamSpec("command_joints", [], "the order of effort_topic's values: the effort "
+              "controller's `joints` parameter, each wheel joint once (empty = wheel_joints)",
+              item=str, read_only=True),
+    ParamSpec("odom_frame", "odom", "state_source robot: odom's frame_id (REP-105; '' is "
+              "taken as this)", read_only=True),
+    ParamSpec("base_frame", "base_link", "state_source robot: odom's child_frame_id "
+              "(REP-105; '' is taken as this)", read_only=True),
+    ParamSpec("odom_max_lag", 0.1, "state_source robot: most s between a joint_states stamp "
+              "and the odom (and IMU) whose pose is carried to it with its twist; a state "
+              "further apart is dropped (odom_stale)", min_value=1e-4, max_value=10.0),
+    ParamSpec("use_imu", False, "state_source robot: the yaw rate from `imu` "
+              "(sensor_msgs/Imu angular_velocity.z, its z axis the body's) instead of odom's",
+              read_only=True),
+)
+"""How smc_node meets a robot it did not simulate (core/robot_state.py)."""
+
 PLANT_NODE_PARAMS = (
     AUTOSTART,
     *REALTIME_PARAMS,
+    WHEEL_JOINTS,
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
               max_value=100000.0),
     ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),
@@ -77,7 +107,10 @@ SMC_NODE_PARAMS = (
               "and take reference stamps as they are (else stamp 0 means: from receipt)"),
     ParamSpec("max_future_stamp", 0.5, "drop states stamped this far ahead of the clock "
               "(0 = off)", min_value=0.0),
-    ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here ('' = off)"),
+    ParamSpec("effort_topic", "", "also publish tau as Float64MultiArray here, in "
+              "command_joints order, e.g. a JointGroupEffortController's `<name>/commands` "
+              "('' = off)"),
+    *ROBOT_INTERFACE_PARAMS,
     ParamSpec("diagnostics_period", 1.0, "s between /diagnostics messages", min_value=0.01),
     ParamSpec("watchdog_period", 0.01, "s between staleness checks", min_value=0.001),
 )

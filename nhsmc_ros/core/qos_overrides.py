@@ -24,13 +24,13 @@ POLICIES: dict[str, tuple[str, ...] | None] = {
 ENTITIES: dict[str, dict[str, tuple[str, ...]]] = {
     "plant_node": {"publisher": ("state", "odom", "slip"), "subscription": ("wheel_torques",)},
     "smc_node": {"publisher": ("wheel_torques", "smc_state"),
-                 "subscription": ("state", "reference")},
+                 "subscription": ("state", "joint_states", "odom", "imu", "reference")},
     "reference_node": {"publisher": ("reference",),
                        "subscription": ("state", "plan", "cmd_vel")},
 }
 """Per node, the topics (before namespace and remapping) each kind of entity is created on
-with QoS overrides; slip (MuJoCo plant), plan and cmd_vel (navigation references) exist only
-in those configurations."""
+with QoS overrides; slip (MuJoCo plant), plan and cmd_vel (navigation references),
+joint_states, odom and imu (state_source robot) exist only in those configurations."""
 
 LOCKSTEP_STREAMS: dict[str, tuple[str, ...]] = {
     "plant_node": ("state", "odom"), "smc_node": ("wheel_torques", "smc_state"),

@@ -153,6 +153,27 @@ class NonholonomicSystem(ABC):
         (then it has no look-ahead output)."""
         return None
 
+    def pose_coordinates(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        """The first three coordinates of q at the planar pose (x, y, yaw): planar_pose's
+        inverse."""
+        return x, y, yaw
+
+    def from_robot(self, pose: tuple[float, float, float], twist: tuple[float, float],
+                   wheel_angles: Sequence[float], wheel_rates: Sequence[float]
+                   ) -> tuple[list[float], list[float]]:
+        """q and q' = S(q) nu of a planar robot (twist_map not None) from its pose (REP-103),
+        its body twist (v, omega) and the angles and rates of the wheel coordinates after the
+        pose (if it has them: then nu are the wheel rates, else W^-1 (v, omega)); q' then
+        satisfies the constraints (2) by construction."""
+        q = np.array([*self.pose_coordinates(*pose), *wheel_angles], dtype=float)
+        if len(q) != self.n:
+            raise ValueError(f"{len(q)} coordinates for system {self.name!r} ({self.n})")
+        w = self.twist_map()
+        assert w is not None, "from_robot: not a planar robot"
+        nu = (np.asarray(wheel_rates, dtype=float) if len(wheel_angles)
+              else np.linalg.solve(w, np.asarray(twist, dtype=float)))
+        return q.tolist(), (self.S(q) @ nu).tolist()
+
 
 def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:
     return (f(q + h * qd) - f(q - h * qd)) / (2.0 * h)
@@ -239,6 +260,9 @@ class WheeledMobileRobot(NonholonomicSystem):
     def planar_pose(self, q: Array) -> tuple[float, float, float]:
         """The robot drives along (-sin theta, cos theta): body yaw = theta + pi/2 (REP-103)."""
         return float(q[0]), float(q[1]), float(q[2]) + 0.5 * math.pi
+
+    def pose_coordinates(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        return x, y, yaw - 0.5 * math.pi
 
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         return float(-math.sin(q[2]) * qd[0] + math.cos(q[2]) * qd[1]), float(qd[2])
@@ -457,6 +481,9 @@ class LookaheadPoint(NonholonomicSystem):
 
     def planar_pose(self, q: Array) -> tuple[float, float, float]:
         return self.base.planar_pose(q)
+
+    def pose_coordinates(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+        return self.base.pose_coordinates(x, y, yaw)
 
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         return self.base.body_twist(q, qd)

@@ -29,6 +29,7 @@ from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
 from ..core.mujoco_plant import PlantUnstable
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
+from ..core.robot_state import wheel_joints
 from ..realtime import RealtimeSettings
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
@@ -116,7 +117,7 @@ class PlantNode(ManagedNode):
         self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_clock,
                                         self.pub_slip) if p]
         self.drops = DropCounter(self, "wheel_torques")
-        self._torques = JointStateReader(sysm.actuator_names, ("effort",))
+        self._torques = JointStateReader(wheel_joints(values, sysm), ("effort",))
         self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
         self._odom = Odometry()
         self._odom.header.frame_id = values["frame_id"]

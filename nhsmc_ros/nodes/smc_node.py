@@ -1,10 +1,14 @@
-"""smc_node: law (14) on each `state` message, torques on `wheel_torques` (a managed node).
+"""smc_node: law (14) on each state, torques on `wheel_torques` (a managed node).
 
-Subscribes `state` (sensor_msgs/JointState) and `reference` (trajectory_msgs/JointTrajectory);
-publishes `wheel_torques` (sensor_msgs/JointState, effort = tau, stamp = the state's stamp),
-optionally `effort_topic` (std_msgs/Float64MultiArray, for JointGroupEffortController),
-`smc_state` (sensor_msgs/JointState, layout from `sliding_layout`) and `/diagnostics`.
-What each input is answered with is decided by the core's TrackingSession.
+Subscribes `reference` (trajectory_msgs/JointTrajectory) and `state` (sensor_msgs/JointState,
+every coordinate) or, with state_source robot, the robot's own `joint_states`
+(sensor_msgs/JointState), `odom` (nav_msgs/Odometry) and, with use_imu, `imu`
+(sensor_msgs/Imu), assembled into states by core/robot_state.py. Publishes `wheel_torques`
+(sensor_msgs/JointState named by wheel_joints, effort = tau, stamp = the state's stamp),
+optionally `effort_topic` (std_msgs/Float64MultiArray in command_joints order, for a
+JointGroupEffortController), `smc_state` (sensor_msgs/JointState, layout from
+`sliding_layout`) and `/diagnostics`. What each input is answered with is decided by the
+core's TrackingSession.
 """
 
 from __future__ import annotations
@@ -12,8 +16,9 @@ from __future__ import annotations
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
@@ -21,9 +26,10 @@ from ..core import diagnostic_keys as keys
 from ..core.config import build_controller_gains, build_system
 from ..core.controller import SlidingModeController
 from ..core.errors import ConfigError
+from ..core.robot_state import RobotInterface, RobotState, StateAssembly
 from ..core.session import Answer, Kind, Mode, SessionPolicy, TrackingSession
-from ..wire.cdr import JointStateEncoder
-from ..wire.readers import Drop, JointStateReader, WindowReader
+from ..wire.cdr import JointStateEncoder, decode_joint_state
+from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader, WindowReader
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
                      DropCounter, WaitReport, accept, clock_ns, diagnostic_array,
                      guarded,
@@ -85,8 +91,11 @@ class SmcNode(ManagedNode):
                                        self._on_mode)
         self._coords = tuple(sysm.coordinate_names)
         self._outputs = tuple(sysm.output_names)
-        self._actuators = list(sysm.actuator_names)
+        self.interface = RobotInterface.from_values(values, sysm)
+        self._actuators = list(self.interface.wheel_joints)
+        self._command_order = self.interface.command_order()
         self._states = JointStateReader(self._coords, ("position", "velocity"))
+        self._assembly = StateAssembly(sysm, self.interface)
         self._windows = WindowReader(self._outputs)
         layout = sliding_layout(self._outputs, controller.internal_names)
         self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, len(self._actuators))
@@ -97,24 +106,48 @@ class SmcNode(ManagedNode):
         self.pub_sliding = self.create_lifecycle_publisher(
             JointState, "smc_state", overridable(STREAM_QOS), **opts)
         self._make_effort_publisher(values["effort_topic"])
-        self.state_drops = DropCounter(self, "state")
         self.reference_drops = DropCounter(self, "reference")
-        self._state_sub = self.create_subscription(
-            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
-            qos_overriding_options=QOS_OVERRIDES)
+        self._state_subs = self._subscribe_states(self.interface)
         self._reference_sub = self.create_subscription(
             JointTrajectory, "reference", self._on_reference, overridable(CONTROL_QOS),
             raw=True,
             qos_overriding_options=QOS_OVERRIDES)
-        self._entities = [self._state_sub, self._reference_sub,
+        self._entities = [*self._state_subs, self._reference_sub,
                           self.guard.timer(values["watchdog_period"], self._check_stale),
                           self.guard.timer(values["diagnostics_period"],
                                            self._publish_diagnostics, steady_clock())]
         # diagnostics on steady time: a stalled simulation clock is when they are needed most
+        source = ("state" if self.interface.source == "state" else
+                  f"joint_states {list(self.interface.wheel_joints)} and odom"
+                  + (" and imu" if self.interface.use_imu else ""))
         self.get_logger().info(
-            f"SMC for {self.kind}: outputs {list(self._outputs)}, actuators {self._actuators}, "
+            f"SMC for {self.kind}: states from {source}, outputs {list(self._outputs)}, "
+            f"actuators {self._actuators}, "
             f"law {controller.gains.law}, switching {controller.gains.switching}, eta "
             f"{controller.gains.eta_mode}")
+
+    def _subscribe_states(self, interface: RobotInterface) -> list[Any]:
+        """`state`, or the robot's joint_states, odom (and imu); one drop counter each, the
+        one of the topic that completes a state is `state_drops`."""
+        opts = QOS_OVERRIDES
+        qos = overridable(LATEST_QOS)
+        if interface.source == "state":
+            self.input_drops = {"state": DropCounter(self, "state")}
+            self.state_drops = self.input_drops["state"]
+            return [self.create_subscription(JointState, "state", self._on_state, qos,
+                                             raw=True, qos_overriding_options=opts)]
+        self.input_drops = {t: DropCounter(self, t) for t in
+                            ("joint_states", "odom", *(("imu",) if interface.use_imu else ()))}
+        self.state_drops = self.input_drops[
+            "joint_states" if self._assembly.joint_coordinates else "odom"]
+        subs = [self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                         qos, raw=True, qos_overriding_options=opts),
+                self.create_subscription(Odometry, "odom", self._on_odom, qos,
+                                         qos_overriding_options=opts)]
+        if interface.use_imu:
+            subs.append(self.create_subscription(Imu, "imu", self._on_imu, qos,
+                                                 qos_overriding_options=opts))
+        return subs
 
     def activate(self) -> None:
         assert self.session is not None
@@ -149,7 +182,8 @@ class SmcNode(ManagedNode):
         if sim_clock_missing(self):
             missing.append("/clock (use_sim_time is true)")
         if session.last_state_rx is None and not session.counts["states"]:
-            missing.append("a state on " + publisher_count(self, self._state_sub.topic_name))
+            missing.extend(f"a message on {publisher_count(self, sub.topic_name)}"
+                           for sub in self._state_subs)
         if session.trajectory is None:
             missing.append("a reference on " + publisher_count(
                 self, self._reference_sub.topic_name))
@@ -164,6 +198,7 @@ class SmcNode(ManagedNode):
             candidate = {**self._values, **changes}
             controller = build_controller(candidate)
             policy = SessionPolicy.from_values(candidate)
+            interface = RobotInterface.from_values(candidate, controller.system)
             old = self.session.controller
             if controller.internal_names != old.internal_names:
                 raise ConfigError("this changes the law's integral states (and the smc_state "
@@ -174,6 +209,7 @@ class SmcNode(ManagedNode):
         controller.continue_from(old)
         self._values = candidate
         self.session.controller, self.session.policy = controller, policy
+        self._assembly.interface = interface
         if "effort_topic" in changes:
             self._make_effort_publisher(changes["effort_topic"])
         self.publish_configuration(candidate)
@@ -223,6 +259,45 @@ class SmcNode(ManagedNode):
                 "a state with a zero stamp: states without one are taken as measured when they "
                 "arrive (counted as unstamped_states); stamp them with the time of measurement")
 
+    @guarded("state_drops", lambda self: self._publish(self.session.fail_safe(self._now())))
+    def _on_joint_states(self, data: bytes) -> None:
+        rx = self._now()
+        try:
+            stamp, names, pos, vel, _ = decode_joint_state(data)
+        except DECODE_ERRORS as exc:
+            self.input_drops["joint_states"].drop("malformed", str(exc))
+            return
+        self._use(self._assembly.on_joint_states(stamp, rx, names, pos, vel), rx,
+                  "joint_states")
+
+    @guarded("state_drops", lambda self: self._publish(self.session.fail_safe(self._now())))
+    def _on_odom(self, msg: Odometry) -> None:
+        rx = self._now()
+        p, tw = msg.pose.pose, msg.twist.twist
+        o = p.orientation
+        self._use(self._assembly.on_odom(
+            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, rx,
+            msg.header.frame_id, msg.child_frame_id,
+            (p.position.x, p.position.y, o.x, o.y, o.z, o.w), (tw.linear.x, tw.angular.z)),
+            rx, "odom")
+
+    @guarded("state_drops")
+    def _on_imu(self, msg: Imu) -> None:
+        rx = self._now()
+        self._use(self._assembly.on_imu(
+            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, rx,
+            msg.angular_velocity.z), rx, "imu")
+
+    def _use(self, got: RobotState | tuple[str, str] | None, rx: int, topic: str) -> None:
+        """Answer an assembled state; count a drop on `topic`'s counter."""
+        if got is None:
+            return
+        if not isinstance(got, RobotState):
+            self.input_drops[topic].drop(*got)
+            return
+        self._publish(self.session.on_state(  # type: ignore[union-attr]
+            got.stamp, rx, got.q, got.qd))
+
     def _check_stale(self) -> None:
         if self.session is not None:
             answer = self.session.check_stale(self._now())
@@ -237,7 +312,8 @@ class SmcNode(ManagedNode):
             return
         self.pub_torque.publish(self._torque_cdr.encode(answer.stamp, answer.tau))
         if self.pub_effort is not None:
-            self.pub_effort.publish(Float64MultiArray(data=answer.tau))
+            tau = answer.tau
+            self.pub_effort.publish(Float64MultiArray(data=[tau[i] for i in self._command_order]))
         step = answer.step
         if step is not None and self.pub_sliding is not None:
             self.pub_sliding.publish(self._sliding_cdr.encode(answer.stamp, [
@@ -275,9 +351,12 @@ class SmcNode(ManagedNode):
             values.update({"compute_us_last": f"{session.compute_us:.1f}",
                            "state_drops": self.state_drops.total,
                            "reference_drops": self.reference_drops.total})
-            for prefix, counter in (("state_drop.", self.state_drops),
-                                    ("reference_drop.", self.reference_drops)):
-                values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
+            counters = {**self.input_drops, "reference": self.reference_drops}
+            for topic, counter in counters.items():
+                if topic not in ("state", "reference"):
+                    values[f"{topic}_drops"] = counter.total
+                values.update({f"{topic}_drop.{k}": v
+                               for k, v in sorted(counter.counts.items())})
             for name, last in (("state_age_s", session.last_state_rx),
                                ("reference_age_s", session.last_reference_rx)):
                 values[name] = f"{(now - last) * 1e-9:.3f}" if last is not None else "never"

@@ -155,6 +155,70 @@ def unstamped(node, count: int) -> dict:
     return {"answers": answers, "sent": sent}
 
 
+def robot_inputs(node) -> dict:
+    """As a ros2_control robot: joint_states (a caster joint first, the wheels reversed) and
+    odom at the same instants, then one of each bad input, then good ones again: the
+    wheel_torques and effort commands that answered them."""
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float64MultiArray
+
+    torques, efforts = [], []
+    node.create_subscription(JointState, "wheel_torques", lambda m: torques.append(
+        {"stamp": stamp_of(m), "name": list(m.name), "effort": list(m.effort)}), STREAM_QOS)
+    node.create_subscription(Float64MultiArray, "effort_controller/commands",
+                             lambda m: efforts.append(list(m.data)), CONTROL_QOS)
+    joints = node.create_publisher(JointState, "joint_states", STREAM_QOS)
+    odom = node.create_publisher(Odometry, "odom", STREAM_QOS)
+    end = time.monotonic() + 10.0
+    while (joints.get_subscription_count() < 1 or odom.get_subscription_count() < 1) and \
+            time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(1.0)  # the controller has a reference by now
+
+    def js(now, names=("caster_joint", "left_wheel_joint", "right_wheel_joint"),
+           pos=(0.0, 0.1, 0.2), vel=(0.0, 1.0, 2.0)):
+        m = JointState(name=list(names), position=list(pos), velocity=list(vel))
+        m.header.stamp = ns_to_stamp(now)
+        return m
+
+    def od(now, frame="odom", child="base_link", v=0.1, qw=1.0):
+        m = Odometry()
+        m.header.stamp = ns_to_stamp(now)
+        m.header.frame_id, m.child_frame_id = frame, child
+        m.pose.pose.orientation.w = qw
+        m.twist.twist.linear.x = v
+        return m
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+
+    def good(count):
+        for _ in range(count):
+            now = node.get_clock().now().nanoseconds
+            odom.publish(od(now))
+            spin(0.005)
+            joints.publish(js(now))
+            spin(0.05)
+
+    good(5)
+    now = node.get_clock().now().nanoseconds
+    bad = [(odom, od(now, frame="map")), (odom, od(now, child="base_footprint")),
+           (odom, od(now, v=NAN)), (odom, od(now, qw=2.0)),
+           (joints, js(now, names=("caster_joint", "left_wheel_joint"), pos=(0, 0),
+                       vel=(0, 0))),
+           (joints, js(now, names=("left_wheel_joint", "right_wheel_joint",
+                                   "left_wheel_joint"))),
+           (joints, js(now, pos=(0.0, NAN, 0.0))), (joints, js(now, vel=(0.0, 1.0))),
+           (joints, js(now + 1_000_000_000))]  # a second past the odom: odom_stale
+    for pub, m in bad:
+        pub.publish(m)
+        spin(0.05)
+    good(5)
+    return {"torques": torques, "efforts": efforts}
+
+
 def param_dump(node, names: list[str]) -> dict:
     """What `ros2 param dump` writes for each named node: {'/name': {'ros__parameters':
     nested values}}, from its list_parameters and get_parameters services."""
@@ -608,7 +672,7 @@ def main() -> int:
             print(json.dumps({t: sorted(i.qos_profile.reliability.name.lower()
                                         for i in node.get_publishers_info_by_topic(t))
                               for t in topics}))
-        elif cmd in ("lossy_controller", "resend", "unstamped"):
+        elif cmd in ("lossy_controller", "resend", "unstamped", "robot_inputs"):
             diagnostics: dict[str, dict[str, str]] = {}
 
             def on_diag(msg: DiagnosticArray) -> None:
@@ -620,6 +684,8 @@ def main() -> int:
                 result = lossy_controller(node, int(sys.argv[2]), int(sys.argv[3]))
             elif cmd == "unstamped":
                 result = unstamped(node, int(sys.argv[2]))
+            elif cmd == "robot_inputs":
+                result = robot_inputs(node)
             else:
                 result = resend(node)
             end = time.monotonic() + 2.5  # two diagnostics periods after the last answer

@@ -1,0 +1,108 @@
+"""smc_node on a robot's own interfaces (state_source robot): joint_states and odom in, wheel
+torques named by the robot's joints and a JointGroupEffortController's commands out, with
+real nodes over loopback DDS."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+
+import numpy as np
+
+from conftest import probe_cmd
+from rosbag_tools import read_decoded, stamp_ns
+
+ROBOT = ["-p", "state_source:=robot",
+         "-p", "wheel_joints:=[right_wheel_joint, left_wheel_joint]",
+         "-p", "command_joints:=[left_wheel_joint, right_wheel_joint]",
+         "-p", "effort_topic:=effort_controller/commands"]
+
+
+def figure8():
+    from nhsmc_ros.resources import package_file
+
+    return str(package_file("config/diffdrive_figure8.yaml"))
+
+
+def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_ones_dropped(
+        group):
+    """Wheels picked by name from joint_states with a caster joint and the wheels reversed;
+    each answered on wheel_torques named [right, left] at its stamp, and on the effort
+    controller's topic in command_joints order [left, right]; each bad input is counted under
+    its reason on /diagnostics and the node keeps answering."""
+    ros = ["--ros-args", "--params-file", figure8()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
+                             [*ros, *ROBOT, "-p", "state_timeout:=0.0"])
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-p", "wait_for_subscribers:=1"])
+    ready = group.wait_ready({"/reference_node": "active"}, {"/smc_node": ["/reference"]})
+    assert ready.ready, ready.describe() + ref.log()
+    probe = subprocess.run(probe_cmd("robot_inputs"), capture_output=True, text=True,
+                           timeout=90, env=group.env)
+    assert probe.returncode == 0, probe.stderr + smc.log()
+    out = json.loads(probe.stdout)
+    torques, efforts = out["torques"], out["efforts"]
+    assert len(torques) == 10, (len(torques), smc.log())  # the 10 good joint_states
+    assert all(t["name"] == ["right_wheel_joint", "left_wheel_joint"] for t in torques)
+    assert all(any(t["effort"]) for t in torques)
+    assert efforts == [t["effort"][::-1] for t in torques]
+    diag = out["diagnostics"]["smc_node"]
+    expected = {"joint_states_drop.missing_joint": "1", "joint_states_drop.duplicate_joint": "1",
+                "joint_states_drop.non_finite": "1", "joint_states_drop.wrong_size": "1",
+                "joint_states_drop.odom_stale": "1", "odom_drop.frame": "2",
+                "odom_drop.non_finite": "1", "odom_drop.orientation": "1",
+                "joint_states_drops": "5", "odom_drops": "4"}
+    assert {k: diag.get(k) for k in expected} == expected, diag
+    assert diag["torques"] == "10" and "callback_errors" not in diag, diag
+    assert "states from joint_states ['right_wheel_joint', 'left_wheel_joint'] and odom" in \
+        smc.log()
+
+
+def test_a_lockstep_loop_closed_through_joint_states_and_odom_tracks_as_the_full_state(
+        group, tmp_path):
+    """The diffdrive figure-eight (look-ahead output) with the controller reading the
+    plant's wheel joints from joint_states (the state topic, whose x, y, theta entries it
+    ignores) and its pose from the 50 Hz odom, carried to each joint-state stamp: the
+    tracking equals the full-state run's within 1 mm."""
+    from nhsmc_ros.analysis import load_run, run_metrics
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.core.qos_overrides import LOCKSTEP_STREAMS, lockstep_overrides
+    from nhsmc_ros.loop import Loop
+
+    wheels = {"wheel_joints": ["phi_r", "phi_l"]}
+    extra = {"plant_node": {"lockstep": True, "stop_after": 8.0, "clock_period": 0.02,
+                            **wheels},
+             "smc_node": {"reference_wait": True, "reference_timeout": 0.0,
+                          "state_source": "robot", **wheels},
+             "recorder": {"topics": ["/state", "/odom", "/reference", "/wheel_torques",
+                                     "/smc_state", "/configuration"],
+                          "queue_depth": 10000, "stop_drain": 30.0}}
+    for node in LOCKSTEP_STREAMS:
+        extra.setdefault(node, {}).update(lockstep_overrides(node))
+    out = tmp_path / "robot.mcap"
+    loop = Loop(group, figure8(), lockstep=True, output=str(out), extra=extra,
+                extra_args={"smc_node": ["-r", "joint_states:=state"]})
+    loop.start(tracking=False)
+    plant = group.procs["plant_node"]
+    end = time.monotonic() + 240.0
+    while plant.returncode is None and time.monotonic() < end and not group.crashed():
+        time.sleep(0.05)
+    assert plant.returncode == 0, plant.log()
+    plant.stopped = True
+    codes = loop.stop()
+    assert all(c in (0, None) for c in codes.values()), codes
+    run = load_run(str(out))
+    got = run_metrics(run)
+    offline = scenario_from_params({**load_params_file(figure8()),
+                                    "simulation.duration": 8.0}).simulate().metrics()
+    print({k: (got.get(k), offline.get(k)) for k in
+           ("max_cross_track_after_settle", "rms_cross_track_after_settle")})
+    for key in ("max_cross_track_after_settle", "rms_cross_track_after_settle"):
+        assert abs(got[key] - offline[key]) < 1e-3, (key, got[key], offline[key])
+    names = {tuple(m.name) for _, _, m in read_decoded(out, ["/wheel_torques"])}
+    assert names == {("phi_r", "phi_l")}
+    states = np.array([stamp_ns(m) for _, _, m in read_decoded(out, ["/state"])])
+    assert len(states) >= 8000

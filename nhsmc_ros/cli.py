@@ -102,10 +102,14 @@ def _given_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_model(args: argparse.Namespace) -> int:
-    """The MJCF model the MuJoCo plant generates for these parameters."""
+    """The MJCF model the MuJoCo plant generates for these parameters; with --from-urdf or
+    --from-topic, the diffdrive parameters of a robot's URDF instead."""
     from .core.mjcf import robot_mjcf
 
-    refuse_inputs([("--out", args.out)], [("--params", args.params)])
+    refuse_inputs([("--out", args.out)], [("--params", args.params),
+                                           ("--from-urdf", args.from_urdf)])
+    if args.from_urdf or args.from_topic:
+        return _model_from_urdf(args)
     sc = scenario_from_params(_given_params(args))
     text = robot_mjcf(sc.truth, sc.mujoco)
     if args.out:
@@ -113,6 +117,36 @@ def cmd_model(args: argparse.Namespace) -> int:
             Path(tmp).write_text(text)
     else:
         sys.stdout.write(text)
+    return 0
+
+
+def _model_from_urdf(args: argparse.Namespace) -> int:
+    from .core.urdf import from_urdf, urdf_params_text
+
+    if args.from_urdf and args.from_topic:
+        raise UsageError("--from-urdf or --from-topic, not both")
+    if args.params or args.system:
+        raise UsageError("--from-urdf/--from-topic read the system from the robot's URDF: "
+                          "no --params or --system")
+    if args.from_urdf:
+        source, text = args.from_urdf, Path(args.from_urdf).read_text()
+    else:
+        from .robot_description import read_robot_description
+
+        source, text = f"topic {args.from_topic}", read_robot_description(args.from_topic)
+    wheels = _names(args.wheel_joints, "--wheel-joints") or []
+    model = from_urdf(text, wheels, args.wheel_radius)
+    for note in model.notes:
+        print(f"nhsmc model: {note}", file=sys.stderr)
+    out = (dumps({**model.system_params(), "wheel_joints": list(model.wheel_joints),
+                  "total_mass": model.total_mass, "yaw_inertia_axle": model.yaw_inertia_axle,
+                  "lateral_com": model.lateral_com, "notes": list(model.notes)}) + "\n"
+           if args.json else urdf_params_text(model, source))
+    if args.out:
+        with atomic_output(args.out) as tmp:
+            Path(tmp).write_text(out)
+    else:
+        sys.stdout.write(out)
     return 0
 
 
@@ -511,7 +545,7 @@ def _names(text: str | None, option: str) -> list[str] | None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise UsageError(f"nhsmc compare: {option} needs names separated by commas, got "
+        raise UsageError(f"{option} needs names separated by commas, got "
                          f"{text!r}")
     return names
 
@@ -541,10 +575,22 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     mod = sub.add_parser("model", help="the MuJoCo model (MJCF) the plant generates from the "
-                         "system's parameters: a start for plant.model_file")
+                         "system's parameters: a start for plant.model_file; or, from a "
+                         "robot's URDF, its diffdrive parameters")
     mod.add_argument("--system", choices=tuple(SYSTEMS))
     mod.add_argument("--params", type=_file_name, metavar="FILE.yaml")
-    mod.add_argument("--out", type=_file_name, metavar="FILE.xml")
+    mod.add_argument("--out", type=_file_name, metavar="FILE")
+    mod.add_argument("--from-urdf", type=_file_name, metavar="FILE.urdf",
+                     help="print the system.* and wheel_joints parameters of this URDF's "
+                          "differential drive (conventions: docs/robots.md)")
+    mod.add_argument("--from-topic", metavar="TOPIC",
+                     help="as --from-urdf, from a latched std_msgs/String topic such as "
+                          "robot_state_publisher's robot_description")
+    mod.add_argument("--wheel-joints", metavar="RIGHT,LEFT",
+                     help="the drive wheels' joints (default: the two continuous joints)")
+    mod.add_argument("--wheel-radius", type=float, metavar="M",
+                     help="the wheel radius, for wheels drawn as meshes")
+    mod.add_argument("--json", action="store_true", help="the parameters and checks as JSON")
     mod.set_defaults(func=cmd_model)
 
     demo = sub.add_parser("demo", help="the closed loop over ROS 2 (separate processes), recorded")

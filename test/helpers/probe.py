@@ -661,6 +661,15 @@ def main() -> int:
             print(json.dumps(lifecycle_cycles(node, sys.argv[2], int(sys.argv[3]))))
         elif cmd == "configurations":
             print(json.dumps(configurations(node, int(sys.argv[2]))))
+        elif cmd == "robot_description":  # as robot_state_publisher: latched, then idle
+            from rclpy.qos import DurabilityPolicy, QoSProfile
+            from std_msgs.msg import String
+
+            pub = node.create_publisher(String, "robot_description", QoSProfile(
+                depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            pub.publish(String(data=open(sys.argv[2]).read()))
+            print(json.dumps({"published": True}), flush=True)
+            spin_until(node, float(sys.argv[3]))
         elif cmd == "odd_qos":
             print(json.dumps(odd_qos_publisher(node, float(sys.argv[2]))))
         elif cmd == "qos":  # the reliability offered on each topic by its publishers

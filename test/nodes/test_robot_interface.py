@@ -106,3 +106,26 @@ def test_a_lockstep_loop_closed_through_joint_states_and_odom_tracks_as_the_full
     assert names == {("phi_r", "phi_l")}
     states = np.array([stamp_ns(m) for _, _, m in read_decoded(out, ["/state"])])
     assert len(states) >= 8000
+
+
+def test_the_model_is_read_from_a_latched_robot_description(group):
+    """`nhsmc model --from-topic robot_description` reads what robot_state_publisher
+    latched (published before the command started); with nobody publishing, it says so."""
+    import sys
+
+    from nhsmc_ros.resources import package_file
+
+    urdf = str(package_file("config/robot/diffbot.urdf"))
+    rsp = group.start("robot_state_publisher", probe_cmd("robot_description", urdf, "30"))
+    cli = [sys.executable, "-m", "nhsmc_ros.cli", "model"]
+    end = time.monotonic() + 20.0
+    while "published" not in rsp.log() and time.monotonic() < end:
+        time.sleep(0.1)
+    done = subprocess.run([*cli, "--from-topic", "robot_description", "--json"],
+                          capture_output=True, text=True, timeout=60, env=group.env)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["wheel_joints"] == ["right_wheel_joint", "left_wheel_joint"]
+    missing = subprocess.run([*cli, "--from-topic", "no_description"], capture_output=True,
+                             text=True, timeout=60, env=group.env)
+    assert missing.returncode == 2 and "nothing on /no_description within 10 s" in \
+        missing.stderr, missing.stderr

@@ -18,6 +18,7 @@ setup(
         ("share/" + package_name + "/config/suite/scenarios",
          glob("config/suite/scenarios/*.yaml")),
         ("share/" + package_name + "/config/sweeps", glob("config/sweeps/*.yaml")),
+        ("share/" + package_name + "/config/robot", glob("config/robot/*")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/models", glob("models/*.xml")),
     ],

@@ -2,6 +2,7 @@
 
     ros2 launch nhsmc_ros nhsmc.launch.py [params:=FILE.yaml] [record:=true] [output:=run.mcap]
         [overwrite:=false] [use_sim_time:=false] [namespace:=robot1] [realtime:=true]
+        [plant:=true]
 
 The nodes and their parameters are decided by nhsmc_ros.launch_plan (tested without launch).
 When any node exits, the launch ends, saying which and why (the others would wait for it).
@@ -15,7 +16,8 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-ARGUMENTS = ("params", "use_sim_time", "record", "output", "overwrite", "namespace", "realtime")
+ARGUMENTS = ("params", "use_sim_time", "record", "output", "overwrite", "namespace", "realtime",
+             "plant")
 
 
 def _nodes(context):
@@ -66,5 +68,9 @@ def generate_launch_description() -> LaunchDescription:
                                           "(their thread_priority, 50 by default) when "
                                           "permitted, else a warning naming the fix; false: "
                                           "normal priority"),
+        DeclareLaunchArgument("plant", default_value="true",
+                              description="start plant_node; false: drive your own robot "
+                                          "(state_source robot: its joint_states and odom in, "
+                                          "effort commands out; README: Your own robot)"),
         OpaqueFunction(function=_nodes),
     ])

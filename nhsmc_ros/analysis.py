@@ -16,14 +16,14 @@ from .core.config import (SCENARIO_NAMES, SYSTEM_TYPE, build_controller_gains, b
                           resolve)
 from .core.controller import SlidingModeController
 from .core.record import RunRecord
-from .core.robot_state import wheel_joints
+from .core.robot_state import unwrap, wheel_joints, yaw_of
 from .core.references import PointsTrajectory
 from .core.session import WindowClock
 from .mcap_io.bag import Bag, BagError
 from .mcap_io.errors import UnsupportedEncoding
 from .mcap_io.integrity import Integrity
 from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
-                       unsupported_encapsulation)
+                       decode_odometry, unsupported_encapsulation)
 from .wire.configuration import METADATA_NAME, TYPE_NAME, decode_string, parse_configuration
 from .wire.readers import Drop, WindowReader
 
@@ -167,7 +167,14 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     bag = Bag.salvaged(path)
     ns = loop_namespace(path, bag.topics, recorded_configuration(bag), namespace)
     names = {"state": f"{ns}/state", "reference": f"{ns}/reference",
-             "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip", **(topics or {})}
+             "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip",
+             "truth": f"{ns}/ground_truth", "joints": f"{ns}/joint_states",
+             "odom": f"{ns}/odom", **(topics or {})}
+    robot = names["state"] not in bag.topics and all(
+        names[k] in bag.topics for k in ("truth", "joints"))
+    """A robot-shaped plant's recording: the truth from ground_truth and joint_states."""
+    if robot:
+        names["state"] = names["truth"]
     missing = [t for t in (names["state"], names["reference"], names["torque"])
                if t not in bag.topics]
     if missing:
@@ -176,6 +183,8 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     progress = _Progress(f"reading {path}")
     wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
               *([names["slip"]] if names["slip"] in bag.topics else []),
+              *([names["joints"]] + ([names["odom"]] if names["odom"] in bag.topics else [])
+                if robot else []),
               *(t for t in bag.topics if t.endswith(CONFIG_TOPIC_SUFFIX)
                 and bag.topics[t] == TYPE_NAME)]
     raw = bag.read(wanted, progress)
@@ -194,17 +203,23 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
             raise UnsupportedEncoding(f"{path}: {names[key]} is {encoding}, which nhsmc does "
                                       "not decode (it reads the little-endian CDR that ROS 2 "
                                       "middlewares write): convert the recording first")
-    states = decode_joint_states(states_raw.data)
     torques = decode_joint_states(torques_raw.data)
     st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
-    q = states.matrix("position", system.coordinate_names)
-    qd = states.matrix("velocity", system.coordinate_names)
     actuators = wheel_joints({"wheel_joints": values.get("wheel_joints", [])}, system)
     tau = torques.matrix("effort", actuators)
-    _match_names(path, names["state"], states, system.coordinate_names, system.name)
     _match_names(path, names["torque"], torques, actuators, system.name)
-    valid = _usable(integrity, names["state"], states.stamp_ns, st_log, np.hstack([q, qd]))
-    valid &= newer_than_before(states.stamp_ns, valid)
+    q_odom = None
+    if robot:
+        truth = _RobotStates(raw, names, system, actuators, integrity)
+        stamps, q, qd, q_odom = truth.stamp_ns, truth.q, truth.qd, truth.q_odom
+    else:
+        states = decode_joint_states(states_raw.data)
+        stamps = states.stamp_ns
+        q = states.matrix("position", system.coordinate_names)
+        qd = states.matrix("velocity", system.coordinate_names)
+        _match_names(path, names["state"], states, system.coordinate_names, system.name)
+    valid = _usable(integrity, names["state"], stamps, st_log, np.hstack([q, qd]))
+    valid &= newer_than_before(stamps, valid)
     tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)
     tq_valid &= newer_than_before(torques.stamp_ns, tq_valid)
     if not tq_valid.any():
@@ -235,8 +250,8 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)
 
     end_ns = int(torques.stamp_ns[tq_valid].max())
-    sel = valid & (states.stamp_ns >= start_ns) & (states.stamp_ns <= end_ns)
-    t_ctrl = (states.stamp_ns - windows.origin_ns) * 1e-9
+    sel = valid & (stamps >= start_ns) & (stamps <= end_ns)
+    t_ctrl = (stamps - windows.origin_ns) * 1e-9
     starts = np.array([tr.t[0] for _, tr in trajectories])
     ends = np.array([tr.t[-1] for _, tr in trajectories])
     which = (stamped_windows(starts, ends, t_ctrl) if windows.take_stamps
@@ -253,17 +268,22 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
         ref = trajectories[which[i]][1](t_ctrl[i])
         zd[k], zd_dot[k] = ref.zd, ref.zd_dot
         e[k], e_dot[k], s[k] = controller.sliding(q[i], qd[i], ref.zd, ref.zd_dot)
-    t = (states.stamp_ns[idx_states] - start_ns) * 1e-9
+    t = (stamps[idx_states] - start_ns) * 1e-9
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
     covered = valid & (which >= 0)
-    first_state = int(states.stamp_ns[covered].min()) if covered.any() else start_ns
-    health = loop_health(states.stamp_ns[sel], torques.stamp_ns[tq_valid], tq_log[tq_valid],
+    first_state = int(stamps[covered].min()) if covered.any() else start_ns
+    answered = stamps[sel]
+    if robot:  # the controller answers joint_states; the truth is sampled at odom's rate
+        answered = truth.loop_stamps[(truth.loop_stamps >= max(first_state, start_ns))
+                                     & (truth.loop_stamps <= end_ns)]
+    health = loop_health(answered, torques.stamp_ns[tq_valid], tq_log[tq_valid],
                          tau[tq_valid], first_state, start_ns)
     health.update(plant_timing(raw.get("/diagnostics"), integrity, ns))
-    slip, slip_names = _slip_at(raw.get(names["slip"]), states.stamp_ns[idx_states],
+    slip, slip_names = _slip_at(raw.get(names["slip"]), stamps[idx_states],
                                 system.actuator_names)
     record = RunRecord(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s,
-                       t_tau, tau[tq_valid], slip=slip, slip_names=slip_names)
+                       t_tau, tau[tq_valid], slip=slip, slip_names=slip_names,
+                       q_odom=None if q_odom is None else q_odom[idx_states])
     return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
                values, source)
 
@@ -340,6 +360,62 @@ def first_at(stamps: np.ndarray, wanted: np.ndarray, by: np.ndarray | None = Non
 
 def _damage_note(integrity: Integrity) -> str:
     return "" if integrity.whole else f" (the file is damaged: {integrity.describe()})"
+
+
+class _RobotStates:
+    """The truth of a robot-shaped plant's recording (plant_node interface robot) at each
+    ground_truth stamp: its pose and twist, with the wheel angles and rates of the
+    joint_states message of the same stamp; and the pose the odometry gave at that stamp
+    (`q_odom`, the state the controller believed, NaN where no odom shares the stamp)."""
+
+    def __init__(self, raw: Mapping[str, Any], names: Mapping[str, str],
+                 system: Any, actuators: Sequence[str], integrity: Integrity) -> None:
+        truth = _odometry(raw[names["truth"]].data)
+        self.stamp_ns = truth[0]
+        joints = decode_joint_states(raw[names["joints"]].data)
+        pos, vel = (joints.matrix(f, actuators) for f in ("position", "velocity"))
+        order = np.argsort(joints.stamp_ns, kind="stable")
+        k = order[np.minimum(np.searchsorted(joints.stamp_ns[order], self.stamp_ns),
+                             len(order) - 1)]
+        paired = joints.stamp_ns[k] == self.stamp_ns
+        self.loop_stamps = np.unique(joints.stamp_ns[joints.stamp_ns >= 0])
+        """The stamps of the states the controller answered (joint_states)."""
+        self.q, self.qd = _robot_q(system, truth[1], pos[k], vel[k], paired)
+        self.q_odom: np.ndarray | None = None
+        if names["odom"] in raw:
+            odom = _odometry(raw[names["odom"]].data)
+            j = np.minimum(np.searchsorted(odom[0], self.stamp_ns), len(odom[0]) - 1)
+            same = odom[0][j] == self.stamp_ns
+            self.q_odom = _robot_q(system, odom[1][j], pos[k], vel[k], paired & same)[0]
+        if (~paired).any():
+            integrity.problem(f"{int((~paired).sum())} {names['truth']} message(s) have no "
+                              f"{names['joints']} message of their stamp")
+
+
+def _odometry(buffers: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps and (x, y, yaw unwrapped, v, omega) of nav_msgs/Odometry messages in log order
+    (stamp -1 and NaN where one does not decode)."""
+    stamps = np.full(len(buffers), -1, dtype=np.int64)
+    rows = np.full((len(buffers), 5), np.nan)
+    yaw = None
+    for i, data in enumerate(buffers):
+        try:
+            stamp, _, _, v = decode_odometry(data)
+        except (CdrError, UnicodeDecodeError):
+            continue
+        yaw = unwrap(yaw_of(*v[2:6]), yaw)
+        stamps[i], rows[i] = stamp, (v[0], v[1], yaw, v[6], v[7])
+    return stamps, rows
+
+
+def _robot_q(system: Any, pose_twist: np.ndarray, pos: np.ndarray, vel: np.ndarray,
+             usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    q = np.full((len(pose_twist), system.n), np.nan)
+    qd = np.full_like(q, np.nan)
+    for i in np.flatnonzero(usable & np.isfinite(pose_twist).all(axis=1)):
+        x, y, yaw, v, w = pose_twist[i]
+        q[i], qd[i] = system.from_robot((x, y, yaw), (v, w), pos[i], vel[i])
+    return q, qd
 
 
 def _match_names(path: str, topic: str, stream: Any, wanted: Any, system: str) -> None:

@@ -87,11 +87,13 @@ def exit_reason(name: str, returncode: int | None) -> str:
 
 def launch_plan(params: str, use_sim_time: str | bool = False, record: str | bool = True,
                 output: str = "", namespace: str = "", realtime: str | bool = True,
-                overwrite: str | bool = False) -> list[NodePlan]:
+                overwrite: str | bool = False, plant: str | bool = True) -> list[NodePlan]:
     """The nodes of the launch file; ValueError (which launch reports) for a parameter file
     that is missing or unusable, or a bad argument. `realtime` false: the plant and the SMC
     at normal priority (thread_priority 0) whatever the file says; true: as the file says
-    (the parameter's default is SCHED_FIFO 50, applied when permitted)."""
+    (the parameter's default is SCHED_FIFO 50, applied when permitted). `plant` false: no
+    plant_node, the controller drives a robot of its own (its ros2_control, or its simulator,
+    which then publishes /clock with use_sim_time)."""
     path = Path(params).expanduser()
     if not path.is_file():
         raise ConfigError(f"params:={params}: no such file")
@@ -107,6 +109,8 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
              NodePlan("smc_node", ns, str(path), {**follow, **normal}),
              NodePlan("reference_node", ns, str(path),
                       {**follow, "wait_for_subscribers": 2 if recording else 1})]
+    if not parse_bool("plant", plant):
+        plans = plans[1:]
     if recording:
         plans.insert(0, NodePlan("recorder", ns, str(path),
                                  {**follow, **({"output": output} if output else {}),

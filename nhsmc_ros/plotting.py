@@ -86,7 +86,8 @@ MAX_PATH_POINTS = 20_000
 
 def top_down(ax, runs: Sequence[tuple[str, dict[str, np.ndarray]]]) -> None:
     """The plane seen from above (odom frame, REP-103): the reference path z_d and the path of
-    z for planar outputs, the axle midpoint's path, and the robot's pose every second."""
+    z for planar outputs, the axle midpoint's path (and, for a robot-shaped plant, the path its
+    odometry gave), and the robot's pose every second."""
     colors = iter(("C0", "C1", "C2", "C3"))
     for label, data in runs:
         color = next(colors, "C4")
@@ -99,7 +100,11 @@ def top_down(ax, runs: Sequence[tuple[str, dict[str, np.ndarray]]]) -> None:
                     label=f"{label}: reference path z_d")
         ax.plot(pose[::step, 0], pose[::step, 1], color=color, lw=0.8, alpha=0.6,
                 ls=":" if "zd" in data else "-",
-                label=f"{label}: axle midpoint")
+                label=f"{label}: axle midpoint" + (" (truth)" if "odom_pose" in data else ""))
+        if "odom_pose" in data:
+            odom = data["odom_pose"]
+            ax.plot(odom[::step, 0], odom[::step, 1], color="C5", lw=0.8, ls="-.",
+                    label=f"{label}: axle midpoint as the odometry said")
         if len(t):
             marks = np.searchsorted(t, np.arange(float(t[0]), float(t[-1]) + 1e-9, 1.0))
             marks = np.minimum(marks, len(t) - 1)

@@ -56,6 +56,8 @@ def test_installed_layout(install):
             "nhsmc_ros").is_file()
     assert (share / "package.xml").is_file()
     assert (share / "config" / "paper.yaml").is_file()
+    for name in ("diffbot.urdf", "diffbot.yaml", "diffbot_controllers.yaml"):
+        assert (share / "config" / "robot" / name).is_file(), name
     assert (share / "launch" / "nhsmc.launch.py").is_file()
     compile(Path(share / "launch" / "nhsmc.launch.py").read_text(), "launch", "exec")
     for exe in EXECUTABLES:

@@ -31,6 +31,11 @@ WHEEL_JOINTS = ParamSpec(
     "(diffdrive: right, left): the entries of wheel_torques, and the joints smc_node reads "
     "from joint_states (empty = the actuator names)", item=str, read_only=True)
 
+COMMAND_JOINTS = ParamSpec(
+    "command_joints", [], "the order of the effort commands' values (Float64MultiArray): the "
+    "effort controller's `joints` parameter, each wheel joint once (empty = wheel_joints)",
+    item=str, read_only=True)
+
 ROBOT_INTERFACE_PARAMS = (
     ParamSpec("state_source", "state", "state: q and q' on `state` (sensor_msgs/JointState, "
               "every coordinate, as plant_node publishes); robot: from the robot's own "
@@ -38,9 +43,7 @@ ROBOT_INTERFACE_PARAMS = (
               "use_imu, as ros2_control's joint_state_broadcaster and diff_drive_controller "
               "publish them", SOURCES, read_only=True),
     WHEEL_JOINTS,
-    ParamSpec("command_joints", [], "the order of effort_topic's values: the effort "
-              "controller's `joints` parameter, each wheel joint once (empty = wheel_joints)",
-              item=str, read_only=True),
+    COMMAND_JOINTS,
     ParamSpec("odom_frame", "odom", "state_source robot: odom's frame_id (REP-105; '' is "
               "taken as this)", read_only=True),
     ParamSpec("base_frame", "base_link", "state_source robot: odom's child_frame_id "
@@ -54,10 +57,41 @@ ROBOT_INTERFACE_PARAMS = (
 )
 """How smc_node meets a robot it did not simulate (core/robot_state.py)."""
 
+ROBOT_SHAPED_PARAMS = (
+    ParamSpec("interface", "state", "state: publish `state` (q, q' of every coordinate) and "
+              "`odom` (the truth), take `wheel_torques`; robot: only what a ros2_control "
+              "diffdrive offers: `joint_states` (wheel_joints: encoder angles, drive "
+              "velocities, applied efforts), `odom` dead-reckoned from the encoders as "
+              "diff_drive_controller does, the truth on `ground_truth` (for analysis), and "
+              "effort commands (std_msgs/Float64MultiArray, command_joints order) on "
+              "command_topic", ("state", "robot"), read_only=True),
+    COMMAND_JOINTS,
+    ParamSpec("command_topic", "effort_controller/commands", "interface robot: the effort "
+              "commands' topic, as a JointGroupEffortController named effort_controller",
+              read_only=True),
+    ParamSpec("encoder_ticks", 4096, "interface robot: encoder counts per wheel revolution "
+              "(0 = exact angles)", min_value=0, max_value=2 ** 31 - 1, read_only=True),
+    ParamSpec("velocity_window", 0.01, "interface robot: a drive's velocity is its encoder "
+              "angle's change over this many s (0 = the exact rate)", min_value=0.0,
+              max_value=1.0, read_only=True),
+    ParamSpec("velocity_rolling_window_size", 10, "interface robot: odometry updates its "
+              "twist is averaged over (diff_drive_controller's parameter)", min_value=1,
+              max_value=10000, read_only=True),
+    *(ParamSpec(f"{name}_multiplier", 1.0, f"interface robot: the odometry's {what} is the "
+                "system's times this (diff_drive_controller's parameter: the calibration of "
+                "a real robot's odometry; `nhsmc analyze` of a recording with its ground truth "
+                "says what it should be)", min_value=0.5, max_value=2.0, read_only=True)
+      for name, what in (("wheel_separation", "wheel separation"),
+                         ("right_wheel_radius", "right wheel radius"),
+                         ("left_wheel_radius", "left wheel radius"))),
+)
+"""plant_node as a robot it did not write itself (core/robot_sensors.py)."""
+
 PLANT_NODE_PARAMS = (
     AUTOSTART,
     *REALTIME_PARAMS,
     WHEEL_JOINTS,
+    *ROBOT_SHAPED_PARAMS,
     ParamSpec("rate", 1000.0, "integration and publishing rate in Hz", min_value=1.0,
               max_value=100000.0),
     ParamSpec("publish_clock", False, "publish /clock; stamps become simulation time"),

@@ -40,6 +40,9 @@ class RunRecord:
     """A MuJoCo plant's slip in m/s on the axis t (columns `slip_names`: lateral, then each
     wheel's longitudinal slip)."""
     slip_names: tuple[str, ...] = ()
+    q_odom: Array | None = None
+    """A robot-shaped plant's recording: the state as its odometry gave it (what the
+    controller believed) at the instants t, beside the truth q."""
 
     @property
     def z(self) -> Array:
@@ -61,8 +64,39 @@ class RunRecord:
         if self.slip is not None:
             out["slip"] = slip_metrics(self.t, self.slip, self.slip_names, settle_s,
                                        slip_tolerance)
+        if self.q_odom is not None:
+            out["odometry"] = self.odometry_metrics(settle_s)
         out["system"] = sysm.name
         return out
+
+    def odometry_metrics(self, settle_s: float) -> dict[str, Any]:
+        """The error the controller believed (the system's run metrics on the odometry's
+        state), the odometry's drift from the truth (position in m, heading in rad), and its
+        calibration: the factors on its wheel radius and separation multipliers that make its
+        path as long as the truth's and its turns as large (distance and total heading change
+        over the run)."""
+        assert self.q_odom is not None
+        sysm, ok = self.system, np.isfinite(self.q_odom).all(axis=1)
+        q_odom = self.q_odom[ok]
+        truth = np.array([sysm.planar_pose(q) for q in self.q[ok]]).reshape(-1, 3)
+        odom = np.array([sysm.planar_pose(q) for q in q_odom]).reshape(-1, 3)
+        position = np.hypot(*(odom[:, :2] - truth[:, :2]).T)
+        heading = np.abs(np.remainder(odom[:, 2] - truth[:, 2] + np.pi, 2 * np.pi) - np.pi)
+        believed = sysm.run_metrics(self.t[ok], q_odom, self.zd[ok], self.zd_dot[ok], settle_s)
+
+        def travel(pose: Array) -> tuple[float, float]:
+            step = np.diff(pose, axis=0)
+            return float(np.hypot(*step[:, :2].T).sum()), float(np.abs(step[:, 2]).sum())
+
+        (length, turn), (odom_length, odom_turn) = travel(truth), travel(odom)
+        radius = length / odom_length if odom_length > 0 else None
+        separation = (radius * odom_turn / turn if radius is not None and turn > 0 else None)
+        return {"samples": int(ok.sum()), "believed": believed,
+                "drift_max_m": float(position.max(initial=0.0)),
+                "drift_final_m": float(position[-1]) if len(position) else None,
+                "heading_drift_max_rad": float(heading.max(initial=0.0)),
+                "calibration": {"wheel_radius_factor": radius,
+                                "wheel_separation_factor": separation}}
 
     def plot_series(self) -> dict[str, Array]:
         """The input of plotting.plot_figures: e, e', s against t, the planar pose (x, y, yaw)
@@ -72,6 +106,10 @@ class RunRecord:
                   "pose": np.array([sysm.planar_pose(q) for q in self.q]).reshape(-1, 3)}
         if self.slip is not None:
             series.update(slip=self.slip, slip_names=np.array(self.slip_names))
+        if self.q_odom is not None:
+            ok = np.isfinite(self.q_odom).all(axis=1)
+            series["odom_pose"] = np.array([sysm.planar_pose(q) for q in self.q_odom[ok]]
+                                           ).reshape(-1, 3)
         if sysm.planar_outputs:
             series.update(z=self.z, zd=self.zd)
         return series

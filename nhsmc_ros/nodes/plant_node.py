@@ -2,7 +2,11 @@
 node: it steps only while active).
 
 Subscribes `wheel_torques` (sensor_msgs/JointState, effort); publishes `state`
-(sensor_msgs/JointState: q, q'), `odom` (nav_msgs/Odometry, odom -> base_link), with
+(sensor_msgs/JointState: q, q'), `odom` (nav_msgs/Odometry, odom -> base_link). With
+`interface: robot` it is a ros2_control robot instead (core/robot_sensors.py): it publishes
+`joint_states` (the wheel joints' encoder angles, drive velocities and efforts), `odom`
+dead-reckoned from them, `ground_truth` (nav_msgs/Odometry, for analysis only) and takes
+std_msgs/Float64MultiArray effort commands on `command_topic`. With
 `plant.engine: mujoco` `slip` (sensor_msgs/JointState: velocity = lateral slip and each wheel's
 longitudinal slip in m/s, stamped as the state) and, with `publish_clock`, `/clock` (the
 plant then owns time: stamps are simulation time). How time
@@ -22,6 +26,7 @@ from nav_msgs.msg import Odometry
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from ..core import diagnostic_keys as keys
 from ..core.config import build_plant, build_sensor_model, build_system, initial_state
@@ -29,6 +34,7 @@ from ..core.sensor import Sensor
 from ..core.metrics import LoopHealth
 from ..core.mujoco_plant import PlantUnstable
 from ..core.plant_clock import Lockstep, Next, RealTimeSteps, SimTimeSteps, TorqueHold
+from ..core.robot_sensors import RobotShaped
 from ..core.robot_state import wheel_joints
 from ..realtime import RealtimeSettings
 from ..wire.cdr import JointStateEncoder
@@ -84,6 +90,8 @@ class PlantNode(ManagedNode):
         q0, qd0 = initial_state(values, sysm)
         plant.reset(q0, qd0)
         self.values, self.system, self.plant = values, sysm, plant
+        self.robot = (RobotShaped(values, sysm, q0) if values["interface"] == "robot"
+                      else None)
         self.sensor = Sensor(build_sensor_model(values), sysm.n)
         self.publish_configuration(values)
         self._coords = list(sysm.coordinate_names)
@@ -102,10 +110,14 @@ class PlantNode(ManagedNode):
         self._degraded_said = 0.0
         self.counts = {"commands": 0}
         opts = {"qos_overriding_options": QOS_OVERRIDES}
-        self.pub_state = self.create_lifecycle_publisher(JointState, "state",
-                                                         overridable(STREAM_QOS), **opts)
+        self.pub_state = self.create_lifecycle_publisher(
+            JointState, "state" if self.robot is None else "joint_states",
+            overridable(STREAM_QOS), **opts)
         self.pub_odom = self.create_lifecycle_publisher(Odometry, "odom",
                                                         overridable(STREAM_QOS), **opts)
+        self.pub_truth = (self.create_lifecycle_publisher(
+            Odometry, "ground_truth", overridable(STREAM_QOS), **opts)
+            if self.robot is not None else None)
         self.pub_clock = (self.create_lifecycle_publisher(Clock, "/clock", STREAM_QOS)
                           if values["publish_clock"] or self.lockstep else None)
         slip_names = plant.slip_names
@@ -114,16 +126,20 @@ class PlantNode(ManagedNode):
                          if slip_names else None)
         self._slip_cdr = JointStateEncoder(list(slip_names), 0, len(slip_names), 0)
         self._slip_peak = np.zeros(len(slip_names))
-        self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_clock,
-                                        self.pub_slip) if p]
-        self.drops = DropCounter(self, "wheel_torques")
+        self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_truth,
+                                        self.pub_clock, self.pub_slip) if p]
         self._torques = JointStateReader(wheel_joints(values, sysm), ("effort",))
-        self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
+        if self.robot is None:
+            self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
+        else:
+            self._state_cdr = JointStateEncoder(list(self.robot.wheel_joints), sysm.r, sysm.r,
+                                                sysm.r)
         self._odom = Odometry()
         self._odom.header.frame_id = values["frame_id"]
         self._odom.child_frame_id = values["child_frame_id"]
         self._odom_period_ns = int(1e9 / values["odom_rate"])
         self._next_odom_ns = 0
+        self._odom_ns = -1
         self.steps: RealTimeSteps | SimTimeSteps | Lockstep
         if self.lockstep:
             self.steps = Lockstep(dt_ns, values["lockstep_timeout"], values["lockstep_retry"],
@@ -133,21 +149,31 @@ class PlantNode(ManagedNode):
             self.steps = SimTimeSteps(dt_ns)
         else:
             self.steps = RealTimeSteps(dt_ns, values["max_catch_up"], self._health)
-        self._entities = [self.create_subscription(
-            JointState, "wheel_torques", self._on_torque, overridable(STREAM_QOS), raw=True,
-            qos_overriding_options=QOS_OVERRIDES)]
+        if self.robot is None:
+            self.drops = DropCounter(self, "wheel_torques")
+            self._entities = [self.create_subscription(
+                JointState, "wheel_torques", self._on_torque, overridable(STREAM_QOS),
+                raw=True, qos_overriding_options=QOS_OVERRIDES)]
+        else:
+            self.drops = DropCounter(self, values["command_topic"])
+            self._entities = [self.create_subscription(
+                Float64MultiArray, values["command_topic"], self._on_command,
+                overridable(STREAM_QOS), qos_overriding_options=QOS_OVERRIDES)]
         # a plant that publishes /clock owns time: its timers never wait for a /clock
         owns_time = self.pub_clock is not None
         self._timer_clock = steady_clock() if owns_time else None
         self._timer: Any = None
-        self._torque_topic = self.resolve_topic_name("wheel_torques")
+        self._torque_topic = self._entities[0].topic_name
         follows = bool(self.get_parameter("use_sim_time").value)
         self.get_logger().info(
             f"plant {self.kind} at {values['rate']:g} Hz, {plant.describe()}, disturbance "
             f"{plant.disturbance.kind}, "
             f"{'lockstep' if self.lockstep else 'sim time' if owns_time else 'wall time'}"
             f"{' (on /clock)' if follows and not owns_time else ''}"
-            f"{', holding until the first torque' if self.hold.holding else ''}")
+            + (f", a ros2_control robot: joint_states {list(self.robot.wheel_joints)} "
+               f"({values['encoder_ticks']} ticks per revolution), wheel odometry, efforts on "
+               f"{self._torque_topic}" if self.robot is not None else "")
+            + (", holding until the first torque" if self.hold.holding else ""))
         if follows and owns_time:
             self.get_logger().info("use_sim_time: this plant publishes /clock itself, so its "
                                    "timers run on steady time")
@@ -211,6 +237,28 @@ class PlantNode(ManagedNode):
         if self.hold.accept(tau, rx):
             self.get_logger().info("first torque received: integrating")
         if isinstance(self.steps, RealTimeSteps) and self.steps.answers(stamp, rx):
+            self._step_ahead()
+
+    @guarded("drops")
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        """An effort command (interface robot): unstamped, taken as the answer to the newest
+        state, as an effort controller applies the newest command at its next update."""
+        assert self.robot is not None
+        tau = self.robot.command(msg.data)
+        if isinstance(tau, tuple):
+            self.drops.drop(*tau)
+            return
+        problem = self.hold.problem(tau)
+        if problem is not None:
+            self.drops.drop(*problem)
+            return
+        rx = self._now()
+        self.counts["commands"] += 1
+        if self.hold.accept(tau, rx):
+            self.get_logger().info("first effort command received: integrating")
+        steps = self.steps
+        if isinstance(steps, RealTimeSteps) and steps.awaiting is not None and \
+                steps.answers(steps.awaiting, rx):
             self._step_ahead()
 
     # -- time -------------------------------------------------------------------------------
@@ -319,26 +367,62 @@ class PlantNode(ManagedNode):
 
     # -- output -----------------------------------------------------------------------------
     def _publish_state(self, stamp_ns: int) -> None:
-        """The state as measured (plant.noise.*, plant.delay_samples) on `state` and `odom`."""
+        """The state as measured (plant.noise.*, plant.delay_samples) on `state` and `odom`;
+        as a robot measures it (interface robot) on `joint_states`, `odom` and
+        `ground_truth`."""
+        if self.robot is not None:
+            self._publish_robot(stamp_ns)
+            return
         q, qd = self.sensor.measure(stamp_ns, self.plant.q, self.plant.qd)
         self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
         if self.pub_slip is not None:
             slip = self.plant.slip()
             self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
             self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
-        if stamp_ns < self._next_odom_ns:
+        if not self._odom_due(stamp_ns):
             return
-        stamp = ns_to_stamp(stamp_ns)
-        self._next_odom_ns = stamp_ns + self._odom_period_ns
-        x, y, yaw = self.system.planar_pose(q)
-        v, w = self.system.body_twist(q, qd)
+        self._publish_odometry(self.pub_odom, stamp_ns, self.system.planar_pose(q),
+                               self.system.body_twist(q, qd))
+
+    def _publish_robot(self, stamp_ns: int) -> None:
+        robot = self.robot
+        assert robot is not None
+        q, qd = self.plant.q, self.plant.qd
+        pos, vel = robot.measure(stamp_ns, q, qd)
+        self.pub_state.publish(self._state_cdr.encode(
+            stamp_ns, [*pos.tolist(), *vel.tolist(), *map(float, self.hold.tau)]))
+        if self.pub_slip is not None:
+            slip = self.plant.slip()
+            self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
+            self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
+        if not self._odom_due(stamp_ns):
+            return
+        odo = robot.odometry
+        self._publish_odometry(self.pub_odom, stamp_ns, (odo.x, odo.y, odo.heading),
+                               (odo.v, odo.omega))
+        self._publish_odometry(self.pub_truth, stamp_ns, self.system.planar_pose(q),
+                               self.system.body_twist(q, qd))
+
+    def _odom_due(self, stamp_ns: int) -> bool:
+        """Odometry at odom_rate, and again with a state sent again (a lockstep plant repeats
+        its state until answered: a controller that takes its pose from odom may have missed
+        the first one)."""
+        if stamp_ns == self._odom_ns:
+            return True
+        if stamp_ns < self._next_odom_ns:
+            return False
+        self._odom_ns, self._next_odom_ns = stamp_ns, stamp_ns + self._odom_period_ns
+        return True
+
+    def _publish_odometry(self, pub: Any, stamp_ns: int, pose: tuple[float, float, float],
+                          twist: tuple[float, float]) -> None:
         odom = self._odom
-        odom.header.stamp = stamp
-        odom.pose.pose.position.x, odom.pose.pose.position.y = x, y
-        odom.pose.pose.orientation.z = math.sin(0.5 * yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * yaw)
-        odom.twist.twist.linear.x, odom.twist.twist.angular.z = v, w
-        self.pub_odom.publish(odom)
+        odom.header.stamp = ns_to_stamp(stamp_ns)
+        odom.pose.pose.position.x, odom.pose.pose.position.y = pose[0], pose[1]
+        odom.pose.pose.orientation.z = math.sin(0.5 * pose[2])
+        odom.pose.pose.orientation.w = math.cos(0.5 * pose[2])
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = twist
+        pub.publish(odom)
 
     def _publish_diagnostics(self) -> None:
         residual = self.plant.constraint_residual()

@@ -182,7 +182,8 @@ class SmcNode(ManagedNode):
         if sim_clock_missing(self):
             missing.append("/clock (use_sim_time is true)")
         if session.last_state_rx is None and not session.counts["states"]:
-            missing.extend(f"a message on {publisher_count(self, sub.topic_name)}"
+            missing.extend(f"a {'state' if self.interface.source == 'state' else 'message'} "
+                           f"on {publisher_count(self, sub.topic_name)}"
                            for sub in self._state_subs)
         if session.trajectory is None:
             missing.append("a reference on " + publisher_count(

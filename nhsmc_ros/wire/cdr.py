@@ -145,6 +145,19 @@ class CdrReader:
         return np.frombuffer(self.data, "<f8", count=n, offset=off).copy()
 
 
+def decode_odometry(data: bytes | memoryview) -> tuple[int, str, str, np.ndarray]:
+    """nav_msgs/Odometry -> (stamp ns, frame_id, child_frame_id, [x, y, qx, qy, qz, qw,
+    v, omega]): the planar pose and twist (the covariances are skipped)."""
+    r = CdrReader(data)
+    stamp = r.time_ns()
+    frame, child = r.string(), r.string()
+    r.align(8)
+    r._need(8 * (7 + 36 + 6 + 36))
+    values = np.frombuffer(r.data, "<f8", count=7 + 36 + 6, offset=r.pos)
+    return stamp, frame, child, np.concatenate([values[[0, 1, 3, 4, 5, 6]],
+                                                values[[43, 48]]])
+
+
 @dataclass
 class _Group:
     rows: np.ndarray  # indices into the stream

@@ -67,8 +67,11 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     assert ready.ready, ready.describe() + pub.log()
     time.sleep(3.0)
     assert pub.returncode is None, pub.log()
-    codes = stop_loop(group)
-    assert all(c == 0 for c in codes.values()), codes  # Ctrl-C ends the snippet cleanly too
+    # Ctrl-C ends the snippet cleanly, however long a loaded host takes to shut DDS down (more
+    # than the loop's 5 s once: SIGTERM, exit -15)
+    codes = group.stop(["my_reference"], timeout=30.0)
+    codes.update(stop_loop(group))
+    assert all(c == 0 for c in codes.values()), codes
     assert "Traceback" not in pub.log(), pub.log()
     assert "tracking" in smc_modes(out)
     assert max(final_errors(out)) < 0.05

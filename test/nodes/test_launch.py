@@ -82,6 +82,16 @@ def test_launch_plan_refuses_a_missing_parameter_file(tmp_path):
         launch_plan(str(package_file("config/paper.yaml")), use_sim_time="ture")
 
 
+def test_plant_false_leaves_the_plant_to_the_users_robot():
+    plans = launch_plan(str(package_file("config/robot/diffbot.yaml")), plant="false")
+    assert [p.executable for p in plans] == ["recorder", "smc_node", "reference_node"]
+    sim = {p.executable: p for p in launch_plan(paper_params(), plant=False,
+                                                use_sim_time=True)}
+    assert sim["smc_node"].overrides["use_sim_time"] is True  # the robot's simulator's /clock
+    text = (Path(__file__).resolve().parents[2] / "launch" / "nhsmc.launch.py").read_text()
+    assert '"plant"' in text and 'DeclareLaunchArgument("plant"' in text
+
+
 def test_the_launch_ends_saying_which_node_exited_and_why():
     from nhsmc_ros.launch_plan import exit_reason
 

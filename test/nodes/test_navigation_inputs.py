@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 
+from calm_runs import on_a_calm_run
 from conftest import probe_cmd
 from rosbag_tools import read_decoded, stamp_ns
 
@@ -26,8 +27,9 @@ def start(group, out, params, reference=None):
 
     loop = Loop(group, str(package_file(params)), output=str(out),
                 extra={"recorder": {"topics": TOPICS}, "reference_node": reference or {}},
-                wait_subscribed=["/state", "/wheel_torques", "/diagnostics"])
-    # /plan and /cmd_vel: the client waits until the recorder has subscribed them too
+                wait_subscribed=["/state", "/wheel_torques", "/diagnostics"], timeout=60.0)
+    # /plan and /cmd_vel: the client waits until the recorder has subscribed them too; 60 s:
+    # a loaded host once took 24 s to start the reference node and 7 s more to discover /state
     loop.start()
     return loop
 
@@ -85,33 +87,6 @@ def undisturbed(path, t, recover_s=0.5, gap_ns=5_000_000, min_share=0.5):
         keep &= ~((t >= start - 100_000_000) & (t <= end + recover_s * 1e9))
     assert keep.mean() >= min_share, f"only {keep.mean():.0%} of the run is undisturbed"
     return keep
-
-
-def disturbed(path, gap_ns=5_000_000):
-    """Whether the host held the loop up (a gap of more than 5 periods in the states or the
-    torques answering them) somewhere in the recording at `path`."""
-    from nhsmc_ros.analysis import interruptions
-
-    t = np.sort([stamp_ns(m) for _, _, m in read_decoded(path, ["/state"])])
-    torques = np.sort([stamp_ns(m) for _, _, m in read_decoded(path, ["/wheel_torques"])])
-    return bool(interruptions([t, torques], gap_ns * 1e-9))
-
-
-def on_a_calm_run(tmp_path, name, run, check, attempts=3):
-    """`run(path)` records a real-time run, `check(path, result)` judges it. A check that fails
-    on a run the host disturbed says nothing of the loop (a CI host once left 38 % of a run
-    undisturbed, and a hiccup's push outlasted its recovery margin): the run is made again, up
-    to `attempts` times; a failure on an undisturbed run, or on the last, fails the test."""
-    for attempt in range(1, attempts + 1):
-        path = tmp_path / f"{name}{attempt}.mcap"
-        result = run(path)
-        try:
-            return check(path, result)
-        except AssertionError as exc:
-            if attempt == attempts or not disturbed(path):
-                raise
-            print(f"run {attempt} of {attempts} was disturbed by the host and failed ({exc}); "
-                  "again")
 
 
 def test_paths_timed_and_untimed_are_followed_to_their_end_and_held(group, tmp_path,

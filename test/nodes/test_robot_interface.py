@@ -9,7 +9,9 @@ import subprocess
 import time
 
 import numpy as np
+import pytest
 
+from calm_runs import on_a_calm_run
 from conftest import probe_cmd
 from rosbag_tools import read_decoded, stamp_ns
 
@@ -129,3 +131,82 @@ def test_the_model_is_read_from_a_latched_robot_description(group):
                              text=True, timeout=60, env=group.env)
     assert missing.returncode == 2 and "nothing on /no_description within 10 s" in \
         missing.stderr, missing.stderr
+
+
+def diffbot():
+    from nhsmc_ros.resources import package_file
+
+    return str(package_file("config/robot/diffbot.yaml"))
+
+
+@pytest.mark.parametrize("engine", ["exact", "mujoco"])
+def test_a_robot_shaped_plant_is_driven_through_its_ros2_control_topics_alone(
+        group, tmp_path, engine):
+    """config/robot/diffbot.yaml: plant_node as a ros2_control robot (4096-count encoders,
+    wheel odometry, the truth on ground_truth, effort commands on
+    effort_controller/commands; on MuJoCo with mu 1), smc_node on joint_states and odom:
+    the look-ahead figure-eight's cross-track error against the truth after settling is at
+    most twice the full-state run's offline (`nhsmc simulate` of the same file); the analysis
+    reports the error the controller believed and the odometry's drift. On MuJoCo the soft
+    contact rolls the wheels on a radius 0.1 % short of the model's: the odometry is first
+    calibrated, as a real robot's is, from a run's analysis against its ground truth."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    from nhsmc_ros.analysis import load_run, run_metrics
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.loop import Loop
+
+    topics = ["/joint_states", "/odom", "/ground_truth", "/reference", "/wheel_torques",
+              "/smc_state", "/configuration", "/diagnostics", "/effort_controller/commands"]
+    plant = {"plant.engine": engine}
+
+    def run(out):
+        loop = Loop(group, diffbot(), output=str(out),
+                    extra={"plant_node": plant, "recorder": {"topics": topics}},
+                    wait_subscribed=["/joint_states", "/ground_truth", "/wheel_torques"])
+        loop.start()
+        time.sleep(20.0)
+        codes = loop.stop()
+        assert all(c == 0 for c in codes.values()), codes
+        return run_metrics(load_run(str(out)))
+
+    def check(out, metrics):
+        odometry = metrics["odometry"]
+        print({"truth": metrics["max_cross_track_after_settle"], "offline": offline,
+               "believed": odometry["believed"]["max_cross_track_after_settle"],
+               "drift": odometry["drift_max_m"], "loop": metrics["loop"]["answered_share"],
+               "calibration": odometry["calibration"]})
+        assert metrics["max_cross_track_after_settle"] <= 2 * offline
+        assert odometry["samples"] >= 500  # ground_truth and odom at 50 Hz, paired by stamp
+        assert odometry["drift_max_m"] < (1e-3 if engine == "exact" else 0.5 * drift[0])
+        assert metrics["loop"]["state_period_s"] == pytest.approx(0.001)
+        commands = read_decoded(out, ["/effort_controller/commands"])
+        assert len(commands) > 10000 and all(len(m.data) == 2 for _, _, m in commands[:10])
+        if engine == "exact":  # the CLI on it: JSON with the odometry, the three paths drawn
+            import sys
+
+            plot = out.with_suffix(".png")
+            done = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(out),
+                                   "--json", "--plot", str(plot)], capture_output=True,
+                                  text=True, timeout=120, env=group.env)
+            assert done.returncode == 0, done.stderr
+            said = json.loads(done.stdout)
+            said = said.get("runs", [said])[0] if isinstance(said, dict) else said[0]
+            assert "odometry" in json.dumps(said) and plot.stat().st_size > 10000
+
+    offline = scenario_from_params({**load_params_file(diffbot()), "plant.engine": engine,
+                                    "simulation.duration": 20.0}).simulate().metrics()[
+        "max_cross_track_after_settle"]
+    drift = [0.0]
+    if engine == "mujoco":
+        first = run(tmp_path / "uncalibrated.mcap")["odometry"]
+        factors = first["calibration"]
+        print("uncalibrated:", first["drift_max_m"], factors)
+        drift[0] = first["drift_max_m"]
+        assert drift[0] > 5e-3  # it drifts as a real robot's odometry does (17 mm in 20 s)
+        assert 0.99 < factors["wheel_radius_factor"] < 1.0
+        plant.update({f"{side}_wheel_radius_multiplier": factors["wheel_radius_factor"]
+                      for side in ("right", "left")})
+        plant["wheel_separation_multiplier"] = factors["wheel_separation_factor"]
+    on_a_calm_run(tmp_path, f"diffbot_{engine}", run, check, states="/joint_states")

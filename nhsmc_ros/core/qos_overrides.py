@@ -22,7 +22,8 @@ POLICIES: dict[str, tuple[str, ...] | None] = {
 """The overridable policies and their values (depth: an integer >= 0)."""
 
 ENTITIES: dict[str, dict[str, tuple[str, ...]]] = {
-    "plant_node": {"publisher": ("state", "odom", "slip"), "subscription": ("wheel_torques",)},
+    "plant_node": {"publisher": ("state", "odom", "slip", "joint_states", "ground_truth"),
+                   "subscription": ("wheel_torques", "effort_controller/commands")},
     "smc_node": {"publisher": ("wheel_torques", "smc_state"),
                  "subscription": ("state", "joint_states", "odom", "imu", "reference")},
     "reference_node": {"publisher": ("reference",),
@@ -30,7 +31,9 @@ ENTITIES: dict[str, dict[str, tuple[str, ...]]] = {
 }
 """Per node, the topics (before namespace and remapping) each kind of entity is created on
 with QoS overrides; slip (MuJoCo plant), plan and cmd_vel (navigation references),
-joint_states, odom and imu (state_source robot) exist only in those configurations."""
+joint_states, odom and imu (smc_node's state_source robot), and the plant's joint_states,
+ground_truth and command_topic (its interface robot; the default name here) exist only in
+those configurations."""
 
 LOCKSTEP_STREAMS: dict[str, tuple[str, ...]] = {
     "plant_node": ("state", "odom"), "smc_node": ("wheel_torques", "smc_state"),

@@ -36,14 +36,14 @@ COMMAND_JOINTS = ParamSpec(
     "effort controller's `joints` parameter, each wheel joint once (empty = wheel_joints)",
     item=str, read_only=True)
 
-ROBOT_INTERFACE_PARAMS = (
-    ParamSpec("state_source", "state", "state: q and q' on `state` (sensor_msgs/JointState, "
-              "every coordinate, as plant_node publishes); robot: from the robot's own "
-              "`joint_states` (wheel_joints) and `odom` (nav_msgs/Odometry), and `imu` with "
-              "use_imu, as ros2_control's joint_state_broadcaster and diff_drive_controller "
-              "publish them", SOURCES, read_only=True),
-    WHEEL_JOINTS,
-    COMMAND_JOINTS,
+STATE_SOURCE = ParamSpec(
+    "state_source", "state", "where the robot's state comes from (smc_node: every state; "
+    "reference_node: navigation's start pose). state: q and q' on `state` "
+    "(sensor_msgs/JointState, every coordinate, as plant_node publishes); robot: from the "
+    "robot's own `joint_states` (wheel_joints) and `odom` (nav_msgs/Odometry), and `imu` with "
+    "use_imu, as ros2_control's joint_state_broadcaster and diff_drive_controller publish "
+    "them", SOURCES, read_only=True)
+ODOM_PARAMS = (
     ParamSpec("odom_frame", "odom", "state_source robot: odom's frame_id (REP-105; '' is "
               "taken as this)", read_only=True),
     ParamSpec("base_frame", "base_link", "state_source robot: odom's child_frame_id "
@@ -51,6 +51,12 @@ ROBOT_INTERFACE_PARAMS = (
     ParamSpec("odom_max_lag", 0.1, "state_source robot: most s between a joint_states stamp "
               "and the odom (and IMU) whose pose is carried to it with its twist; a state "
               "further apart is dropped (odom_stale)", min_value=1e-4, max_value=10.0),
+)
+ROBOT_INTERFACE_PARAMS = (
+    STATE_SOURCE,
+    WHEEL_JOINTS,
+    COMMAND_JOINTS,
+    *ODOM_PARAMS,
     ParamSpec("use_imu", False, "state_source robot: the yaw rate from `imu` "
               "(sensor_msgs/Imu angular_velocity.z, its z axis the body's) instead of odom's",
               read_only=True),
@@ -151,6 +157,9 @@ SMC_NODE_PARAMS = (
 
 REFERENCE_NODE_PARAMS = (
     AUTOSTART,
+    STATE_SOURCE,
+    WHEEL_JOINTS,
+    *ODOM_PARAMS,
     ParamSpec("rate", 50.0, "messages per second", min_value=0.01, max_value=10000.0),
     ParamSpec("horizon", 0.5, "s of trajectory per message (0 = one point)", min_value=0.0),
     ParamSpec("point_spacing", 0.02, "s between points", min_value=1e-4),

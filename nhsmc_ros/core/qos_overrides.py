@@ -27,7 +27,7 @@ ENTITIES: dict[str, dict[str, tuple[str, ...]]] = {
     "smc_node": {"publisher": ("wheel_torques", "smc_state"),
                  "subscription": ("state", "joint_states", "odom", "imu", "reference")},
     "reference_node": {"publisher": ("reference",),
-                       "subscription": ("state", "plan", "cmd_vel")},
+                       "subscription": ("state", "joint_states", "odom", "plan", "cmd_vel")},
 }
 """Per node, the topics (before namespace and remapping) each kind of entity is created on
 with QoS overrides; slip (MuJoCo plant), plan and cmd_vel (navigation references),

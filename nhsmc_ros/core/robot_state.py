@@ -50,8 +50,8 @@ def wheel_joints(values: Mapping[str, Any], system: NonholonomicSystem) -> tuple
 
 @dataclass(frozen=True)
 class RobotInterface:
-    """How the controller meets the robot (smc_node's state_source, wheel_joints,
-    command_joints, odom_frame, base_frame, odom_max_lag, use_imu)."""
+    """How a node meets the robot (state_source, wheel_joints, command_joints, odom_frame,
+    base_frame, odom_max_lag, use_imu; the reference node has no command_joints or use_imu)."""
 
     source: str
     wheel_joints: tuple[str, ...]
@@ -67,7 +67,7 @@ class RobotInterface:
     def from_values(cls, values: Mapping[str, Any], system: NonholonomicSystem
                     ) -> RobotInterface:
         wheels = wheel_joints(values, system)
-        commands = tuple(values["command_joints"]) or wheels
+        commands = tuple(values.get("command_joints", ())) or wheels
         if sorted(commands) != sorted(wheels):
             raise ConfigError(f"command_joints: {list(commands)} must order the wheel joints "
                               f"{list(wheels)}, each once (the effort controller's `joints`)")
@@ -76,7 +76,7 @@ class RobotInterface:
             raise ConfigError(f"state_source 'robot': system {system.name!r} is not a planar "
                               "robot with odometry")
         return cls(source, wheels, commands, values["odom_frame"], values["base_frame"],
-                   float(values["odom_max_lag"]), bool(values["use_imu"]))
+                   float(values["odom_max_lag"]), bool(values.get("use_imu", False)))
 
     def command_order(self) -> list[int]:
         """Index into tau (actuator order) of each command joint."""

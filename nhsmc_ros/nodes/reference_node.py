@@ -7,7 +7,8 @@ The generator's time 0 is the first publication.
 
 `reference.type: navigation` takes z_d from navigation inputs (core/navigation.py): a
 nav_msgs/Path on `plan` and velocity commands on `cmd_vel` (TwistStamped, or Twist with
-`cmd_vel_stamped: false`); it starts at the robot's pose from its first `state`.
+`cmd_vel_stamped: false`); it starts at the robot's pose from its first `state` (with
+`state_source: robot`, from the robot's `joint_states` and `odom`, as smc_node reads them).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -25,8 +26,9 @@ from ..core import diagnostic_keys as keys
 from ..core.config import build_reference, build_system, resolve
 from ..core.errors import ConfigError
 from ..core.navigation import InputError, NavigationReference
-from ..wire.cdr import JointTrajectoryEncoder
-from ..wire.readers import Drop, JointStateReader
+from ..core.robot_state import RobotInterface, RobotState, StateAssembly
+from ..wire.cdr import JointTrajectoryEncoder, decode_joint_state
+from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
                      DropCounter, WaitReport, accept, diagnostic_array, guarded, overridable,
                      parameter_updates, reject, run_node, steady_clock)
@@ -79,11 +81,22 @@ class ReferenceNode(ManagedNode):
     def _subscribe_navigation(self) -> None:
         twist = TwistStamped if self.values["cmd_vel_stamped"] else Twist
         self._states = JointStateReader(self.system.coordinate_names, ("position",))
-        self._state_sub = self.create_subscription(
-            JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
-            qos_overriding_options=QOS_OVERRIDES)
+        interface = RobotInterface.from_values(self.values, self.system)
+        state_subs: list[Any]
+        if interface.source == "robot":  # the start pose from the robot's own topics
+            self._assembly = StateAssembly(self.system, interface)
+            state_subs = [self.create_subscription(
+                JointState, "joint_states", self._on_joint_states, overridable(LATEST_QOS),
+                raw=True, qos_overriding_options=QOS_OVERRIDES), self.create_subscription(
+                Odometry, "odom", self._on_odom, overridable(LATEST_QOS),
+                qos_overriding_options=QOS_OVERRIDES)]
+        else:
+            state_subs = [self.create_subscription(
+                JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
+                qos_overriding_options=QOS_OVERRIDES)]
+        self._state_sub = state_subs[0]
         self._inputs = [
-            self._state_sub,
+            *state_subs,
             self.create_subscription(Path, "plan", self._on_plan, overridable(CONTROL_QOS),
                                      qos_overriding_options=QOS_OVERRIDES),
             self.create_subscription(twist, "cmd_vel", self._on_cmd_vel,
@@ -123,8 +136,9 @@ class ReferenceNode(ManagedNode):
         if self._sim_time and not self.count_publishers("/clock"):  # time 0 on the sim clock
             return "a /clock publisher (use_sim_time is true): z_d starts with simulation time"
         if isinstance(self.reference, NavigationReference) and self._start_q is None:
-            return (f"a state on {self._state_sub.topic_name} (navigation starts at the "
-                    "robot's pose)")
+            where = ("joint_states and odom" if self.values["state_source"] == "robot"
+                     else self._state_sub.topic_name)
+            return f"a state on {where} (navigation starts at the robot's pose)"
         wanted = self.values["wait_for_subscribers"]
         have = self.pub.get_subscription_count()
         return f"{wanted} subscribers of {self.pub.topic_name} ({have} matched)" \
@@ -153,6 +167,32 @@ class ReferenceNode(ManagedNode):
         state = self._states.read(data)
         if not isinstance(state, Drop):
             self._start_q = state[1]
+
+    @guarded("plan_drops")
+    def _on_joint_states(self, data: bytes) -> None:
+        if self._start_q is not None:
+            return
+        try:
+            stamp, names, pos, vel, _ = decode_joint_state(data)
+        except DECODE_ERRORS:
+            return
+        got = self._assembly.on_joint_states(stamp, self.get_clock().now().nanoseconds, names,
+                                             pos, vel)
+        if isinstance(got, RobotState):
+            self._start_q = got.q
+
+    @guarded("plan_drops")
+    def _on_odom(self, msg: Odometry) -> None:
+        if self._start_q is not None:
+            return
+        p, tw = msg.pose.pose, msg.twist.twist
+        o = p.orientation
+        got = self._assembly.on_odom(
+            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+            self.get_clock().now().nanoseconds, msg.header.frame_id, msg.child_frame_id,
+            (p.position.x, p.position.y, o.x, o.y, o.z, o.w), (tw.linear.x, tw.angular.z))
+        if isinstance(got, RobotState):
+            self._start_q = got.q
 
     def _now_s(self) -> float:
         return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9  # type: ignore[operator]

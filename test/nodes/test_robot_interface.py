@@ -210,3 +210,36 @@ def test_a_robot_shaped_plant_is_driven_through_its_ros2_control_topics_alone(
                       for side in ("right", "left")})
         plant["wheel_separation_multiplier"] = factors["wheel_separation_factor"]
     on_a_calm_run(tmp_path, f"diffbot_{engine}", run, check, states="/joint_states")
+
+
+def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(group, tmp_path):
+    """config/teleop.yaml with every node on the robot's interfaces: the reference node takes
+    its start pose from joint_states and odom (no `state` exists), the robot drives forward
+    at the commanded 0.3 m/s, and stops."""
+    from nhsmc_ros.loop import Loop
+    from nhsmc_ros.resources import package_file
+
+    out = tmp_path / "teleop_robot.mcap"
+    robot = {"state_source": "robot"}
+    loop = Loop(group, str(package_file("config/teleop.yaml")), output=str(out),
+                extra={"plant_node": {"interface": "robot"},
+                       "smc_node": {**robot, "effort_topic": "effort_controller/commands"},
+                       "reference_node": robot,
+                       "recorder": {"topics": ["/joint_states", "/ground_truth", "/cmd_vel",
+                                               "/plan", "/wheel_torques"]}},
+                wait_subscribed=["/joint_states", "/wheel_torques"], timeout=60.0)
+    loop.start()
+    steps = [{"at": 0.5, "twists": [[2.0, 0.3, 0.0]]}]
+    proc = subprocess.run(probe_cmd("navigate", json.dumps(steps), "stamped"),
+                          capture_output=True, text=True, timeout=90, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    time.sleep(2.5)
+    codes = loop.stop()
+    assert all(c == 0 for c in codes.values()), codes
+    truth = [m for _, _, m in read_decoded(out, ["/ground_truth"])]
+    assert not any(t == "/state" for t, _, _ in read_decoded(out))
+    top = max(m.twist.twist.linear.x for m in truth)
+    moved = truth[-1].pose.pose.position.x - truth[0].pose.pose.position.x
+    print({"top_speed": top, "moved": moved, "final_speed": truth[-1].twist.twist.linear.x})
+    assert 0.27 < top < 0.33 and 0.4 < moved < 0.9, (top, moved)
+    assert abs(truth[-1].twist.twist.linear.x) < 0.01  # stopped after cmd_vel_timeout

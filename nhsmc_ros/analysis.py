@@ -207,7 +207,6 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
     actuators = wheel_joints({"wheel_joints": values.get("wheel_joints", [])}, system)
     tau = torques.matrix("effort", actuators)
-    _match_names(path, names["torque"], torques, actuators, system.name)
     q_odom = None
     if robot:
         truth = _RobotStates(raw, names, system, actuators, integrity)
@@ -218,6 +217,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
         q = states.matrix("position", system.coordinate_names)
         qd = states.matrix("velocity", system.coordinate_names)
         _match_names(path, names["state"], states, system.coordinate_names, system.name)
+    _match_names(path, names["torque"], torques, actuators, system.name)
     valid = _usable(integrity, names["state"], stamps, st_log, np.hstack([q, qd]))
     valid &= newer_than_before(stamps, valid)
     tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)

@@ -166,8 +166,12 @@ def prctl(option: int, value: int) -> bool:
 
 def _end_with_parent() -> None:
     """In the child before exec: SIGTERM (a clean stop) when the starting process dies, however
-    it dies (SIGKILL included), so no node outlives the demo or the test session."""
+    it dies (SIGKILL included), so no node outlives the demo or the test session; and SIGINT
+    as a terminal gives it, whatever the starting process had: a background job of a
+    non-interactive shell ignores SIGINT, the ignoring is inherited, and a program that leaves
+    SIGINT to Python (the README's rclpy snippet) then never sees its Ctrl-C."""
     prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _signal_group(popen: subprocess.Popen, sig: int) -> None:

@@ -196,10 +196,9 @@ def robot_inputs(node) -> dict:
 
     def good(count):
         for _ in range(count):
-            now = node.get_clock().now().nanoseconds
-            odom.publish(od(now))
+            odom.publish(od(node.get_clock().now().nanoseconds))
             spin(0.005)
-            joints.publish(js(now))
+            joints.publish(js(node.get_clock().now().nanoseconds))  # stamped as measured
             spin(0.05)
 
     good(5)

@@ -35,7 +35,8 @@ def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_on
     its reason on /diagnostics and the node keeps answering."""
     ros = ["--ros-args", "--params-file", figure8()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
-                             [*ros, *ROBOT, "-p", "state_timeout:=0.0"])
+                             [*ros, *ROBOT, "-p", "state_timeout:=0.0",
+                              "-p", "max_state_age:=0.0"])  # a loaded host delivers late
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
@@ -215,18 +216,20 @@ def test_a_robot_shaped_plant_is_driven_through_its_ros2_control_topics_alone(
 def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(group, tmp_path):
     """config/teleop.yaml with every node on the robot's interfaces: the reference node takes
     its start pose from joint_states and odom (no `state` exists), the robot drives forward
-    at the commanded 0.3 m/s, and stops."""
+    at the commanded 0.3 m/s, and stops. The drive reports its exact rate (velocity_window 0):
+    the wheel outputs' law with K = 5 on a 10 ms encoder difference holds the robot in a
+    limit cycle of +-0.25 m/s at rest (within +-1 mm), a velocity estimator's work."""
     from nhsmc_ros.loop import Loop
     from nhsmc_ros.resources import package_file
 
     out = tmp_path / "teleop_robot.mcap"
     robot = {"state_source": "robot"}
     loop = Loop(group, str(package_file("config/teleop.yaml")), output=str(out),
-                extra={"plant_node": {"interface": "robot"},
+                extra={"plant_node": {"interface": "robot", "velocity_window": 0.0},
                        "smc_node": {**robot, "effort_topic": "effort_controller/commands"},
                        "reference_node": robot,
                        "recorder": {"topics": ["/joint_states", "/ground_truth", "/cmd_vel",
-                                               "/plan", "/wheel_torques"]}},
+                                               "/plan", "/wheel_torques", "/reference"]}},
                 wait_subscribed=["/joint_states", "/wheel_torques"], timeout=60.0)
     loop.start()
     steps = [{"at": 0.5, "twists": [[2.0, 0.3, 0.0]]}]

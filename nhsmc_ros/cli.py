@@ -111,9 +111,13 @@ def cmd_model(args: argparse.Namespace) -> int:
     if args.from_urdf or args.from_topic:
         return _model_from_urdf(args)
     sc = scenario_from_params(_given_params(args))
-    text = robot_mjcf(sc.truth, sc.mujoco)
-    if args.out:
-        with atomic_output(args.out) as tmp:
+    return _emit(robot_mjcf(sc.truth, sc.mujoco), args.out)
+
+
+def _emit(text: str, out: str | None) -> int:
+    """`text` to the file `out` (written whole, or not at all), else to stdout."""
+    if out:
+        with atomic_output(out) as tmp:
             Path(tmp).write_text(text)
     else:
         sys.stdout.write(text)
@@ -142,12 +146,7 @@ def _model_from_urdf(args: argparse.Namespace) -> int:
                   "total_mass": model.total_mass, "yaw_inertia_axle": model.yaw_inertia_axle,
                   "lateral_com": model.lateral_com, "notes": list(model.notes)}) + "\n"
            if args.json else urdf_params_text(model, source))
-    if args.out:
-        with atomic_output(args.out) as tmp:
-            Path(tmp).write_text(out)
-    else:
-        sys.stdout.write(out)
-    return 0
+    return _emit(out, args.out)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

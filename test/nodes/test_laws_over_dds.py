@@ -10,6 +10,8 @@ import sys
 
 import numpy as np
 import pytest
+
+from calm_runs import on_a_calm_run
 import yaml
 
 from rosbag_tools import read_decoded
@@ -42,29 +44,36 @@ def test_each_law_runs_in_smc_node(name, tmp_path, ros_env):
     from nhsmc_ros.nodes.smc_node import sliding_layout
 
     controller, internal, bound = LAWS[name]
-    out = tmp_path / "demo.mcap"
-    proc = subprocess.run(
-        [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "3", "--json",
-         "--params", params_with(tmp_path, controller), "--out", str(out),
-         "--log-dir", str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=120, env=ros_env)
-    assert proc.returncode == 0, proc.stderr
-    m = json.loads(proc.stdout)
-    print(f"{name}: max cross-track after 1 s {m['max_cross_track_after_settle']:.4f} m "
-          f"(bound {bound}), interruptions {m['loop']['interruptions']}")
-    if m["loop"]["interruptions"]:
-        assert "interrupted" in proc.stderr, proc.stderr
-    tracked = metrics_outside_interruptions(str(out))
-    assert tracked["max_cross_track_after_settle"] < bound, (tracked, m["loop"])
-    smc_state = [msg for _, _, msg in read_decoded(out, ["/smc_state"])]
-    assert len(smc_state) > 1000
-    assert list(smc_state[-1].name) == sliding_layout(("x", "y"), internal)
-    values = np.array([list(msg.position) for msg in smc_state])
-    assert np.all(np.isfinite(values))
-    if internal:
-        assert np.any(values[:, -len(internal):] != values[0, -len(internal):])  # they move
-    torques = np.array([list(msg.effort) for _, _, msg in read_decoded(out, ["/wheel_torques"])])
-    assert np.all(np.isfinite(torques))
+
+    def run(out):
+        proc = subprocess.run(
+            [sys.executable, "-m", "nhsmc_ros.cli", "demo", "--duration", "3", "--json",
+             "--params", params_with(tmp_path, controller), "--out", str(out),
+             "--log-dir", str(tmp_path / "logs")],
+            capture_output=True, text=True, timeout=120, env=ros_env)
+        assert proc.returncode == 0, proc.stderr
+        return proc
+
+    def check(out, proc):
+        m = json.loads(proc.stdout)
+        print(f"{name}: max cross-track after 1 s {m['max_cross_track_after_settle']:.4f} m "
+              f"(bound {bound}), interruptions {m['loop']['interruptions']}")
+        if m["loop"]["interruptions"]:
+            assert "interrupted" in proc.stderr, proc.stderr
+        tracked = metrics_outside_interruptions(str(out))
+        assert tracked["max_cross_track_after_settle"] < bound, (tracked, m["loop"])
+        smc_state = [msg for _, _, msg in read_decoded(out, ["/smc_state"])]
+        assert len(smc_state) > 1000
+        assert list(smc_state[-1].name) == sliding_layout(("x", "y"), internal)
+        values = np.array([list(msg.position) for msg in smc_state])
+        assert np.all(np.isfinite(values))
+        if internal:
+            assert np.any(values[:, -len(internal):] != values[0, -len(internal):])  # they move
+        torques = np.array([list(m.effort) for _, _, m in read_decoded(out, ["/wheel_torques"])])
+        assert np.all(np.isfinite(torques))
+
+    # a 3 s run the host interrupts twice is half left out (51 % in CI): made again
+    on_a_calm_run(tmp_path, "demo", run, check)
 
 
 def test_super_twisting_lockstep_matches_offline(tmp_path, ros_env):

@@ -103,7 +103,7 @@ class RobotShaped:
 
     def __init__(self, values: Mapping[str, Any], system: NonholonomicSystem,
                  q0: np.ndarray) -> None:
-        from .robot_state import wheel_joints
+        from .robot_state import command_joints, wheel_joints
 
         if system.n <= 3 or system.twist_map() is None:
             raise ConfigError(f"interface 'robot': system {system.name!r} has no wheel "
@@ -114,10 +114,7 @@ class RobotShaped:
                               "matched to torques by stamp)")
         self.system = system
         self.wheel_joints = wheel_joints(values, system)
-        commands = tuple(values["command_joints"]) or self.wheel_joints
-        if sorted(commands) != sorted(self.wheel_joints):
-            raise ConfigError(f"command_joints: {list(commands)} must order the wheel joints "
-                              f"{list(self.wheel_joints)}, each once")
+        commands = command_joints(values, self.wheel_joints)
         self.command_index = [commands.index(j) for j in self.wheel_joints]
         """For each actuator, its place in a command."""
         self.encoders = Encoders(values["encoder_ticks"], values["velocity_window"],

@@ -48,6 +48,16 @@ def wheel_joints(values: Mapping[str, Any], system: NonholonomicSystem) -> tuple
     return wheels
 
 
+def command_joints(values: Mapping[str, Any], wheels: tuple[str, ...]) -> tuple[str, ...]:
+    """The effort commands' joint order (parameter command_joints; empty: `wheels`),
+    checked: each wheel joint once."""
+    commands = tuple(values.get("command_joints", ())) or wheels
+    if sorted(commands) != sorted(wheels):
+        raise ConfigError(f"command_joints: {list(commands)} must order the wheel joints "
+                          f"{list(wheels)}, each once (the effort controller's `joints`)")
+    return commands
+
+
 @dataclass(frozen=True)
 class RobotInterface:
     """How a node meets the robot (state_source, wheel_joints, command_joints, odom_frame,
@@ -67,10 +77,7 @@ class RobotInterface:
     def from_values(cls, values: Mapping[str, Any], system: NonholonomicSystem
                     ) -> RobotInterface:
         wheels = wheel_joints(values, system)
-        commands = tuple(values.get("command_joints", ())) or wheels
-        if sorted(commands) != sorted(wheels):
-            raise ConfigError(f"command_joints: {list(commands)} must order the wheel joints "
-                              f"{list(wheels)}, each once (the effort controller's `joints`)")
+        commands = command_joints(values, wheels)
         source = values["state_source"]
         if source == "robot" and system.twist_map() is None:
             raise ConfigError(f"state_source 'robot': system {system.name!r} is not a planar "
@@ -118,7 +125,8 @@ class StateAssembly:
         self._index: dict[tuple[str, ...], list[int] | Drop] = {}
 
     def on_odom(self, stamp: int, rx_ns: int, frame: str, child: str,
-                pose: Sequence[float], twist: Sequence[float]) -> RobotState | Drop | None:
+                pose: Sequence[float] | np.ndarray, twist: Sequence[float] | np.ndarray
+                ) -> RobotState | Drop | None:
         """pose = (x, y, qx, qy, qz, qw), twist = (v, omega) in the child frame. Returns the
         state it completes (a system without wheel coordinates), a drop, or None."""
         i = self.interface

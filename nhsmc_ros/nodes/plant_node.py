@@ -370,15 +370,15 @@ class PlantNode(ManagedNode):
         """The state as measured (plant.noise.*, plant.delay_samples) on `state` and `odom`;
         as a robot measures it (interface robot) on `joint_states`, `odom` and
         `ground_truth`."""
+        if self.pub_slip is not None:
+            slip = self.plant.slip()
+            self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
+            self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
         if self.robot is not None:
             self._publish_robot(stamp_ns)
             return
         q, qd = self.sensor.measure(stamp_ns, self.plant.q, self.plant.qd)
         self.pub_state.publish(self._state_cdr.encode(stamp_ns, q.tolist() + qd.tolist()))
-        if self.pub_slip is not None:
-            slip = self.plant.slip()
-            self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
-            self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
         if not self._odom_due(stamp_ns):
             return
         self._publish_odometry(self.pub_odom, stamp_ns, self.system.planar_pose(q),
@@ -391,10 +391,6 @@ class PlantNode(ManagedNode):
         pos, vel = robot.measure(stamp_ns, q, qd)
         self.pub_state.publish(self._state_cdr.encode(
             stamp_ns, [*pos.tolist(), *vel.tolist(), *map(float, self.hold.tau)]))
-        if self.pub_slip is not None:
-            slip = self.plant.slip()
-            self._slip_peak = np.fmax(self._slip_peak, np.abs(slip))
-            self.pub_slip.publish(self._slip_cdr.encode(stamp_ns, slip.tolist()))
         if not self._odom_due(stamp_ns):
             return
         odo = robot.odometry

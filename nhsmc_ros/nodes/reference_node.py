@@ -27,7 +27,7 @@ from ..core.config import build_reference, build_system, resolve
 from ..core.errors import ConfigError
 from ..core.navigation import InputError, NavigationReference
 from ..core.robot_state import RobotInterface, RobotState, StateAssembly
-from ..wire.cdr import JointTrajectoryEncoder, decode_joint_state
+from ..wire.cdr import JointTrajectoryEncoder, decode_joint_state, decode_odometry
 from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
                      DropCounter, WaitReport, accept, diagnostic_array, guarded, overridable,
@@ -88,7 +88,7 @@ class ReferenceNode(ManagedNode):
             state_subs = [self.create_subscription(
                 JointState, "joint_states", self._on_joint_states, overridable(LATEST_QOS),
                 raw=True, qos_overriding_options=QOS_OVERRIDES), self.create_subscription(
-                Odometry, "odom", self._on_odom, overridable(LATEST_QOS),
+                Odometry, "odom", self._on_odom, overridable(LATEST_QOS), raw=True,
                 qos_overriding_options=QOS_OVERRIDES)]
         else:
             state_subs = [self.create_subscription(
@@ -182,15 +182,15 @@ class ReferenceNode(ManagedNode):
             self._start_q = got.q
 
     @guarded("plan_drops")
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         if self._start_q is not None:
             return
-        p, tw = msg.pose.pose, msg.twist.twist
-        o = p.orientation
-        got = self._assembly.on_odom(
-            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-            self.get_clock().now().nanoseconds, msg.header.frame_id, msg.child_frame_id,
-            (p.position.x, p.position.y, o.x, o.y, o.z, o.w), (tw.linear.x, tw.angular.z))
+        try:
+            stamp, frame, child, v = decode_odometry(data)
+        except DECODE_ERRORS:
+            return
+        got = self._assembly.on_odom(stamp, self.get_clock().now().nanoseconds, frame, child,
+                                     v[:6], v[6:])
         if isinstance(got, RobotState):
             self._start_q = got.q
 

@@ -28,7 +28,7 @@ from ..core.controller import SlidingModeController
 from ..core.errors import ConfigError
 from ..core.robot_state import RobotInterface, RobotState, StateAssembly
 from ..core.session import Answer, Kind, Mode, SessionPolicy, TrackingSession
-from ..wire.cdr import JointStateEncoder, decode_joint_state
+from ..wire.cdr import JointStateEncoder, decode_joint_state, decode_odometry
 from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader, WindowReader
 from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
                      DropCounter, WaitReport, accept, clock_ns, diagnostic_array,
@@ -142,7 +142,7 @@ class SmcNode(ManagedNode):
             "joint_states" if self._assembly.joint_coordinates else "odom"]
         subs = [self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                          qos, raw=True, qos_overriding_options=opts),
-                self.create_subscription(Odometry, "odom", self._on_odom, qos,
+                self.create_subscription(Odometry, "odom", self._on_odom, qos, raw=True,
                                          qos_overriding_options=opts)]
         if interface.use_imu:
             subs.append(self.create_subscription(Imu, "imu", self._on_imu, qos,
@@ -272,15 +272,14 @@ class SmcNode(ManagedNode):
                   "joint_states")
 
     @guarded("state_drops", lambda self: self._publish(self.session.fail_safe(self._now())))
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         rx = self._now()
-        p, tw = msg.pose.pose, msg.twist.twist
-        o = p.orientation
-        self._use(self._assembly.on_odom(
-            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, rx,
-            msg.header.frame_id, msg.child_frame_id,
-            (p.position.x, p.position.y, o.x, o.y, o.z, o.w), (tw.linear.x, tw.angular.z)),
-            rx, "odom")
+        try:
+            stamp, frame, child, v = decode_odometry(data)
+        except DECODE_ERRORS as exc:
+            self.input_drops["odom"].drop("malformed", str(exc))
+            return
+        self._use(self._assembly.on_odom(stamp, rx, frame, child, v[:6], v[6:]), rx, "odom")
 
     @guarded("state_drops")
     def _on_imu(self, msg: Imu) -> None:

@@ -222,27 +222,35 @@ def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(gr
     from nhsmc_ros.loop import Loop
     from nhsmc_ros.resources import package_file
 
-    out = tmp_path / "teleop_robot.mcap"
     robot = {"state_source": "robot"}
-    loop = Loop(group, str(package_file("config/teleop.yaml")), output=str(out),
-                extra={"plant_node": {"interface": "robot", "velocity_window": 0.0},
-                       "smc_node": {**robot, "effort_topic": "effort_controller/commands"},
-                       "reference_node": robot,
-                       "recorder": {"topics": ["/joint_states", "/ground_truth", "/cmd_vel",
-                                               "/plan", "/wheel_torques", "/reference"]}},
-                wait_subscribed=["/joint_states", "/wheel_torques"], timeout=60.0)
-    loop.start()
-    steps = [{"at": 0.5, "twists": [[2.0, 0.3, 0.0]]}]
-    proc = subprocess.run(probe_cmd("navigate", json.dumps(steps), "stamped"),
-                          capture_output=True, text=True, timeout=90, env=group.env)
-    assert proc.returncode == 0, proc.stderr
-    time.sleep(2.5)
-    codes = loop.stop()
-    assert all(c == 0 for c in codes.values()), codes
-    truth = [m for _, _, m in read_decoded(out, ["/ground_truth"])]
-    assert not any(t == "/state" for t, _, _ in read_decoded(out))
-    top = max(m.twist.twist.linear.x for m in truth)
-    moved = truth[-1].pose.pose.position.x - truth[0].pose.pose.position.x
-    print({"top_speed": top, "moved": moved, "final_speed": truth[-1].twist.twist.linear.x})
-    assert 0.27 < top < 0.33 and 0.4 < moved < 0.9, (top, moved)
-    assert abs(truth[-1].twist.twist.linear.x) < 0.01  # stopped after cmd_vel_timeout
+
+    def run(out):
+        loop = Loop(group, str(package_file("config/teleop.yaml")), output=str(out),
+                    extra={"plant_node": {"interface": "robot", "velocity_window": 0.0},
+                           "smc_node": {**robot, "effort_topic": "effort_controller/commands"},
+                           "reference_node": robot,
+                           "recorder": {"topics": ["/joint_states", "/ground_truth", "/cmd_vel",
+                                                   "/plan", "/wheel_torques", "/reference"]}},
+                    wait_subscribed=["/joint_states", "/wheel_torques"], timeout=60.0)
+        loop.start()
+        steps = [{"at": 0.5, "twists": [[2.0, 0.3, 0.0]]}]
+        proc = subprocess.run(probe_cmd("navigate", json.dumps(steps), "stamped"),
+                              capture_output=True, text=True, timeout=90, env=group.env)
+        assert proc.returncode == 0, proc.stderr
+        time.sleep(2.5)
+        codes = loop.stop()
+        assert all(c == 0 for c in codes.values()), codes
+
+    def check(out, _):
+        truth = [m for _, _, m in read_decoded(out, ["/ground_truth"])]
+        assert not any(t == "/state" for t, _, _ in read_decoded(out))
+        speed = np.array([m.twist.twist.linear.x for m in truth])
+        cruise = speed[speed > 0.2]  # past the 0.5 m/s^2 ramp (a hiccup's push is a moment)
+        moved = truth[-1].pose.pose.position.x - truth[0].pose.pose.position.x
+        print({"cruise": np.median(cruise) if len(cruise) else None, "samples": len(cruise),
+               "moved": moved, "final_speed": truth[-1].twist.twist.linear.x})
+        assert len(cruise) > 40 and abs(np.median(cruise) - 0.3) < 0.02, cruise
+        assert 0.4 < moved < 0.9, moved
+        assert abs(truth[-1].twist.twist.linear.x) < 0.01  # stopped after cmd_vel_timeout
+
+    on_a_calm_run(tmp_path, "teleop_robot", run, check, states="/joint_states")

@@ -113,10 +113,12 @@ def load_scenarios(folder: str | Path | None = None) -> dict[str, Entry]:
         entry = _entry(name, data, str(path), {"params_file"})
         entry.params.setdefault("metrics.settle_s", SETTLE_S)
         tuned = sorted(k for k in flatten(data.get("params") or {})
-                       if k.startswith("controller.") and k != "controller.torque_limit")
+                       if k.startswith("controller.") and k != "controller.torque_limit"
+                       and not k.startswith("controller.estimator."))
         if tuned:
             raise ConfigError(f"{path}: a scenario may not tune the controller ({tuned}); "
-                              "only controller.torque_limit, an actuator's limit")
+                              "only controller.torque_limit, an actuator's limit, and "
+                              "controller.estimator.*, what its sensors need")
         out[name] = entry
     if not out:
         raise ConfigError(f"no scenario (*.yaml) in {folder}")
@@ -210,10 +212,11 @@ def goal(cells: Sequence[Cell], recommended: str, baseline: str) -> dict[str, An
 
 def law_parameters(law: Entry, kind: str) -> dict[str, Any]:
     """Every controller.* value the law uses on system `kind` (its own and the defaults it
-    relies on), ready for smc_node's section of a parameter file; limits that are off (inf,
+    relies on; not the estimator, which the robot's sensors decide), ready for smc_node's
+    section of a parameter file; limits that are off (inf,
     the default) are left out, as JSON has no infinity."""
     values = resolve({"system.type": kind, **law.for_system(kind)})
-    unused = {"super_twisting", "pid", "computed_torque", "adaptive"} - {values[
+    unused = {"super_twisting", "pid", "computed_torque", "adaptive", "estimator"} - {values[
         "controller.law"]} - ({"adaptive"} if values["controller.eta_mode"] == "adaptive" else
                               set())
     if values["controller.law"] != "smc":

@@ -6,8 +6,8 @@ round-off: the same operations in the same order as `simulation.simulate`, `Plan
 
 Metrics are accumulated as the runs go (`metrics.TrackingMetrics`), so a batch keeps no time
 series unless `records` is asked for. Scenarios the batch does not cover (the MuJoCo plant, the
-plant's non-default integration forms, navigation references) run one by one with `simulate`:
-`run_scenarios` takes any list.
+plant's non-default integration forms, navigation references, encoders and estimators) run one
+by one with `simulate`: `run_scenarios` takes any list.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ def batch_key(sc: Scenario) -> Hashable | None:
     """Scenarios with equal keys run as one batch; None: this one runs alone with `simulate`."""
     g, d = sc.gains, sc.disturbance
     if (sc.engine != "exact" or isinstance(sc.reference, NavigationReference)
+            or sc.sensor.encoders or sc.gains.estimator.active
             or not batchable(sc.model) or plant_form(sc) is None
             or any(value not in BATCHED[name] for name, value in (
                 ("law", g.law), ("switching", g.switching), ("eta_mode", g.eta_mode),

@@ -15,6 +15,8 @@ from .controller import (EPS_MODES, ETA_MODES, SWITCHING, ControllerGains,
                          SlidingModeController)
 from .laws import LAWS, AdaptiveGains, ComputedTorqueGains, PidGains, SuperTwistingGains
 from .disturbances import KINDS as DISTURBANCE_KINDS
+from .estimator import KINDS as ESTIMATOR_KINDS
+from .estimator import EstimatorSettings, VelocityEstimator
 from .disturbances import Disturbance
 from .mjcf import CONES, INTEGRATORS, MujocoSettings
 from .mujoco_plant import MujocoPlant
@@ -60,8 +62,8 @@ def _values(gain: Any) -> list[float]:
     return np.atleast_1d(np.asarray(gain, dtype=float)).tolist()
 
 
-_ST, _AD, _PID, _CT = (_PAPER.super_twisting, _PAPER.adaptive, _PAPER.pid,
-                       _PAPER.computed_torque)
+_ST, _AD, _PID, _CT, _ES = (_PAPER.super_twisting, _PAPER.adaptive, _PAPER.pid,
+                            _PAPER.computed_torque, _PAPER.estimator)
 
 CONTROLLER_PARAMS = (
     ParamSpec("controller.law", _PAPER.law, "smc: law (14); super_twisting: second-order "
@@ -119,6 +121,21 @@ CONTROLLER_PARAMS = (
               "computed_torque: proportional gain per output"),
     ParamSpec("controller.computed_torque.kd", _values(_CT.kd),
               "computed_torque: derivative gain per output"),
+    ParamSpec("controller.estimator.type", _ES.kind, "what the law takes for q and q': none "
+              "(the measurements), kalman (model-aided Kalman filter per coordinate) or levant "
+              "(robust exact differentiator of q) (docs/control.md)", ESTIMATOR_KINDS),
+    ParamSpec("controller.estimator.q_std", list(_ES.q_std),
+              "estimator: std of the measured q, 1 or n values (encoders: step / sqrt(12))"),
+    ParamSpec("controller.estimator.qd_std", list(_ES.qd_std),
+              "kalman: std of the measured q', 1 or n values (inf: q' not used, positions "
+              "only)", allow_inf=True),
+    ParamSpec("controller.estimator.bias_drift", list(_ES.bias_drift),
+              "kalman: intensity of what the model does not know, a random walk of q'' in "
+              "units/s^2 per s^(1/2), 1 or n values"),
+    ParamSpec("controller.estimator.model", _ES.model,
+              "kalman: predict with the model's acceleration at the last torque"),
+    ParamSpec("controller.estimator.lipschitz", list(_ES.lipschitz),
+              "levant: the bound L of |q''|, 1 or n values"),
 )
 
 ENGINES = ("exact", "mujoco")
@@ -144,6 +161,11 @@ PLANT_PARAMS = (
     ParamSpec("plant.noise.qd_std", [], "measurement noise: std of q' (1 or n values)"),
     ParamSpec("plant.noise.seed", 0, "measurement noise: seed", min_value=0,
               max_value=SEED_MAX),
+    ParamSpec("plant.noise.q_step", [], "encoders: quantum of each measured coordinate (1 or "
+              "n values, 0 = none; a 4096-tick wheel: 2 pi / 4096 rad)"),
+    ParamSpec("plant.noise.qd_difference", 0, "encoders: q' measured as the change of the "
+              "measured q over this many samples, as a drive reports it (0: q' measured "
+              "itself)", min_value=0, max_value=1000),
     ParamSpec("plant.engine", "exact", "exact: the model's equations (1)-(2) integrated, the "
               "constraints imposed; mujoco: MuJoCo physics, the constraints held by wheel-floor "
               "friction (needs the mujoco package)", ENGINES),
@@ -340,7 +362,7 @@ class Scenario:
         if isinstance(self.reference, NavigationReference):
             self.reference.start(0.0, self.q0)
         return simulate(self.controller(), self.plant(), self.reference, self.duration,
-                        self.rate, sensor=Sensor(self.sensor, self.truth.n))
+                        self.rate, sensor=Sensor(self.sensor, self.truth.n, 1.0 / self.rate))
 
     def metrics(self, record: RunRecord) -> dict[str, Any]:
         return record.metrics(self.threshold, self.settle_s, self.slip_tolerance)
@@ -452,7 +474,9 @@ def build_controller_gains(values: Mapping[str, Any], system: NonholonomicSystem
                            ) -> ControllerGains:
     """Validated gains for `system`; a ParameterError names the parameter (`controller.k`)."""
     try:
-        return build_gains(values).validated(system.p, system.r)
+        gains = build_gains(values).validated(system.p, system.r)
+        VelocityEstimator(gains.estimator, system)  # checks the sizes per coordinate
+        return gains
     except ParameterError as exc:
         raise exc.renamed("controller.") from None
 
@@ -472,6 +496,10 @@ def build_gains(values: Mapping[str, Any]) -> ControllerGains:
                                                        "i_clamp"))),
         computed_torque=ComputedTorqueGains(values[c + "computed_torque.kp"],
                                             values[c + "computed_torque.kd"]),
+        estimator=EstimatorSettings(
+            values[c + "estimator.type"], tuple(values[c + "estimator.q_std"]),
+            tuple(values[c + "estimator.qd_std"]), tuple(values[c + "estimator.bias_drift"]),
+            values[c + "estimator.model"], tuple(values[c + "estimator.lipschitz"])),
         lambda_=values["controller.lambda"], k=values["controller.k"],
         k_d=values["controller.k_d"], eta_mode=values["controller.eta_mode"],
         eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),
@@ -492,7 +520,8 @@ def build_disturbance(values: Mapping[str, Any], n: int) -> Disturbance:
 def build_sensor_model(values: Mapping[str, Any]) -> SensorModel:
     """plant.noise.* and plant.delay_samples."""
     return SensorModel(tuple(values["plant.noise.q_std"]), tuple(values["plant.noise.qd_std"]),
-                       values["plant.noise.seed"], values["plant.delay_samples"])
+                       values["plant.noise.seed"], values["plant.delay_samples"],
+                       tuple(values["plant.noise.q_step"]), values["plant.noise.qd_difference"])
 
 
 def build_mujoco_settings(values: Mapping[str, Any]) -> MujocoSettings:

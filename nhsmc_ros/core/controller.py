@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .estimator import EstimatorSettings, VelocityEstimator
 from .laws import (LAWS, AdaptiveGains, ComputedTorqueGains, Integrator, PidGains,
                    SuperTwistingGains, lemma1_regressor)
 from .systems import Array, NonholonomicSystem, ParameterError, Vector, WheeledMobileRobot
@@ -89,6 +90,8 @@ class ControllerGains:
     adaptive: AdaptiveGains = field(default_factory=AdaptiveGains)
     pid: PidGains = field(default_factory=PidGains)
     computed_torque: ComputedTorqueGains = field(default_factory=ComputedTorqueGains)
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    """What the law takes for q and q' (core/estimator.py; none: the measurements)."""
 
     def validated(self, p: int, r: int) -> "ControllerGains":
         """Checked copy with gains as p x p matrices and torque limits as r values."""
@@ -134,7 +137,8 @@ class ControllerGains:
                                self.eps_mode, float(self.eps0), float(self.eps_decay),
                                self.switching, float(self.boundary_layer), limit,
                                self.super_twisting.validated(p), self.adaptive.validated(),
-                               self.pid.validated(p), self.computed_torque.validated(p))
+                               self.pid.validated(p), self.computed_torque.validated(p),
+                               self.estimator)
 
 
 def _finite_nonneg(name: str, value: float) -> None:
@@ -169,6 +173,8 @@ class SlidingModeController:
         self._beta = Integrator(self._beta0, np.zeros(4), beta_max) \
             if self._uses_eta and g.eta_mode == "adaptive" else None
         self._i_term = Integrator(np.zeros(p), -i_clamp, i_clamp) if g.law == "pid" else None
+        self.estimator = VelocityEstimator(g.estimator, system) if g.estimator.active else None
+        self._tau: Array | None = None
 
     @property
     def internal_names(self) -> tuple[str, ...]:
@@ -184,12 +190,18 @@ class SlidingModeController:
         for integrator in self._integrators:
             if integrator is not None:
                 integrator.reset()
+        if self.estimator is not None:
+            self.estimator.reset()
+        self._tau = None
 
     def continue_from(self, other: "SlidingModeController") -> None:
         """Take over the integral states of `other` (new gains, same law: no bump)."""
         for mine, theirs in zip(self._integrators, other._integrators):
             if mine is not None and theirs is not None:
                 mine.take(theirs)
+        if self.estimator is not None and other.estimator is not None:
+            self.estimator.take(other.estimator)
+            self._tau = other._tau
 
     @property
     def _integrators(self) -> tuple[Integrator | None, ...]:
@@ -230,10 +242,16 @@ class SlidingModeController:
 
     def step(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
              zd_ddot: Vector) -> ControlStep:
-        """Evaluate (8)-(10) and (14); raise NonFiniteInput on NaN/Inf inputs."""
-        if self._fast is not None:
-            return self._fast(t, q, qd, zd, zd_dot, zd_ddot)
-        return self.step_general(t, q, qd, zd, zd_dot, zd_ddot)
+        """Evaluate (8)-(10) and (14) on the measured state, or on its estimate (`estimator`);
+        raise NonFiniteInput on NaN/Inf inputs."""
+        law = self._fast or self.step_general
+        if self.estimator is None:
+            return law(t, q, qd, zd, zd_dot, zd_ddot)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        _check_finite(t, q, qd)
+        step = law(t, *self.estimator.update(t, q, qd, self._tau), zd, zd_dot, zd_ddot)
+        self._tau = np.asarray(step.tau, dtype=float)
+        return step
 
     def step_general(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
                      zd_ddot: Vector) -> ControlStep:

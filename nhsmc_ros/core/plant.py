@@ -112,13 +112,8 @@ class Plant:
         sysm = self.system
         n = sysm.n
         q, nu = x[:n], x[n:]
-        S = sysm.S(q)
-        qd = S @ nu
-        M = sysm.M(q)
-        force = sysm.E(q) @ tau - sysm.G(q) - self.disturbance(t) - (
-            M @ sysm.S_dot(q, qd) + sysm.C(q, qd) @ S) @ nu
-        nu_dot = np.linalg.solve(S.T @ M @ S, S.T @ force)
-        return np.concatenate([qd, nu_dot])
+        nu_dot = sysm.nu_dot(q, nu, sysm.E(q) @ tau - sysm.G(q) - self.disturbance(t))
+        return np.concatenate([sysm.S(q) @ nu, nu_dot])
 
     def _constrained_rhs(self, t: float, x: Array, tau: Array) -> Array:
         sysm = self.system

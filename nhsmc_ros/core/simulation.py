@@ -19,8 +19,9 @@ def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, refe
              sensor: Sensor | None = None) -> RunRecord:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state.
 
-    The controller sees what `sensor` measures (by default the exact state); the record holds
-    the true state and its errors, and the slip of a MuJoCo plant."""
+    The controller sees what `sensor` measures (by default the exact state), through its
+    estimator if it has one; the record holds the true state and its errors, and the slip of a
+    MuJoCo plant."""
     if not (duration > 0.0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be positive, got {duration!r}")
     if not (rate > 0.0 and np.isfinite(rate)):
@@ -38,13 +39,14 @@ def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, refe
     slip = np.empty((steps, len(plant.slip_names))) if plant.slip_names else None
     t = t0 + dt * np.arange(steps)
     worst = 0.0
-    exact = sensor is None or sensor.model.exact
+    measured = sensor is not None and not sensor.model.exact
+    exact = not measured and controller.estimator is None
     controller.reset()
     for k in range(steps):
         tk = float(t[k])
         q, qd = plant.q, plant.qd
         ref = reference(tk)
-        mq, mqd = (q, qd) if exact else sensor.measure(k, q, qd)  # type: ignore[union-attr]
+        mq, mqd = sensor.measure(k, q, qd) if measured else (q, qd)  # type: ignore[union-attr]
         step = controller.step(tk, mq, mqd, ref.zd, ref.zd_dot, ref.zd_ddot)
         out["q"][k] = q
         out["qd"][k] = qd

@@ -109,6 +109,23 @@ class NonholonomicSystem(ABC):
     def S_dot(self, q: Array, qd: Array) -> Array:
         return _directional_derivative(self.S, q, qd)
 
+    def nu_dot(self, q: Array, nu: Array, force: Array) -> Array:
+        """nu' of the reduced form of (1)-(2), q' = S nu: (S^T M S) nu' = S^T (force -
+        (M S' + C S) nu), with `force` = E tau - G - d."""
+        S = self.S(q)
+        qd = S @ nu
+        M = self.M(q)
+        return np.linalg.solve(S.T @ M @ S, S.T @ (force - (
+            M @ self.S_dot(q, qd) + self.C(q, qd) @ S) @ nu))
+
+    def acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
+        """q'' of (1)-(2) under tau without disturbance, q' first projected onto A q' = 0
+        (least squares in S)."""
+        S = self.S(q)
+        nu = np.linalg.lstsq(S, qd, rcond=None)[0]
+        nu_dot = self.nu_dot(q, nu, self.E(q) @ tau - self.G(q))
+        return S @ nu_dot + self.S_dot(q, S @ nu) @ nu
+
     def Ebar(self, q: Array) -> Array:
         """Ebar = R^T E of (12)."""
         return self.R(q).T @ self.E(q)

@@ -92,7 +92,7 @@ class PlantNode(ManagedNode):
         self.values, self.system, self.plant = values, sysm, plant
         self.robot = (RobotShaped(values, sysm, q0) if values["interface"] == "robot"
                       else None)
-        self.sensor = Sensor(build_sensor_model(values), sysm.n)
+        self.sensor = Sensor(build_sensor_model(values), sysm.n, 1.0 / values["rate"])
         self.publish_configuration(values)
         self._coords = list(sysm.coordinate_names)
         dt_ns = int(round(1e9 / values["rate"]))

@@ -136,16 +136,20 @@ def test_a_diverging_run_fails_alone():
 
 
 def test_groups_and_scalar_fallback():
-    """One call takes any mix: the MuJoCo-free non-default plant forms and a navigation
-    reference run alone with simulate, the others in batches by key."""
+    """One call takes any mix: the MuJoCo-free non-default plant forms, a navigation
+    reference, encoders and an estimator run alone with simulate, the others in batches by
+    key."""
     params = [{"simulation.duration": 0.3}, {"simulation.duration": 0.3,
                                               "controller.law": "pid"},
               {"simulation.duration": 0.3, "plant.method": "constrained"},
               {"simulation.duration": 0.3, "reference.type": "navigation",
-               "system.output": "lookahead"}]
+               "system.output": "lookahead"},
+              {"simulation.duration": 0.3, "plant.noise.q_step": [1e-3],
+               "plant.noise.qd_difference": 1},
+              {"simulation.duration": 0.3, "controller.estimator.type": "kalman"}]
     scenarios = [scenario_from_params(p) for p in params]
     assert batch_key(scenarios[0]) != batch_key(scenarios[1])
-    assert batch_key(scenarios[2]) is None and batch_key(scenarios[3]) is None
+    assert all(batch_key(sc) is None for sc in scenarios[2:])
     check_equal(params)
     with pytest.raises(ConfigError, match="one batch key"):
         simulate_batch(scenarios[:2])

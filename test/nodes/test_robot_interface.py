@@ -134,6 +134,12 @@ def test_the_model_is_read_from_a_latched_robot_description(group):
         missing.stderr, missing.stderr
 
 
+ESTIMATOR = {"controller.estimator.type": "kalman",
+             "controller.estimator.q_std": [1e-4, 1e-4, 1e-4, 4.43e-4, 4.43e-4],
+             "controller.estimator.bias_drift": [10.0]}
+"""Positions only: odometry's pose, and 4096-tick wheels (a quantum / sqrt(12))."""
+
+
 def diffbot():
     from nhsmc_ros.resources import package_file
 
@@ -216,9 +222,10 @@ def test_a_robot_shaped_plant_is_driven_through_its_ros2_control_topics_alone(
 def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(group, tmp_path):
     """config/teleop.yaml with every node on the robot's interfaces: the reference node takes
     its start pose from joint_states and odom (no `state` exists), the robot drives forward
-    at the commanded 0.3 m/s, and stops. The drive reports its exact rate (velocity_window 0):
-    the wheel outputs' law with K = 5 on a 10 ms encoder difference holds the robot in a
-    limit cycle of +-0.25 m/s at rest (within +-1 mm), a velocity estimator's work."""
+    at the commanded 0.3 m/s, and stops. The drive reports its speed as a 10 ms encoder
+    difference (the default velocity_window): on those speeds the wheel outputs' law (K = 5)
+    holds the robot in a limit cycle of +-0.25 m/s at rest; smc_node therefore reads the
+    wheels through the model-aided Kalman filter on positions only (ESTIMATOR)."""
     from nhsmc_ros.loop import Loop
     from nhsmc_ros.resources import package_file
 
@@ -226,8 +233,9 @@ def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(gr
 
     def run(out):
         loop = Loop(group, str(package_file("config/teleop.yaml")), output=str(out),
-                    extra={"plant_node": {"interface": "robot", "velocity_window": 0.0},
-                           "smc_node": {**robot, "effort_topic": "effort_controller/commands"},
+                    extra={"plant_node": {"interface": "robot"},
+                           "smc_node": {**robot, "effort_topic": "effort_controller/commands",
+                                        **ESTIMATOR},
                            "reference_node": robot,
                            "recorder": {"topics": ["/joint_states", "/ground_truth", "/cmd_vel",
                                                    "/plan", "/wheel_torques", "/reference"]}},
@@ -248,9 +256,12 @@ def test_teleop_on_a_robot_shaped_plant_starts_from_its_joint_states_and_odom(gr
         cruise = speed[speed > 0.2]  # past the 0.5 m/s^2 ramp (a hiccup's push is a moment)
         moved = truth[-1].pose.pose.position.x - truth[0].pose.pose.position.x
         print({"cruise": np.median(cruise) if len(cruise) else None, "samples": len(cruise),
-               "moved": moved, "final_speed": truth[-1].twist.twist.linear.x})
+               "moved": moved, "final_speed": truth[-1].twist.twist.linear.x,
+               "at_rest_max": np.abs(speed[-25:]).max()})
         assert len(cruise) > 40 and abs(np.median(cruise) - 0.3) < 0.02, cruise
         assert 0.4 < moved < 0.9, moved
         assert abs(truth[-1].twist.twist.linear.x) < 0.01  # stopped after cmd_vel_timeout
+        rest = np.abs(speed[-25:]).max()  # the last 0.5 s (ground_truth at 50 Hz)
+        assert rest < 0.02, rest  # no limit cycle at rest
 
     on_a_calm_run(tmp_path, "teleop_robot", run, check, states="/joint_states")

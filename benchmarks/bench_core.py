@@ -54,6 +54,26 @@ def plain_numpy_law(q, qd, zd, zd1):
     return np.array([0.5 * c * u[0] + 0.5 * u[1], 0.5 * c * u[0] - 0.5 * u[1]])
 
 
+def estimator_steps() -> dict[str, float]:
+    """One step of config/robot/diffbot.yaml's law (diffdrive, look-ahead) through each
+    estimator, states 1 ms apart (an estimator answers a repeated time from its cache)."""
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.resources import package_file
+
+    base = load_params_file(package_file("config/robot/diffbot.yaml"))
+    out = {}
+    for name, extra in (("none", {}), ("kalman", {}), ("kalman, no model", {
+            "controller.estimator.model": False}), ("kalman with q'", {
+            "controller.estimator.qd_std": [0.01]}), ("levant", {})):
+        kind = name.split(",")[0].split()[0]
+        c = scenario_from_params({**base, "controller.estimator.type": kind,
+                                  **extra}).controller()
+        q, qd, z = np.zeros(5), np.zeros(5), np.zeros(2)
+        clock = iter(range(10 ** 9))
+        out[name] = per_call_us(lambda c=c: c.step(next(clock) * 1e-3, q, qd, z, z, z), n=3000)
+    return out
+
+
 def main() -> None:
     sc = scenario_from_params({})
     ctrl = sc.controller()
@@ -81,6 +101,7 @@ def main() -> None:
         params = {"controller.law": law.split()[0], **extra}
         c = scenario_from_params(params).controller()
         laws[law] = per_call_us(lambda c=c: c.step(1.0, q, qd, zd, zd1, zd2), n=5000)
+    estimators = estimator_steps()
     nav = NavigationReference(with_output(make_system("diffdrive"), "lookahead", 0.2),
                               NavigationSettings())
     nav.start(0.0, np.zeros(5))
@@ -113,6 +134,9 @@ def main() -> None:
     for law, us in laws.items():
         print(f"controller step, {law + ' (wmr):':<30}{us:7.2f} us "
               f"({us / general:.1f}x law (14)'s general path)")
+    for name, us in estimators.items():
+        print(f"controller step, diffbot, estimator {name + ':':<24}{us:7.2f} us "
+              f"({us - estimators['none']:+.1f} us over none)")
     print(f"navigation: a 31 m path of 400 poses spliced in: {statistics.median(splices):7.1f} ms"
           f" (median of 5); one z_d sample: {sample:.1f} us")
     plant_periods()

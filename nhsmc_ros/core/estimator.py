@@ -74,8 +74,8 @@ class VelocityEstimator:
     def reset(self) -> None:
         """Forget the estimate: the next sample starts it again."""
         self._t: float | None = None
-        self._x: Array = np.zeros(0)
-        self._P: Array = np.zeros(0)
+        self._x: tuple[Array, ...] = ()
+        self._P: tuple[Array, ...] = ()
         self._out: tuple[Array, Array] = (np.zeros(0), np.zeros(0))
 
     def take(self, other: "VelocityEstimator") -> None:
@@ -88,7 +88,7 @@ class VelocityEstimator:
         last = self._t
         if last is not None and t == last:
             return self._out
-        if last is None or not (0.0 < t - last <= MAX_DT) or self._x.shape[:-1] != q.shape:
+        if last is None or not (0.0 < t - last <= MAX_DT) or self._x[0].shape != q.shape:
             self._start(q, qd)
         elif self.settings.kind == "kalman":
             self._kalman(t - last, q, qd, tau)
@@ -98,42 +98,32 @@ class VelocityEstimator:
         return self._out
 
     def _start(self, q: Array, qd: Array) -> None:
-        rate = qd if self._uses_rate or self.settings.kind == "levant" else np.zeros_like(q)
         if self.settings.kind == "levant":
-            self._x = np.stack([q, qd], axis=-1)
+            self._x = (q, qd)
             self._out = (q, qd)
             return
-        self._x = np.stack([q, rate, np.zeros_like(q)], axis=-1)
+        rate = qd if self._uses_rate else np.zeros_like(q)
+        zero = np.zeros_like(q)
+        self._x = (q, rate, zero)
         var_rate = np.where(np.isfinite(self.r_qd), self.r_qd, 1.0)
-        diag = np.stack(np.broadcast_arrays(self.r_q, var_rate, np.ones_like(q)), axis=-1)
-        self._P = diag[..., :, None] * np.eye(3)
+        self._P = (self.r_q + zero, zero, zero, var_rate + zero, zero, 1.0 + zero)
         self._out = (q, rate)
 
     def _kalman(self, dt: float, q: Array, qd: Array, tau: Array | None) -> None:
-        x, P = self._x, self._P
-        F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-        Q = np.array([[dt ** 5 / 20.0, dt ** 4 / 8.0, dt ** 3 / 6.0],
-                      [dt ** 4 / 8.0, dt ** 3 / 3.0, dt * dt / 2.0],
-                      [dt ** 3 / 6.0, dt * dt / 2.0, dt]])
+        xq, xv, xb = self._x
+        acc = xb
         if self.settings.model and tau is not None:
-            a = self._acceleration(x[..., 0], x[..., 1], tau)
-            x = x @ F.T + a[..., None] * np.array([0.5 * dt * dt, dt, 0.0])
+            acc = xb + self._acceleration(xq, xv, tau)
+        columns = (self.drift, self.r_q, self.r_qd, *self._x, *self._P, acc, q, qd)
+        rate = self._uses_rate
+        if q.ndim == 1:  # per coordinate in floats: numpy's cost per call would dominate
+            rows = np.array([_kalman_step(dt, rate, *c) for c in zip(*(
+                v.tolist() for v in columns))]).T
         else:
-            x = x @ F.T
-        P = F @ P @ F.T + self.drift[..., None, None] * Q
-        if self._uses_rate:
-            z = np.stack([q, qd], axis=-1)
-            R = np.stack([self.r_q, self.r_qd], axis=-1)
-            S = P[..., :2, :2] + R[..., :, None] * np.eye(2)
-            gain = P[..., :, :2] @ np.linalg.inv(S)
-            x = x + (gain @ (z - x[..., :2])[..., None])[..., 0]
-            P = P - gain @ P[..., :2, :]
-        else:
-            gain = P[..., :, 0] / (P[..., 0, 0] + self.r_q)[..., None]
-            x = x + gain * (q - x[..., 0])[..., None]
-            P = P - gain[..., :, None] * P[..., 0, None, :]
-        self._x, self._P = x, 0.5 * (P + np.swapaxes(P, -1, -2))
-        self._out = (x[..., 0], x[..., 1])
+            rows = np.array(_kalman_step(dt, rate, *(np.broadcast_to(v, q.shape)
+                                                     for v in columns)))
+        self._x, self._P = tuple(rows[:3]), tuple(rows[3:])
+        self._out = (rows[0], rows[1])
 
     def _acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
         if q.ndim == 1:
@@ -144,11 +134,43 @@ class VelocityEstimator:
 
     def _levant(self, dt: float, q: Array) -> None:
         l1, l0 = LEVANT_GAINS
-        z0, z1 = self._x[..., 0], self._x[..., 1]
+        z0, z1 = self._x
         err = z0 - q
         sign = np.sign(err)
         z0 = z0 + dt * (-l1 * np.sqrt(self.lipschitz * np.abs(err)) * sign + z1)
         z1 = z1 - dt * l0 * self.lipschitz * sign
-        self._x = np.stack([z0, z1], axis=-1)
+        self._x = (z0, z1)
         self._out = (q, z1)
 
+
+def _kalman_step(dt, rate, w, r_q, r_qd, xq, xv, xb, p00, p01, p02, p11, p12, p22, acc, q, qd):
+    """One step of the filter of (q, q', b) for one coordinate (floats) or many (arrays),
+    written out per entry of the symmetric covariance: F = [[1, dt, dt^2/2], [0, 1, dt],
+    [0, 0, 1]], q'' = acc (the model's, plus b), white noise of intensity w on b', measured q
+    (variance r_q) and, if `rate`, q' (r_qd). Returns (q, q', b) and the covariance."""
+    h = 0.5 * dt * dt
+    xq, xv = xq + dt * xv + h * acc, xv + dt * acc
+    u00, u01, u02 = p00 + dt * p01 + h * p02, p01 + dt * p11 + h * p12, p02 + dt * p12 + h * p22
+    u10, u11, u12 = p01 + dt * p02, p11 + dt * p12, p12 + dt * p22
+    n00 = u00 + dt * u01 + h * u02 + w * dt ** 5 / 20.0
+    n01 = u10 + dt * u11 + h * u12 + w * dt ** 4 / 8.0
+    n02 = u02 + w * dt ** 3 / 6.0
+    n11 = u11 + dt * u12 + w * dt ** 3 / 3.0
+    n12 = u12 + w * h
+    n22 = p22 + w * dt
+    r0 = q - xq
+    if not rate:
+        s00 = n00 + r_q
+        k0, k1, k2 = n00 / s00, n01 / s00, n02 / s00
+        return (xq + k0 * r0, xv + k1 * r0, xb + k2 * r0, n00 - k0 * n00, n01 - k0 * n01,
+                n02 - k0 * n02, n11 - k1 * n01, n12 - k1 * n02, n22 - k2 * n02)
+    s00, s11 = n00 + r_q, n11 + r_qd
+    det = s00 * s11 - n01 * n01
+    r1 = qd - xv
+    a0, a1, a2 = (n00 * s11 - n01 * n01) / det, (n01 * s11 - n11 * n01) / det, \
+        (n02 * s11 - n12 * n01) / det
+    b0, b1, b2 = (n01 * s00 - n00 * n01) / det, (n11 * s00 - n01 * n01) / det, \
+        (n12 * s00 - n02 * n01) / det
+    return (xq + a0 * r0 + b0 * r1, xv + a1 * r0 + b1 * r1, xb + a2 * r0 + b2 * r1,
+            n00 - a0 * n00 - b0 * n01, n01 - a0 * n01 - b0 * n11, n02 - a0 * n02 - b0 * n12,
+            n11 - a1 * n01 - b1 * n11, n12 - a1 * n02 - b1 * n12, n22 - a2 * n02 - b2 * n12)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar, Sequence, Union
+from typing import Any, Callable, ClassVar, Sequence, Union
 
 import numpy as np
 from .errors import ConfigError
@@ -113,18 +113,21 @@ class NonholonomicSystem(ABC):
         """nu' of the reduced form of (1)-(2), q' = S nu: (S^T M S) nu' = S^T (force -
         (M S' + C S) nu), with `force` = E tau - G - d."""
         S = self.S(q)
-        qd = S @ nu
+        return self._nu_dot(q, S, self.S_dot(q, S @ nu), nu, force)
+
+    def _nu_dot(self, q: Array, S: Array, S_dot: Array, nu: Array, force: Array,
+                solve: Callable[[Array, Array], Array] = np.linalg.solve) -> Array:
         M = self.M(q)
-        return np.linalg.solve(S.T @ M @ S, S.T @ (force - (
-            M @ self.S_dot(q, qd) + self.C(q, qd) @ S) @ nu))
+        return solve(S.T @ M @ S, S.T @ (force - (M @ S_dot + self.C(q, S @ nu) @ S) @ nu))
 
     def acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
-        """q'' of (1)-(2) under tau without disturbance, q' first projected onto A q' = 0
-        (least squares in S)."""
+        """q'' = S nu' + S' nu of (1)-(2) under tau without disturbance, q' first projected
+        onto A q' = 0 (least squares in S)."""
         S = self.S(q)
-        nu = np.linalg.lstsq(S, qd, rcond=None)[0]
-        nu_dot = self.nu_dot(q, nu, self.E(q) @ tau - self.G(q))
-        return S @ nu_dot + self.S_dot(q, S @ nu) @ nu
+        nu = solve_small(S.T @ S, S.T @ qd)
+        S_dot = self.S_dot(q, S @ nu)
+        return S @ self._nu_dot(q, S, S_dot, nu, self.E(q) @ tau - self.G(q),
+                                solve_small) + S_dot @ nu
 
     def Ebar(self, q: Array) -> Array:
         """Ebar = R^T E of (12)."""
@@ -190,6 +193,18 @@ class NonholonomicSystem(ABC):
         nu = (np.asarray(wheel_rates, dtype=float) if len(wheel_angles)
               else np.linalg.solve(w, np.asarray(twist, dtype=float)))
         return q.tolist(), (self.S(q) @ nu).tolist()
+
+
+def solve_small(a: Array, b: Array) -> Array:
+    """x with a x = b: in closed form for a regular 2 x 2 `a` (numpy's solve costs about 20 us
+    a call, a tenth of a 1 kHz loop's budget for its law), by LAPACK otherwise."""
+    if a.shape == (2, 2):
+        (a00, a01), (a10, a11) = a.tolist()
+        det = a00 * a11 - a01 * a10
+        if det != 0.0 and math.isfinite(det):
+            b0, b1 = b.tolist()
+            return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
+    return np.linalg.solve(a, b)
 
 
 def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:

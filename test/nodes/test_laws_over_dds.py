@@ -116,3 +116,35 @@ def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
     noise_qd = published[1:, 3:] - offline.qd[late]
     assert 0.0008 < noise_q.std() < 0.0012 and 0.008 < noise_qd.std() < 0.012
     assert abs(noise_q.mean()) < 1e-4
+
+
+def test_encoders_and_the_estimator_in_the_nodes_equal_simulate(tmp_path, ros_env):
+    """The suite's `encoders` scenario in lockstep: plant_node quantises the wheel angles to
+    4096 ticks and differences them over 1 ms; smc_node reads them through the model-aided
+    Kalman filter on positions. The torques equal the offline run's to 1e-9, so the nodes and
+    `simulate` share the sensor, the estimator and its time steps."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.suite import load_scenarios
+
+    scenario = load_scenarios()["encoders"].params
+    data: dict = {f"/**/{node}": {"ros__parameters": {"system": {"type": "diffdrive"}}}
+                  for node in ("plant_node", "smc_node", "reference_node")}
+    data["/**/plant_node"]["ros__parameters"]["plant"] = {"noise": {
+        "q_step": scenario["plant.noise.q_step"],
+        "qd_difference": scenario["plant.noise.qd_difference"]}}
+    data["/**/smc_node"]["ros__parameters"]["controller"] = {"estimator": {
+        key.rsplit(".", 1)[1]: value for key, value in scenario.items()
+        if key.startswith("controller.estimator.")}}
+    params = tmp_path / "encoders.yaml"
+    params.write_text(yaml.safe_dump(data))
+    _, series = lockstep_run(tmp_path, ros_env, "encoders", str(params))
+    offline = scenario_from_params({**load_params_file(params),
+                                    "simulation.duration": DURATION}).simulate()
+    k, torques = recorded(series, "/wheel_torques")
+    assert (np.abs(torques - offline.tau[k]).max(axis=1)
+            / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max() < 1e-9
+    k, published = recorded(series, "/state")
+    wheels = published[:, 3:5] / scenario["plant.noise.q_step"][3]
+    assert np.allclose(wheels, np.round(wheels), atol=1e-6)  # quantised as published
+    assert np.abs(offline.tau).max() > 0.1  # a run that drives

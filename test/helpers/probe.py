@@ -218,6 +218,60 @@ def robot_inputs(node) -> dict:
     return {"torques": torques, "efforts": efforts}
 
 
+def robot_imu(node) -> dict:
+    """As a robot with an IMU: joint_states, odom and imu at the same instants; then one imu
+    with a non-finite yaw rate, then joint_states and odom without imu for 0.3 s (longer than
+    odom_max_lag), then all three again: the wheel_torques that answered them."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+
+    torques, sent = [], [0]
+    node.create_subscription(JointState, "wheel_torques", lambda m: torques.append(
+        {"stamp": stamp_of(m), "effort": list(m.effort)}), STREAM_QOS)
+    pubs = [node.create_publisher(kind, topic, STREAM_QOS) for kind, topic in (
+        (JointState, "joint_states"), (Odometry, "odom"), (Imu, "imu"))]
+    joints, odom, imu = pubs
+    end = time.monotonic() + 10.0
+    while min(p.get_subscription_count() for p in pubs) < 1 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(1.0)  # the controller has a reference by now
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+
+    def cycle(with_imu: bool = True, yaw_rate: float = 0.2):
+        now = node.get_clock().now().nanoseconds
+        o = Odometry()
+        o.header.stamp = ns_to_stamp(now)
+        o.header.frame_id, o.child_frame_id = "odom", "base_link"
+        o.pose.pose.orientation.w = 1.0
+        odom.publish(o)
+        if with_imu:
+            m = Imu()
+            m.header.stamp = ns_to_stamp(now)
+            m.angular_velocity.z = yaw_rate
+            imu.publish(m)
+        spin(0.005)
+        j = JointState(name=["right_wheel_joint", "left_wheel_joint"], position=[0.1, 0.2],
+                       velocity=[1.0, 2.0])
+        j.header.stamp = ns_to_stamp(node.get_clock().now().nanoseconds)
+        joints.publish(j)
+        sent[0] += 1
+        spin(0.05)
+
+    for _ in range(5):
+        cycle()
+    cycle(yaw_rate=NAN)  # counted under imu, and that state lacks a fresh IMU yaw rate too
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        cycle(with_imu=False)
+    for _ in range(5):
+        cycle()
+    return {"torques": torques, "joint_states_sent": sent[0]}
+
+
 def param_dump(node, names: list[str]) -> dict:
     """What `ros2 param dump` writes for each named node: {'/name': {'ros__parameters':
     nested values}}, from its list_parameters and get_parameters services."""
@@ -680,7 +734,7 @@ def main() -> int:
             print(json.dumps({t: sorted(i.qos_profile.reliability.name.lower()
                                         for i in node.get_publishers_info_by_topic(t))
                               for t in topics}))
-        elif cmd in ("lossy_controller", "resend", "unstamped", "robot_inputs"):
+        elif cmd in ("lossy_controller", "resend", "unstamped", "robot_inputs", "robot_imu"):
             diagnostics: dict[str, dict[str, str]] = {}
 
             def on_diag(msg: DiagnosticArray) -> None:
@@ -694,6 +748,8 @@ def main() -> int:
                 result = unstamped(node, int(sys.argv[2]))
             elif cmd == "robot_inputs":
                 result = robot_inputs(node)
+            elif cmd == "robot_imu":
+                result = robot_imu(node)
             else:
                 result = resend(node)
             end = time.monotonic() + 2.5  # two diagnostics periods after the last answer

@@ -63,6 +63,32 @@ def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_on
         smc.log()
 
 
+def test_the_imu_yaw_rate_is_read_and_a_bad_or_missing_imu_is_a_counted_drop(group):
+    """use_imu: smc_node subscribes `imu` beside joint_states and odom. Every joint_states
+    message is answered, or dropped as imu_stale once no IMU yaw rate has come for
+    odom_max_lag; a non-finite yaw rate is counted under imu; the node keeps answering."""
+    ros = ["--ros-args", "--params-file", figure8()]
+    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
+                             [*ros, *ROBOT, "-p", "use_imu:=true", "-p", "state_timeout:=0.0",
+                              "-p", "max_state_age:=0.0"])
+    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
+                             [*ros, "-p", "wait_for_subscribers:=1"])
+    ready = group.wait_ready({"/reference_node": "active"}, {"/smc_node": ["/reference"]})
+    assert ready.ready, ready.describe() + ref.log()
+    probe = subprocess.run(probe_cmd("robot_imu"), capture_output=True, text=True,
+                           timeout=90, env=group.env)
+    assert probe.returncode == 0, probe.stderr + smc.log()
+    out = json.loads(probe.stdout)
+    diag = out["diagnostics"]["smc_node"]
+    stale = int(diag.get("joint_states_drop.imu_stale", "0"))
+    assert diag.get("imu_drop.non_finite") == "1", diag
+    assert stale >= 1, diag
+    assert len(out["torques"]) + stale == out["joint_states_sent"], (len(out["torques"]), diag)
+    assert all(any(t["effort"]) for t in out["torques"][-5:])  # answering again at the end
+    assert "and imu" in smc.log() and "callback_errors" not in diag, diag
+
+
 def test_a_lockstep_loop_closed_through_joint_states_and_odom_tracks_as_the_full_state(
         group, tmp_path):
     """The diffdrive figure-eight (look-ahead output) with the controller reading the

@@ -7,7 +7,7 @@ import time
 import rclpy
 from sensor_msgs.msg import JointState
 
-from nhsmc_ros.nodes.common import CONTROL_QOS, STREAM_QOS
+from nhsmc_ros.nodes.qos import CONTROL_QOS, STREAM_QOS
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
-from nhsmc_ros.nodes.common import STREAM_QOS
+from nhsmc_ros.nodes.qos import STREAM_QOS
 
 
 def main() -> None:

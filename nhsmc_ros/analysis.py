@@ -22,6 +22,7 @@ from .core.session import WindowClock
 from .mcap_io.bag import Bag, BagError
 from .mcap_io.errors import UnsupportedEncoding
 from .mcap_io.integrity import Integrity
+from .mcap_io.recover import open_salvaged
 from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
                        decode_odometry, unsupported_encapsulation)
 from .wire.configuration import METADATA_NAME, TYPE_NAME, decode_string, parse_configuration
@@ -164,7 +165,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
              topics: Mapping[str, str] | None = None, namespace: str | None = None) -> Run:
     """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
     configuration of `run_configuration`; the loop's topics are those of `loop_namespace`."""
-    bag = Bag.salvaged(path)
+    bag = open_salvaged(path)
     ns = loop_namespace(path, bag.topics, recorded_configuration(bag), namespace)
     names = {"state": f"{ns}/state", "reference": f"{ns}/reference",
              "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip",

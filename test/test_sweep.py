@@ -16,7 +16,8 @@ from nhsmc_ros.core.batch import run_one
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.errors import ConfigError
 from nhsmc_ros.sweep import load_sweep, run_sweep
-from nhsmc_ros.sweep.table import JOURNAL, flat_row
+from nhsmc_ros.sweep.spec import flat_row
+from nhsmc_ros.sweep.table import JOURNAL
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -52,7 +52,7 @@ class ParamSpec:
 
 INF = math.inf
 SEED_MAX = 2 ** 62
-"""Largest seed: the upper end of a node's integer range (nodes.common)."""
+"""Largest seed: the upper end of a node's integer range (nodes/parameters.py)."""
 
 _PAPER = ControllerGains()
 """Section IV's gains: the one home of the controller defaults."""

@@ -19,7 +19,8 @@ import numpy as np
 from .estimator import EstimatorSettings, VelocityEstimator
 from .laws import (LAWS, AdaptiveGains, ComputedTorqueGains, Integrator, PidGains,
                    SuperTwistingGains, lemma1_regressor)
-from .systems import Array, NonholonomicSystem, ParameterError, Vector, WheeledMobileRobot
+from .arrays import Vector
+from .systems import Array, NonholonomicSystem, ParameterError, WheeledMobileRobot
 
 SWITCHING = ("sign", "saturation", "tanh")
 ETA_MODES = ("constant", "lemma1", "adaptive")

@@ -7,7 +7,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import diagnostic_keys as keys
-from .systems import Array
+from .arrays import Array
 
 
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,

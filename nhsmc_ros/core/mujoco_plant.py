@@ -18,7 +18,8 @@ from .disturbances import Disturbance
 from .errors import ConfigError
 from .mjcf import MujocoSettings, geometry, robot_mjcf
 from .plant import initial_vectors
-from .systems import Array, NonholonomicSystem, Vector
+from .arrays import Vector
+from .systems import Array, NonholonomicSystem
 
 SETTLE_S = 0.3
 """Reset lets the robot settle on its contacts for this long (pose held in the plane)."""

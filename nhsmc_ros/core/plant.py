@@ -16,7 +16,8 @@ from typing import Callable
 import numpy as np
 
 from .disturbances import Disturbance
-from .systems import Array, NonholonomicSystem, Vector, WheeledMobileRobot
+from .arrays import Vector
+from .systems import Array, NonholonomicSystem, WheeledMobileRobot
 from .errors import ConfigError
 
 METHODS = ("auto", "reduced", "constrained", "fast")

@@ -10,14 +10,13 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Sequence, Union
+from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
-from .errors import ConfigError
 
-Array = np.ndarray
-Vector = Union[np.ndarray, Sequence[float]]
-"""A vector argument: an array or a plain sequence of floats (the nodes' decoded values)."""
+from .arrays import Array
+from .errors import ConfigError
+from .metrics import planar_metrics
 
 
 class ParameterError(ConfigError):
@@ -551,8 +550,6 @@ class LookaheadPoint(NonholonomicSystem):
     def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
                     ) -> dict[str, Any]:
         """The planar metrics of the point (metrics.planar_metrics)."""
-        from .metrics import planar_metrics
-
         if not len(t):
             return {}
         poses = np.array([self.base.planar_pose(row) for row in q])

@@ -12,7 +12,6 @@ import copy
 import os
 import stat
 import struct
-import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -371,33 +370,10 @@ class Bag:
         self.message_count = self.statistics.message_count if self.statistics else 0
         self._opened = copy.deepcopy(self.integrity)
 
-    @classmethod
-    def salvaged(cls, path: str | Path) -> "Bag":
-        """The recording at `path`; a truncated one (TruncatedBag) read from the intact part
-        that `nhsmc recover` keeps of it, its damage in `integrity` (what was lost, and that
-        the file has no end)."""
-        try:
-            return cls(path)
-        except TruncatedBag as exc:
-            from .recover import recover
-
-            why = str(exc).split(";")[0]
-            with tempfile.TemporaryDirectory(prefix="nhsmc_salvage_") as tmp:
-                fixed = Path(tmp) / Path(path).name
-                kept = recover(path, fixed)
-                if not kept.messages:
-                    raise
-                bag = cls(fixed)  # in memory from here on
-        bag.path = Path(path)
-        found = bag.integrity
-        found.problem(f"{why}: read from its intact part "
-                      f"({kept.messages} messages, as nhsmc recover keeps them)")
-        for text in kept.integrity.problems:
-            found.problem(text)
-        for topic, loss in kept.integrity.lost.items():
-            found.lose(topic, loss.messages, loss.first_ns, loss.last_ns)
-        bag._opened = copy.deepcopy(found)
-        return bag
+    def keep_integrity(self, found: Integrity) -> None:
+        """Take `found` as what opening the file found (a salvaged copy's damage)."""
+        self.integrity = found
+        self._opened = copy.deepcopy(found)
 
     def _header(self) -> str:
         try:

@@ -13,4 +13,4 @@ class UnsupportedEncoding(BagError):
 
 class TruncatedBag(BagError):
     """A recording without its end (a recorder killed, a copy cut short): `nhsmc recover`
-    salvages its intact part, and the analysis reads that part (`Bag.salvaged`)."""
+    salvages its intact part, and the analysis reads that part (`recover.open_salvaged`)."""

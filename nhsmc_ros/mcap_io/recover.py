@@ -9,6 +9,7 @@ type hash or the rosbag2 metadata.
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -17,8 +18,8 @@ import numpy as np
 import yaml
 
 from . import records as rec
-from .bag import Section, chunk_messages, lose_chunk, read_file, sort_chunks, walk
-from .errors import BagError
+from .bag import Bag, Section, chunk_messages, lose_chunk, read_file, sort_chunks, walk
+from .errors import BagError, TruncatedBag
 from .integrity import Integrity, Loss
 from ..wire.msgdefs import DefinitionNotFound, message_definition, type_of_hash
 from .records import MAGIC, Channel, Frame, RecordError, Schema
@@ -217,3 +218,29 @@ def _write(writer: BagWriter, cid: int, log: int, pub: int, data: bytes,
                                           dict(ch.metadata))
     writer.write_channel(new_ids[cid], data, log, pub)
     out.kept.setdefault(ch.topic, Loss()).add(1, log, log)
+
+
+def open_salvaged(path: str | Path) -> Bag:
+    """The recording at `path`; a truncated one (TruncatedBag) read from the intact part
+    that `recover` keeps of it, its damage in `integrity` (what was lost, and that the file
+    has no end)."""
+    try:
+        return Bag(path)
+    except TruncatedBag as exc:
+        why = str(exc).split(";")[0]
+        with tempfile.TemporaryDirectory(prefix="nhsmc_salvage_") as tmp:
+            fixed = Path(tmp) / Path(path).name
+            kept = recover(path, fixed)
+            if not kept.messages:
+                raise
+            bag = Bag(fixed)  # in memory from here on
+    bag.path = Path(path)
+    found = bag.integrity
+    found.problem(f"{why}: read from its intact part "
+                  f"({kept.messages} messages, as nhsmc recover keeps them)")
+    for text in kept.integrity.problems:
+        found.problem(text)
+    for topic, loss in kept.integrity.lost.items():
+        found.lose(topic, loss.messages, loss.first_ns, loss.last_ns)
+    bag.keep_integrity(found)
+    return bag

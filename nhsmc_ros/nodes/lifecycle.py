@@ -20,8 +20,10 @@ from ..core.node_params import REALTIME_PARAMS, node_specs
 from ..realtime import RealtimeReport, RealtimeSettings, apply
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
-from .common import (CallbackGuard, declare_spec, descriptor, read_value, reliable_qos,
-                     steady_clock, warn_undeclared)
+from .clocks import steady_clock
+from .guard import CallbackGuard
+from .parameters import declare_spec, descriptor, read_value, warn_undeclared
+from .qos import reliable_qos
 
 TYPE_CHECK_PERIOD_S = 1.0
 """Wall s between looks at the types offered on the input topics."""

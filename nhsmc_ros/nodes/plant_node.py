@@ -39,10 +39,12 @@ from ..core.robot_state import wheel_joints
 from ..realtime import RealtimeSettings
 from ..wire.cdr import JointStateEncoder
 from ..wire.readers import Drop, JointStateReader
-from .common import (ERROR, OK, QOS_OVERRIDES, STREAM_QOS, WARN, DropCounter, WaitReport,
-                     accept, clock_ns, diagnostic_array, guarded, ns_to_stamp,
-                     overridable, publisher_count, reject, run_node, sim_clock_missing,
-                     steady_clock)
+from .clocks import clock_ns, ns_to_stamp, sim_clock_missing, steady_clock
+from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array, publisher_count
+from .guard import DropCounter, guarded
+from .main import run_node
+from .parameters import accept, reject
+from .qos import QOS_OVERRIDES, STREAM_QOS, overridable
 from .lifecycle import ManagedNode
 
 NODE = "plant_node"

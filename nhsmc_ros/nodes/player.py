@@ -16,7 +16,10 @@ from ..mcap_io.bag import Bag
 from ..mcap_io.errors import BagError
 from ..wire.qos import matching_profile, profiles_from_metadata
 from ..core.node_params import PLAYER_PARAMS as NODE_PARAMS
-from .common import STREAM_QOS, declare_specs, ns_to_stamp, run_node
+from .clocks import ns_to_stamp
+from .main import run_node
+from .parameters import declare_specs
+from .qos import STREAM_QOS
 from .recorder import message_class
 from ..core.errors import ConfigError
 

@@ -22,7 +22,10 @@ from ..wire.configuration import METADATA_NAME, parse_configuration
 from ..wire.qos import matching_profile, plain_profile
 from ..mcap_io.writer import BagWriter
 from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
-from .common import CallbackGuard, clock_ns, declare_specs, run_node
+from .clocks import clock_ns
+from .guard import CallbackGuard
+from .main import run_node
+from .parameters import declare_specs
 from .lifecycle import CONFIGURATION_READER_QOS
 
 

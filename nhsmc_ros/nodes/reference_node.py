@@ -29,9 +29,12 @@ from ..core.navigation import InputError, NavigationReference
 from ..core.robot_state import RobotInterface, RobotState, StateAssembly
 from ..wire.cdr import JointTrajectoryEncoder, decode_joint_state, decode_odometry
 from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader
-from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, REFERENCE_QOS, WARN,
-                     DropCounter, WaitReport, accept, diagnostic_array, guarded, overridable,
-                     parameter_updates, reject, run_node, steady_clock)
+from .clocks import steady_clock
+from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array
+from .guard import DropCounter, guarded
+from .main import run_node
+from .parameters import accept, parameter_updates, reject
+from .qos import CONTROL_QOS, LATEST_QOS, QOS_OVERRIDES, REFERENCE_QOS, overridable
 from .lifecycle import ManagedNode
 
 NODE = "reference_node"

@@ -30,11 +30,12 @@ from ..core.robot_state import RobotInterface, RobotState, StateAssembly
 from ..core.session import Answer, Kind, Mode, SessionPolicy, TrackingSession
 from ..wire.cdr import JointStateEncoder, decode_joint_state, decode_odometry
 from ..wire.readers import DECODE_ERRORS, Drop, JointStateReader, WindowReader
-from .common import (CONTROL_QOS, ERROR, LATEST_QOS, OK, QOS_OVERRIDES, STREAM_QOS, WARN,
-                     DropCounter, WaitReport, accept, clock_ns, diagnostic_array,
-                     guarded,
-                     overridable, parameter_updates, publisher_count, reject, run_node,
-                     sim_clock_missing, steady_clock)
+from .clocks import clock_ns, sim_clock_missing, steady_clock
+from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array, publisher_count
+from .guard import DropCounter, guarded
+from .main import run_node
+from .parameters import accept, parameter_updates, reject
+from .qos import CONTROL_QOS, LATEST_QOS, QOS_OVERRIDES, STREAM_QOS, overridable
 from .lifecycle import ManagedNode
 
 NODE = "smc_node"

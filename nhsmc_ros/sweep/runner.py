@@ -18,8 +18,7 @@ from ..core.batch import batch_key, run_scenarios
 from ..core.config import resolve, scenario_from_params
 from ..core.errors import ConfigError
 from ..core.navigation import NavigationReference
-from .spec import Run, Sweep
-from .table import flat_row
+from .spec import Run, Sweep, flat_row
 
 STEP_S = 80e-6
 """Cost model of a batched task (measured, benchmarks/bench_sweep.py: 5.5 ms per 10 s run at

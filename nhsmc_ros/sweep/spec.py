@@ -272,7 +272,6 @@ def _check_metrics(sweep: Sweep, where: str) -> None:
     case, and of each value of an axis of names (an engine, an output), gives the columns."""
     from ..core.batch import run_one
     from ..core.config import scenario_from_params
-    from .table import flat_row
 
     named = [(n, v) for n, values in sweep.grid for v in values if isinstance(v, str)]
     named += [(n, v) for n, how, args in sweep.draws if how == "choice" for v in args
@@ -443,3 +442,17 @@ def _metric(spec: Any, where: str) -> Metric:
         raise ConfigError(f"{where}: a metric's name is a metric of the rows "
                           f"(e.g. max_abs_e_after_settle, rms_e.y), got {spec['name']!r}")
     return Metric(str(spec["name"]), None if tol is None else float(tol))
+
+
+def flat_row(metrics: Mapping[str, Any] | None, prefix: str = "") -> dict[str, Any]:
+    """A metric object as columns: nested groups as `group.entry`; numbers, booleans and
+    None only (the reasons of `unavailable` and the system's name stay out)."""
+    out: dict[str, Any] = {}
+    for key, value in (metrics or {}).items():
+        if key in ("unavailable", "system"):
+            continue
+        if isinstance(value, Mapping):
+            out.update(flat_row(value, f"{prefix}{key}."))
+        elif value is None or isinstance(value, (bool, int, float)):
+            out[f"{prefix}{key}"] = value
+    return out

@@ -24,20 +24,6 @@ HEADER_BYTES = 1 << 16
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95, 0.99)
 
 
-def flat_row(metrics: Mapping[str, Any] | None, prefix: str = "") -> dict[str, Any]:
-    """A metric object as columns: nested groups as `group.entry`; numbers, booleans and
-    None only (the reasons of `unavailable` and the system's name stay out)."""
-    out: dict[str, Any] = {}
-    for key, value in (metrics or {}).items():
-        if key in ("unavailable", "system"):
-            continue
-        if isinstance(value, Mapping):
-            out.update(flat_row(value, f"{prefix}{key}."))
-        elif value is None or isinstance(value, (bool, int, float)):
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 def own_files(folder: Path) -> list[Path]:
     """The files of `folder` that have the names a sweep writes."""
     fixed = [folder / n for n in (JOURNAL, CSV, PARQUET, SUMMARY)]

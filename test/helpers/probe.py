@@ -14,7 +14,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from diagnostic_msgs.msg import DiagnosticArray
 
-from nhsmc_ros.nodes.common import CONTROL_QOS, STREAM_QOS, ns_to_stamp
+from nhsmc_ros.nodes.clocks import ns_to_stamp
+from nhsmc_ros.nodes.qos import CONTROL_QOS, STREAM_QOS
 
 NAN, INF = math.nan, math.inf
 

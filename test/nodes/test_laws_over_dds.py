@@ -91,12 +91,25 @@ def test_super_twisting_lockstep_matches_offline(tmp_path, ros_env):
     assert_matches_offline(series, str(params))
 
 
+def torques_as_offline(tmp_path, ros_env, params):
+    """The lockstep run of the parameter file `params`: its torques equal the offline run's
+    to 1e-9 (relative); (the recorded series, the offline record)."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+
+    _, series = lockstep_run(tmp_path, ros_env, params.stem, str(params))
+    offline = scenario_from_params({**load_params_file(params),
+                                    "simulation.duration": DURATION}).simulate()
+    k, torques = recorded(series, "/wheel_torques")
+    assert (np.abs(torques - offline.tau[k]).max(axis=1)
+            / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max() < 1e-9
+    return series, offline
+
+
 def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
     """plant.noise.* and plant.delay_samples in plant_node: the published state is the true
     state of one sample before plus the seeded noise, the same draws as `simulate`, so the
     lockstep torques equal the offline ones."""
-    from nhsmc_ros.core.config import scenario_from_params
-    from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.resources import package_file
     data = yaml.safe_load(package_file("config/paper.yaml").read_text())
     plant = data["/**/plant_node"]["ros__parameters"]["plant"]
@@ -104,12 +117,7 @@ def test_plant_node_measures_as_simulate_does(tmp_path, ros_env):
                   "delay_samples": 1})
     params = tmp_path / "noisy.yaml"
     params.write_text(yaml.safe_dump(data))
-    _, series = lockstep_run(tmp_path, ros_env, "noisy", str(params))
-    offline = scenario_from_params({**load_params_file(params),
-                                    "simulation.duration": DURATION}).simulate()
-    k, torques = recorded(series, "/wheel_torques")
-    assert (np.abs(torques - offline.tau[k]).max(axis=1)
-            / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max() < 1e-9
+    series, offline = torques_as_offline(tmp_path, ros_env, params)
     k, published = recorded(series, "/state")
     late = np.array(k[1:]) - 1  # the true state one sample before
     noise_q = published[1:, :3] - offline.q[late]
@@ -123,8 +131,6 @@ def test_encoders_and_the_estimator_in_the_nodes_equal_simulate(tmp_path, ros_en
     4096 ticks and differences them over 1 ms; smc_node reads them through the model-aided
     Kalman filter on positions. The torques equal the offline run's to 1e-9, so the nodes and
     `simulate` share the sensor, the estimator and its time steps."""
-    from nhsmc_ros.core.config import scenario_from_params
-    from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.suite import load_scenarios
 
     scenario = load_scenarios()["encoders"].params
@@ -138,12 +144,7 @@ def test_encoders_and_the_estimator_in_the_nodes_equal_simulate(tmp_path, ros_en
         if key.startswith("controller.estimator.")}}
     params = tmp_path / "encoders.yaml"
     params.write_text(yaml.safe_dump(data))
-    _, series = lockstep_run(tmp_path, ros_env, "encoders", str(params))
-    offline = scenario_from_params({**load_params_file(params),
-                                    "simulation.duration": DURATION}).simulate()
-    k, torques = recorded(series, "/wheel_torques")
-    assert (np.abs(torques - offline.tau[k]).max(axis=1)
-            / (1.0 + np.abs(offline.tau[k]).max(axis=1))).max() < 1e-9
+    series, offline = torques_as_offline(tmp_path, ros_env, params)
     k, published = recorded(series, "/state")
     wheels = published[:, 3:5] / scenario["plant.noise.q_step"][3]
     assert np.allclose(wheels, np.round(wheels), atol=1e-6)  # quantised as published

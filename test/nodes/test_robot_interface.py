@@ -27,25 +27,31 @@ def figure8():
     return str(package_file("config/diffdrive_figure8.yaml"))
 
 
-def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_ones_dropped(
-        group):
-    """Wheels picked by name from joint_states with a caster joint and the wheels reversed;
-    each answered on wheel_torques named [right, left] at its stamp, and on the effort
-    controller's topic in command_joints order [left, right]; each bad input is counted under
-    its reason on /diagnostics and the node keeps answering."""
+def robot_smc_answers(group, probe: str, *args: str):
+    """smc_node on the robot's interfaces (and `args`) with the figure-eight's reference node,
+    answering the probe command `probe`: (the smc process, the probe's JSON)."""
     ros = ["--ros-args", "--params-file", figure8()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
-                             [*ros, *ROBOT, "-p", "state_timeout:=0.0",
+                             [*ros, *ROBOT, *args, "-p", "state_timeout:=0.0",
                               "-p", "max_state_age:=0.0"])  # a loaded host delivers late
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
     ready = group.wait_ready({"/reference_node": "active"}, {"/smc_node": ["/reference"]})
     assert ready.ready, ready.describe() + ref.log()
-    probe = subprocess.run(probe_cmd("robot_inputs"), capture_output=True, text=True,
-                           timeout=90, env=group.env)
-    assert probe.returncode == 0, probe.stderr + smc.log()
-    out = json.loads(probe.stdout)
+    done = subprocess.run(probe_cmd(probe), capture_output=True, text=True, timeout=90,
+                          env=group.env)
+    assert done.returncode == 0, done.stderr + smc.log()
+    return smc, json.loads(done.stdout)
+
+
+def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_ones_dropped(
+        group):
+    """Wheels picked by name from joint_states with a caster joint and the wheels reversed;
+    each answered on wheel_torques named [right, left] at its stamp, and on the effort
+    controller's topic in command_joints order [left, right]; each bad input is counted under
+    its reason on /diagnostics and the node keeps answering."""
+    smc, out = robot_smc_answers(group, "robot_inputs")
     torques, efforts = out["torques"], out["efforts"]
     assert len(torques) == 10, (len(torques), smc.log())  # the 10 good joint_states
     assert all(t["name"] == ["right_wheel_joint", "left_wheel_joint"] for t in torques)
@@ -64,27 +70,17 @@ def test_joint_states_and_odom_are_answered_in_the_robots_joint_order_and_bad_on
 
 
 def test_the_imu_yaw_rate_is_read_and_a_bad_or_missing_imu_is_a_counted_drop(group):
-    """use_imu: smc_node subscribes `imu` beside joint_states and odom. Every joint_states
-    message is answered, or dropped as imu_stale once no IMU yaw rate has come for
-    odom_max_lag; a non-finite yaw rate is counted under imu; the node keeps answering."""
-    ros = ["--ros-args", "--params-file", figure8()]
-    smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node",
-                             [*ros, *ROBOT, "-p", "use_imu:=true", "-p", "state_timeout:=0.0",
-                              "-p", "max_state_age:=0.0"])
-    assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
-    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
-                             [*ros, "-p", "wait_for_subscribers:=1"])
-    ready = group.wait_ready({"/reference_node": "active"}, {"/smc_node": ["/reference"]})
-    assert ready.ready, ready.describe() + ref.log()
-    probe = subprocess.run(probe_cmd("robot_imu"), capture_output=True, text=True,
-                           timeout=90, env=group.env)
-    assert probe.returncode == 0, probe.stderr + smc.log()
-    out = json.loads(probe.stdout)
+    """use_imu: smc_node subscribes `imu` beside joint_states and odom. A joint_states message
+    is answered, or dropped as imu_stale once no IMU yaw rate has come for odom_max_lag; a
+    non-finite yaw rate is counted under imu; the node keeps answering."""
+    smc, out = robot_smc_answers(group, "robot_imu", "-p", "use_imu:=true")
     diag = out["diagnostics"]["smc_node"]
     stale = int(diag.get("joint_states_drop.imu_stale", "0"))
     assert diag.get("imu_drop.non_finite") == "1", diag
     assert stale >= 1, diag
-    assert len(out["torques"]) + stale == out["joint_states_sent"], (len(out["torques"]), diag)
+    answered = int(diag["torques"])  # the node's own counts: best effort may lose a message
+    assert answered + stale <= out["joint_states_sent"] and answered >= 10, diag
+    assert diag["states"] == diag["torques"], diag  # every state assembled was answered
     assert all(any(t["effort"]) for t in out["torques"][-5:])  # answering again at the end
     assert "and imu" in smc.log() and "callback_errors" not in diag, diag
 

@@ -20,7 +20,7 @@ from .estimator import EstimatorSettings, VelocityEstimator
 from .disturbances import Disturbance
 from .mjcf import CONES, INTEGRATORS, MujocoSettings
 from .mujoco_plant import MujocoPlant
-from .plant import METHODS, Plant
+from .plant import METHODS, Plant, PlantProtocol
 from .metrics import SLIP_TOLERANCE
 from .record import RunRecord
 from .navigation import NavigationReference, NavigationSettings
@@ -349,7 +349,7 @@ class Scenario:
         """Law (14) on the model."""
         return SlidingModeController(self.model, self.gains)
 
-    def plant(self) -> Plant | MujocoPlant:
+    def plant(self) -> PlantProtocol:
         """The true system with its disturbance, at (q0, q0')."""
         plant = make_plant(self.engine, self.truth, self.disturbance, self.plant_method,
                            self.substeps, self.mujoco)
@@ -537,14 +537,14 @@ def build_mujoco_settings(values: Mapping[str, Any]) -> MujocoSettings:
 
 
 def make_plant(engine: str, system: NonholonomicSystem, disturbance: Disturbance, method: str,
-               substeps: int, mujoco: MujocoSettings) -> Plant | MujocoPlant:
+               substeps: int, mujoco: MujocoSettings) -> PlantProtocol:
     """The plant of `plant.engine` (at q = 0; reset it)."""
     if engine == "mujoco":
         return MujocoPlant(system, disturbance, mujoco)
     return Plant(system, disturbance, method, substeps)
 
 
-def build_plant(values: Mapping[str, Any], system: NonholonomicSystem) -> Plant | MujocoPlant:
+def build_plant(values: Mapping[str, Any], system: NonholonomicSystem) -> PlantProtocol:
     """The plant of the resolved parameters `values` for the true `system`."""
     return make_plant(values["plant.engine"], system, build_disturbance(values, system.n),
                       values["plant.method"], values["plant.substeps"],

@@ -11,7 +11,7 @@ The Section IV robot has a scalar fast path ("fast") for the reduced form.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -21,6 +21,34 @@ from .systems import Array, NonholonomicSystem, WheeledMobileRobot
 from .errors import ConfigError
 
 METHODS = ("auto", "reduced", "constrained", "fast")
+
+
+class PlantProtocol(Protocol):
+    """What `simulate` and plant_node use of a plant: `Plant` (the equations integrated) and
+    `MujocoPlant` (MuJoCo physics) both are one."""
+
+    system: NonholonomicSystem
+    disturbance: Disturbance
+    q: Array
+    slip_names: tuple[str, ...]
+
+    @property
+    def qd(self) -> Array: ...
+
+    def reset(self, q0: Array, qd0: Array) -> None: ...
+
+    def step(self, t: float, dt: float, tau: Vector) -> None:
+        """Advance from t to t + dt with tau held (zero-order hold)."""
+
+    def slip(self) -> Array: ...
+
+    def constraint_residual(self) -> float: ...
+
+    def snapshot(self) -> tuple[Any, ...]: ...
+
+    def restore(self, state: tuple[Any, ...]) -> None: ...
+
+    def describe(self) -> str: ...
 
 
 class Plant:

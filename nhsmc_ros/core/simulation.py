@@ -6,15 +6,14 @@ from __future__ import annotations
 import numpy as np
 
 from .controller import SlidingModeController
-from .mujoco_plant import MujocoPlant
-from .plant import Plant
+from .plant import PlantProtocol
 from .record import RunRecord
 from .references import Reference
 from .sensor import Sensor
 from .errors import ConfigError
 
 
-def simulate(controller: SlidingModeController, plant: Plant | MujocoPlant, reference: Reference,
+def simulate(controller: SlidingModeController, plant: PlantProtocol, reference: Reference,
              duration: float, rate: float = 1000.0, t0: float = 0.0,
              sensor: Sensor | None = None) -> RunRecord:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state.

@@ -12,7 +12,9 @@ from __future__ import annotations
 from typing import Any, Iterable, Mapping
 
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from ..core.config import SYSTEM_TYPE, ParamSpec, check_value
@@ -22,7 +24,8 @@ from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text
 from ..core.errors import ConfigError
 from .clocks import steady_clock
 from .guard import CallbackGuard
-from .parameters import declare_spec, descriptor, read_value, warn_undeclared
+from .parameters import (accept, declare_spec, descriptor, parameter_updates, read_value, reject,
+                         warn_undeclared)
 from .qos import reliable_qos
 
 TYPE_CHECK_PERIOD_S = 1.0
@@ -117,6 +120,28 @@ class ManagedNode(LifecycleNode):
         self.specs = node_specs(node, self.kind)
         self.declare(s for s in self.specs.values() if s.name != SYSTEM_TYPE.name)
         self.autostart = bool(self.get_parameter("autostart").value)
+        self.add_on_set_parameters_callback(self.guard(
+            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
+
+    def apply_parameters(self, changes: dict[str, Any]) -> None:
+        """Apply an update of the node's parameters while it is configured (`changes`, checked
+        against their specs), or raise ConfigError saying why not. By default the node reads
+        its parameters at configure only."""
+        raise ConfigError(f"{self.get_name()}'s parameters are read at configure: cleanup, set "
+                          "them, then configure again (or restart the node)")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """ros2 param set / load: every value checked against its spec; unconfigured, kept for
+        configure; configured, applied by `apply_parameters` or refused with its reason."""
+        try:
+            changes = parameter_updates(params, self.specs)
+            if changes and self.state_label in ("inactive", "active"):
+                self.apply_parameters(changes)
+                self.get_logger().info(f"parameters updated: {sorted(changes)}")
+        except ConfigError as exc:
+            self.get_logger().warning(f"rejected parameter update: {exc}")
+            return reject(str(exc))
+        return accept()
 
     def declare(self, specs: Iterable[ParamSpec]) -> None:
         """Declare every spec (values are read and checked by `read`, at configure)."""

@@ -23,7 +23,6 @@ from typing import Any, Mapping
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -43,7 +42,6 @@ from .clocks import clock_ns, ns_to_stamp, sim_clock_missing, steady_clock
 from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array, publisher_count
 from .guard import DropCounter, guarded
 from .main import run_node
-from .parameters import accept, reject
 from .qos import QOS_OVERRIDES, STREAM_QOS, overridable
 from .lifecycle import ManagedNode
 
@@ -56,8 +54,6 @@ class PlantNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__(NODE)
         self.declare_parameters_of(NODE)
-        self.add_on_set_parameters_callback(self.guard(
-            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self._now = clock_ns(self)
         self.values: dict[str, Any] = {}
         self.lockstep = False
@@ -76,13 +72,6 @@ class PlantNode(ManagedNode):
                                    "needs no real-time priority)")
             return dataclasses.replace(settings, thread_priority=0)
         return settings
-
-    def _on_set_parameters(self, params: list[Parameter]):
-        names = set(self.specs)
-        if self.state_label != "unconfigured" and any(p.name in names for p in params):
-            return reject("plant parameters are read at configure: cleanup, set them, then "
-                          "configure again (or restart the node)")
-        return accept()
 
     # -- lifecycle --------------------------------------------------------------------------
     def configure(self) -> None:

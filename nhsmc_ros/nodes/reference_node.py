@@ -18,7 +18,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -33,7 +32,6 @@ from .clocks import steady_clock
 from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array
 from .guard import DropCounter, guarded
 from .main import run_node
-from .parameters import accept, parameter_updates, reject
 from .qos import CONTROL_QOS, LATEST_QOS, QOS_OVERRIDES, REFERENCE_QOS, overridable
 from .lifecycle import ManagedNode
 
@@ -47,8 +45,6 @@ class ReferenceNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__(NODE)
         self.declare_parameters_of(NODE)
-        self.add_on_set_parameters_callback(self.guard(
-            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self.values: dict[str, Any] = {}
         self.reference: Any = None
         self._entities: list[Any] = []
@@ -147,22 +143,16 @@ class ReferenceNode(ManagedNode):
         return f"{wanted} subscribers of {self.pub.topic_name} ({have} matched)" \
             if have < wanted else None
 
-    def _on_set_parameters(self, params: list[Parameter]):
-        try:
-            changes = parameter_updates(params, self.specs)
-            if self.reference is None or not changes:
-                return accept()  # applied at configure
-            if "rate" in changes or "reference.type" in changes:
-                raise ConfigError("rate and reference.type are read at configure")
-            if isinstance(self.reference, NavigationReference):
-                raise ConfigError("a navigation reference's parameters are read at configure")
-            candidate = {**self.values, **changes}
-            reference = build_reference(candidate, self.system)
-        except ConfigError as exc:
-            return reject(str(exc))
-        self.values, self.reference = candidate, reference
+    def apply_parameters(self, changes: dict[str, Any]) -> None:
+        """The reference's own parameters, at once (not rate, reference.type, navigation)."""
+        if "rate" in changes or "reference.type" in changes:
+            raise ConfigError("rate and reference.type are read at configure")
+        if isinstance(self.reference, NavigationReference):
+            raise ConfigError("a navigation reference's parameters are read at configure")
+        candidate = {**self.values, **changes}
+        self.reference = build_reference(candidate, self.system)
+        self.values = candidate
         self._samples.clear()
-        return accept()
 
     # -- navigation inputs ------------------------------------------------------------------
     @guarded("plan_drops")

@@ -17,7 +17,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -34,7 +33,6 @@ from .clocks import clock_ns, sim_clock_missing, steady_clock
 from .diagnostics import ERROR, OK, WARN, WaitReport, diagnostic_array, publisher_count
 from .guard import DropCounter, guarded
 from .main import run_node
-from .parameters import accept, parameter_updates, reject
 from .qos import CONTROL_QOS, LATEST_QOS, QOS_OVERRIDES, STREAM_QOS, overridable
 from .lifecycle import ManagedNode
 
@@ -75,8 +73,6 @@ class SmcNode(ManagedNode):
         self.pub_torque: Any = None
         self.pub_sliding: Any = None
         self.pub_effort: Any = None
-        self.add_on_set_parameters_callback(self.guard(
-            self._on_set_parameters, lambda _params: reject("internal error: see the log")))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._entities: list[Any] = []
         WaitReport(self, self._waiting_for)
@@ -192,31 +188,26 @@ class SmcNode(ManagedNode):
         return " and ".join(missing) or None
 
     # -- parameters -------------------------------------------------------------------------
-    def _on_set_parameters(self, params: list[Parameter]):
-        try:
-            changes = parameter_updates(params, self.specs)
-            if self.session is None or not changes:  # applied at configure
-                return accept()
-            candidate = {**self._values, **changes}
-            controller = build_controller(candidate)
-            policy = SessionPolicy.from_values(candidate)
-            interface = RobotInterface.from_values(candidate, controller.system)
-            old = self.session.controller
-            if controller.internal_names != old.internal_names:
-                raise ConfigError("this changes the law's integral states (and the smc_state "
-                                  "layout): set it while the node is unconfigured")
-        except ConfigError as exc:
-            self.get_logger().warning(f"rejected parameter update: {exc}")
-            return reject(str(exc))
+    def apply_parameters(self, changes: dict[str, Any]) -> None:
+        """New gains, policy or interface at once, the law's integral states and the estimate
+        carried over (a change of what they are is refused)."""
+        session = self.session
+        assert session is not None, "configured"
+        candidate = {**self._values, **changes}
+        controller = build_controller(candidate)
+        policy = SessionPolicy.from_values(candidate)
+        interface = RobotInterface.from_values(candidate, controller.system)
+        old = session.controller
+        if controller.internal_names != old.internal_names:
+            raise ConfigError("this changes the law's integral states (and the smc_state "
+                              "layout): set it while the node is unconfigured")
         controller.continue_from(old)
         self._values = candidate
-        self.session.controller, self.session.policy = controller, policy
+        session.controller, session.policy = controller, policy
         self._assembly.interface = interface
         if "effort_topic" in changes:
             self._make_effort_publisher(changes["effort_topic"])
         self.publish_configuration(candidate)
-        self.get_logger().info(f"parameters updated: {sorted(changes)}")
-        return accept()
 
     def _make_effort_publisher(self, topic: str) -> None:
         if self.pub_effort is not None:

@@ -194,6 +194,38 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
     assert smc.returncode is None
 
 
+def test_each_node_applies_or_refuses_an_update_by_its_own_rule(group, ros_env):
+    """ManagedNode's one path for `ros2 param set`: every value checked against its spec,
+    even unconfigured; configured, the reference node takes its reference's parameters at
+    once but not reference.type, and the plant refuses any of its own (read at configure)."""
+    ros = ["--ros-args", "--params-file", paper_params()]
+    plant = group.start_module("plant_node", "nhsmc_ros.nodes.plant_node",
+                               [*ros, "-p", "autostart:=false"])
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node", ros)
+    assert group.wait_ready({"/reference_node": "active"}).ready, ref.log()
+
+    def set_param(node, name, value):
+        proc = subprocess.run(probe_cmd("set", node, name, json.dumps(value)),
+                              capture_output=True, text=True, timeout=60, env=ros_env)
+        assert proc.returncode == 0, proc.stderr
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+
+    unconfigured = set_param("plant_node", "rate", 500.0)
+    assert unconfigured["successful"], unconfigured  # kept for configure
+    bad = set_param("plant_node", "rate", -1.0)
+    assert not bad["successful"] and "rate" in bad["reason"], bad
+    assert set_param("reference_node", "reference.offset", [0.1, 0.0])["successful"]
+    kind = set_param("reference_node", "reference.type", "circle")
+    assert not kind["successful"] and "read at configure" in kind["reason"], kind
+    assert kind["value"] == "paper"
+    done = subprocess.run(probe_cmd("transition", "plant_node", "configure"),
+                          capture_output=True, text=True, timeout=60, env=ros_env)
+    assert json.loads(done.stdout)["state"] == "inactive", done.stdout + plant.log()
+    configured = set_param("plant_node", "rate", 250.0)
+    assert not configured["successful"] and "read at configure" in configured["reason"]
+    assert configured["value"] == 500.0 and "rejected parameter update" in plant.log()
+
+
 def test_integers_in_a_file_are_taken_as_floats(group, tmp_path):
     """`k: [10, 10]` and `state_timeout: 1` (YAML integers) configure the floats they mean,
     so the parameters keep their types (ros2 param describe: double array, double)."""

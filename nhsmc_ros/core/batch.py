@@ -465,7 +465,7 @@ class _Sensor:
     def __init__(self, scenarios: Sequence[Scenario], n: int) -> None:
         from .sensor import Sensor
 
-        sensors = [Sensor(sc.sensor, n) for sc in scenarios]
+        sensors = [Sensor(sc.sensor, n, 1.0 / sc.rate) for sc in scenarios]
         self.n = n
         self.q_std = _rows([s._std[0] for s in sensors])
         self.qd_std = _rows([s._std[1] for s in sensors])

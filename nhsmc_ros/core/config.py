@@ -602,7 +602,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
     truth = build_system(values, "plant.system.", outputs=False)
     gains = build_controller_gains(values, model)
     q0, qd0 = initial_state(values, truth)
-    Sensor(build_sensor_model(values), truth.n)  # checks the noise sizes
+    Sensor(build_sensor_model(values), truth.n, 1.0 / values["simulation.rate"])  # checks sizes
     mujoco = build_mujoco_settings(values)
     steps = values["simulation.duration"] * values["simulation.rate"]
     if steps > MAX_STEPS:

@@ -10,8 +10,8 @@ angles, noisy positions and rates (`controller.estimator.*`, docs/control.md).
   coordinate, z0' = -1.5 L^(1/2) |z0 - q|^(1/2) sign(z0 - q) + z1, z1' = -1.1 L sign(z0 - q),
   with |q''| <= L (`lipschitz`), advanced by forward Euler; q is used as measured, q' = z1.
 
-Both work over a batch axis (arrays of shape (..., n)). The first sample, and the first after a
-gap longer than MAX_DT (or a `reset`), starts the estimate at the measurement; a sample with the
+One estimator follows one robot (q of shape (n,)). The first sample, and the first after a gap
+longer than MAX_DT (or a `reset`), starts the estimate at the measurement; a sample with the
 time of the last one gives the last estimate again.
 """
 
@@ -88,7 +88,7 @@ class VelocityEstimator:
         last = self._t
         if last is not None and t == last:
             return self._out
-        if last is None or not (0.0 < t - last <= MAX_DT) or self._x[0].shape != q.shape:
+        if last is None or not (0.0 < t - last <= MAX_DT):
             self._start(q, qd)
         elif self.settings.kind == "kalman":
             self._kalman(t - last, q, qd, tau)
@@ -113,24 +113,13 @@ class VelocityEstimator:
         xq, xv, xb = self._x
         acc = xb
         if self.settings.model and tau is not None:
-            acc = xb + self._acceleration(xq, xv, tau)
+            acc = xb + self.system.acceleration(xq, xv, np.asarray(tau, dtype=float))
         columns = (self.drift, self.r_q, self.r_qd, *self._x, *self._P, acc, q, qd)
-        rate = self._uses_rate
-        if q.ndim == 1:  # per coordinate in floats: numpy's cost per call would dominate
-            rows = np.array([_kalman_step(dt, rate, *c) for c in zip(*(
-                v.tolist() for v in columns))]).T
-        else:
-            rows = np.array(_kalman_step(dt, rate, *(np.broadcast_to(v, q.shape)
-                                                     for v in columns)))
+        # per coordinate in floats: on n values numpy's cost per call would dominate
+        rows = np.array([_kalman_step(dt, self._uses_rate, *c)
+                         for c in zip(*(v.tolist() for v in columns))]).T
         self._x, self._P = tuple(rows[:3]), tuple(rows[3:])
         self._out = (rows[0], rows[1])
-
-    def _acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
-        if q.ndim == 1:
-            return self.system.acceleration(q, qd, np.asarray(tau, dtype=float))
-        return np.stack([self.system.acceleration(qi, qdi, np.asarray(ti, dtype=float))
-                         for qi, qdi, ti in zip(q, qd, np.broadcast_to(tau, (len(q),) + np.shape(
-                             tau)[-1:]))])
 
     def _levant(self, dt: float, q: Array) -> None:
         l1, l0 = LEVANT_GAINS
@@ -144,8 +133,8 @@ class VelocityEstimator:
 
 
 def _kalman_step(dt, rate, w, r_q, r_qd, xq, xv, xb, p00, p01, p02, p11, p12, p22, acc, q, qd):
-    """One step of the filter of (q, q', b) for one coordinate (floats) or many (arrays),
-    written out per entry of the symmetric covariance: F = [[1, dt, dt^2/2], [0, 1, dt],
+    """One step of the filter of (q, q', b) for one coordinate, written out per entry of
+    the symmetric covariance: F = [[1, dt, dt^2/2], [0, 1, dt],
     [0, 0, 1]], q'' = acc (the model's, plus b), white noise of intensity w on b', measured q
     (variance r_q) and, if `rate`, q' (r_qd). Returns (q, q', b) and the covariance."""
     h = 0.5 * dt * dt

@@ -39,10 +39,10 @@ class SensorModel:
 
 
 class Sensor:
-    """Measurements of one plant: `measure(stamp, q, q')` once per sample; the same stamp again
-    gives the same measurement (a repeated state)."""
+    """Measurements of one plant sampled every `period` s: `measure(stamp, q, q')` once per
+    sample; the same stamp again gives the same measurement (a repeated state)."""
 
-    def __init__(self, model: SensorModel, n: int, period: float = 1e-3) -> None:
+    def __init__(self, model: SensorModel, n: int, period: float) -> None:
         self.model = model
         self._std = [_stds(v, n, name) for v, name in ((model.q_std, "plant.noise.q_std"),
                                                          (model.qd_std, "plant.noise.qd_std"))]

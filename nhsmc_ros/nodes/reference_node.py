@@ -53,6 +53,8 @@ class ReferenceNode(ManagedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.plan_drops = DropCounter(self, "plan")
         self.cmd_vel_drops = DropCounter(self, "cmd_vel")
+        self.pose_drops = DropCounter(self, "start pose")
+        """Navigation's start pose: a state, joint_states or odom that does not decode."""
         WaitReport(self, self._waiting_for)
 
     def configure(self) -> None:
@@ -155,32 +157,36 @@ class ReferenceNode(ManagedNode):
         self._samples.clear()
 
     # -- navigation inputs ------------------------------------------------------------------
-    @guarded("plan_drops")
+    @guarded("pose_drops")
     def _on_state(self, data: bytes) -> None:
         state = self._states.read(data)
-        if not isinstance(state, Drop):
+        if isinstance(state, Drop):
+            self.pose_drops.drop(state.reason, state.detail)
+        else:
             self._start_q = state[1]
 
-    @guarded("plan_drops")
+    @guarded("pose_drops")
     def _on_joint_states(self, data: bytes) -> None:
         if self._start_q is not None:
             return
         try:
             stamp, names, pos, vel, _ = decode_joint_state(data)
-        except DECODE_ERRORS:
+        except DECODE_ERRORS as exc:
+            self.pose_drops.drop("malformed", f"joint_states: {exc}")
             return
         got = self._assembly.on_joint_states(stamp, self.get_clock().now().nanoseconds, names,
                                              pos, vel)
         if isinstance(got, RobotState):
             self._start_q = got.q
 
-    @guarded("plan_drops")
+    @guarded("pose_drops")
     def _on_odom(self, data: bytes) -> None:
         if self._start_q is not None:
             return
         try:
             stamp, frame, child, v = decode_odometry(data)
-        except DECODE_ERRORS:
+        except DECODE_ERRORS as exc:
+            self.pose_drops.drop("malformed", f"odom: {exc}")
             return
         got = self._assembly.on_odom(stamp, self.get_clock().now().nanoseconds, frame, child,
                                      v[:6], v[6:])
@@ -250,12 +256,13 @@ class ReferenceNode(ManagedNode):
         if nav is not None:
             values.update(nav.inputs)
             for prefix, counter in (("plan_drop.", self.plan_drops),
-                                    ("cmd_vel_drop.", self.cmd_vel_drops)):
+                                    ("cmd_vel_drop.", self.cmd_vel_drops),
+                                    ("start_pose_drop.", self.pose_drops)):
                 values.update({prefix + k: v for k, v in sorted(counter.counts.items())})
         values.update(self.health_values())
         waiting = self._waiting_for()
         level = ERROR if self.configure_error else WARN if (
-            self.plan_drops.total or self.cmd_vel_drops.total) else OK
+            self.plan_drops.total or self.cmd_vel_drops.total or self.pose_drops.total) else OK
         message = (f"{self.state_label}" + (f": {self.configure_error}" if self.configure_error
                                             else "") + (f": waiting for {waiting}" if waiting
                                                         else ""))

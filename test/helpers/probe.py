@@ -273,6 +273,21 @@ def robot_imu(node) -> dict:
     return {"torques": torques, "joint_states_sent": sent[0]}
 
 
+def bad_start_pose(node) -> dict:
+    """Before navigation starts: a state of other coordinates and one with too few positions
+    on `state` (the reference node's start pose): each must be counted."""
+    state = node.create_publisher(JointState, "state", STREAM_QOS)
+    end = time.monotonic() + 10.0
+    while state.get_subscription_count() < 1 and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(0.5)
+    names = ["x", "y", "theta", "phi_r", "phi_l"]
+    state.publish(JointState(name=["a", "b"], position=[0.0, 0.0], velocity=[0.0, 0.0]))
+    time.sleep(0.05)
+    state.publish(JointState(name=names, position=[0.0] * 3, velocity=[0.0] * 5))
+    return {}
+
+
 def param_dump(node, names: list[str]) -> dict:
     """What `ros2 param dump` writes for each named node: {'/name': {'ros__parameters':
     nested values}}, from its list_parameters and get_parameters services."""
@@ -735,7 +750,8 @@ def main() -> int:
             print(json.dumps({t: sorted(i.qos_profile.reliability.name.lower()
                                         for i in node.get_publishers_info_by_topic(t))
                               for t in topics}))
-        elif cmd in ("lossy_controller", "resend", "unstamped", "robot_inputs", "robot_imu"):
+        elif cmd in ("lossy_controller", "resend", "unstamped", "robot_inputs", "robot_imu",
+                     "bad_start_pose"):
             diagnostics: dict[str, dict[str, str]] = {}
 
             def on_diag(msg: DiagnosticArray) -> None:
@@ -751,6 +767,8 @@ def main() -> int:
                 result = robot_inputs(node)
             elif cmd == "robot_imu":
                 result = robot_imu(node)
+            elif cmd == "bad_start_pose":
+                result = bad_start_pose(node)
             else:
                 result = resend(node)
             end = time.monotonic() + 2.5  # two diagnostics periods after the last answer

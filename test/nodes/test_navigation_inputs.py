@@ -252,6 +252,24 @@ def test_malformed_paths_and_commands_are_dropped_and_counted(group, tmp_path, r
     assert np.abs(efforts).max() <= 20.0
 
 
+def test_a_bad_start_pose_is_counted_and_navigation_waits_for_a_good_one(group):
+    """The reference node takes navigation's start pose from `state`: a state of other
+    coordinates and one with too few positions are counted on /diagnostics
+    (start_pose_drop.*), and it keeps waiting."""
+    from nhsmc_ros.resources import package_file
+
+    ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node", [
+        "--ros-args", "--params-file", str(package_file("config/path_following.yaml"))])
+    assert group.wait_ready({"/reference_node": "active"}).ready, ref.log()
+    proc = subprocess.run(probe_cmd("bad_start_pose"), capture_output=True, text=True,
+                          timeout=60, env=group.env)
+    assert proc.returncode == 0, proc.stderr
+    diag = json.loads(proc.stdout)["diagnostics"]["reference_node"]
+    drops = {k: v for k, v in diag.items() if k.startswith("start_pose_drop.")}
+    assert sum(map(int, drops.values())) == 2, diag
+    assert "callback_errors" not in diag and ref.returncode is None, diag
+
+
 REFUSAL = "needs planar outputs (system.output: lookahead) or wheel outputs"
 
 

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from nhsmc_ros.core.config import scenario_from_params
-from nhsmc_ros.core.controller import SlidingModeController
+from nhsmc_ros.core.controller import TrackingController
 from nhsmc_ros.core.simulation import simulate
 from nhsmc_ros.core.navigation import NavigationReference, NavigationSettings
 from nhsmc_ros.core.systems import DifferentialDriveRobot, make_system, with_output
@@ -83,13 +83,13 @@ def main() -> None:
     base_numpy = per_call_us(lambda: plain_numpy_law(q, qd, zd, zd1), n=5000)
     fast = per_call_us(lambda: ctrl.step(1.0, q, qd, zd, zd1, zd2))
     general = per_call_us(lambda: ctrl.step_general(1.0, q, qd, zd, zd1, zd2), n=5000)
-    dd = SlidingModeController(DifferentialDriveRobot())
+    dd = TrackingController(DifferentialDriveRobot())
     q5 = np.zeros(5)
     qd5 = DifferentialDriveRobot().S(q5) @ np.array([1.0, 2.0])
     general_dd = per_call_us(lambda: dd.step(1.0, q5, qd5, zd, zd1, zd2), n=5000)
     lookahead = {}
     for kind in ("wmr", "diffdrive"):
-        point = SlidingModeController(with_output(make_system(kind), "lookahead", 0.3))
+        point = TrackingController(with_output(make_system(kind), "lookahead", 0.3))
         qp = np.zeros(point.system.n)
         qp[:3] = [0.1, 0.2, 0.3]
         qdp = point.system.S(qp) @ np.array([0.5, 0.4])

@@ -12,9 +12,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .core import diagnostic_keys as keys
-from .core.config import (SCENARIO_NAMES, SYSTEM_TYPE, build_controller_gains, build_system,
-                          resolve)
-from .core.controller import SlidingModeController
+from .core.config import (SYSTEM_TYPE, build_controller_settings, build_system, resolve,
+                          scenario_names)
+from .core.controller import TrackingController
 from .core.record import RunRecord
 from .core.robot_state import unwrap, wheel_joints, yaw_of
 from .core.references import PointsTrajectory
@@ -148,7 +148,7 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
                    and _namespace_of(str(c.get("node", ""))) == namespace]
     if len(controllers) == 1:
         given = controllers[0]["parameters"]
-        values = resolve({k: v for k, v in given.items() if k in SCENARIO_NAMES},
+        values = resolve({k: v for k, v in given.items() if k in scenario_names()},
                          str(given.get("system.type", SYSTEM_TYPE.default)))
         values["reference_wait"] = bool(given.get("reference_wait", False))
         values["wheel_joints"] = list(given.get("wheel_joints", []))
@@ -192,7 +192,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     progress.close()
     values, source = run_configuration(recorded_configuration(bag, raw), params, ns)
     system = build_system(values)
-    controller = SlidingModeController(system, build_controller_gains(values, system))
+    controller = TrackingController(system, build_controller_settings(values, system))
     states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
     if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
         raise BagError(f"{path}: state, reference or torque stream is empty"

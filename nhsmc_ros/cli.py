@@ -15,7 +15,7 @@ from typing import Any, Sequence
 from .core.batch import run_one
 from .core.config import ENGINES, scenario_from_params
 from .core.errors import ConfigError
-from .core.laws import LAWS
+from .core.laws import names as law_names
 from .core.systems import SYSTEMS
 from .core.param_files import load_params_file
 from .core.qos_overrides import (LOCKSTEP_DEPTH, LOCKSTEP_DRAIN_S, LOCKSTEP_STREAMS,
@@ -561,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sim = sub.add_parser("simulate", help="offline closed loop without ROS")
     sim.add_argument("--system", choices=tuple(SYSTEMS))
-    sim.add_argument("--law", choices=LAWS, help="controller.law (docs/control.md)")
+    sim.add_argument("--law", choices=law_names(), help="controller.law (docs/control.md)")
     sim.add_argument("--engine", choices=ENGINES, help="plant.engine: the exact model or MuJoCo "
                      "physics (needs the mujoco package)")
     sim.add_argument("--duration", type=float, metavar="S")

@@ -11,7 +11,9 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .core.config import flatten, resolve, scenario_from_params
+from .core import laws
+from .core.config import resolve, scenario_from_params
+from .core.specs import flatten
 from .core.systems import SYSTEMS
 from .core.errors import ConfigError
 from .core.param_files import load_params_file, read_yaml
@@ -211,18 +213,14 @@ def goal(cells: Sequence[Cell], recommended: str, baseline: str) -> dict[str, An
 
 
 def law_parameters(law: Entry, kind: str) -> dict[str, Any]:
-    """Every controller.* value the law uses on system `kind` (its own and the defaults it
-    relies on; not the estimator, which the robot's sensors decide), ready for smc_node's
-    section of a parameter file; limits that are off (inf,
-    the default) are left out, as JSON has no infinity."""
+    """Every controller.* value the law uses on system `kind` (Lambda, the torque limits and
+    what its module says it reads; not the estimator, which the robot's sensors decide), ready
+    for smc_node's section of a parameter file; limits that are off (inf, the default) are
+    left out, as JSON has no infinity."""
     values = resolve({"system.type": kind, **law.for_system(kind)})
-    unused = {"super_twisting", "pid", "computed_torque", "adaptive", "estimator"} - {values[
-        "controller.law"]} - ({"adaptive"} if values["controller.eta_mode"] == "adaptive" else
-                              set())
-    if values["controller.law"] != "smc":
-        unused |= {"k_d", "switching", "boundary_layer"}
-    return {k: v for k, v in values.items() if k.startswith("controller.")
-            and k.split(".")[1] not in unused and math.inf not in np.ravel(v).tolist()}
+    used = ("controller.law", "controller.lambda", *laws.law(values["controller.law"]).used(
+        values), "controller.torque_limit")
+    return {k: values[k] for k in used if math.inf not in np.ravel(values[k]).tolist()}
 
 
 def goal_summary(goal: Mapping[str, Any]) -> str:

@@ -71,7 +71,8 @@ def test_the_goal_is_recomputed_from_the_table(reduced):
 
 
 def test_the_recommended_parameters_select_the_law_in_a_ros_parameter_file(reduced, tmp_path):
-    from nhsmc_ros.core.config import build_gains, resolve
+    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.controller import settings_of
     from nhsmc_ros.core.param_files import load_params_file
 
     result, _, _ = reduced
@@ -90,7 +91,7 @@ def test_the_recommended_parameters_select_the_law_in_a_ros_parameter_file(reduc
         path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"system": {"type": kind}}},
                                         "/**/smc_node": {"ros__parameters": nested}}))
         values = resolve(load_params_file(path))  # the nodes' strict check
-        assert build_gains(values).law == "super_twisting"
+        assert settings_of(values).law.name == "super_twisting"
 
 
 def test_plots_and_markdown_are_written(reduced):
@@ -172,7 +173,7 @@ def test_simulate_takes_the_law(tmp_path):
 
 
 def test_config_super_twisting_is_the_recommendation():
-    from nhsmc_ros.core.config import flatten
+    from nhsmc_ros.core.specs import flatten
     from nhsmc_ros.suite import law_parameters, load_laws
 
     laws = load_laws()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from nhsmc_ros.core.config import ParamSpec, flatten, node_of_section
+from nhsmc_ros.core.specs import ParamSpec, flatten, node_of_section
 from nhsmc_ros.core.node_params import node_specs
 
 REPO = Path(__file__).resolve().parent.parent

@@ -1,6 +1,6 @@
 """Pure core (numpy, no rclpy): systems, law (14), plant, references, simulation, metrics."""
 
-from .controller import ControllerGains, ControlStep, NonFiniteInput, SlidingModeController
+from .controller import ControllerSettings, ControlStep, NonFiniteInput, TrackingController
 from .disturbances import Disturbance
 from .metrics import compute_metrics
 from .plant import Plant
@@ -10,8 +10,8 @@ from .simulation import simulate
 from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot, make_system
 
 __all__ = [
-    "ControlStep", "ControllerGains", "DifferentialDriveRobot", "Disturbance", "NonFiniteInput",
+    "ControlStep", "ControllerSettings", "DifferentialDriveRobot", "Disturbance", "NonFiniteInput",
     "NonholonomicSystem", "Plant", "Reference", "ReferenceSample", "RunRecord",
-    "SlidingModeController", "WheeledMobileRobot", "compute_metrics", "make_reference",
+    "TrackingController", "WheeledMobileRobot", "compute_metrics", "make_reference",
     "make_system", "simulate",
 ]

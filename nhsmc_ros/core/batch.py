@@ -18,11 +18,12 @@ from typing import Any, Hashable, Sequence
 
 import numpy as np
 
-from .batch_systems import BatchSystem, BatchWmr, batch_system, batchable
+from .batch_systems import batch_system, batchable
 from .config import Scenario
-from .controller import NonFiniteInput
+from .controller import BatchLaw, NonFiniteInput
 from .errors import ConfigError
-from .laws import Integrator
+from .laws.base import mv as _mv
+from .laws.base import rows as _rows
 from .metrics import TrackingMetrics
 from .mujoco_plant import PlantUnstable
 from .navigation import NavigationReference
@@ -50,27 +51,15 @@ def plant_form(sc: Scenario) -> str | None:
     return "reduced" if method in ("auto", "reduced") else None
 
 
-BATCHED = {"law": ("smc", "super_twisting", "pid", "computed_torque"),
-           "switching": ("sign", "saturation", "tanh"),
-           "eta_mode": ("constant", "lemma1", "adaptive"),
-           "eps_mode": ("constant", "exponential"),
-           "disturbance": ("none", "paper", "constant", "sinusoid", "random")}
-"""The choices the batch has a form for (a new one runs alone with `simulate` until it has)."""
-
-
 def batch_key(sc: Scenario) -> Hashable | None:
     """Scenarios with equal keys run as one batch; None: this one runs alone with `simulate`."""
     g, d = sc.gains, sc.disturbance
     if (sc.engine != "exact" or isinstance(sc.reference, NavigationReference)
-            or sc.sensor.encoders or sc.gains.estimator.active
-            or not batchable(sc.model) or plant_form(sc) is None
-            or any(value not in BATCHED[name] for name, value in (
-                ("law", g.law), ("switching", g.switching), ("eta_mode", g.eta_mode),
-                ("eps_mode", g.eps_mode), ("disturbance", d.kind)))):
+            or sc.sensor.encoders or g.estimator.active
+            or not batchable(sc.model) or plant_form(sc) is None):
         return None
     return (type(sc.model), sc.model.output, type(sc.truth), plant_form(sc), sc.substeps,
-            sc.reference, sc.duration, sc.rate, g.law, g.switching, g.eta_mode, g.eps_mode,
-            g.super_twisting.linear_term, g.super_twisting.robust_term, d.kind,
+            sc.reference, sc.duration, sc.rate, g.law.name, g.law.batch_key(g.gains), d.kind,
             d.components if d.kind == "random" else 0, sc.sensor.exact)
 
 
@@ -109,186 +98,9 @@ def simulate_batch(scenarios: Sequence[Scenario], records: bool = False) -> list
     return _Batch(scenarios, records).run()
 
 
-def _rows(values: Sequence[Any]) -> Array:
-    """The values of each run flattened, as rows over the runs: (k, N)."""
-    return np.array([np.asarray(v, float).ravel() for v in values]).T.copy()
-
-
-def _mv(mat: Array, vec: Array) -> Array:
-    """Matrix times vector per run: (N, a, b) @ (b, N) -> (a, N) (the vectors made contiguous
-    first: the same BLAS products as the scalar path's)."""
-    return np.matmul(mat, np.ascontiguousarray(vec.T)[:, :, None])[:, :, 0].T
-
-
 def _finite_runs(a: Array) -> Array:
     """Runs (columns of (k, N)) whose values are all finite."""
     return np.isfinite(a).all(axis=0)
-
-
-class _Gain:
-    """A p x p gain per run: times a vector as a matrix, or row by row when every run's is
-    diagonal (the same products: the off-diagonal terms are exact zeros)."""
-
-    def __init__(self, matrices: Array) -> None:
-        p = matrices.shape[1]
-        self.diagonal = not np.any(matrices * (1.0 - np.eye(p)))
-        self.matrix, self.diag = matrices, matrices[:, np.arange(p), np.arange(p)].T.copy()
-
-    def __matmul__(self, vec: Array) -> Array:
-        return self.diag * vec if self.diagonal else _mv(self.matrix, vec)
-
-
-class _Law:
-    """SlidingModeController.step_general for N runs of one law; vectors are (p, N) rows."""
-
-    def __init__(self, scenarios: Sequence[Scenario], model: BatchSystem) -> None:
-        gains = [sc.gains for sc in scenarios]
-        g = gains[0]
-        self.model, self.law, self.switching = model, g.law, g.switching
-        self.eta_mode, self.eps_mode = g.eta_mode, g.eps_mode
-        p, runs = model.p, len(gains)
-        self.lam, self.k, self.k_d = (_Gain(np.array([np.asarray(getattr(x, f), float)
-                                                      for x in gains]).reshape(runs, p, p))
-                                      for f in ("lambda_", "k", "k_d"))
-
-        def col(f: Any) -> Array:
-            return _rows([f(x) for x in gains])
-
-        self.eta = col(lambda x: x.eta)[0]
-        self.bbar = col(lambda x: x.bbar)
-        self.eps0, self.eps_decay, self.phi = (col(lambda x, f=f: getattr(x, f))[0]
-                                               for f in ("eps0", "eps_decay", "boundary_layer"))
-        pairs = set(zip(self.eps0.tolist(), self.eps_decay.tolist()))
-        self._eps_common = pairs.pop() if len(pairs) == 1 else None
-        self.inv_phi = 1.0 / self.phi
-        self.kernel = (isinstance(model, BatchWmr) and g.law == "smc"
-                       and g.eta_mode != "adaptive" and all(
-                           x.diagonal for x in (self.lam, self.k, self.k_d)))
-        """The scalar path runs the Section IV kernel (controller._wmr_kernel): its forms."""
-        self.limit = col(lambda x: x.torque_limit)
-        self.limited = bool(np.isfinite(self.limit).any())
-        st = g.super_twisting
-        self.linear_term = st.linear_term
-        self.uses_eta = g.law == "smc" or (g.law == "super_twisting" and st.robust_term)
-        self.k1, self.k2, v_max = (col(lambda x, f=f: getattr(x.super_twisting, f))
-                                   for f in ("k1", "k2", "v_max"))
-        self.gamma, self.beta0, beta_max = (col(lambda x, f=f: getattr(x.adaptive, f))
-                                            for f in ("gamma", "beta0", "beta_max"))
-        self.sigma = col(lambda x: x.adaptive.sigma)[0]
-        self.pid = {f: col(lambda x, f=f: getattr(x.pid, f)) for f in (
-            "kp", "ki", "kd", "ff_velocity_scale", "i_clamp")}
-        self.ct_kp, self.ct_kd = (col(lambda x, f=f: getattr(x.computed_torque, f))
-                                  for f in ("kp", "kd"))
-        zeros = np.zeros((p, runs))
-        self.v = Integrator(zeros, -v_max, v_max) if g.law == "super_twisting" else None
-        self.beta = Integrator(self.beta0, np.zeros((4, runs)), beta_max) \
-            if self.uses_eta and g.eta_mode == "adaptive" else None
-        i_clamp = self.pid["i_clamp"]
-        self.i_term = Integrator(zeros, -i_clamp, i_clamp) if g.law == "pid" else None
-
-    @property
-    def integrators(self) -> tuple[Integrator, ...]:
-        return tuple(x for x in (self.v, self.beta, self.i_term) if x is not None)
-
-    def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
-                ) -> tuple[Array, Array, Array]:
-        """(8)-(10) with z_d, z_d' of shape (p, 1)."""
-        e = self.model.z(q) - zd
-        e_dot = self.model.z_dot(q, qd) - zd_dot
-        return e, e_dot, e_dot + self.lam @ e
-
-    def switch(self, s: Array) -> Array:
-        if self.switching == "sign":
-            return np.sign(s)
-        scaled = s * self.inv_phi if self.kernel else s / self.phi
-        if self.switching == "saturation":
-            return np.clip(scaled, -1.0, 1.0)
-        return np.tanh(scaled)
-
-    def epsilon(self, t: float) -> Array | float:
-        """eps(t) of (14) per run; one float when every run has the same."""
-        if self._eps_common is not None:
-            eps0, decay = self._eps_common
-            return eps0 if self.eps_mode == "constant" or t <= 0.0 else eps0 * math.exp(
-                -decay * t)
-        if self.eps_mode == "constant":
-            return self.eps0
-        return self.eps0 * np.exp(-self.eps_decay * max(t, 0.0))
-
-    def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array, zd_ddot: Array
-             ) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
-        """(tau, e, e', s, u, eta, saturated); tau is NaN in the runs of a non-finite
-        torque."""
-        e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
-        if self.kernel or len(s) != 2:
-            norm_s = np.sqrt((s * s).sum(axis=0))
-        else:
-            norm_s = np.hypot(s[0], s[1])  # math.hypot in step_general
-        eta = np.zeros(s.shape[1])
-        robust = np.zeros_like(s)
-        rates: list[tuple[Integrator, Array]] = []
-        if self.uses_eta:
-            zr_dot = zd_dot - self.lam @ e if self.kernel else zd_dot - (s - e_dot)
-            zr_ddot = zd_ddot - self.lam @ e_dot
-            if self.beta is not None:
-                beta = self.beta.advance(t)
-                phi = _regressor(zr_dot, zr_ddot, qd)
-                eta = (beta * phi).sum(axis=0)
-                rates.append((self.beta, self.gamma * (phi * norm_s - self.sigma * (
-                    beta - self.beta0))))
-            elif self.eta_mode == "constant":
-                eta = self.eta
-            else:
-                b1, b2, b3, b4 = self.bbar
-                nzr = np.linalg.norm(zr_dot, axis=0)
-                eta = (b1 * np.linalg.norm(zr_ddot, axis=0) + b2 * nzr
-                       + b3 * nzr * np.linalg.norm(qd, axis=0) + b4)
-            eps = self.epsilon(t)
-            denom = norm_s * eta + eps
-            with np.errstate(divide="ignore", invalid="ignore"):
-                robust = np.where(denom > 0.0, eta * eta / denom, 0.0) * s
-        if self.law == "smc":
-            u = -(self.k @ s) - robust - self.k_d @ self.switch(s)
-        elif self.law == "super_twisting":
-            v = self.v.advance(t)  # type: ignore[union-attr]
-            sign = np.sign(s)
-            u_st = -self.k1 * np.sqrt(np.abs(s)) * sign + v
-            if self.linear_term:
-                u_st = u_st - self.k @ s
-            u = u_st - robust
-            rates.append((self.v, -self.k2 * sign))  # type: ignore[arg-type]
-        elif self.law == "pid":
-            pid = self.pid
-            i_term = self.i_term.advance(t)  # type: ignore[union-attr]
-            u = pid["ff_velocity_scale"] * zd_dot - pid["kp"] * e - i_term - pid["kd"] * e_dot
-            rates.append((self.i_term, pid["ki"] * e))  # type: ignore[arg-type]
-        else:
-            m = self.model
-            u = (_mv(m.Mbar(q), zd_ddot - self.ct_kd * e_dot - self.ct_kp * e)
-                 + _mv(m.Cbar(q, qd), e_dot + zd_dot)
-                 + _mv(m.R(q).transpose(0, 2, 1), m.G(q)))
-        tau = self.model.solve_input(q, u)
-        finite = _finite_runs(tau)
-        if self.limited:
-            saturated = (np.abs(tau) > self.limit).any(axis=0)
-            tau = np.where(saturated, np.clip(tau, -self.limit, self.limit), tau)
-        else:
-            saturated = np.zeros(tau.shape[1], bool)
-        for state, rate in rates:
-            state.rate(rate)
-        for integrator, sign in ((self.v, 1.0), (self.i_term, -1.0)):
-            if integrator is not None:
-                integrator.hold_deepening(u, sign, saturated)
-        if not finite.all():
-            tau = np.where(finite, tau, np.nan)
-        return tau, e, e_dot, s, u, eta, saturated
-
-
-def _regressor(zr_dot: Array, zr_ddot: Array, qd: Array) -> Array:
-    """laws.lemma1_regressor per run: (4, N)."""
-    nzr = np.linalg.norm(zr_dot, axis=0)
-    return np.stack([np.linalg.norm(zr_ddot, axis=0), nzr, nzr * np.linalg.norm(qd, axis=0),
-                     np.ones(len(nzr))])
 
 
 class _Disturbance:
@@ -493,7 +305,7 @@ class _Batch:
         self.scenarios, self.records = scenarios, records
         first = scenarios[0]
         self.model = batch_system([sc.model for sc in scenarios])
-        self.law = _Law(scenarios, self.model)
+        self.law = BatchLaw(self.model, [sc.gains for sc in scenarios])
         self.plant = _Plant(scenarios, plant_form(first))  # type: ignore[arg-type]
         self.sensor = None if first.sensor.exact else _Sensor(scenarios, first.truth.n)
         self.rate, self.duration = first.rate, first.duration
@@ -519,7 +331,7 @@ class _Batch:
         series = {k: np.empty((steps, w, runs)) for k, w in (
             ("qd", n), ("e", p), ("e_dot", p), ("s", p), ("tau", r), ("u", p), ("eta", 1),
             ("saturated", 1),
-            ("internal", sum(x.x.shape[0] for x in law.integrators)))} if self.records else {}
+            ("internal", len(law.law.internal_names)))} if self.records else {}
         q0, qd0, nu0 = plant.q.copy(), plant.qd.copy(), plant.nu.copy()
         failed: list[str | None] = [None] * runs
         alive, all_alive = np.ones(runs, bool), True
@@ -531,7 +343,7 @@ class _Batch:
                 q, qd = plant.q, plant.qd
                 zd, zd_dot, zd_ddot = (c[k] for c in columns)
                 mq, mqd = (q, qd) if self.sensor is None else self.sensor.measure(k, q, qd)
-                tau, e, e_dot, s, u, eta, sat = law.step(tk, mq, mqd, zd, zd_dot, zd_ddot)
+                tau, e, e_dot, s, u, eta, sat, _ = law.step(tk, mq, mqd, zd, zd_dot, zd_ddot)
                 if not all_alive:
                     tau = np.where(alive, tau, 0.0)
                 if not np.isfinite(mq.sum() + mqd.sum() + tau.sum()):
@@ -556,8 +368,8 @@ class _Batch:
                                        ("tau", tau), ("u", u)):
                         series[key][k] = value
                     series["eta"][k, 0], series["saturated"][k, 0] = eta, sat
-                    if law.integrators:
-                        series["internal"][k] = np.concatenate([x.x for x in law.integrators])
+                    if law.law.states:
+                        series["internal"][k] = law.law.internal()
                 if j == CHUNK - 1 or k == steps - 1:
                     lo = k - j
                     chunk = {key: b[:j + 1] for key, b in buf.items()}
@@ -588,6 +400,6 @@ class _Batch:
                 rec = RunRecord(sc.model, t, path[:, :, i], at["qd"],  # type: ignore[index]
                                 zd_all, zd_dot_all, at["e"], at["e_dot"], at["s"], t, at["tau"],
                                 at["u"], at["eta"][:, 0], at["saturated"][:, 0] > 0.5,
-                                float(worst[i]), at["internal"], sc.controller().internal_names)
+                                float(worst[i]), at["internal"], law.law.internal_names)
             out.append(Outcome(m, None, rec))
         return out

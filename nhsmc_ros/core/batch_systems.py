@@ -335,9 +335,62 @@ BATCHED: dict[type, type[BatchSystem]] = {
 }
 
 
+class OneSystem(BatchSystem):
+    """One system without a batched form (a user's own class) as a batch of N = 1: its own
+    methods on the column q[:, 0]."""
+
+    def __init__(self, system: NonholonomicSystem) -> None:
+        self.system, self.runs = system, 1
+        self.n, self.p, self.r = system.n, system.p, system.r
+
+    def M(self, q: Array) -> Array:
+        return self.system.M(q[:, 0])[None]
+
+    def C(self, q: Array, qd: Array) -> Array:
+        return self.system.C(q[:, 0], qd[:, 0])[None]
+
+    def G(self, q: Array) -> Array:
+        return np.asarray(self.system.G(q[:, 0]), float)[:, None]
+
+    def E(self, q: Array) -> Array:
+        return self.system.E(q[:, 0])[None]
+
+    def A(self, q: Array) -> Array:
+        return self.system.A(q[:, 0])[None]
+
+    def R(self, q: Array) -> Array:
+        return self.system.R(q[:, 0])[None]
+
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        return self.system.R_dot(q[:, 0], qd[:, 0])[None]
+
+    def S(self, q: Array) -> Array:
+        return self.system.S(q[:, 0])[None]
+
+    def Mbar(self, q: Array) -> Array:
+        return self.system.Mbar(q[:, 0])[None]
+
+    def Cbar(self, q: Array, qd: Array) -> Array:
+        return self.system.Cbar(q[:, 0], qd[:, 0])[None]
+
+    def z(self, q: Array) -> Array:
+        return np.asarray(self.system.z(q[:, 0]), float)[:, None]
+
+    def z_dot(self, q: Array, qd: Array) -> Array:
+        return np.asarray(self.system.z_dot(q[:, 0], qd[:, 0]), float)[:, None]
+
+    def solve_input(self, q: Array, u: Array) -> Array:
+        return np.asarray(self.system.solve_input(q[:, 0], u[:, 0]), float)[:, None]
+
+
 def batch_system(systems: Sequence[NonholonomicSystem]) -> BatchSystem:
-    """The batched form of N systems of one kind (all LookaheadPoint or all one class)."""
+    """The batched form of N systems of one kind (all LookaheadPoint or all one class); one
+    system without a batched form is `OneSystem`."""
     first = systems[0]
+    if not batchable(first):
+        if len(systems) != 1:
+            raise ValueError(f"{type(first).__name__} has no batched form")
+        return OneSystem(first)
     if isinstance(first, LookaheadPoint):
         return BatchLookahead(systems)  # type: ignore[arg-type]
     return BATCHED[type(first)](systems)

@@ -5,18 +5,15 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, cast
 
 import numpy as np
 
-from .controller import (EPS_MODES, ETA_MODES, SWITCHING, ControllerGains,
-                         SlidingModeController)
-from .laws import LAWS, AdaptiveGains, ComputedTorqueGains, PidGains, SuperTwistingGains
+from .controller import (ControllerSettings, TrackingController, controller_specs,
+                         settings_of)
 from .disturbances import KINDS as DISTURBANCE_KINDS
-from .estimator import KINDS as ESTIMATOR_KINDS
-from .estimator import EstimatorSettings, VelocityEstimator
+from .estimator import VelocityEstimator
 from .disturbances import Disturbance
 from .mjcf import CONES, INTEGRATORS, MujocoSettings
 from .mujoco_plant import MujocoPlant
@@ -28,115 +25,10 @@ from .references import KINDS as REFERENCE_KINDS
 from .references import Reference, make_reference
 from .sensor import Sensor, SensorModel
 from .simulation import simulate
-from .systems import SYSTEMS, NonholonomicSystem, ParameterError, make_system, with_output
-from .errors import ConfigError
+from .systems import SYSTEMS, NonholonomicSystem, make_system, with_output
+from .errors import ConfigError, ParameterError
+from .specs import SEED_MAX, ParamSpec, check_value
 
-
-@dataclass(frozen=True)
-class ParamSpec:
-    name: str
-    default: Any
-    description: str
-    choices: tuple[str, ...] = ()
-    min_value: float | None = None
-    max_value: float | None = None
-    allow_inf: bool = False
-    """A list entry may be inf (a limit that is off)."""
-    max_len: int = 10_000
-    """Most entries of a list parameter."""
-    read_only: bool = False
-    """Fixed once the node has started (ROS refuses a change)."""
-    item: type = float
-    """Type of a list parameter's entries: float, int (CPU numbers) or str (topic names)."""
-
-
-INF = math.inf
-SEED_MAX = 2 ** 62
-"""Largest seed: the upper end of a node's integer range (nodes/parameters.py)."""
-
-_PAPER = ControllerGains()
-"""Section IV's gains: the one home of the controller defaults."""
-
-
-def _values(gain: Any) -> list[float]:
-    return np.atleast_1d(np.asarray(gain, dtype=float)).tolist()
-
-
-_ST, _AD, _PID, _CT, _ES = (_PAPER.super_twisting, _PAPER.adaptive, _PAPER.pid,
-                            _PAPER.computed_torque, _PAPER.estimator)
-
-CONTROLLER_PARAMS = (
-    ParamSpec("controller.law", _PAPER.law, "smc: law (14); super_twisting: second-order "
-              "sliding mode on s; pid, computed_torque: baselines (docs/control.md)", LAWS),
-    ParamSpec("controller.lambda", _values(_PAPER.lambda_),
-              "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
-    ParamSpec("controller.k", _values(_PAPER.k),
-              "K of (14): p diagonal or p*p row-major, pos. def."),
-    ParamSpec("controller.k_d", _values(_PAPER.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
-    ParamSpec("controller.eta_mode", _PAPER.eta_mode, "upper bound eta: constant or Lemma 1",
-              ETA_MODES),
-    ParamSpec("controller.eta", _PAPER.eta, "constant eta (Section IV: 5)", min_value=0.0),
-    ParamSpec("controller.bbar", list(_PAPER.bbar),
-              "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
-    ParamSpec("controller.eps_mode", _PAPER.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
-              EPS_MODES),
-    ParamSpec("controller.eps0", _PAPER.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
-    ParamSpec("controller.eps_decay", _PAPER.eps_decay, "decay rate of eps(t) in 1/s",
-              min_value=0.0),
-    ParamSpec("controller.switching", _PAPER.switching, "switching function of the K_d term",
-              SWITCHING),
-    ParamSpec("controller.boundary_layer", _PAPER.boundary_layer,
-              "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
-    ParamSpec("controller.torque_limit", _values(_PAPER.torque_limit),
-              "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
-              allow_inf=True),
-    ParamSpec("controller.super_twisting.k1", _values(_ST.k1),
-              "super-twisting: gain of -k1 |s|^(1/2) sign(s), 1 or p values"),
-    ParamSpec("controller.super_twisting.k2", _values(_ST.k2),
-              "super-twisting: gain of v' = -k2 sign(s), 1 or p values"),
-    ParamSpec("controller.super_twisting.linear_term", _ST.linear_term,
-              "super-twisting: keep -K s of (14)"),
-    ParamSpec("controller.super_twisting.robust_term", _ST.robust_term,
-              "super-twisting: keep the eta^2 term of (14)"),
-    ParamSpec("controller.super_twisting.v_max", _values(_ST.v_max),
-              "super-twisting: |v| limit per channel (inf = only the anti-windup)",
-              allow_inf=True),
-    ParamSpec("controller.adaptive.beta0", list(_AD.beta0),
-              "eta_mode adaptive: initial estimates of bbar1..bbar4 (Remark 5)"),
-    ParamSpec("controller.adaptive.gamma", list(_AD.gamma),
-              "eta_mode adaptive: adaptation rates of bbar1..bbar4"),
-    ParamSpec("controller.adaptive.sigma", _AD.sigma,
-              "eta_mode adaptive: leakage towards beta0 in 1/s (sigma-modification)",
-              min_value=0.0),
-    ParamSpec("controller.adaptive.beta_max", list(_AD.beta_max),
-              "eta_mode adaptive: upper limits of the estimates (projection)"),
-    ParamSpec("controller.pid.kp", _values(_PID.kp), "pid: proportional gain per output"),
-    ParamSpec("controller.pid.ki", _values(_PID.ki), "pid: integral gain per output"),
-    ParamSpec("controller.pid.kd", _values(_PID.kd), "pid: derivative gain per output"),
-    ParamSpec("controller.pid.ff_velocity_scale", _values(_PID.ff_velocity_scale),
-              "pid: feed-forward of z_d' (joint_trajectory_controller's ff_velocity_scale)"),
-    ParamSpec("controller.pid.i_clamp", _values(_PID.i_clamp),
-              "pid: |integral term| limit per output (inf = none)", allow_inf=True),
-    ParamSpec("controller.computed_torque.kp", _values(_CT.kp),
-              "computed_torque: proportional gain per output"),
-    ParamSpec("controller.computed_torque.kd", _values(_CT.kd),
-              "computed_torque: derivative gain per output"),
-    ParamSpec("controller.estimator.type", _ES.kind, "what the law takes for q and q': none "
-              "(the measurements), kalman (model-aided Kalman filter per coordinate) or levant "
-              "(robust exact differentiator of q) (docs/control.md)", ESTIMATOR_KINDS),
-    ParamSpec("controller.estimator.q_std", list(_ES.q_std),
-              "estimator: std of the measured q, 1 or n values (encoders: step / sqrt(12))"),
-    ParamSpec("controller.estimator.qd_std", list(_ES.qd_std),
-              "kalman: std of the measured q', 1 or n values (inf: q' not used, positions "
-              "only)", allow_inf=True),
-    ParamSpec("controller.estimator.bias_drift", list(_ES.bias_drift),
-              "kalman: intensity of what the model does not know, a random walk of q'' in "
-              "units/s^2 per s^(1/2), 1 or n values"),
-    ParamSpec("controller.estimator.model", _ES.model,
-              "kalman: predict with the model's acceleration at the last torque"),
-    ParamSpec("controller.estimator.lipschitz", list(_ES.lipschitz),
-              "levant: the bound L of |q''|, 1 or n values"),
-)
 
 ENGINES = ("exact", "mujoco")
 _MJ = MujocoSettings()
@@ -302,25 +194,8 @@ def with_presets(specs: Iterable[ParamSpec], kind: str) -> tuple[ParamSpec, ...]
 def all_specs(kind: str) -> dict[str, ParamSpec]:
     specs = [SYSTEM_TYPE, *system_param_specs(kind), *output_param_specs(kind),
              *system_param_specs(kind, "plant.system."),
-             *CONTROLLER_PARAMS, *PLANT_PARAMS, *REFERENCE_PARAMS, *RUN_PARAMS]
+             *controller_specs(), *PLANT_PARAMS, *REFERENCE_PARAMS, *RUN_PARAMS]
     return {s.name: s for s in with_presets(specs, kind)}
-
-
-def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
-def node_of_section(key: str) -> str:
-    """The node name of a ROS parameter-file section: `/**/smc_node`, `/robot1/smc_node` and
-    `smc_node` all name smc_node (`/**` alone: every node)."""
-    return key.rstrip("/").rsplit("/", 1)[-1]
 
 
 @dataclass(frozen=True)
@@ -329,7 +204,7 @@ class Scenario:
 
     model: NonholonomicSystem
     truth: NonholonomicSystem
-    gains: ControllerGains
+    gains: ControllerSettings
     disturbance: Disturbance
     plant_method: str
     substeps: int
@@ -345,9 +220,9 @@ class Scenario:
     mujoco: MujocoSettings = MujocoSettings()
     slip_tolerance: float = SLIP_TOLERANCE
 
-    def controller(self) -> SlidingModeController:
-        """Law (14) on the model."""
-        return SlidingModeController(self.model, self.gains)
+    def controller(self) -> TrackingController:
+        """The controller on the model."""
+        return TrackingController(self.model, self.gains)
 
     def plant(self) -> PlantProtocol:
         """The true system with its disturbance, at (q0, q0')."""
@@ -385,73 +260,6 @@ def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any
     return values
 
 
-def check_value(spec: ParamSpec, value: Any) -> Any:
-    """value converted to the type of spec.default, or ValueError naming the parameter."""
-    default = spec.default
-    name = spec.name
-    if isinstance(default, list):
-        if not isinstance(value, (list, tuple, np.ndarray)):
-            value = [value]
-        if len(value) > spec.max_len:
-            raise ConfigError(f"{name} has {len(value)} entries, at most {spec.max_len}")
-        if spec.item is str:
-            if not all(isinstance(v, str) for v in value):
-                raise ConfigError(f"{name} must be a list of strings, got {_short(value)}")
-            return list(value)
-        if spec.item is int:
-            if not all(_is_number(v) and float(v).is_integer() for v in value):
-                raise ConfigError(f"{name} must be a list of integers, got {_short(value)}")
-            ints = [int(v) for v in value]
-            if spec.min_value is not None and any(v < spec.min_value for v in ints):
-                raise ConfigError(f"{name} entries must be >= {spec.min_value:g}, got {ints}")
-            return ints
-        if not all(_is_number(v) for v in value):
-            raise ConfigError(f"{name} must be a list of numbers, got {_short(value)}")
-        out = [float(v) for v in value]
-        if any(math.isnan(v) for v in out):
-            raise ConfigError(f"{name} must not contain NaN, got {_short(out)}")
-        if not spec.allow_inf and not all(math.isfinite(v) for v in out):
-            raise ConfigError(f"{name} must be finite, got {_short(out)}")
-        return out
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{name} must be a string, got {_short(value)}")
-        if spec.choices and value not in spec.choices:
-            raise ConfigError(f"{name} must be one of {spec.choices}, got {value!r}")
-        return value
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{name} must be true or false, got {value!r}")
-        return value
-    if not _is_number(value):
-        raise ConfigError(f"{name} must be a number, got {_short(value)}")
-    if isinstance(default, int):
-        if not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
-        value = int(value)
-    else:
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{name} must be finite, got {value!r}")
-    if spec.min_value is not None and value < spec.min_value:
-        raise ConfigError(f"{name} must be >= {spec.min_value}, got {value!r}")
-    if spec.max_value is not None and value > spec.max_value:
-        raise ConfigError(f"{name} must be <= {spec.max_value}, got {value!r}")
-    return value
-
-
-def _is_number(value: Any) -> bool:
-    """An int or a float (numpy's too), never a bool, a string or bytes: YAML's `true`, "2"
-    and !!binary are not numbers."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_))
-
-
-def _short(value: Any, limit: int = 80) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 5] + " ...]"
-
-
 def build_system(values: Mapping[str, Any], prefix: str = "system.", outputs: bool = True
                  ) -> NonholonomicSystem:
     """The system with the outputs `system.output` (`outputs` False: its own, for a plant,
@@ -470,43 +278,16 @@ def build_system(values: Mapping[str, Any], prefix: str = "system.", outputs: bo
                           else prefix) from None
 
 
-def build_controller_gains(values: Mapping[str, Any], system: NonholonomicSystem
-                           ) -> ControllerGains:
-    """Validated gains for `system`; a ParameterError names the parameter (`controller.k`)."""
+def build_controller_settings(values: Mapping[str, Any], system: NonholonomicSystem
+                              ) -> ControllerSettings:
+    """Validated controller for `system`; a ParameterError names the parameter
+    (`controller.k`)."""
     try:
-        gains = build_gains(values).validated(system.p, system.r)
-        VelocityEstimator(gains.estimator, system)  # checks the sizes per coordinate
-        return gains
+        settings = settings_of(values).validated(system.p, system.r)
+        VelocityEstimator(settings.estimator, system)  # checks the sizes per coordinate
+        return settings
     except ParameterError as exc:
         raise exc.renamed("controller.") from None
-
-
-def build_gains(values: Mapping[str, Any]) -> ControllerGains:
-    limit = values["controller.torque_limit"]
-    c = "controller."
-    return ControllerGains(
-        law=values[c + "law"],
-        super_twisting=SuperTwistingGains(*(values[f"{c}super_twisting.{f}"] for f in (
-            "k1", "k2", "linear_term", "robust_term", "v_max"))),
-        adaptive=AdaptiveGains(tuple(values[c + "adaptive.beta0"]),
-                               tuple(values[c + "adaptive.gamma"]),
-                               values[c + "adaptive.sigma"],
-                               tuple(values[c + "adaptive.beta_max"])),
-        pid=PidGains(*(values[f"{c}pid.{f}"] for f in ("kp", "ki", "kd", "ff_velocity_scale",
-                                                       "i_clamp"))),
-        computed_torque=ComputedTorqueGains(values[c + "computed_torque.kp"],
-                                            values[c + "computed_torque.kd"]),
-        estimator=EstimatorSettings(
-            values[c + "estimator.type"], tuple(values[c + "estimator.q_std"]),
-            tuple(values[c + "estimator.qd_std"]), tuple(values[c + "estimator.bias_drift"]),
-            values[c + "estimator.model"], tuple(values[c + "estimator.lipschitz"])),
-        lambda_=values["controller.lambda"], k=values["controller.k"],
-        k_d=values["controller.k_d"], eta_mode=values["controller.eta_mode"],
-        eta=values["controller.eta"], bbar=tuple(values["controller.bbar"]),
-        eps_mode=values["controller.eps_mode"], eps0=values["controller.eps0"],
-        eps_decay=values["controller.eps_decay"], switching=values["controller.switching"],
-        boundary_layer=values["controller.boundary_layer"],
-        torque_limit=limit if limit else INF)
 
 
 def build_disturbance(values: Mapping[str, Any], n: int) -> Disturbance:
@@ -600,7 +381,7 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
         if name.startswith("system.") and "plant." + name not in params:
             values["plant." + name] = values[name]
     truth = build_system(values, "plant.system.", outputs=False)
-    gains = build_controller_gains(values, model)
+    gains = build_controller_settings(values, model)
     q0, qd0 = initial_state(values, truth)
     Sensor(build_sensor_model(values), truth.n, 1.0 / values["simulation.rate"])  # checks sizes
     mujoco = build_mujoco_settings(values)
@@ -616,5 +397,6 @@ def scenario_from_params(params: Mapping[str, Any], kind: str | None = None) -> 
                     values["plant.engine"], mujoco, values["metrics.slip_tolerance"])
 
 
-SCENARIO_NAMES = set().union(*(all_specs(kind) for kind in SYSTEMS))
-"""Every scenario parameter name, of any built-in system."""
+def scenario_names() -> set[str]:
+    """Every scenario parameter name, of any built-in system (and any registered law)."""
+    return set().union(*(all_specs(kind) for kind in SYSTEMS))

@@ -19,11 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
-from .laws import MAX_DT, per_channel
-from .systems import Array, NonholonomicSystem, ParameterError
+from .laws.base import MAX_DT, per_channel
+from .arrays import Array
+from .errors import ParameterError
+from .specs import ParamSpec
+from .systems import NonholonomicSystem
 
 KINDS = ("none", "kalman", "levant")
 
@@ -46,6 +50,34 @@ class EstimatorSettings:
     @property
     def active(self) -> bool:
         return self.kind != "none"
+
+
+_D = EstimatorSettings()
+_P = "controller.estimator."
+SPECS = (
+    ParamSpec(_P + "type", _D.kind, "what the law takes for q and q': none (the measurements), "
+              "kalman (model-aided Kalman filter per coordinate) or levant (robust exact "
+              "differentiator of q) (docs/control.md)", KINDS),
+    ParamSpec(_P + "q_std", list(_D.q_std),
+              "estimator: std of the measured q, 1 or n values (encoders: step / sqrt(12))"),
+    ParamSpec(_P + "qd_std", list(_D.qd_std),
+              "kalman: std of the measured q', 1 or n values (inf: q' not used, positions "
+              "only)", allow_inf=True),
+    ParamSpec(_P + "bias_drift", list(_D.bias_drift),
+              "kalman: intensity of what the model does not know, a random walk of q'' in "
+              "units/s^2 per s^(1/2), 1 or n values"),
+    ParamSpec(_P + "model", _D.model,
+              "kalman: predict with the model's acceleration at the last torque"),
+    ParamSpec(_P + "lipschitz", list(_D.lipschitz),
+              "levant: the bound L of |q''|, 1 or n values"),
+)
+
+
+def settings_from(values: Mapping[str, Any]) -> EstimatorSettings:
+    """`controller.estimator.*` of resolved parameter values."""
+    return EstimatorSettings(values[_P + "type"], tuple(values[_P + "q_std"]),
+                             tuple(values[_P + "qd_std"]), tuple(values[_P + "bias_drift"]),
+                             values[_P + "model"], tuple(values[_P + "lipschitz"]))
 
 
 class VelocityEstimator:

@@ -4,8 +4,10 @@ command line checks a ROS parameter file exactly as the nodes will read it."""
 from __future__ import annotations
 
 from .robot_state import SOURCES
-from .config import (CONTROLLER_PARAMS, PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, ParamSpec,
-                     output_param_specs, system_param_specs, with_presets)
+from .config import (PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, output_param_specs,
+                     system_param_specs, with_presets)
+from .controller import controller_specs
+from .specs import ParamSpec
 
 AUTOSTART = ParamSpec("autostart", True, "configure and activate at start-up (false: stay "
                       "unconfigured until a lifecycle manager drives the node)", read_only=True)
@@ -228,7 +230,7 @@ def node_specs(node: str, kind: str) -> dict[str, ParamSpec]:
     scenario: tuple[ParamSpec, ...] = {
         "plant_node": (SYSTEM_TYPE, *system_param_specs(kind), *PLANT_PARAMS),
         "smc_node": (SYSTEM_TYPE, *system_param_specs(kind), *output_param_specs(kind),
-                     *CONTROLLER_PARAMS),
+                     *controller_specs()),
         "reference_node": (SYSTEM_TYPE, *output_param_specs(kind), *REFERENCE_PARAMS),
     }.get(node, ())
     return {s.name: s for s in with_presets((*scenario, *NODE_PARAMS[node]), kind)}

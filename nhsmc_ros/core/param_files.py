@@ -16,8 +16,8 @@ from typing import Any, Mapping
 
 import yaml
 
-from .config import (SCENARIO_NAMES, SYSTEM_TYPE, check_value, flatten, node_of_section,
-                     output_param_specs)
+from .config import SYSTEM_TYPE, output_param_specs, scenario_names
+from .specs import check_value, flatten, node_of_section
 from .node_params import NODE_PARAMS, declared_names, node_specs
 from .qos_overrides import ENTITIES, PREFIX, check_override
 from .errors import ConfigError
@@ -170,6 +170,7 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
     specs = {t: node_specs(t, kinds.get(t, common)) for t in NODES}
     names = {t: declared_names(t, kinds.get(t, common)) for t in NODES}
     merged: dict[str, Any] = {}
+    scenario = scenario_names()
     for node, params in sections:
         targets = NODES if node == "**" else (node,)
         for name, value in params.items():
@@ -190,6 +191,6 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
         if node == "plant_node":
             params = {("plant." + k if k.startswith("system.") and k != "system.type" else k): v
                       for k, v in params.items()}
-        merged.update({k: v for k, v in params.items() if k in SCENARIO_NAMES or
+        merged.update({k: v for k, v in params.items() if k in scenario or
                        k.startswith(("system.", "plant.system."))})
     return merged

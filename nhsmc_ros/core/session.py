@@ -15,7 +15,7 @@ from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from .controller import ControlStep, NonFiniteInput, SlidingModeController
+from .controller import ControlStep, NonFiniteInput, TrackingController
 from .references import PointsTrajectory
 
 
@@ -120,7 +120,7 @@ class TrackingSession:
 
     `on_mode(old, new, started)` is called on every mode change (the node logs it)."""
 
-    def __init__(self, controller: SlidingModeController, policy: SessionPolicy,
+    def __init__(self, controller: TrackingController, policy: SessionPolicy,
                  on_mode: Callable[[Mode, Mode, bool], None] | None = None) -> None:
         self.controller = controller
         self.policy = policy

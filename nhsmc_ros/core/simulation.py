@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import SlidingModeController
+from .controller import TrackingController
 from .plant import PlantProtocol
 from .record import RunRecord
 from .references import Reference
@@ -13,7 +13,7 @@ from .sensor import Sensor
 from .errors import ConfigError
 
 
-def simulate(controller: SlidingModeController, plant: PlantProtocol, reference: Reference,
+def simulate(controller: TrackingController, plant: PlantProtocol, reference: Reference,
              duration: float, rate: float = 1000.0, t0: float = 0.0,
              sensor: Sensor | None = None) -> RunRecord:
     """Run law (14) at `rate` Hz on `plant` for `duration` seconds from its current state.

@@ -15,20 +15,8 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 
 from .arrays import Array
-from .errors import ConfigError
+from .errors import ConfigError, ParameterError
 from .metrics import planar_metrics
-
-
-class ParameterError(ConfigError):
-    """A bad parameter value: `name` is the parameter (as the caller knows it), `problem` what
-    is wrong with it."""
-
-    def __init__(self, name: str, problem: str) -> None:
-        super().__init__(f"{name} {problem}")
-        self.name, self.problem = name, problem
-
-    def renamed(self, prefix: str) -> "ParameterError":
-        return ParameterError(prefix + self.name, self.problem)
 
 
 class NonholonomicSystem(ABC):

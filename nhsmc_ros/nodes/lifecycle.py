@@ -17,7 +17,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
-from ..core.config import SYSTEM_TYPE, ParamSpec, check_value
+from ..core.config import SYSTEM_TYPE
+from ..core.specs import ParamSpec, check_value
 from ..core.node_params import REALTIME_PARAMS, node_specs
 from ..realtime import RealtimeReport, RealtimeSettings, apply
 from ..wire.configuration import CONFIGURATION_TOPIC, configuration_text

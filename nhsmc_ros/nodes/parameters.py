@@ -16,7 +16,7 @@ from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..core.config import ParamSpec, check_value
+from ..core.specs import ParamSpec, check_value
 from ..core.qos_overrides import PREFIX as QOS_PREFIX
 
 

@@ -13,6 +13,8 @@ core's TrackingSession.
 
 from __future__ import annotations
 
+import dataclasses
+
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,8 +24,8 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core import diagnostic_keys as keys
-from ..core.config import build_controller_gains, build_system
-from ..core.controller import SlidingModeController
+from ..core.config import build_controller_settings, build_system
+from ..core.controller import TrackingController
 from ..core.errors import ConfigError
 from ..core.robot_state import RobotInterface, RobotState, StateAssembly
 from ..core.session import Answer, Kind, Mode, SessionPolicy, TrackingSession
@@ -49,9 +51,9 @@ def sliding_layout(output_names: tuple[str, ...], internal_names: tuple[str, ...
             + ["eta", "eps", "saturated", *internal_names])
 
 
-def build_controller(values: dict[str, Any]) -> SlidingModeController:
+def build_controller(values: dict[str, Any]) -> TrackingController:
     system = build_system(values)
-    return SlidingModeController(system, build_controller_gains(values, system))
+    return TrackingController(system, build_controller_settings(values, system))
 
 
 MESSAGES = {Mode.TRACKING: "tracking", Mode.WAITING: "waiting for state and reference",
@@ -59,6 +61,12 @@ MESSAGES = {Mode.TRACKING: "tracking", Mode.WAITING: "waiting for state and refe
             Mode.STALE_REFERENCE: "reference stale: zero torque",
             Mode.INACTIVE: "inactive: no torque"}
 LEVELS = {Mode.TRACKING: OK, Mode.WAITING: WARN, Mode.INACTIVE: WARN}
+
+
+def _law_choices(gains: Any) -> str:
+    """The law's choices (its text-valued gains) for the start-up log line."""
+    return ", ".join(f"{f.name} {getattr(gains, f.name)}" for f in dataclasses.fields(gains)
+                     if isinstance(getattr(gains, f.name), str))
 
 
 class SmcNode(ManagedNode):
@@ -120,8 +128,7 @@ class SmcNode(ManagedNode):
         self.get_logger().info(
             f"SMC for {self.kind}: states from {source}, outputs {list(self._outputs)}, "
             f"actuators {self._actuators}, "
-            f"law {controller.gains.law}, switching {controller.gains.switching}, eta "
-            f"{controller.gains.eta_mode}")
+            f"law {controller.law.name} {_law_choices(controller.settings.gains)}")
 
     def _subscribe_states(self, interface: RobotInterface) -> list[Any]:
         """`state`, or the robot's joint_states, odom (and imu); one drop counter each, the
@@ -306,11 +313,11 @@ class SmcNode(ManagedNode):
         if self.pub_effort is not None:
             tau = answer.tau
             self.pub_effort.publish(Float64MultiArray(data=[tau[i] for i in self._command_order]))
-        step = answer.step
-        if step is not None and self.pub_sliding is not None:
+        step, session = answer.step, self.session
+        if step is not None and self.pub_sliding is not None and session is not None:
             self.pub_sliding.publish(self._sliding_cdr.encode(answer.stamp, [
                 *step.e, *step.e_dot, *step.s, *step.u, step.eta,
-                self.session.controller.epsilon(answer.t),  # type: ignore[union-attr]
+                session.controller.epsilon(answer.t),
                 float(step.saturated), *step.internal]))
 
     def _on_mode(self, old: Mode, new: Mode, started: bool) -> None:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from nhsmc_ros.core import laws
 from nhsmc_ros.core.batch import batch_key, run_one, run_scenarios, simulate_batch
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.errors import ConfigError
@@ -155,16 +156,38 @@ def test_groups_and_scalar_fallback():
         simulate_batch(scenarios[:2])
 
 
-def test_the_batch_covers_every_choice_of_the_scalar_path():
-    """Every law, switching function, eta and eps mode and disturbance the scalar path knows
-    has a batched form (a new one would run alone: batch_key None, not a wrong batch)."""
-    from nhsmc_ros.core.batch import BATCHED
-    from nhsmc_ros.core.controller import EPS_MODES, ETA_MODES, SWITCHING
-    from nhsmc_ros.core.disturbances import KINDS
-    from nhsmc_ros.core.laws import LAWS
+def perturbed_gains(rng: np.random.Generator, law: str) -> dict:
+    """Every parameter of `law` (from the registry) drawn around its default: numbers times
+    0.7-1.3 (each entry; inf stays inf), a choice or a switch drawn from its values."""
+    out: dict = {}
+    for spec in laws.law(law).specs:
+        default = spec.default
+        if isinstance(default, bool):
+            out[spec.name] = bool(rng.random() < 0.5)
+        elif isinstance(default, str):
+            out[spec.name] = str(rng.choice(spec.choices))
+        elif isinstance(default, list):
+            out[spec.name] = [v if math.isinf(v) else v * float(rng.uniform(0.7, 1.3))
+                              for v in default]
+        else:
+            out[spec.name] = default * float(rng.uniform(0.7, 1.3))
+    return out
 
-    assert BATCHED == {"law": LAWS, "switching": SWITCHING, "eta_mode": ETA_MODES,
-                       "eps_mode": EPS_MODES, "disturbance": KINDS}
+
+@pytest.mark.parametrize("kind", ["wmr", "diffdrive"])
+@pytest.mark.parametrize("law", laws.names())
+def test_every_field_of_every_law_batches_as_it_runs_alone(kind, law):
+    """Each law of the registry with all of its parameters drawn at random: the batch (one
+    group per shared choice) equals each run alone."""
+    rng = np.random.default_rng([["wmr", "diffdrive"].index(kind), laws.names().index(law)])
+    params = []
+    for _ in range(8):
+        p = {**_random_params(rng, kind, law, 0.4), **perturbed_gains(rng, law)}
+        if p.get("controller.eps_mode") == "exponential":
+            p["controller.eps_decay"] = max(p["controller.eps_decay"], 0.05)
+        params.append(p)
+    out = check_equal(params)
+    assert all(o.error is None for o in out)
 
 
 def test_tracking_metrics_in_chunks_equal_one_pass():

@@ -5,8 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from nhsmc_ros.core.controller import ControllerGains, NonFiniteInput, SlidingModeController
+from nhsmc_ros.core.controller import ControllerSettings, NonFiniteInput, TrackingController
+from nhsmc_ros.core.laws.base import GainMatrix, LawInput
+from nhsmc_ros.core.laws.smc import RobustTerm, SmcGains
 from nhsmc_ros.core.systems import DifferentialDriveRobot, WheeledMobileRobot
+
+
+def smc(**kw) -> ControllerSettings:
+    """Law (14) with these gains (Lambda and the torque limits are the controller's)."""
+    top = {k: kw.pop(k) for k in ("lambda_", "torque_limit") if k in kw}
+    return ControllerSettings(SmcGains(**kw), **top)
 
 
 def random_inputs(system, rng):
@@ -17,13 +25,13 @@ def random_inputs(system, rng):
 
 
 @pytest.mark.parametrize("gains", [
-    ControllerGains(),
-    ControllerGains(switching="saturation", eps_mode="constant"),
-    ControllerGains(switching="tanh", eta_mode="lemma1", bbar=(0.5, 0.4, 0.3, 1.0)),
-    ControllerGains(torque_limit=[0.7, 1.5]),
+    smc(),
+    smc(switching="saturation", eps_mode="constant"),
+    smc(switching="tanh", eta_mode="lemma1", bbar=(0.5, 0.4, 0.3, 1.0)),
+    smc(torque_limit=[0.7, 1.5]),
 ])
 def test_fast_path_matches_general_path(gains):
-    ctrl = SlidingModeController(WheeledMobileRobot(mass=0.7, half_axle=0.3, wheel_radius=0.1),
+    ctrl = TrackingController(WheeledMobileRobot(mass=0.7, half_axle=0.3, wheel_radius=0.1),
                                  gains)
     assert ctrl._fast is not None
     rng = np.random.default_rng(5)
@@ -36,9 +44,9 @@ def test_fast_path_matches_general_path(gains):
 
 def test_law_14_by_hand():
     robot = WheeledMobileRobot()
-    gains = ControllerGains(lambda_=[4, 4], k=[10, 10], k_d=[2, 2], eta=5.0,
+    gains = smc(lambda_=[4, 4], k=[10, 10], k_d=[2, 2], eta=5.0,
                             eps_mode="constant", eps0=0.5)
-    ctrl = SlidingModeController(robot, gains)
+    ctrl = TrackingController(robot, gains)
     q, qd = np.array([0.0, 0.1, 0.2]), np.array([-math.tan(0.2) * 0.3, 0.3, -0.4])
     zd, zd1, zd2 = np.array([0.0, 0.0]), np.array([4.0, 2.0]), np.array([0.0, 0.0])
     out = ctrl.step_general(0.0, q, qd, zd, zd1, zd2)
@@ -64,19 +72,19 @@ def test_gains_validation_gives_clear_errors():
         (dict(bbar=(1.0, 2.0)), "bbar"),
     ]:
         with pytest.raises(ValueError, match=match):
-            SlidingModeController(robot, ControllerGains(**bad))
+            TrackingController(robot, smc(**bad))
 
 
 def test_non_diagonal_gains_use_general_path():
-    gains = ControllerGains(k=[10.0, 1.0, 1.0, 10.0])
-    ctrl = SlidingModeController(WheeledMobileRobot(), gains)
+    gains = smc(k=[10.0, 1.0, 1.0, 10.0])
+    ctrl = TrackingController(WheeledMobileRobot(), gains)
     assert ctrl._fast is None
     out = ctrl.step(0.0, np.zeros(3), np.zeros(3), np.ones(2), np.zeros(2), np.zeros(2))
     assert np.all(np.isfinite(out.tau))
 
 
 def test_finite_at_theta_pi_over_2():
-    ctrl = SlidingModeController(WheeledMobileRobot())
+    ctrl = TrackingController(WheeledMobileRobot())
     for theta in (math.pi / 2, -math.pi / 2, 3 * math.pi / 2):
         q = np.array([0.3, -0.2, theta])
         qd = np.array([-math.sin(theta), math.cos(theta), 0.5])
@@ -88,7 +96,7 @@ def test_finite_at_theta_pi_over_2():
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
 def test_non_finite_inputs_raise_catchable_error(bad):
     for system in (WheeledMobileRobot(), DifferentialDriveRobot()):
-        ctrl = SlidingModeController(system)
+        ctrl = TrackingController(system)
         q = np.zeros(system.n)
         q[1] = bad
         with pytest.raises(NonFiniteInput):
@@ -100,7 +108,7 @@ def test_non_finite_inputs_raise_catchable_error(bad):
 
 
 def test_torque_limits_hold_and_are_reported():
-    ctrl = SlidingModeController(DifferentialDriveRobot(), ControllerGains(torque_limit=0.5))
+    ctrl = TrackingController(DifferentialDriveRobot(), smc(torque_limit=0.5))
     out = ctrl.step(0.0, np.zeros(5), np.zeros(5), np.array([100.0, -100.0]), np.zeros(2),
                     np.zeros(2))
     assert out.saturated and np.all(np.abs(out.tau) <= 0.5)
@@ -109,19 +117,21 @@ def test_torque_limits_hold_and_are_reported():
 def test_switching_functions_and_epsilon():
     robot = WheeledMobileRobot()
     s = np.array([-0.2, 0.01])
-    sat = SlidingModeController(robot, ControllerGains(switching="saturation",
+    sat = TrackingController(robot, smc(switching="saturation",
                                                        boundary_layer=0.05))
-    np.testing.assert_allclose(sat.switch(s), [-1.0, 0.2])
-    tanh = SlidingModeController(robot, ControllerGains(switching="tanh", boundary_layer=0.05))
-    np.testing.assert_allclose(tanh.switch(s), np.tanh(s / 0.05))
-    sign = SlidingModeController(robot, ControllerGains(eps0=2.0, eps_decay=0.5))
-    np.testing.assert_allclose(sign.switch(s), [-1.0, 1.0])
+    np.testing.assert_allclose(sat.law.switch(s), [-1.0, 0.2])
+    tanh = TrackingController(robot, smc(switching="tanh", boundary_layer=0.05))
+    np.testing.assert_allclose(tanh.law.switch(s), np.tanh(s / 0.05))
+    sign = TrackingController(robot, smc(eps0=2.0, eps_decay=0.5))
+    np.testing.assert_allclose(sign.law.switch(s), [-1.0, 1.0])
     assert sign.epsilon(0.0) == 2.0
     assert sign.epsilon(2.0) == pytest.approx(2.0 * math.exp(-1.0))
 
 
 def test_lemma1_upper_bound():
-    gains = ControllerGains(eta_mode="lemma1", bbar=(1.0, 2.0, 3.0, 4.0))
-    ctrl = SlidingModeController(WheeledMobileRobot(), gains)
+    term = RobustTerm([SmcGains(eta_mode="lemma1", bbar=(1.0, 2.0, 3.0, 4.0)).validated(2)])
     zr1, zr2, qd = np.array([3.0, 4.0]), np.array([0.0, 2.0]), np.array([0.0, 0.0, 2.0])
-    assert ctrl.upper_bound(zr1, zr2, qd) == pytest.approx(1 * 2 + 2 * 5 + 3 * 5 * 2 + 4)
+    zero = np.zeros((2, 1))
+    x = LawInput(0.0, zero, zero, zero, zr1[:, None], zr2[:, None], qd[:, None],
+                 GainMatrix([np.eye(2)]), lambda a, w: a)
+    assert term(x)[1][0] == pytest.approx(1 * 2 + 2 * 5 + 3 * 5 * 2 + 4)

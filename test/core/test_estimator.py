@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from nhsmc_ros.core.config import scenario_from_params
-from nhsmc_ros.core.controller import ControllerGains, NonFiniteInput, SlidingModeController
+from nhsmc_ros.core.controller import ControllerSettings, NonFiniteInput, TrackingController
 from nhsmc_ros.core.estimator import EstimatorSettings, VelocityEstimator
 from nhsmc_ros.core.plant import Plant
 from nhsmc_ros.core.sensor import Sensor, SensorModel
@@ -131,13 +131,13 @@ def test_bad_estimator_and_encoder_parameters_are_refused_by_name(params, match)
 
 def test_the_controller_resets_continues_and_refuses_non_finite_input_through_its_estimator():
     sysm = make_system("wmr")
-    gains = ControllerGains(estimator=EstimatorSettings("kalman", (1e-3,), (1e-2,)))
-    ctrl = SlidingModeController(sysm, gains)
+    gains = ControllerSettings(estimator=EstimatorSettings("kalman", (1e-3,), (1e-2,)))
+    ctrl = TrackingController(sysm, gains)
     args = (np.zeros(2), np.zeros(2), np.zeros(2))
     for k in range(50):
         ctrl.step(k * DT, [0.0, 0.01 * k * DT, 0.0], [0.0, 0.01, 0.0], *args)
     assert ctrl.estimator is not None and ctrl.estimator._t == pytest.approx(49 * DT)
-    other = SlidingModeController(sysm, gains)
+    other = TrackingController(sysm, gains)
     other.continue_from(ctrl)
     assert other.estimator._t == ctrl.estimator._t  # type: ignore[union-attr]
     with pytest.raises(NonFiniteInput, match="q' is not finite"):

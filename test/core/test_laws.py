@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from nhsmc_ros.core.config import resolve, scenario_from_params
-from nhsmc_ros.core.controller import ControllerGains, SlidingModeController
-from nhsmc_ros.core.laws import AdaptiveGains, PidGains, SuperTwistingGains
+from nhsmc_ros.core import laws
+from nhsmc_ros.core.controller import ControllerSettings, TrackingController
+from nhsmc_ros.core.laws.pid import PidGains
+from nhsmc_ros.core.laws.smc import AdaptiveGains, SmcGains
+from nhsmc_ros.core.laws.super_twisting import SuperTwistingGains
 from nhsmc_ros.core.session import Mode, SessionPolicy, TrackingSession, Window
 from nhsmc_ros.core.systems import NonholonomicSystem, ParameterError, make_system, with_output
 
@@ -45,10 +48,10 @@ class PointMass(NonholonomicSystem):
         return np.asarray(qd, float)[:1]
 
 
-def point_mass_run(gains: ControllerGains, rate: float, duration: float = 6.0,
+def point_mass_run(gains: ControllerSettings, rate: float, duration: float = 6.0,
                    x0: float = 1.0) -> tuple[np.ndarray, np.ndarray, list]:
     """Sampled closed loop (zero-order hold) on x'' = tau - 2 sin 3t, integrated finely."""
-    ctrl = SlidingModeController(PointMass(), gains)
+    ctrl = TrackingController(PointMass(), gains)
     x, v, h = x0, 0.0, 1.0 / rate
     times, s, steps = [], [], []
     for k in range(int(duration * rate)):
@@ -72,12 +75,12 @@ def point_mass_run(gains: ControllerGains, rate: float, duration: float = 6.0,
     return np.array(times), np.abs(np.array(s)), steps
 
 
-def pure_super_twisting(**kw) -> ControllerGains:
+def pure_super_twisting(v_max: float = math.inf, **kw) -> ControllerSettings:
     """Only -k1 |s|^(1/2) sign(s) + v: Levant's rule k1 = 1.5 sqrt(L), k2 = 1.1 L and more for
     the disturbance's |d'| <= L = 6."""
-    return ControllerGains(law="super_twisting", lambda_=1.0, k=1.0, k_d=4.0, eta=0.0, **kw,
-                           super_twisting=SuperTwistingGains(k1=4.0, k2=8.0, linear_term=False,
-                                                             robust_term=False))
+    return ControllerSettings(SuperTwistingGains(k1=4.0, k2=8.0, linear_term=False,
+                                                 robust_term=False, k=1.0, eta=0.0,
+                                                 v_max=v_max), lambda_=1.0, **kw)
 
 
 @pytest.mark.slow
@@ -89,7 +92,7 @@ def test_super_twisting_reaches_a_second_order_band_in_finite_time():
     for rate in (500.0, 1000.0, 2000.0):
         t, s, _ = point_mass_run(pure_super_twisting(), rate)
         bands.append(s[t >= 3.0].max())
-        gains = ControllerGains(law="smc", lambda_=1.0, k=1.0, k_d=4.0, eta=0.0)
+        gains = ControllerSettings(SmcGains(k=1.0, k_d=4.0, eta=0.0), lambda_=1.0)
         t, s_sign, _ = point_mass_run(gains, rate)
         sign_bands.append(s_sign[t >= 3.0].max())
     assert bands[1] < 1e-4 and bands[1] < sign_bands[1] / 100.0, (bands, sign_bands)
@@ -101,16 +104,15 @@ def test_super_twisting_reaches_a_second_order_band_in_finite_time():
 
 
 def test_super_twisting_without_its_integral_does_not_reject_the_disturbance():
-    gains = ControllerGains(law="super_twisting", lambda_=1.0, k=1.0, k_d=1.0, eta=0.0,
-                            super_twisting=SuperTwistingGains(k1=4.0, k2=1e-9,
-                                                              linear_term=False,
-                                                              robust_term=False))
+    gains = ControllerSettings(SuperTwistingGains(k1=4.0, k2=1e-9, linear_term=False,
+                                                  robust_term=False, k=1.0, eta=0.0),
+                               lambda_=1.0)
     t, s, _ = point_mass_run(gains, 1000.0)
     assert s[t >= 3.0].max() > 0.01  # the sqrt term alone leaves a band of ~(d/k1)^2
 
 
 def test_the_integral_advances_with_the_time_between_samples_only():
-    ctrl = SlidingModeController(PointMass(), pure_super_twisting())
+    ctrl = TrackingController(PointMass(), pure_super_twisting())
     a = ctrl.step(0.0, [1.0], [0.0], [0.0], [0.0], [0.0])
     assert a.internal == (0.0,)  # v(0) = 0, its increment is applied at the next sample
     b = ctrl.step(0.01, [1.0], [0.0], [0.0], [0.0], [0.0])
@@ -129,9 +131,7 @@ def test_anti_windup_holds_the_integral_while_the_torque_limit_clips():
     t, s, steps = point_mass_run(clipped, 1000.0, duration=2.0, x0=50.0)
     assert all(st.saturated for st in steps[:1500])  # far away: clipped the whole time
     assert max(abs(st.internal[0]) for st in steps) <= 8.0 * 0.001 + 1e-12
-    bounded = ControllerGains(**{**pure_super_twisting().__dict__, "super_twisting":
-                                 SuperTwistingGains(k1=4.0, k2=8.0, linear_term=False,
-                                                    robust_term=False, v_max=0.5)})
+    bounded = pure_super_twisting(v_max=0.5)
     _, _, steps = point_mass_run(bounded, 1000.0, duration=2.0, x0=5.0)
     assert max(abs(st.internal[0]) for st in steps) <= 0.5
 
@@ -169,9 +169,9 @@ def test_adaptive_estimates_stay_bounded_under_noise_and_leak_back():
 
 def test_pid_by_hand():
     robot = make_system("wmr")
-    gains = ControllerGains(law="pid", pid=PidGains(kp=[40.0, 30.0], ki=[20.0, 10.0],
-                                                    kd=[10.0, 5.0], ff_velocity_scale=0.5))
-    ctrl = SlidingModeController(robot, gains)
+    gains = ControllerSettings(PidGains(kp=[40.0, 30.0], ki=[20.0, 10.0], kd=[10.0, 5.0],
+                                        ff_velocity_scale=0.5))
+    ctrl = TrackingController(robot, gains)
     q, qd = np.array([0.0, 0.1, 0.2]), np.array([-math.tan(0.2) * 0.3, 0.3, -0.4])
     zd, zd1 = np.array([0.0, 0.0]), np.array([4.0, 2.0])
     first = ctrl.step(0.0, q, qd, zd, zd1, np.zeros(2))
@@ -194,27 +194,26 @@ def test_computed_torque_on_an_exact_model_tracks_without_error():
 
 def test_validation_names_the_parameter():
     robot = make_system("wmr")
+    with pytest.raises(ParameterError, match="law must be one of"):
+        laws.law("lqr")
     for gains, match in [
-        (ControllerGains(law="lqr"), "law must be one of"),
-        (ControllerGains(super_twisting=SuperTwistingGains(k1=[-1.0])), "super_twisting.k1"),
-        (ControllerGains(super_twisting=SuperTwistingGains(k2=[1.0, 2.0, 3.0])),
-         "super_twisting.k2 needs 1 or 2"),
-        (ControllerGains(adaptive=AdaptiveGains(beta0=(9.0, 0, 0, 0))), "adaptive.beta0"),
-        (ControllerGains(adaptive=AdaptiveGains(sigma=math.nan)), "adaptive.sigma"),
-        (ControllerGains(pid=PidGains(kd=[math.inf])), "pid.kd must be finite"),
+        (SuperTwistingGains(k1=[-1.0]), "super_twisting.k1"),
+        (SuperTwistingGains(k2=[1.0, 2.0, 3.0]), "super_twisting.k2 needs 1 or 2"),
+        (SmcGains(adaptive=AdaptiveGains(beta0=(9.0, 0, 0, 0))), "adaptive.beta0"),
+        (SmcGains(adaptive=AdaptiveGains(sigma=math.nan)), "adaptive.sigma"),
+        (PidGains(kd=[math.inf]), "pid.kd must be finite"),
     ]:
         with pytest.raises(ParameterError, match=match):
-            SlidingModeController(robot, gains)
+            TrackingController(robot, ControllerSettings(gains))
     with pytest.raises(ValueError, match="controller.law must be one of"):
         resolve({"controller.law": "lqr"})
 
 
 def test_only_the_paper_law_has_the_fast_path_and_it_is_unchanged():
     robot = make_system("wmr")
-    assert SlidingModeController(robot)._fast is not None
-    for gains in (ControllerGains(law="super_twisting"), ControllerGains(eta_mode="adaptive"),
-                  ControllerGains(law="pid")):
-        assert SlidingModeController(robot, gains)._fast is None
+    assert TrackingController(robot)._fast is not None
+    for gains in (SuperTwistingGains(), SmcGains(eta_mode="adaptive"), PidGains()):
+        assert TrackingController(robot, ControllerSettings(gains))._fast is None
 
 
 @pytest.mark.parametrize("law,bound", [("super_twisting", 1e-3), ("pid", 0.2),
@@ -230,8 +229,8 @@ def test_every_law_tracks_the_look_ahead_figure_eight(law, bound):
 
 def test_a_session_clears_the_integrals_on_activation_and_after_stale_input():
     ms = 1_000_000
-    ctrl = SlidingModeController(with_output(make_system("wmr"), "lookahead", 0.5),
-                                 ControllerGains(law="super_twisting"))
+    ctrl = TrackingController(with_output(make_system("wmr"), "lookahead", 0.5),
+                                 ControllerSettings(SuperTwistingGains()))
     session = TrackingSession(ctrl, SessionPolicy(state_timeout=0.05))
     session.activate()
     t = (np.array([0.0, 5.0]) * 1e9).astype(np.int64)
@@ -254,8 +253,7 @@ def test_a_session_clears_the_integrals_on_activation_and_after_stale_input():
 def test_a_step_that_fails_does_not_feed_the_integrals():
     from nhsmc_ros.core.controller import NonFiniteInput
 
-    ctrl = SlidingModeController(PointMass(), ControllerGains(law="pid", lambda_=1.0, k=1.0,
-                                                              k_d=1.0))
+    ctrl = TrackingController(PointMass(), ControllerSettings(PidGains(), lambda_=1.0))
     ctrl.step(0.0, [0.1], [0.0], [0.0], [0.0], [0.0])
     with pytest.raises(NonFiniteInput), np.errstate(over="ignore"):
         ctrl.step(0.01, [1e308], [0.0], [0.0], [0.0], [0.0])  # e finite, the torque is not

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nhsmc_ros.core.controller import SlidingModeController
+from nhsmc_ros.core.controller import TrackingController
 from nhsmc_ros.core.session import (Kind, Mode, SessionPolicy, TrackingSession, Window,
                                     WindowClock)
 from nhsmc_ros.core.systems import make_system
@@ -16,7 +16,7 @@ Q0, QD0 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
 
 def session(**policy) -> tuple[TrackingSession, list]:
     modes: list = []
-    s = TrackingSession(SlidingModeController(make_system("wmr")), SessionPolicy(**policy),
+    s = TrackingSession(TrackingController(make_system("wmr")), SessionPolicy(**policy),
                         lambda old, new, started: modes.append((new, started)))
     s.activate()
     return s, modes

@@ -11,7 +11,7 @@ from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params
 
-from nhsmc_ros.core.config import SCENARIO_NAMES, resolve
+from nhsmc_ros.core.config import resolve, scenario_names
 
 def probe(group, *args, timeout=120):
     proc = subprocess.run(probe_cmd(*args), capture_output=True, text=True, timeout=timeout,
@@ -101,7 +101,7 @@ def test_system_type_alone_gives_every_node_the_systems_preset(group):
     checked = 0
     for node, config in found.items():
         for name, value in config["parameters"].items():
-            if name in SCENARIO_NAMES:
+            if name in scenario_names():
                 assert value == simulate[name], (node, name, value, simulate[name])
                 checked += 1
     assert found["/smc_node"]["parameters"]["controller.switching"] == "saturation"

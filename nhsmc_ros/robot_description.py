@@ -4,6 +4,7 @@ publishes on `robot_description` (transient local, reliable)."""
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from .core.errors import ConfigError
 
@@ -27,7 +28,10 @@ def read_robot_description(topic: str, timeout_s: float = WAIT_S) -> str:
         got: list[str] = []
         qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          reliability=ReliabilityPolicy.RELIABLE)
-        sub = node.create_subscription(String, topic, lambda m: got.append(str(m.data)), qos)  # type: ignore[attr-defined]
+        def on_description(msg: Any) -> None:
+            got.append(str(msg.data))
+
+        sub = node.create_subscription(String, topic, on_description, qos)
         end = time.monotonic() + timeout_s
         while not got and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.1)

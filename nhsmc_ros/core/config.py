@@ -160,7 +160,7 @@ def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, .
              "com_offset": "m"}
     docs = getattr(cls, "parameter_docs", {})
     fields: tuple[dataclasses.Field, ...] = dataclasses.fields(cast(Any, cls))
-    return tuple(ParamSpec(prefix + f.name, float(f.default),  # type: ignore[arg-type]
+    return tuple(ParamSpec(prefix + f.name, float(cast(float, f.default)),
                            f"{kind}: {docs.get(f.name, f'{f.name} in {units[f.name]}')}")
                  for f in fields)
 

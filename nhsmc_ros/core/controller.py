@@ -20,14 +20,13 @@ import numpy as np
 
 from . import laws
 from .arrays import Array, Vector
-from .batch_systems import BatchSystem, batch_system
 from .errors import ParameterError
 from .estimator import SPECS as ESTIMATOR_SPECS
 from .estimator import EstimatorSettings, VelocityEstimator, settings_from
-from .laws.base import GainMatrix, Law, LawInput, as_gain_matrix, mv, rows
+from .laws.base import GainMatrix, Law, LawInput, as_gain_matrix, rows
 from .laws.smc import SWITCHING, SmcGains, SlidingMode
 from .specs import ParamSpec
-from .systems import NonholonomicSystem, WheeledMobileRobot
+from .systems import NonholonomicSystem, WheeledMobileRobot, batched
 
 
 class ControlStep(NamedTuple):
@@ -126,9 +125,10 @@ class BatchStep(NamedTuple):
 
 class BatchLaw:
     """(8)-(10), the law's u and tau within the limits, with anti-windup, for N runs of one
-    law on the batched model (core/batch_systems.py)."""
+    law on a model with a batch axis (core/systems.py `stack`, `batched`)."""
 
-    def __init__(self, model: BatchSystem, settings: Sequence[ControllerSettings]) -> None:
+    def __init__(self, model: NonholonomicSystem, settings: Sequence[ControllerSettings]
+                 ) -> None:
         self.model = model
         self.lam = GainMatrix([s.lambda_ for s in settings])
         self.law = settings[0].law([s.gains for s in settings], model.p)
@@ -148,8 +148,7 @@ class BatchLaw:
         e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
 
         def dynamics(a: Array, w: Array) -> Array:
-            return (mv(model.Mbar(q), a) + mv(model.Cbar(q, qd), w)
-                    + mv(model.R(q).transpose(0, 2, 1), model.G(q)))
+            return model.reduced_dynamics(q, qd, a, w)
 
         u, eta = self.law.step(LawInput(t, e, e_dot, s, zd_dot, zd_ddot, qd, self.lam,
                                         dynamics))
@@ -175,7 +174,7 @@ class TrackingController:
                  ) -> None:
         self.system = system
         self.settings = (settings or ControllerSettings()).validated(system.p, system.r)
-        self.batch = BatchLaw(batch_system([system]), [self.settings])
+        self.batch = BatchLaw(batched(system), [self.settings])
         self.law = self.batch.law
         self._fast = _wmr_kernel(system, self.settings) if isinstance(
             system, WheeledMobileRobot) and _kernel_applies(system, self.settings) else None
@@ -223,7 +222,7 @@ class TrackingController:
         if self.estimator is None:
             return law(t, q, qd, zd, zd_dot, zd_ddot)
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        _check_finite(t, q, qd)
+        _check_finite(t, q.ravel(), qd.ravel())
         step = law(t, *self.estimator.update(t, q, qd, self._tau), zd, zd_dot, zd_ddot)
         self._tau = np.asarray(step.tau, dtype=float)
         return step
@@ -232,24 +231,26 @@ class TrackingController:
                      zd_ddot: Vector) -> ControlStep:
         """`BatchLaw.step` for this one robot (any system of the class)."""
         columns = _columns(q, qd, zd, zd_dot, zd_ddot)
-        _check_finite(t, *(c[:, 0] for c in columns))
+        _check_finite(t, *columns)
         out = self.batch.step(t, *columns)
         if not out.finite[0]:
             self.law.discard_rates()
             raise NonFiniteInput(f"torque not finite at q={columns[0][:, 0].tolist()} "
                                  "(singular input map or inputs too large)")
+        law, eta = self.law, out.eta
         return ControlStep(out.tau[:, 0], out.e[:, 0], out.e_dot[:, 0], out.s[:, 0],
-                           out.u[:, 0], float(np.ravel(out.eta)[0]), bool(out.saturated[0]),
-                           tuple(self.law.internal()[:, 0].tolist()))
+                           out.u[:, 0], float(eta if isinstance(eta, float) else eta[0]),
+                           bool(out.saturated[0]),
+                           tuple(law.internal()[:, 0].tolist()) if law.states else ())
 
 
-def _columns(*vectors: Vector) -> tuple[Array, ...]:
+def _columns(*vectors: Vector) -> list[Array]:
     """One robot's vectors as (k, 1) columns."""
-    return tuple(np.asarray(v, dtype=float).reshape(-1, 1) for v in vectors)
+    return [np.asarray(v, dtype=float).reshape(-1, 1) for v in vectors]
 
 
 def _check_finite(t: float, *arrays: Array) -> None:
-    if math.isfinite(t) and all(map(math.isfinite, np.concatenate(arrays).tolist())):
+    if math.isfinite(t) and np.isfinite(np.concatenate(arrays)).all():
         return
     if not math.isfinite(t):
         raise NonFiniteInput(f"time is not finite: {t!r}")
@@ -300,8 +301,8 @@ def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings):
         ayd, awd = zd_ddot.tolist() if type(zd_ddot) is np.ndarray else map(float, zd_ddot)
         total = t + x + y + th + vx + vy + w + yd + thd + vyd + wd + ayd + awd
         if not isfinite(total):
-            _check_finite(t, np.asarray(q, float), np.asarray(qd, float), np.asarray(zd, float),
-                          np.asarray(zd_dot, float), np.asarray(zd_ddot, float))
+            _check_finite(t, *(np.asarray(v, float).ravel() for v in (q, qd, zd, zd_dot,
+                                                                      zd_ddot)))
         e1 = y - yd
         e2 = th - thd
         ed1 = vy - vyd

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Sequence
 
 import numpy as np
 
-from .systems import Array
+from .arrays import Array
 from .errors import ConfigError
 
 KINDS = ("none", "paper", "constant", "sinusoid", "random")
@@ -32,6 +33,11 @@ class Disturbance:
     seed: int = 0
     components: int = 32
     scale: float = 1.0
+    random_w: Array = field(init=False, repr=False, compare=False)
+    """random: angular frequencies (n, components), drawn from `seed`."""
+    random_phase: Array = field(init=False, repr=False, compare=False)
+    random_gain: float = field(init=False, repr=False, compare=False)
+    _one: "Disturbances" = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -51,12 +57,13 @@ class Disturbance:
             rng = np.random.default_rng(self.seed)
             freqs = rng.uniform(0.0, self.cutoff, size=(self.n, self.components))
             phases = rng.uniform(0.0, 2.0 * math.pi, size=(self.n, self.components))
-            object.__setattr__(self, "_w", 2.0 * math.pi * freqs)
-            object.__setattr__(self, "_ph", phases)
-            object.__setattr__(self, "_gain", self.std * math.sqrt(2.0 / self.components))
+            object.__setattr__(self, "random_w", 2.0 * math.pi * freqs)
+            object.__setattr__(self, "random_phase", phases)
+            object.__setattr__(self, "random_gain", self.std * math.sqrt(2.0 / self.components))
+        object.__setattr__(self, "_one", Disturbances([self]))
 
     def at(self, t: float) -> tuple[float, ...]:
-        """d(t) as floats (the plant's scalar fast path)."""
+        """d(t) as floats (the plants' scalar fast paths; the paper's d in closed form)."""
         if self.kind == "none":
             return (0.0,) * self.n
         if self.kind == "paper" and self.scale == 1.0:
@@ -64,22 +71,64 @@ class Disturbance:
         return tuple(self(t).tolist())
 
     def __call__(self, t: float) -> Array:
-        d = self._unscaled(t)
-        return d * self.scale if self.scale != 1.0 else d
+        return self._one(t)[:, 0]
 
-    def _unscaled(self, t: float) -> Array:
+
+class Disturbances:
+    """d(t) of N runs of one kind, (n, N): the one evaluation of every kind (`Disturbance`
+    is N = 1)."""
+
+    def __init__(self, ds: Sequence[Disturbance]) -> None:
+        self.kind, self.n, runs = ds[0].kind, ds[0].n, len(ds)
         n = self.n
-        if self.kind == "none":
-            return np.zeros(n)
-        if self.kind == "paper":
-            out = np.zeros(n)
-            out[1] = math.sin(t)
-            if n > 2:
-                out[2] = math.cos(t)
-            return out
+        self.scale = np.array([d.scale for d in ds], float)
         if self.kind == "constant":
-            return np.array(self.value, dtype=float) if self.value else np.zeros(n)
-        if self.kind == "sinusoid":
-            amp = np.array(self.amplitude, dtype=float) if self.amplitude else np.zeros(n)
-            return amp * math.sin(2.0 * math.pi * self.frequency * t + self.phase)
-        return self._gain * np.sin(self._w * t + self._ph).sum(axis=1)  # type: ignore[attr-defined]
+            self.value = np.array([d.value or (0.0,) * n for d in ds], float).T * self.scale
+        elif self.kind == "sinusoid":
+            self.amp = np.array([d.amplitude or (0.0,) * n for d in ds], float).T
+            self.w = 2.0 * math.pi * np.array([d.frequency for d in ds], float)
+            self.phase = np.array([d.phase for d in ds], float)
+        elif self.kind == "random":  # (N, n, components): summed over the components
+            self.rw = np.array([d.random_w for d in ds])
+            self.rph = np.array([d.random_phase for d in ds])
+            self.gain = np.array([d.random_gain for d in ds])
+            self._phase = np.empty_like(self.rw)  # reused: no large temporary per call
+        self.zero = np.zeros((n, runs))
+        self._t_last, self._d_last = math.nan, self.zero
+        scales = np.unique(self.scale)
+        self.common_scale = float(scales[0]) if len(scales) == 1 else None
+
+    def columns(self, t: float) -> list[Any]:
+        """d(t) per coordinate: an (N,) row, a float shared by every run, or None for an
+        exact zero (the fast plant's terms then drop out)."""
+        if self.kind == "none":
+            return [None] * self.n
+        if self.kind == "paper" and self.common_scale is not None:
+            scale = self.common_scale
+            return ([None, math.sin(t) * scale, math.cos(t) * scale] + [None] * self.n)[:self.n]
+        return list(self(t))
+
+    def __call__(self, t: float) -> Array:
+        """d(t); the last value is kept (RK4's two middle stages share their time)."""
+        if t == self._t_last:
+            return self._d_last
+        self._t_last, self._d_last = t, self._evaluate(t)
+        return self._d_last
+
+    def _evaluate(self, t: float) -> Array:
+        if self.kind == "none":
+            return self.zero
+        if self.kind == "paper":
+            d = self.zero.copy()
+            d[1] = math.sin(t)
+            if self.n > 2:
+                d[2] = math.cos(t)
+        elif self.kind == "constant":
+            return self.value
+        elif self.kind == "sinusoid":
+            d = self.amp * np.sin(self.w * t + self.phase)
+        else:
+            arg = np.multiply(self.rw, t, out=self._phase)
+            arg += self.rph
+            d = (self.gain[:, None] * np.sin(arg, out=arg).sum(axis=2)).T
+        return d * self.scale

@@ -28,7 +28,11 @@ MAX_YAML_DEPTH = 32
 NODES = tuple(NODE_PARAMS)
 
 
-class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+_SafeLoader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's loader where PyYAML has it."""
+
+
+class _Loader(_SafeLoader):
     """Safe YAML that refuses a key given twice in one mapping."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:

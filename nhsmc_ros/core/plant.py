@@ -5,20 +5,23 @@ Two general forms for any system of the class:
   (S^T M S) nu' = S^T (E tau - G - d - (M S' + C S) nu); A q' = 0 holds to round-off.
 - "constrained": q'' and lambda from [[M, -A^T], [A, 0]] [q''; lambda] = [E tau - C q' - G - d;
   -A' q'], with q' projected back onto A q' = 0 after each step.
-The Section IV robot has a scalar fast path ("fast") for the reduced form.
+The Section IV robot has its own form of the reduced one on (x, y, theta, v, omega) ("fast").
+`BatchPlant` steps N plants as one array program (the reduced and the fast form); `Plant` is
+one robot, its reduced form BatchPlant's with N = 1, its fast form the same mathematics in
+float arithmetic (several times faster for one robot; core/batch.py's tests compare the two).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, Sequence, cast
 
 import numpy as np
 
-from .disturbances import Disturbance
-from .arrays import Vector
-from .systems import Array, NonholonomicSystem, WheeledMobileRobot
+from .arrays import Array, Vector
+from .disturbances import Disturbance, Disturbances
 from .errors import ConfigError
+from .systems import NonholonomicSystem, WheeledMobileRobot, mv, stack
 
 METHODS = ("auto", "reduced", "constrained", "fast")
 
@@ -74,6 +77,9 @@ class Plant:
                               f"{system.n}")
         self.method = method
         self.substeps = substeps
+        zero = np.zeros(system.n)
+        self._one = BatchPlant([system], [self.disturbance], "reduced", substeps, zero, zero)
+        """The reduced form is BatchPlant's, for one plant."""
         self.reset(np.zeros(system.n), np.zeros(system.n))
 
     def reset(self, q0: Array, qd0: Array) -> None:
@@ -126,23 +132,18 @@ class Plant:
         if self.method == "fast":
             self._step_fast(t, h, float(tau[0]), float(tau[1]))
             return
-        f = self._reduced_rhs if self.method == "reduced" else self._constrained_rhs
-        n = self.system.n
-        x = np.concatenate([self.q, self._nu if self.method == "reduced" else self._qd])
-        for i in range(self.substeps):
-            x = _rk4(f, t + i * h, x, h, tau)
-        self.q = x[:n]
         if self.method == "reduced":
-            self._nu = x[n:]
-        else:
-            self._qd = self._project(self.q, x[n:])
-
-    def _reduced_rhs(self, t: float, x: Array, tau: Array) -> Array:
-        sysm = self.system
-        n = sysm.n
-        q, nu = x[:n], x[n:]
-        nu_dot = sysm.nu_dot(q, nu, sysm.E(q) @ tau - sysm.G(q) - self.disturbance(t))
-        return np.concatenate([sysm.S(q) @ nu, nu_dot])
+            one = self._one
+            one.q, one.nu = self.q, self._nu
+            one.step(t, dt, tau)
+            self.q, self._nu = one.q, one.nu
+            return
+        n = self.system.n
+        x = np.concatenate([self.q, self._qd])
+        for i in range(self.substeps):
+            x = _rk4(self._constrained_rhs, t + i * h, x, h, tau)
+        self.q = x[:n]
+        self._qd = self._project(self.q, x[n:])
 
     def _constrained_rhs(self, t: float, x: Array, tau: Array) -> Array:
         sysm = self.system
@@ -177,7 +178,7 @@ class Plant:
         return qd - Minv_At @ np.linalg.solve(A @ Minv_At, A @ qd)
 
     def _step_fast(self, t: float, h: float, tau1: float, tau2: float) -> None:
-        sysm: WheeledMobileRobot = self.system  # type: ignore[assignment]
+        sysm = cast(WheeledMobileRobot, self.system)
         inv_m, inv_i = 1.0 / sysm.mass, 1.0 / sysm.inertia
         f_v = (tau1 + tau2) / sysm.wheel_radius
         f_w = sysm.half_axle * (tau1 - tau2) / sysm.wheel_radius
@@ -212,6 +213,119 @@ class Plant:
         self.q = np.array((x, y, th))
         self._nu = np.array((v, w))
         self._qd = np.array((-math.sin(th) * v, math.cos(th) * v, w))
+
+
+class BatchPlant:
+    """N plants of one system kind stepped as one: the reduced form (any system with a batch
+    axis) or, for the Section IV robot, its form on (x, y, theta, v, omega) ("fast"); q of
+    shape (n, N), the velocities nu (k, N) in the basis S. The reduced form also steps one
+    plant with q of shape (n,): `Plant`'s."""
+
+    def __init__(self, truth: Sequence[NonholonomicSystem], disturbances: Sequence[Disturbance],
+                 form: str, substeps: int, q0: Array, qd0: Array) -> None:
+        """`q0`, `qd0`: (n, N), one column per plant (or (n,) for one, reduced form)."""
+        self.truth = stack(truth)
+        self.form, self.substeps = form, substeps
+        self.dist = Disturbances(disturbances)
+        self._column = 0 if np.ndim(q0) == 1 else slice(None)
+        """d(t) of one plant (n,) or of every run (n, N)."""
+        self.q, self._qd = np.array(q0, float), np.array(qd0, float)
+        q0, qd0 = np.atleast_2d(self.q.T).T, np.atleast_2d(self._qd.T).T
+        nu = np.array([np.linalg.lstsq(s.S(q0[:, i]), qd0[:, i], rcond=None)[0]
+                       for i, s in enumerate(truth)]).T
+        self.nu = nu[:, 0] if np.ndim(self.q) == 1 else nu.copy()
+        self._trig: tuple[Array, Array] | None = None
+
+    @property
+    def qd(self) -> Array:
+        return self._qd if self.form == "fast" else mv(self.truth.S(self.q), self.nu)
+
+    def residual(self) -> Array:
+        """max |A(q) q'| per run."""
+        return np.abs(mv(self.truth.A(self.q), self.qd)).max(axis=0)
+
+    def reset_runs(self, runs: Array, q0: Array, qd0: Array, nu0: Array) -> None:
+        """The runs `runs` (N,) back at (q0, q0', nu0)."""
+        self.q, self._qd, self.nu = (np.where(runs, a0, a) for a, a0 in (
+            (self.q, q0), (self._qd, qd0), (self.nu, nu0)))
+        self._trig = None
+
+    def step(self, t: float, dt: float, tau: Array) -> None:
+        """Advance from t to t + dt with `substeps` RK4 steps, tau (r, N) held constant."""
+        h = dt / self.substeps
+        if self.form == "fast":
+            self._step_fast(t, h, tau[0], tau[1])
+            return
+        n = self.truth.n
+        x = np.concatenate([self.q, self.nu])
+        for i in range(self.substeps):
+            t0 = t + i * h
+            k1 = self._rhs(t0, x, tau)
+            k2 = self._rhs(t0 + 0.5 * h, x + 0.5 * h * k1, tau)
+            k3 = self._rhs(t0 + 0.5 * h, x + 0.5 * h * k2, tau)
+            k4 = self._rhs(t0 + h, x + h * k3, tau)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.q, self.nu = x[:n], x[n:]
+
+    def _rhs(self, t: float, x: Array, tau: Array) -> Array:
+        """(q', nu') of the reduced form."""
+        sysm = self.truth
+        n = sysm.n
+        q, nu = x[:n], x[n:]
+        force = mv(sysm.E(q), tau) - sysm.G(q) - self.dist(t)[:, self._column]
+        S = sysm.S(q)
+        qd = mv(S, nu)
+        return np.concatenate([qd, sysm.reduced_nu_dot(q, S, sysm.S_dot(q, qd), nu, force)])
+
+    def _step_fast(self, t: float, h: float, tau1: Array, tau2: Array) -> None:
+        """The Section IV robot's RK4 per run, the state stacked as rows x, y, theta, v, omega
+        (one operation per stage for all five); sin and cos of theta are kept from one step
+        to the next."""
+        sysm = cast(WheeledMobileRobot, self.truth)
+        inv_m, inv_i = 1.0 / sysm.mass, 1.0 / sysm.inertia
+        P, L = sysm.wheel_radius, sysm.half_axle
+        f_v = (tau1 + tau2) / P
+        f_w = L * (tau1 - tau2) / P
+        dist = self.dist
+        X = np.concatenate([self.q, self.nu])
+        if self._trig is None:
+            self._trig = np.sin(X[2]), np.cos(X[2])
+        s1, c1 = self._trig
+
+        def rhs(tt: float, s: Array, c: Array, V: Array) -> Array:
+            """X' at the stage state V = (theta, v, omega) with sin, cos of its theta."""
+            d0, d1, d2 = dist.columns(tt)
+            dv = f_v if d0 is None else f_v + s * d0
+            if d1 is not None:
+                dv = dv - c * d1
+            dw = f_w if d2 is None else f_w - d2
+            K = np.empty_like(X)
+            np.multiply(-s, V[1], out=K[0])
+            np.multiply(c, V[1], out=K[1])
+            K[2] = V[2]
+            np.multiply(dv, inv_m, out=K[3])
+            np.multiply(dw, inv_i, out=K[4])
+            return K
+
+        half, c6 = 0.5 * h, h / 6.0
+        for i in range(self.substeps):
+            t0 = t + i * h
+            k1 = rhs(t0, s1, c1, X[2:])
+            V = X[2:] + half * k1[2:]
+            k2 = rhs(t0 + half, np.sin(V[0]), np.cos(V[0]), V)
+            V = X[2:] + half * k2[2:]
+            k3 = rhs(t0 + half, np.sin(V[0]), np.cos(V[0]), V)
+            V = X[2:] + h * k3[2:]
+            k4 = rhs(t0 + h, np.sin(V[0]), np.cos(V[0]), V)
+            X = X + c6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            s1, c1 = np.sin(X[2]), np.cos(X[2])
+        self._trig = s1, c1
+        self.q, self.nu = X[:3], X[3:]
+        qd = np.empty((3, X.shape[1]))
+        np.multiply(-s1, X[3], out=qd[0])
+        np.multiply(c1, X[3], out=qd[1])
+        qd[2] = X[4]
+        self._qd = qd
 
 
 def initial_vectors(n: int, q0: Vector, qd0: Vector) -> tuple[Array, Array]:

@@ -5,13 +5,13 @@ the last `qd_difference` samples), and a delay of a whole number of samples (the
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
 from .errors import ConfigError
-from .systems import Array
+from .arrays import Array
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,78 @@ class SensorModel:
 
     @property
     def encoders(self) -> bool:
-        """Quantised or differenced (the batch has no form for it)."""
+        """Quantised or differenced."""
         return bool(any(self.q_step) or self.qd_difference)
+
+
+CHUNK = 256
+"""Samples per block of noise draws (each run's generator draws (CHUNK, 2 n) at once: the
+same numbers as one sample at a time)."""
+
+
+class Sensors:
+    """Measurements of N plants sampled every `period` s, one call of `measure(q, q')` ((n, N)
+    each) per sample: the one form of the noise, the encoders and the delay. The runs share
+    `qd_difference`; the rest may differ per run."""
+
+    def __init__(self, models: Sequence[SensorModel], n: int, period: float) -> None:
+        first = models[0]
+        if any(m.qd_difference != first.qd_difference for m in models):
+            raise ConfigError("plant.noise.qd_difference must be the same in every run of a "
+                              "batch")
+        for m in models:
+            if m.delay < 0:
+                raise ConfigError(f"plant.delay_samples must be >= 0, got {m.delay}")
+            if m.qd_difference < 0:
+                raise ConfigError(f"plant.noise.qd_difference must be >= 0, got "
+                                  f"{m.qd_difference}")
+        self.models, self.n, self.period = tuple(models), n, period
+        self.exact = all(m.exact for m in models)
+        self.encoders = any(m.encoders for m in models)
+        self.q_std, self.qd_std, self.q_step = (np.array([_stds(getattr(m, f), n, name)
+                                                          for m in models]).T
+                                                for f, name in (
+            ("q_std", "plant.noise.q_std"), ("qd_std", "plant.noise.qd_std"),
+            ("q_step", "plant.noise.q_step")))
+        self.delay = np.array([m.delay for m in models], dtype=np.int64)
+        self.difference = first.qd_difference
+        self.reset()
+
+    def reset(self) -> None:
+        runs = len(self.models)
+        self._rngs = [np.random.default_rng(m.seed) for m in self.models]
+        self._k = 0
+        self._draws = np.zeros((0, 2 * self.n, runs))
+        self._line = np.zeros((int(self.delay.max()) + 1, 2 * self.n, runs))
+        self._past = np.zeros((self.difference + 1, self.n, runs))
+
+    def measure(self, q: Array, qd: Array) -> tuple[Array, Array]:
+        k, n = self._k, self.n
+        self._k += 1
+        j = k % CHUNK
+        if j == 0:  # (CHUNK, 2n, N): each run's generator draws its own block
+            self._draws = np.stack([rng.standard_normal((CHUNK, 2 * n))
+                                    for rng in self._rngs], axis=2)
+        z = self._draws[j]
+        mq, mqd = q + self.q_std * z[:n], qd + self.qd_std * z[n:]
+        if self.encoders:
+            mq, mqd = self._encoders(k, mq, mqd)
+        depth = len(self._line)
+        self._line[k % depth] = np.concatenate([mq, mqd])
+        out = self._line[np.maximum(k - self.delay, 0) % depth, :, np.arange(len(self.delay))].T
+        return out[:n], out[n:]
+
+    def _encoders(self, k: int, q: Array, qd: Array) -> tuple[Array, Array]:
+        step = self.q_step
+        q = np.where(step > 0.0, np.round(q / np.where(step > 0.0, step, 1.0)) * step, q)
+        if not self.difference:
+            return q, qd
+        depth = len(self._past)
+        self._past[k % depth] = q
+        if k == 0:
+            return q, qd
+        back = min(k, self.difference)
+        return q, (q - self._past[(k - back) % depth]) / (back * self.period)
 
 
 class Sensor:
@@ -44,21 +114,11 @@ class Sensor:
 
     def __init__(self, model: SensorModel, n: int, period: float) -> None:
         self.model = model
-        self._std = [_stds(v, n, name) for v, name in ((model.q_std, "plant.noise.q_std"),
-                                                         (model.qd_std, "plant.noise.qd_std"))]
-        self._step = _stds(model.q_step, n, "plant.noise.q_step")
-        if model.delay < 0:
-            raise ConfigError(f"plant.delay_samples must be >= 0, got {model.delay}")
-        if model.qd_difference < 0:
-            raise ConfigError(f"plant.noise.qd_difference must be >= 0, got "
-                              f"{model.qd_difference}")
-        self.period = period
+        self._one = Sensors([model], n, period)
         self.reset()
 
     def reset(self) -> None:
-        self._rng = np.random.default_rng(self.model.seed)
-        self._line: deque[tuple[Array, Array]] = deque(maxlen=self.model.delay + 1)
-        self._past: deque[Array] = deque(maxlen=self.model.qd_difference + 1)
+        self._one.reset()
         self._last: tuple[int, Array, Array] | None = None
 
     def measure(self, stamp: int, q: Array, qd: Array) -> tuple[Array, Array]:
@@ -66,26 +126,9 @@ class Sensor:
             return q, qd
         if self._last is not None and self._last[0] == stamp:
             return self._last[1], self._last[2]
-        q_std, qd_std = self._std
-        noisy = (np.asarray(q, float) + q_std * self._rng.standard_normal(len(q_std)),
-                 np.asarray(qd, float) + qd_std * self._rng.standard_normal(len(qd_std)))
-        if self.model.encoders:
-            noisy = self._encoders(*noisy)
-        self._line.append(noisy)
-        out = self._line[0]
-        self._last = (stamp, *out)
-        return out
-
-    def _encoders(self, q: Array, qd: Array) -> tuple[Array, Array]:
-        step = self._step
-        q = np.where(step > 0.0, np.round(q / np.where(step > 0.0, step, 1.0)) * step, q)
-        if not self.model.qd_difference:
-            return q, qd
-        past = self._past
-        past.append(q)
-        if len(past) == 1:
-            return q, qd
-        return q, (q - past[0]) / ((len(past) - 1) * self.period)
+        mq, mqd = self._one.measure(np.asarray(q, float)[:, None], np.asarray(qd, float)[:, None])
+        self._last = (stamp, mq[:, 0], mqd[:, 0])
+        return self._last[1], self._last[2]
 
 
 def _stds(values: tuple[float, ...], n: int, name: str) -> Array:

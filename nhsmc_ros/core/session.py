@@ -104,7 +104,8 @@ class WindowClock:
 
     def t(self, stamp_ns: int) -> float:
         """Controller time of a state stamp (the origin must be set)."""
-        return (stamp_ns - self.origin_ns) * 1e-9  # type: ignore[operator]
+        assert self.origin_ns is not None, "the origin is set"
+        return (stamp_ns - self.origin_ns) * 1e-9
 
 
 class ReferenceResult(NamedTuple):

@@ -45,7 +45,7 @@ def simulate(controller: TrackingController, plant: PlantProtocol, reference: Re
         tk = float(t[k])
         q, qd = plant.q, plant.qd
         ref = reference(tk)
-        mq, mqd = sensor.measure(k, q, qd) if measured else (q, qd)  # type: ignore[union-attr]
+        mq, mqd = sensor.measure(k, q, qd) if sensor is not None and measured else (q, qd)
         step = controller.step(tk, mq, mqd, ref.zd, ref.zd_dot, ref.zd_ddot)
         out["q"][k] = q
         out["qd"][k] = qd

@@ -3,20 +3,52 @@
 A system supplies M(q), C(q, q'), G(q), E(q), A(q), a null-space basis R(q) with A R = 0 (4)
 and its derivative, the outputs z(q) with q' = R(q) z' (5), and a *regular* velocity basis
 S(q) (A S = 0, full rank everywhere) in which the plant is integrated.
+
+The built-in robots compute each of these once for one state or for N at once: q of shape (n,)
+gives vectors (k,) and matrices (a, b); q of shape (n, N) gives rows (k, N) and a leading batch
+axis (N, a, b), with parameters that are floats or (N,) arrays (`stack`). A node is N = 1, a
+batch of scenarios (core/batch.py) N > 1; a system of a user's own that handles only (n,) is
+run as a batch of one by `batched`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Sequence
+from typing import Any, Callable, ClassVar, Sequence, cast
 
 import numpy as np
 
 from .arrays import Array
 from .errors import ConfigError, ParameterError
 from .metrics import planar_metrics
+
+
+def _zeros(q: Array, a: int, b: int) -> Array:
+    """An (a, b) matrix of zeros for one state q (n,), (N, a, b) for N states (n, N)."""
+    return np.zeros(np.shape(q)[1:] + (a, b))
+
+
+def tr(m: Array) -> Array:
+    """The transpose of a matrix or of each matrix of a batch."""
+    return np.swapaxes(m, -1, -2)
+
+
+def mv(m: Array, v: Array) -> Array:
+    """Matrix times vector: (a, b) @ (b,), or per run (N, a, b) @ (b, N) -> (a, N) (the
+    vectors made contiguous first, so that every N gives the same products)."""
+    if np.ndim(v) == 1 or np.ndim(m) == 2:
+        return m @ v
+    return np.matmul(m, np.ascontiguousarray(v.T)[:, :, None])[:, :, 0].T
+
+
+def solve(a: Array, b: Array) -> Array:
+    """x with a x = b, for one system or per run ((N, k, k), (k, N))."""
+    if np.ndim(b) == 1 or np.ndim(a) == 2:
+        return np.linalg.solve(a, b)
+    return np.linalg.solve(a, b.T[:, :, None])[:, :, 0].T
 
 
 class NonholonomicSystem(ABC):
@@ -37,6 +69,8 @@ class NonholonomicSystem(ABC):
     run_metrics_path: ClassVar[bool] = False
     """`run_metrics` needs every row of q (else only its first and last: core/batch.py keeps
     no path then)."""
+    batch_axis: bool = False
+    """Its methods take q of shape (n, N) too (the built-in robots do; see `batched`)."""
 
     @property
     def n(self) -> int:
@@ -63,7 +97,7 @@ class NonholonomicSystem(ABC):
         """Coriolis matrix chosen so that M' - 2C is skew-symmetric (Property 2)."""
 
     def G(self, q: Array) -> Array:
-        return np.zeros(self.n)
+        return np.zeros(np.shape(q))
 
     @abstractmethod
     def E(self, q: Array) -> Array: ...
@@ -100,59 +134,77 @@ class NonholonomicSystem(ABC):
         """nu' of the reduced form of (1)-(2), q' = S nu: (S^T M S) nu' = S^T (force -
         (M S' + C S) nu), with `force` = E tau - G - d."""
         S = self.S(q)
-        return self._nu_dot(q, S, self.S_dot(q, S @ nu), nu, force)
+        return self.reduced_nu_dot(q, S, self.S_dot(q, mv(S, nu)), nu, force)
 
-    def _nu_dot(self, q: Array, S: Array, S_dot: Array, nu: Array, force: Array,
-                solve: Callable[[Array, Array], Array] = np.linalg.solve) -> Array:
+    def reduced_nu_dot(self, q: Array, S: Array, S_dot: Array, nu: Array, force: Array,
+                       solver: Callable[[Array, Array], Array] = solve) -> Array:
+        """nu' with S(q) and S'(q, q') given (the plant has them already)."""
         M = self.M(q)
-        return solve(S.T @ M @ S, S.T @ (force - (M @ S_dot + self.C(q, S @ nu) @ S) @ nu))
+        St = tr(S)
+        return solver(St @ M @ S, mv(St, force - mv(M @ S_dot + self.C(q, mv(S, nu)) @ S, nu)))
 
     def acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
         """q'' = S nu' + S' nu of (1)-(2) under tau without disturbance, q' first projected
-        onto A q' = 0 (least squares in S)."""
+        onto A q' = 0 (least squares in S); one state."""
         S = self.S(q)
         nu = solve_small(S.T @ S, S.T @ qd)
         S_dot = self.S_dot(q, S @ nu)
-        return S @ self._nu_dot(q, S, S_dot, nu, self.E(q) @ tau - self.G(q),
-                                solve_small) + S_dot @ nu
+        return S @ self.reduced_nu_dot(q, S, S_dot, nu, self.E(q) @ tau - self.G(q),
+                                       solve_small) + S_dot @ nu
 
     def Ebar(self, q: Array) -> Array:
         """Ebar = R^T E of (12)."""
-        return self.R(q).T @ self.E(q)
+        return tr(self.R(q)) @ self.E(q)
 
     def solve_input(self, q: Array, u: Array) -> Array:
         """tau with Ebar(q) tau = u: exact solve when r = n - m, minimum-norm for r > n - m."""
         ebar = self.Ebar(q)
-        if ebar.shape[0] == ebar.shape[1]:
-            return np.linalg.solve(ebar, u)
-        return np.linalg.lstsq(ebar, u, rcond=None)[0]
+        if ebar.shape[-2] == ebar.shape[-1]:
+            return solve(ebar, u)
+        if np.ndim(u) == 1:
+            return np.linalg.lstsq(ebar, u, rcond=None)[0]
+        return mv(np.linalg.pinv(ebar), u)
 
     def Mbar(self, q: Array) -> Array:
         R = self.R(q)
-        return R.T @ self.M(q) @ R
+        return tr(R) @ self.M(q) @ R
 
     def Cbar(self, q: Array, qd: Array) -> Array:
         """Cbar = R^T C1 with C1 = M R' + C R (6), (12)."""
         R = self.R(q)
-        return R.T @ (self.M(q) @ self.R_dot(q, qd) + self.C(q, qd) @ R)
+        return tr(R) @ (self.M(q) @ self.R_dot(q, qd) + self.C(q, qd) @ R)
+
+    def reduced_dynamics(self, q: Array, qd: Array, a: Array, w: Array) -> Array:
+        """Mbar a + Cbar w + R^T G: the terms of the reduced dynamics (11)-(12) a model-based
+        law needs."""
+        return mv(self.Mbar(q), a) + mv(self.Cbar(q, qd), w) + mv(tr(self.R(q)), self.G(q))
 
     def singular(self, q: Array) -> bool:
         """True where R(q) (hence Assumption 1 in these coordinates) is not defined."""
         return False
 
+    def pose_rows(self, q: Array) -> tuple[Array, Array, Array]:
+        """(x, y, yaw) of the body frame (REP-103, x forward), of one state or per run."""
+        return q[0], q[1], q[2]
+
     def planar_pose(self, q: Array) -> tuple[float, float, float]:
         """(x, y, yaw) of the body frame, REP-103 (x forward), for odometry."""
-        return float(q[0]), float(q[1]), float(q[2])
+        x, y, yaw = self.pose_rows(q)
+        return float(x), float(y), float(yaw)
 
     def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
                     ) -> dict[str, Any]:
         """Metrics particular to this system of a run (the per-system hook of the metrics)."""
         return {}
 
+    def twist_rows(self, q: Array, qd: Array) -> tuple[Array, Array]:
+        """(forward speed, yaw rate) in the body frame, of one state or per run."""
+        return np.cos(q[2]) * qd[0] + np.sin(q[2]) * qd[1], qd[2]
+
     def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
         """(forward speed, yaw rate) in the body frame."""
-        c, s = math.cos(q[2]), math.sin(q[2])
-        return float(c * qd[0] + s * qd[1]), float(qd[2])
+        v, w = self.twist_rows(q, qd)
+        return float(v), float(w)
 
     def twist_map(self) -> Array | None:
         """W with (forward speed, yaw rate) = W nu for q' = S(q) nu, constant; None when the
@@ -215,6 +267,7 @@ class WheeledMobileRobot(NonholonomicSystem):
     wheel_radius: float = 1.0
 
     name = "wmr"
+    batch_axis = True
     coordinate_names = ("x", "y", "theta")
     output_names = ("y", "theta")
     actuator_names = ("wheel_1", "wheel_2")
@@ -226,65 +279,91 @@ class WheeledMobileRobot(NonholonomicSystem):
         _require_positive(self, ("mass", "inertia", "half_axle", "wheel_radius"))
 
     def M(self, q: Array) -> Array:
-        return np.diag([self.mass, self.mass, self.inertia])
+        out = _zeros(q, 3, 3)
+        out[..., 0, 0] = out[..., 1, 1] = self.mass
+        out[..., 2, 2] = self.inertia
+        return out
 
     def C(self, q: Array, qd: Array) -> Array:
-        return np.zeros((3, 3))
+        return _zeros(q, 3, 3)
 
     def E(self, q: Array) -> Array:
-        s, c = math.sin(q[2]), math.cos(q[2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         P, L = self.wheel_radius, self.half_axle
-        return np.array([[-s / P, -s / P], [c / P, c / P], [L / P, -L / P]])
+        out = _zeros(q, 3, 2)
+        out[..., 0, 0] = out[..., 0, 1] = -s / P
+        out[..., 1, 0] = out[..., 1, 1] = c / P
+        out[..., 2, 0] = L / P
+        out[..., 2, 1] = -L / P
+        return out
 
     def A(self, q: Array) -> Array:
-        return np.array([[math.cos(q[2]), math.sin(q[2]), 0.0]])
+        out = _zeros(q, 1, 3)
+        out[..., 0, 0], out[..., 0, 1] = np.cos(q[2]), np.sin(q[2])
+        return out
 
     def A_dot(self, q: Array, qd: Array) -> Array:
-        return np.array([[-math.sin(q[2]) * qd[2], math.cos(q[2]) * qd[2], 0.0]])
+        out = _zeros(q, 1, 3)
+        out[..., 0, 0], out[..., 0, 1] = -np.sin(q[2]) * qd[2], np.cos(q[2]) * qd[2]
+        return out
 
     def R(self, q: Array) -> Array:
-        return np.array([[-math.tan(q[2]), 0.0], [1.0, 0.0], [0.0, 1.0]])
+        out = _zeros(q, 3, 2)
+        out[..., 0, 0] = -np.tan(q[2])
+        out[..., 1, 0] = out[..., 2, 1] = 1.0
+        return out
 
     def R_dot(self, q: Array, qd: Array) -> Array:
-        c = math.cos(q[2])
-        return np.array([[-qd[2] / (c * c), 0.0], [0.0, 0.0], [0.0, 0.0]])
+        c = np.cos(q[2])
+        out = _zeros(q, 3, 2)
+        out[..., 0, 0] = -qd[2] / (c * c)
+        return out
 
     def z(self, q: Array) -> Array:
-        return np.array([q[1], q[2]])
+        return np.array(q[1:3], dtype=float)
 
     def z_dot(self, q: Array, qd: Array) -> Array:
-        return np.array([qd[1], qd[2]])
+        return np.array(qd[1:3], dtype=float)
 
     def S(self, q: Array) -> Array:
-        return np.array([[-math.sin(q[2]), 0.0], [math.cos(q[2]), 0.0], [0.0, 1.0]])
+        out = _zeros(q, 3, 2)
+        out[..., 0, 0], out[..., 1, 0] = -np.sin(q[2]), np.cos(q[2])
+        out[..., 2, 1] = 1.0
+        return out
 
     def S_dot(self, q: Array, qd: Array) -> Array:
         w = qd[2]
-        return np.array([[-math.cos(q[2]) * w, 0.0], [-math.sin(q[2]) * w, 0.0], [0.0, 0.0]])
+        out = _zeros(q, 3, 2)
+        out[..., 0, 0], out[..., 1, 0] = -np.cos(q[2]) * w, -np.sin(q[2]) * w
+        return out
 
     def Ebar(self, q: Array) -> Array:
-        c = math.cos(q[2])
+        c = np.cos(q[2])
         P, L = self.wheel_radius, self.half_axle
-        return np.array([[1.0 / (P * c), 1.0 / (P * c)], [L / P, -L / P]])
+        out = _zeros(q, 2, 2)
+        out[..., 0, 0] = out[..., 0, 1] = 1.0 / (P * c)
+        out[..., 1, 0] = L / P
+        out[..., 1, 1] = -L / P
+        return out
 
     def solve_input(self, q: Array, u: Array) -> Array:
         """Closed form of Ebar^-1 u, finite at theta = +-pi/2 (docs/paper-notes.md)."""
-        a = 0.5 * self.wheel_radius * math.cos(q[2]) * u[0]
+        a = 0.5 * self.wheel_radius * np.cos(q[2]) * u[0]
         b = 0.5 * self.wheel_radius / self.half_axle * u[1]
         return np.array([a + b, a - b])
 
     def singular(self, q: Array) -> bool:
         return abs(math.cos(q[2])) < 1e-9
 
-    def planar_pose(self, q: Array) -> tuple[float, float, float]:
+    def pose_rows(self, q: Array) -> tuple[Array, Array, Array]:
         """The robot drives along (-sin theta, cos theta): body yaw = theta + pi/2 (REP-103)."""
-        return float(q[0]), float(q[1]), float(q[2]) + 0.5 * math.pi
+        return q[0], q[1], q[2] + 0.5 * math.pi
 
     def pose_coordinates(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
         return x, y, yaw - 0.5 * math.pi
 
-    def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
-        return float(-math.sin(q[2]) * qd[0] + math.cos(q[2]) * qd[1]), float(qd[2])
+    def twist_rows(self, q: Array, qd: Array) -> tuple[Array, Array]:
+        return -np.sin(q[2]) * qd[0] + np.cos(q[2]) * qd[1], qd[2]
 
     def twist_map(self) -> Array:
         return np.eye(2)  # S's coordinates are (forward speed, theta')
@@ -326,6 +405,7 @@ class DifferentialDriveRobot(NonholonomicSystem):
     com_offset: float = 0.05
 
     name = "diffdrive"
+    batch_axis = True
     parameter_docs: ClassVar[dict[str, str]] = {
         "mass": "chassis mass in kg, without the wheels (the robot's is mass + 2 wheel_mass)",
         "inertia": "chassis yaw inertia in kg m^2 about its own centre of mass, without the "
@@ -364,74 +444,87 @@ class DifferentialDriveRobot(NonholonomicSystem):
                 + 2.0 * self.wheel_inertia_diameter)
 
     def M(self, q: Array) -> Array:
-        s, c = math.sin(q[2]), math.cos(q[2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         md = self.mass * self.com_offset
-        mt, it, iw = self.total_mass, self.total_inertia, self.wheel_inertia
-        return np.array([
-            [mt, 0.0, -md * s, 0.0, 0.0],
-            [0.0, mt, md * c, 0.0, 0.0],
-            [-md * s, md * c, it, 0.0, 0.0],
-            [0.0, 0.0, 0.0, iw, 0.0],
-            [0.0, 0.0, 0.0, 0.0, iw],
-        ])
+        out = _zeros(q, 5, 5)
+        out[..., 0, 0] = out[..., 1, 1] = self.total_mass
+        out[..., 0, 2] = out[..., 2, 0] = -md * s
+        out[..., 1, 2] = out[..., 2, 1] = md * c
+        out[..., 2, 2] = self.total_inertia
+        out[..., 3, 3] = out[..., 4, 4] = self.wheel_inertia
+        return out
 
     def C(self, q: Array, qd: Array) -> Array:
         md_w = self.mass * self.com_offset * qd[2]
-        out = np.zeros((5, 5))
-        out[0, 2] = -md_w * math.cos(q[2])
-        out[1, 2] = -md_w * math.sin(q[2])
+        out = _zeros(q, 5, 5)
+        out[..., 0, 2] = -md_w * np.cos(q[2])
+        out[..., 1, 2] = -md_w * np.sin(q[2])
         return out
 
     def E(self, q: Array) -> Array:
-        out = np.zeros((5, 2))
-        out[3, 0] = out[4, 1] = 1.0
+        out = _zeros(q, 5, 2)
+        out[..., 3, 0] = out[..., 4, 1] = 1.0
         return out
 
     def A(self, q: Array) -> Array:
-        s, c = math.sin(q[2]), math.cos(q[2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         b, r = self.half_axle, self.wheel_radius
-        return np.array([
-            [-s, c, 0.0, 0.0, 0.0],
-            [c, s, b, -r, 0.0],
-            [c, s, -b, 0.0, -r],
-        ])
+        out = _zeros(q, 3, 5)
+        out[..., 0, 0], out[..., 0, 1] = -s, c
+        out[..., 1, 0] = out[..., 2, 0] = c
+        out[..., 1, 1] = out[..., 2, 1] = s
+        out[..., 1, 2], out[..., 2, 2] = b, -b
+        out[..., 1, 3] = out[..., 2, 4] = -r
+        return out
 
     def A_dot(self, q: Array, qd: Array) -> Array:
-        s, c, w = math.sin(q[2]), math.cos(q[2]), qd[2]
-        out = np.zeros((3, 5))
-        out[0, :2] = [-c * w, -s * w]
-        out[1, :2] = out[2, :2] = [-s * w, c * w]
+        s, c, w = np.sin(q[2]), np.cos(q[2]), qd[2]
+        out = _zeros(q, 3, 5)
+        out[..., 0, 0], out[..., 0, 1] = -c * w, -s * w
+        out[..., 1, 0] = out[..., 2, 0] = -s * w
+        out[..., 1, 1] = out[..., 2, 1] = c * w
         return out
 
     def R(self, q: Array) -> Array:
-        s, c = math.sin(q[2]), math.cos(q[2])
+        s, c = np.sin(q[2]), np.cos(q[2])
         h = 0.5 * self.wheel_radius
         k = h / self.half_axle
-        return np.array([[h * c, h * c], [h * s, h * s], [k, -k], [1.0, 0.0], [0.0, 1.0]])
-
-    def R_dot(self, q: Array, qd: Array) -> Array:
-        s, c, w = math.sin(q[2]), math.cos(q[2]), qd[2]
-        h = 0.5 * self.wheel_radius
-        out = np.zeros((5, 2))
-        out[0, :] = -h * s * w
-        out[1, :] = h * c * w
+        out = _zeros(q, 5, 2)
+        out[..., 0, 0] = out[..., 0, 1] = h * c
+        out[..., 1, 0] = out[..., 1, 1] = h * s
+        out[..., 2, 0], out[..., 2, 1] = k, -k
+        out[..., 3, 0] = out[..., 4, 1] = 1.0
         return out
 
+    def R_dot(self, q: Array, qd: Array) -> Array:
+        s, c, w = np.sin(q[2]), np.cos(q[2]), qd[2]
+        h = 0.5 * self.wheel_radius
+        out = _zeros(q, 5, 2)
+        out[..., 0, 0] = out[..., 0, 1] = -h * s * w
+        out[..., 1, 0] = out[..., 1, 1] = h * c * w
+        return out
+
+    def S_dot(self, q: Array, qd: Array) -> Array:
+        return self.R_dot(q, qd)
+
     def z(self, q: Array) -> Array:
-        return np.array([q[3], q[4]])
+        return np.array(q[3:5], dtype=float)
 
     def z_dot(self, q: Array, qd: Array) -> Array:
-        return np.array([qd[3], qd[4]])
+        return np.array(qd[3:5], dtype=float)
 
     def Ebar(self, q: Array) -> Array:
-        return np.eye(2)
+        return _zeros(q, 2, 2) + np.eye(2)
 
     def solve_input(self, q: Array, u: Array) -> Array:
-        return np.array([u[0], u[1]], dtype=float)
+        return np.array(u, dtype=float)
 
     def twist_map(self) -> Array:
         h = 0.5 * self.wheel_radius  # S = R: the wheel rates
-        return np.array([[h, h], [h / self.half_axle, -h / self.half_axle]])
+        out = np.empty(np.shape(h) + (2, 2))
+        out[..., 0, 0] = out[..., 0, 1] = h
+        out[..., 1, 0], out[..., 1, 1] = h / self.half_axle, -h / self.half_axle
+        return out
 
 
 class LookaheadPoint(NonholonomicSystem):
@@ -463,6 +556,7 @@ class LookaheadPoint(NonholonomicSystem):
         self.base, self.b = base, float(distance)
         self.name = base.name
         self.coordinate_names, self.actuator_names = base.coordinate_names, base.actuator_names
+        self.batch_axis = base.batch_axis
         self._w_inv = np.linalg.inv(w)
 
     def __repr__(self) -> str:
@@ -498,42 +592,47 @@ class LookaheadPoint(NonholonomicSystem):
     def S_dot(self, q: Array, qd: Array) -> Array:
         return self.base.S_dot(q, qd)
 
-    def planar_pose(self, q: Array) -> tuple[float, float, float]:
-        return self.base.planar_pose(q)
+    def pose_rows(self, q: Array) -> tuple[Array, Array, Array]:
+        return self.base.pose_rows(q)
 
     def pose_coordinates(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
         return self.base.pose_coordinates(x, y, yaw)
 
-    def body_twist(self, q: Array, qd: Array) -> tuple[float, float]:
-        return self.base.body_twist(q, qd)
+    def twist_rows(self, q: Array, qd: Array) -> tuple[Array, Array]:
+        return self.base.twist_rows(q, qd)
 
     def twist_map(self) -> Array | None:
         return self.base.twist_map()
 
-    def _j_inv(self, yaw: float) -> Array:
-        c, s, b = math.cos(yaw), math.sin(yaw), self.b
-        return np.array([[c, s], [-s / b, c / b]])
+    def _j_inv(self, yaw: Array) -> Array:
+        c, s, b = np.cos(yaw), np.sin(yaw), self.b
+        out = np.empty(np.shape(yaw) + (2, 2))
+        out[..., 0, 0], out[..., 0, 1] = c, s
+        out[..., 1, 0], out[..., 1, 1] = -s / b, c / b
+        return out
 
     def R(self, q: Array) -> Array:
-        return self.base.S(q) @ self._w_inv @ self._j_inv(self.base.planar_pose(q)[2])
+        return self.base.S(q) @ self._w_inv @ self._j_inv(self.pose_rows(q)[2])
 
     def R_dot(self, q: Array, qd: Array) -> Array:
-        yaw = self.base.planar_pose(q)[2]
-        c, s, b = math.cos(yaw), math.sin(yaw), self.b
-        omega = self.base.body_twist(q, qd)[1]
-        j_inv_dot = omega * np.array([[-s, c], [-c / b, -s / b]])
+        yaw = self.pose_rows(q)[2]
+        c, s, b = np.cos(yaw), np.sin(yaw), self.b
+        omega = self.twist_rows(q, qd)[1]
+        j_inv_dot = np.empty(np.shape(yaw) + (2, 2))
+        j_inv_dot[..., 0, 0], j_inv_dot[..., 0, 1] = omega * -s, omega * c
+        j_inv_dot[..., 1, 0], j_inv_dot[..., 1, 1] = omega * (-c / b), omega * (-s / b)
         return (self.base.S_dot(q, qd) @ self._w_inv @ self._j_inv(yaw)
                 + self.base.S(q) @ self._w_inv @ j_inv_dot)
 
     def z(self, q: Array) -> Array:
-        x, y, yaw = self.base.planar_pose(q)
-        return np.array([x + self.b * math.cos(yaw), y + self.b * math.sin(yaw)])
+        x, y, yaw = self.pose_rows(q)
+        return np.stack([x + self.b * np.cos(yaw), y + self.b * np.sin(yaw)])
 
     def z_dot(self, q: Array, qd: Array) -> Array:
-        yaw = self.base.planar_pose(q)[2]
-        v, omega = self.base.body_twist(q, qd)
-        c, s, b = math.cos(yaw), math.sin(yaw), self.b
-        return np.array([v * c - b * omega * s, v * s + b * omega * c])
+        yaw = self.pose_rows(q)[2]
+        v, omega = self.twist_rows(q, qd)
+        c, s, b = np.cos(yaw), np.sin(yaw), self.b
+        return np.stack([v * c - b * omega * s, v * s + b * omega * c])
 
     def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
                     ) -> dict[str, Any]:
@@ -550,6 +649,69 @@ def _require_positive(obj: object, fields: tuple[str, ...]) -> None:
         value = getattr(obj, field)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ParameterError(field, f"must be a positive finite number, got {value!r}")
+
+
+def stack(systems: Sequence[NonholonomicSystem]) -> NonholonomicSystem:
+    """N systems of one kind (each checked on its own) as one whose parameters are (N,)
+    arrays: its methods then take q of shape (n, N), one column per system."""
+    first = systems[0]
+    if len(systems) == 1:
+        return first
+    if isinstance(first, LookaheadPoint):
+        out = object.__new__(LookaheadPoint)
+        base = stack([cast(LookaheadPoint, s).base for s in systems])
+        w = base.twist_map()
+        assert w is not None, "a look-ahead base is planar"
+        out.__dict__.update(first.__dict__, base=base, _w_inv=np.linalg.inv(w),
+                            b=np.array([cast(LookaheadPoint, s).b for s in systems]))
+        return out
+    if not (first.batch_axis and all(type(s) is type(first) for s in systems)):
+        raise ConfigError(f"{type(first).__name__} has no batch axis")
+    stacked = object.__new__(type(first))
+    for f in dataclasses.fields(cast(Any, first)):
+        object.__setattr__(stacked, f.name, np.array([getattr(s, f.name) for s in systems],
+                                                     float))
+    return stacked
+
+
+def _on_column(name: str, matrix: bool) -> Callable[..., Array]:
+    """A method of OneColumn: the wrapped system's `name` on the column q[:, 0]."""
+    def method(self: "OneColumn", *vectors: Array) -> Array:
+        out = np.asarray(getattr(self.system, name)(*(v[:, 0] for v in vectors)), float)
+        return out[None] if matrix else out[:, None]
+    return method
+
+
+class OneColumn(NonholonomicSystem):
+    """A system of a user's own whose methods take one state (n,) only, as a batch of one:
+    its methods on the column q[:, 0]."""
+
+    batch_axis = True
+
+    def __init__(self, system: NonholonomicSystem) -> None:
+        self.system = system
+        self.name, self.output, self.output_names = (system.name, system.output,
+                                                     system.output_names)
+        self.coordinate_names, self.actuator_names = (system.coordinate_names,
+                                                      system.actuator_names)
+
+    M = _on_column("M", True)
+    C = _on_column("C", True)
+    E = _on_column("E", True)
+    A = _on_column("A", True)
+    R = _on_column("R", True)
+    R_dot = _on_column("R_dot", True)
+    S = _on_column("S", True)
+    S_dot = _on_column("S_dot", True)
+    G = _on_column("G", False)
+    z = _on_column("z", False)
+    z_dot = _on_column("z_dot", False)
+    solve_input = _on_column("solve_input", False)
+
+
+def batched(system: NonholonomicSystem) -> NonholonomicSystem:
+    """`system` with a batch axis: itself, or (a user's own system) `OneColumn` of it."""
+    return system if system.batch_axis else OneColumn(system)
 
 
 SYSTEMS: dict[str, type[NonholonomicSystem]] = {
@@ -575,7 +737,7 @@ def make_system(kind: str, **params: float) -> NonholonomicSystem:
         cls = SYSTEMS[kind]
     except KeyError:
         raise ConfigError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}") from None
-    known = cls.__dataclass_fields__  # type: ignore[attr-defined]
+    known = {f.name for f in dataclasses.fields(cast(Any, cls))}
     unknown = sorted(set(params) - set(known))
     if unknown:
         raise ConfigError(f"system {kind!r} has no parameter(s) {unknown}; known: {sorted(known)}")

@@ -263,7 +263,7 @@ class PlantNode(ManagedNode):
                 continue
             self._publish_state(steps.t_ns)
             if steps.begin(time.monotonic(), self.hold.holding):  # after the state
-                self.pub_clock.publish(Clock(clock=ns_to_stamp(steps.t_ns)))  # type: ignore[union-attr]
+                self._publish_clock(steps.t_ns)
             decision = steps.poll(time.monotonic(), self.hold.holding)
             while decision.next is Next.WAIT or decision.next is Next.RESEND:
                 if decision.next is Next.RESEND:
@@ -318,6 +318,11 @@ class PlantNode(ManagedNode):
             self._publish_diagnostics()
             return False
 
+    def _publish_clock(self, t_ns: int) -> None:
+        """/clock at the plant's time (the plant owns time: the publisher exists)."""
+        assert self.pub_clock is not None, "the plant owns time"
+        self.pub_clock.publish(Clock(clock=ns_to_stamp(t_ns)))
+
     def _tick(self) -> None:
         if self.failure is not None:
             return
@@ -326,7 +331,7 @@ class PlantNode(ManagedNode):
             tick = steps.tick(self.hold.holding)
             self._advance(tick.periods, tick.from_ns)
             self._publish_state(steps.t_ns)
-            self.pub_clock.publish(Clock(clock=ns_to_stamp(steps.t_ns)))  # type: ignore[union-attr]
+            self._publish_clock(steps.t_ns)
             return
         assert isinstance(steps, RealTimeSteps)
         now = self._now()

@@ -194,7 +194,9 @@ class ReferenceNode(ManagedNode):
             self._start_q = got.q
 
     def _now_s(self) -> float:
-        return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9  # type: ignore[operator]
+        """Reference time: s since z_d started (it has)."""
+        assert self._t0_ns is not None, "z_d started"
+        return (self.get_clock().now().nanoseconds - self._t0_ns) * 1e-9
 
     @guarded("plan_drops")
     def _on_plan(self, msg: Path) -> None:

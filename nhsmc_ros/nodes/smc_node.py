@@ -226,6 +226,12 @@ class SmcNode(ManagedNode):
             if self.state_label == "active":
                 self.pub_effort.on_activate(None)
 
+    @property
+    def configured(self) -> TrackingSession:
+        """The session (the inputs' callbacks exist only while the node is configured)."""
+        assert self.session is not None, "configured"
+        return self.session
+
     # -- inputs -----------------------------------------------------------------------------
     @guarded("reference_drops")
     def _on_reference(self, data: bytes) -> None:
@@ -233,7 +239,7 @@ class SmcNode(ManagedNode):
         if isinstance(window, Drop):
             self.reference_drops.drop(*window)
             return
-        result = self.session.on_reference(window, self._now())  # type: ignore[union-attr]
+        result = self.configured.on_reference(window, self._now())
         if result.drop is not None:
             self.reference_drops.drop(*result.drop)
             return
@@ -252,9 +258,9 @@ class SmcNode(ManagedNode):
             return
         stamp, values = state
         n = len(self._coords)
-        self._publish(self.session.on_state(  # type: ignore[union-attr]
-            stamp, rx, values[:n], values[n:]))
-        if stamp == 0 and self.session.counts["unstamped_states"] == 1:  # type: ignore[union-attr]
+        session = self.configured
+        self._publish(session.on_state(stamp, rx, values[:n], values[n:]))
+        if stamp == 0 and session.counts["unstamped_states"] == 1:
             self.get_logger().warning(
                 "a state with a zero stamp: states without one are taken as measured when they "
                 "arrive (counted as unstamped_states); stamp them with the time of measurement")
@@ -294,8 +300,7 @@ class SmcNode(ManagedNode):
         if not isinstance(got, RobotState):
             self.input_drops[topic].drop(*got)
             return
-        self._publish(self.session.on_state(  # type: ignore[union-attr]
-            got.stamp, rx, got.q, got.qd))
+        self._publish(self.configured.on_state(got.stamp, rx, got.q, got.qd))
 
     def _check_stale(self) -> None:
         if self.session is not None:

@@ -251,9 +251,10 @@ def decode_joint_states(buffers: Sequence[bytes]) -> JointStates:
             good = block[same]
             stamps[rows] = (good[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
                             * 1_000_000_000 + good[:, 8:12].copy().view("<u4")[:, 0])
-            fields = tuple(good[:, off:off + 8 * count].copy().view("<f8") if count
-                           else np.empty((len(rows), 0)) for off, count in arrays)
-            groups.append(_Group(rows, names, fields))  # type: ignore[arg-type]
+            position, velocity, effort = (good[:, off:off + 8 * count].copy().view("<f8")
+                                          if count else np.empty((len(rows), 0))
+                                          for off, count in arrays)
+            groups.append(_Group(rows, names, (position, velocity, effort)))
             singles = np.asarray(idx)[~same].tolist()
         for i in singles:
             try:
@@ -418,8 +419,8 @@ class JointTrajectoryEncoder:
         args: list = [_HEAD, *divmod(stamp_ns, 1_000_000_000), self._mid, self.n_points]
         for i in range(self.n_points):
             args += (k, *positions[i])
-            args += (kv, *velocities[i]) if kv else (0,)  # type: ignore[index]
-            args += (ka, *accelerations[i]) if ka else (0,)  # type: ignore[index]
+            args += (kv, *velocities[i]) if kv and velocities is not None else (0,)
+            args += (ka, *accelerations[i]) if ka and accelerations is not None else (0,)
             args += (0, *divmod(int(times_ns[i]), 1_000_000_000))
         return self._struct.pack(*args)
 

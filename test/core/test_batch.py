@@ -136,17 +136,26 @@ def test_a_diverging_run_fails_alone():
     assert out[1].error is None and out[1].metrics is not None
 
 
+def test_encoders_equal_scalar():
+    """Quantised and differenced measurements, with noise and delay, per run in one batch."""
+    params = [{"system.type": "diffdrive", "simulation.duration": 0.5,
+               "plant.noise.q_step": [step], "plant.noise.qd_difference": 2,
+               "plant.noise.q_std": [std], "plant.noise.seed": i, "plant.delay_samples": i}
+              for i, (step, std) in enumerate(((1e-3, 0.0), (2.0 * math.pi / 4096, 1e-4),
+                                               (0.0, 1e-3)))]
+    keys = {batch_key(scenario_from_params(p)) for p in params}
+    assert len(keys) == 1 and None not in keys
+    check_equal(params)
+
+
 def test_groups_and_scalar_fallback():
     """One call takes any mix: the MuJoCo-free non-default plant forms, a navigation
-    reference, encoders and an estimator run alone with simulate, the others in batches by
-    key."""
+    reference and an estimator run alone with simulate, the others in batches by key."""
     params = [{"simulation.duration": 0.3}, {"simulation.duration": 0.3,
                                               "controller.law": "pid"},
               {"simulation.duration": 0.3, "plant.method": "constrained"},
               {"simulation.duration": 0.3, "reference.type": "navigation",
                "system.output": "lookahead"},
-              {"simulation.duration": 0.3, "plant.noise.q_step": [1e-3],
-               "plant.noise.qd_difference": 1},
               {"simulation.duration": 0.3, "controller.estimator.type": "kalman"}]
     scenarios = [scenario_from_params(p) for p in params]
     assert batch_key(scenarios[0]) != batch_key(scenarios[1])

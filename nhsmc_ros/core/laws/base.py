@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
@@ -25,6 +24,7 @@ import numpy as np
 from ..arrays import Array
 from ..errors import ParameterError
 from ..specs import ParamSpec
+from ..systems import mv
 
 MAX_DT = 0.1
 """Longest step in s of an integral state (a longer gap in the states is not integrated)."""
@@ -78,12 +78,6 @@ def finite_nonneg(name: str, value: float) -> float:
 def rows(values: Sequence[Any]) -> Array:
     """The values of each run flattened, as rows over the runs: (k, N)."""
     return np.array([np.asarray(v, float).ravel() for v in values]).T.copy()
-
-
-def mv(mat: Array, vec: Array) -> Array:
-    """Matrix times vector per run: (N, a, b) @ (b, N) -> (a, N) (the vectors made contiguous
-    first, so that every N gives the same products)."""
-    return np.matmul(mat, np.ascontiguousarray(vec.T)[:, :, None])[:, :, 0].T
 
 
 class GainMatrix:
@@ -152,25 +146,16 @@ Dynamics = Callable[[Array, Array], Array]
 reduced dynamics (11)-(12) that a model-based law needs."""
 
 
-@dataclass(frozen=True)
 class LawInput:
     """One sample of N runs: e (8), e' and s (10), z_r' and z_r'' (9), z_d' and z_d'', the
     measured q', Lambda and the model's reduced dynamics."""
 
-    t: float
-    e: Array
-    e_dot: Array
-    s: Array
-    zd_dot: Array
-    zd_ddot: Array
-    qd: Array
-    lam: GainMatrix
-    dynamics: Dynamics
-
-    @cached_property
-    def norm_s(self) -> Array:
-        s = self.s
-        return np.sqrt((s * s).sum(axis=0))
+    def __init__(self, t: float, e: Array, e_dot: Array, s: Array, zd_dot: Array,
+                 zd_ddot: Array, qd: Array, lam: GainMatrix, dynamics: Dynamics) -> None:
+        self.t, self.e, self.e_dot, self.s = t, e, e_dot, s
+        self.zd_dot, self.zd_ddot, self.qd, self.lam, self.dynamics = (zd_dot, zd_ddot, qd,
+                                                                       lam, dynamics)
+        self.norm_s = np.sqrt((s * s).sum(axis=0))
 
     @cached_property
     def zr_dot(self) -> Array:

@@ -232,8 +232,7 @@ class RobustTerm:
             eta = (b1 * np.linalg.norm(x.zr_ddot, axis=0) + b2 * nzr
                    + b3 * nzr * np.linalg.norm(x.qd, axis=0) + b4)
         denom = x.norm_s * eta + self.epsilon(x.t)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(denom > 0.0, eta * eta / denom, 0.0) * x.s, eta
+        return eta * eta / np.where(denom > 0.0, denom, math.inf) * x.s, eta
 
 
 @register

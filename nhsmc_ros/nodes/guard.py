@@ -38,31 +38,12 @@ class DropCounter:
                 f"{self.counts[reason]} dropped for this reason so far")
 
 
-def guarded(counter_attr: str, on_error: Callable[[Any], None] | None = None):
-    """Decorator for subscription callbacks: an unexpected exception is counted as
-    `internal_error` on the node's DropCounter `counter_attr` and logged; it never reaches
-    the executor (which would stop the node)."""
-    def wrap(callback):
-        def run(self, msg):
-            try:
-                return callback(self, msg)
-            except Exception as exc:  # noqa: BLE001 - the node must survive any message
-                getattr(self, counter_attr).drop("internal_error", f"{type(exc).__name__}: {exc}")
-                if on_error is not None:
-                    try:
-                        on_error(self)
-                    except Exception:  # noqa: BLE001 - best effort (e.g. zero torque)
-                        pass
-                return None
-        run.__name__ = callback.__name__
-        run.__doc__ = callback.__doc__
-        return run
-    return wrap
-
-
 class CallbackGuard:
-    """Timer and service callbacks that never stop the node: an unexpected exception is
-    counted, logged (at most once per `period_s` for each callback) and swallowed."""
+    """The one guard of a node's callbacks (subscriptions, timers, services, parameter
+    updates): an unexpected exception never stops the node. It is counted, on the callback's
+    DropCounter as `internal_error` (a subscription: `guarded`) or among the guard's own
+    errors, logged at most once per `period_s` for each callback, and swallowed; a fallback
+    gives the answer instead (a zero torque, a service's response)."""
 
     def __init__(self, node: Node, period_s: float = 10.0) -> None:
         self.node = node
@@ -81,16 +62,33 @@ class CallbackGuard:
             try:
                 return callback(*args)
             except Exception as exc:  # noqa: BLE001 - no callback may stop the node
-                self.errors[label] += 1
-                now = time.monotonic()
-                if now - self._said.get(label, -math.inf) >= self._period:
-                    self._said[label] = now
-                    self.node.get_logger().error(
-                        f"{label} failed ({type(exc).__name__}: {exc}); the node goes on "
-                        f"({self.errors[label]} failure(s) so far)")
-                return fallback(*args) if fallback is not None else None
+                return self.failed(label, exc, None,
+                                   None if fallback is None else lambda: fallback(*args))
         run.__name__ = label
         return run
+
+    def failed(self, label: str, exc: Exception, drops: DropCounter | None = None,
+               fallback: Callable[[], Any] | None = None) -> Any:
+        """What a guarded callback does on an exception: count it (on `drops` as
+        `internal_error`, or among the guard's errors, logged), then `fallback()` (best
+        effort)."""
+        what = f"{type(exc).__name__}: {exc}"
+        if drops is not None:
+            drops.drop("internal_error", what)
+        else:
+            self.errors[label] += 1
+            now = time.monotonic()
+            if now - self._said.get(label, -math.inf) >= self._period:
+                self._said[label] = now
+                self.node.get_logger().error(
+                    f"{label} failed ({what}); the node goes on ({self.errors[label]} "
+                    "failure(s) so far)")
+        if fallback is None:
+            return None
+        try:
+            return fallback()
+        except Exception:  # noqa: BLE001 - best effort (e.g. zero torque)
+            return None
 
     @property
     def total(self) -> int:
@@ -116,3 +114,20 @@ class CallbackGuard:
         """Destroy a timer made by `timer`; its callback never runs again."""
         self._live.pop(timer, [False])[0] = False
         self.node.destroy_timer(timer)
+
+
+def guarded(counter_attr: str, on_error: Callable[[Any], None] | None = None):
+    """A subscription callback (a method) under its node's guard: an unexpected exception is
+    counted as `internal_error` on the node's DropCounter `counter_attr`, then
+    `on_error(node)` runs (best effort)."""
+    def wrap(callback):
+        def run(self, msg):
+            try:
+                return callback(self, msg)
+            except Exception as exc:  # noqa: BLE001 - the node must survive any message
+                return self.guard.failed(callback.__name__, exc, getattr(self, counter_attr),
+                                         None if on_error is None else lambda: on_error(self))
+        run.__name__ = callback.__name__
+        run.__doc__ = callback.__doc__
+        return run
+    return wrap

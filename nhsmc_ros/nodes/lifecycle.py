@@ -9,12 +9,15 @@ With `autostart` (the default) run_node configures and activates the node at sta
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, TypeVar
 
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import (LifecycleNode, LifecyclePublisher, LifecycleState,
+                             TransitionCallbackReturn)
 from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 from std_msgs.msg import String
 
 from ..core.config import SYSTEM_TYPE
@@ -45,12 +48,14 @@ CONFIGURATION_READER_QOS = reliable_qos(100, latched=True)
 unkeyed type) arrive together; a reader keeping the last one only would lose all but one."""
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+E = TypeVar("E")
 
 
 class ManagedNode(LifecycleNode):
     """A lifecycle node whose subclass gives `configure()`, `activate()`, `deactivate()` and
     `release()`; a ConfigError in configure fails the transition (the node stays
-    unconfigured and says why), any other exception is logged and fails it too."""
+    unconfigured and says why), any other exception is logged and fails it too. What a
+    transition creates it `keep`s: the node destroys it when it leaves that state."""
 
     autostart = True
     """Configure and activate at start-up (the `autostart` parameter)."""
@@ -60,6 +65,7 @@ class ManagedNode(LifecycleNode):
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.guard = CallbackGuard(self)
+        self._kept: dict[str, list[Any]] = {"deactivate": [], "cleanup": []}
         self.configure_error: str | None = None
         self.realtime: RealtimeReport | None = None
         """What `apply_realtime` applied (None: the node has no real-time parameters)."""
@@ -185,6 +191,42 @@ class ManagedNode(LifecycleNode):
         """unconfigured, inactive, active or finalized (or a transition's name)."""
         return str(self._state_machine.current_state[1])
 
+    # -- entities of a state ----------------------------------------------------------------
+    def keep(self, entity: E, until: str = "cleanup") -> E:
+        """`entity` (a subscription, a publisher, a lifecycle publisher or a `guard.timer`),
+        destroyed by the node at `until`: "deactivate" (what activate made) or "cleanup"
+        (what configure made; also after a failed configure, an error and at shutdown)."""
+        self._kept[until].append(entity)
+        return entity
+
+    def discard(self, entity: Any) -> None:
+        """Destroy a kept entity now (it is no longer needed in this state)."""
+        for kept in self._kept.values():
+            if entity in kept:
+                kept.remove(entity)
+        self._destroy(entity)
+
+    def _destroy_kept(self, until: str) -> None:
+        kept, self._kept[until] = self._kept[until], []
+        for entity in reversed(kept):
+            self._destroy(entity)
+
+    def _destroy(self, entity: Any) -> None:
+        if isinstance(entity, Timer):
+            self.guard.destroy(entity)
+        elif isinstance(entity, Subscription):
+            self.destroy_subscription(entity)
+        elif isinstance(entity, LifecyclePublisher):
+            self.destroy_lifecycle_publisher(entity)
+        else:
+            self.destroy_publisher(entity)
+
+    def _leave(self, what: str, action: Any, *kept: str) -> None:
+        """The subclass's `action`, then the entities kept until `kept`."""
+        self._run(what, action)
+        for until in kept:
+            self._run(f"destroying what {until} ends", lambda u=until: self._destroy_kept(u))
+
     # -- to implement -----------------------------------------------------------------------
     def configure(self) -> None:
         raise NotImplementedError
@@ -220,7 +262,7 @@ class ManagedNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.configure_error = None
         if not self._run("configure", self.configure):
-            self._run("cleanup after a failed configure", self.release)
+            self._leave("cleanup after a failed configure", self.release, "cleanup")
             self._run("saying why on /diagnostics", self.say_configure_error)
             return FAILURE
         warn_undeclared(self, qos=True)  # its entities, and their QoS overrides, exist now
@@ -233,21 +275,21 @@ class ManagedNode(LifecycleNode):
         return SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._run("deactivate", self.deactivate)  # its last messages go out before the
-        return super().on_deactivate(state)       # lifecycle publishers are disabled
+        self._leave("deactivate", self.deactivate, "deactivate")  # its last messages go out
+        return super().on_deactivate(state)  # before the lifecycle publishers are disabled
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._run("cleanup", self.release)
+        self._leave("cleanup", self.release, "cleanup")
         return super().on_cleanup(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         if state.label == "active":
-            self._run("deactivate", self.deactivate)
-        self._run("shutdown", self.release)
+            self._leave("deactivate", self.deactivate, "deactivate")
+        self._leave("shutdown", self.release, "cleanup")
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._run("cleanup after an error", self.release)
+        self._leave("cleanup after an error", self.release, "deactivate", "cleanup")
         return SUCCESS  # back to unconfigured
 
 

@@ -58,8 +58,6 @@ class PlantNode(ManagedNode):
         self.values: dict[str, Any] = {}
         self.lockstep = False
         self.exit_code = 0
-        self._entities: list[Any] = []
-        self._publishers: list[Any] = []
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         WaitReport(self, self._waiting_for)
 
@@ -117,8 +115,10 @@ class PlantNode(ManagedNode):
                          if slip_names else None)
         self._slip_cdr = JointStateEncoder(list(slip_names), 0, len(slip_names), 0)
         self._slip_peak = np.zeros(len(slip_names))
-        self._publishers = [p for p in (self.pub_state, self.pub_odom, self.pub_truth,
-                                        self.pub_clock, self.pub_slip) if p]
+        for pub in (self.pub_state, self.pub_odom, self.pub_truth, self.pub_clock,
+                    self.pub_slip):
+            if pub is not None:
+                self.keep(pub)
         self._torques = JointStateReader(wheel_joints(values, sysm), ("effort",))
         if self.robot is None:
             self._state_cdr = JointStateEncoder(self._coords, sysm.n, sysm.n, 0)
@@ -142,19 +142,19 @@ class PlantNode(ManagedNode):
             self.steps = RealTimeSteps(dt_ns, values["max_catch_up"], self._health)
         if self.robot is None:
             self.drops = DropCounter(self, "wheel_torques")
-            self._entities = [self.create_subscription(
+            torques = self.keep(self.create_subscription(
                 JointState, "wheel_torques", self._on_torque, overridable(STREAM_QOS),
-                raw=True, qos_overriding_options=QOS_OVERRIDES)]
+                raw=True, qos_overriding_options=QOS_OVERRIDES))
         else:
             self.drops = DropCounter(self, values["command_topic"])
-            self._entities = [self.create_subscription(
+            torques = self.keep(self.create_subscription(
                 Float64MultiArray, values["command_topic"], self._on_command,
-                overridable(STREAM_QOS), qos_overriding_options=QOS_OVERRIDES)]
+                overridable(STREAM_QOS), qos_overriding_options=QOS_OVERRIDES))
         # a plant that publishes /clock owns time: its timers never wait for a /clock
         owns_time = self.pub_clock is not None
         self._timer_clock = steady_clock() if owns_time else None
         self._timer: Any = None
-        self._torque_topic = self._entities[0].topic_name
+        self._torque_topic = torques.topic_name
         follows = bool(self.get_parameter("use_sim_time").value)
         self.get_logger().info(
             f"plant {self.kind} at {values['rate']:g} Hz, {plant.describe()}, disturbance "
@@ -171,30 +171,16 @@ class PlantNode(ManagedNode):
 
     def activate(self) -> None:
         if not self.lockstep:
-            self._timer = self.guard.timer(self._dt, self._tick, clock=self._timer_clock)
-            self._entities.append(self._timer)
-            self._entities.append(self.guard.timer(
-                self.values["diagnostics_period"], self._publish_diagnostics,
-                clock=self._timer_clock))
+            self._timer = self.keep(self.guard.timer(self._dt, self._tick,
+                                                     clock=self._timer_clock), "deactivate")
+            self.keep(self.guard.timer(self.values["diagnostics_period"],
+                                       self._publish_diagnostics, clock=self._timer_clock),
+                      "deactivate")
         self.get_logger().info("active: stepping")
 
     def deactivate(self) -> None:
-        self._stop_timers()
+        self._timer = None  # destroyed with what activate kept
         self.get_logger().info("inactive: the plant stands still")
-
-    def _stop_timers(self) -> None:
-        for entity in [e for e in self._entities if hasattr(e, "cancel")]:
-            self.guard.destroy(entity)
-            self._entities.remove(entity)
-        self._timer = None
-
-    def release(self) -> None:
-        self._stop_timers()
-        for entity in self._entities:
-            self.destroy_subscription(entity)
-        for pub in self._publishers:
-            self.destroy_lifecycle_publisher(pub)
-        self._entities, self._publishers = [], []
 
     def _waiting_for(self) -> str | None:
         if self.state_label != "active":

@@ -47,8 +47,6 @@ class ReferenceNode(ManagedNode):
         self.declare_parameters_of(NODE)
         self.values: dict[str, Any] = {}
         self.reference: Any = None
-        self._entities: list[Any] = []
-        self._inputs: list[Any] = []
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.plan_drops = DropCounter(self, "plan")
@@ -63,9 +61,9 @@ class ReferenceNode(ManagedNode):
         self.reference = build_reference(self.values, self.system,
                                          self.values["cmd_vel_timeout"])
         self.publish_configuration({k: v for k, v in self.values.items() if k in self.specs})
-        self.pub = self.create_lifecycle_publisher(JointTrajectory, "reference",
-                                                   overridable(REFERENCE_QOS),
-                                                   qos_overriding_options=QOS_OVERRIDES)
+        self.pub = self.keep(self.create_lifecycle_publisher(
+            JointTrajectory, "reference", overridable(REFERENCE_QOS),
+            qos_overriding_options=QOS_OVERRIDES))
         self._t0_ns: int | None = None
         self._encoder: JointTrajectoryEncoder | None = None
         self._samples: dict[tuple[int, int], tuple[list[float], list[float], list[float]]] = {}
@@ -96,38 +94,28 @@ class ReferenceNode(ManagedNode):
                 JointState, "state", self._on_state, overridable(LATEST_QOS), raw=True,
                 qos_overriding_options=QOS_OVERRIDES)]
         self._state_sub = state_subs[0]
-        self._inputs = [
-            *state_subs,
-            self.create_subscription(Path, "plan", self._on_plan, overridable(CONTROL_QOS),
-                                     qos_overriding_options=QOS_OVERRIDES),
-            self.create_subscription(twist, "cmd_vel", self._on_cmd_vel,
-                                     overridable(CONTROL_QOS),
-                                     qos_overriding_options=QOS_OVERRIDES)]
+        for sub in (*state_subs,
+                    self.create_subscription(Path, "plan", self._on_plan,
+                                             overridable(CONTROL_QOS),
+                                             qos_overriding_options=QOS_OVERRIDES),
+                    self.create_subscription(twist, "cmd_vel", self._on_cmd_vel,
+                                             overridable(CONTROL_QOS),
+                                             qos_overriding_options=QOS_OVERRIDES)):
+            self.keep(sub)
 
     def activate(self) -> None:
-        self._entities = [self.guard.timer(1.0 / self.values["rate"], self._tick),
-                          self.guard.timer(0.05, self._keepalive, clock=steady_clock()),
-                          self.guard.timer(self.values["diagnostics_period"],
-                                           self._publish_diagnostics, steady_clock())]
+        for timer in (self.guard.timer(1.0 / self.values["rate"], self._tick),
+                      self.guard.timer(0.05, self._keepalive, clock=steady_clock()),
+                      self.guard.timer(self.values["diagnostics_period"],
+                                       self._publish_diagnostics, steady_clock())):
+            self.keep(timer, "deactivate")
         self.get_logger().info("active: z_d starts once its subscribers are matched")
 
     def deactivate(self) -> None:
-        self._stop()
         self.get_logger().info("inactive: no reference is published")
 
-    def _stop(self) -> None:
-        for timer in self._entities:
-            self.guard.destroy(timer)
-        self._entities = []
-
     def release(self) -> None:
-        self._stop()
-        for sub in self._inputs:
-            self.destroy_subscription(sub)
-        self._inputs = []
-        if getattr(self, "pub", None) is not None:
-            self.destroy_lifecycle_publisher(self.pub)
-            self.pub = None
+        self.pub = None  # destroyed with what configure kept
         self.reference = None
 
     def _waiting_for(self) -> str | None:
@@ -280,8 +268,7 @@ class ReferenceNode(ManagedNode):
         if isinstance(self.reference, NavigationReference):
             assert self._start_q is not None  # _waiting_for waits for it
             self.reference.start(0.0, self._start_q)
-            self.destroy_subscription(self._state_sub)
-            self._inputs.remove(self._state_sub)
+            self.discard(self._state_sub)
             for topic, msg in self._pending:
                 try:
                     self._apply(topic, msg, 0.0)

@@ -82,7 +82,6 @@ class SmcNode(ManagedNode):
         self.pub_sliding: Any = None
         self.pub_effort: Any = None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._entities: list[Any] = []
         WaitReport(self, self._waiting_for)
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -106,22 +105,20 @@ class SmcNode(ManagedNode):
         self._torque_cdr = JointStateEncoder(self._actuators, 0, 0, len(self._actuators))
         self._sliding_cdr = JointStateEncoder(layout, len(layout), 0, 0)
         opts = {"qos_overriding_options": QOS_OVERRIDES}
-        self.pub_torque = self.create_lifecycle_publisher(
-            JointState, "wheel_torques", overridable(STREAM_QOS), **opts)
-        self.pub_sliding = self.create_lifecycle_publisher(
-            JointState, "smc_state", overridable(STREAM_QOS), **opts)
+        self.pub_torque = self.keep(self.create_lifecycle_publisher(
+            JointState, "wheel_torques", overridable(STREAM_QOS), **opts))
+        self.pub_sliding = self.keep(self.create_lifecycle_publisher(
+            JointState, "smc_state", overridable(STREAM_QOS), **opts))
         self._make_effort_publisher(values["effort_topic"])
         self.reference_drops = DropCounter(self, "reference")
-        self._state_subs = self._subscribe_states(self.interface)
-        self._reference_sub = self.create_subscription(
+        self._state_subs = [self.keep(s) for s in self._subscribe_states(self.interface)]
+        self._reference_sub = self.keep(self.create_subscription(
             JointTrajectory, "reference", self._on_reference, overridable(CONTROL_QOS),
-            raw=True,
-            qos_overriding_options=QOS_OVERRIDES)
-        self._entities = [*self._state_subs, self._reference_sub,
-                          self.guard.timer(values["watchdog_period"], self._check_stale),
-                          self.guard.timer(values["diagnostics_period"],
-                                           self._publish_diagnostics, steady_clock())]
+            raw=True, qos_overriding_options=QOS_OVERRIDES))
+        self.keep(self.guard.timer(values["watchdog_period"], self._check_stale))
         # diagnostics on steady time: a stalled simulation clock is when they are needed most
+        self.keep(self.guard.timer(values["diagnostics_period"], self._publish_diagnostics,
+                                   steady_clock()))
         source = ("state" if self.interface.source == "state" else
                   f"joint_states {list(self.interface.wheel_joints)} and odom"
                   + (" and imu" if self.interface.use_imu else ""))
@@ -164,17 +161,7 @@ class SmcNode(ManagedNode):
             self.get_logger().info("inactive: no torque is published")
 
     def release(self) -> None:
-        for entity in self._entities:
-            if hasattr(entity, "cancel"):
-                self.guard.destroy(entity)
-            else:
-                self.destroy_subscription(entity)
-        self._entities = []
-        for name in ("pub_torque", "pub_sliding"):
-            pub = getattr(self, name, None)
-            if pub is not None:
-                self.destroy_lifecycle_publisher(pub)
-                setattr(self, name, None)
+        self.pub_torque = self.pub_sliding = None  # destroyed with what configure kept
         self._make_effort_publisher("")
         self.session = None
 

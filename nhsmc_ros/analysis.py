@@ -12,8 +12,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .core import diagnostic_keys as keys
-from .core.config import (SYSTEM_TYPE, build_controller_settings, build_system, resolve,
-                          scenario_names)
+from .core.config import build_controller_settings, build_system
+from .core.param_table import resolve, scenario_names
+from .core.systems import SYSTEM_TYPE
 from .core.controller import TrackingController
 from .core.record import RunRecord
 from .core.robot_state import unwrap, wheel_joints, yaw_of

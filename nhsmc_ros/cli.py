@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
 from .core.batch import run_one
-from .core.config import ENGINES, scenario_from_params
+from .core.config import scenario_from_params
+from .core.plant import ENGINES
 from .core.errors import ConfigError
 from .core.laws import names as law_names
 from .core.systems import SYSTEMS

@@ -12,7 +12,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .core import laws
-from .core.config import resolve, scenario_from_params
+from .core.config import scenario_from_params
+from .core.param_table import resolve
 from .core.specs import flatten
 from .core.systems import SYSTEMS
 from .core.errors import ConfigError

@@ -71,7 +71,7 @@ def test_the_goal_is_recomputed_from_the_table(reduced):
 
 
 def test_the_recommended_parameters_select_the_law_in_a_ros_parameter_file(reduced, tmp_path):
-    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.param_table import resolve
     from nhsmc_ros.core.controller import settings_of
     from nhsmc_ros.core.param_files import load_params_file
 
@@ -148,7 +148,7 @@ def test_the_torque_limit_scenario_is_60_percent_of_the_paper_peak():
 
 
 def test_the_shipped_scenarios_and_laws_name_only_known_parameters():
-    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.param_table import resolve
     from nhsmc_ros.suite import load_laws, load_scenarios
 
     laws = load_laws()

@@ -45,7 +45,7 @@ def renamed(out: Path, prefixes: list[str], config_node: str | None = None) -> P
                                    message.publish_time, message.sequence)
         if config_node is not None:
             from nhsmc_ros.wire.configuration import METADATA_NAME, configuration_text
-            from nhsmc_ros.core.config import resolve
+            from nhsmc_ros.core.param_table import resolve
             from nhsmc_ros.core.param_files import load_params_file
 
             values = resolve(load_params_file(ROOT / "config" / "paper.yaml"))

@@ -10,8 +10,23 @@ import numpy as np
 
 from .arrays import Array
 from .errors import ConfigError
+from .specs import SEED_MAX, ParamSpec
 
 KINDS = ("none", "paper", "constant", "sinusoid", "random")
+
+
+SPECS = (
+    ParamSpec("plant.disturbance.type", "paper", "d(t) of (1)", KINDS),
+    ParamSpec("plant.disturbance.value", [], "constant d (n values)"),
+    ParamSpec("plant.disturbance.amplitude", [], "sinusoid amplitude (n values)"),
+    ParamSpec("plant.disturbance.frequency", 1.0, "sinusoid frequency in Hz"),
+    ParamSpec("plant.disturbance.phase", 0.0, "sinusoid phase in rad"),
+    ParamSpec("plant.disturbance.std", 0.1, "random: RMS per coordinate", min_value=0.0),
+    ParamSpec("plant.disturbance.cutoff", 5.0, "random: band limit in Hz", min_value=1e-9),
+    ParamSpec("plant.disturbance.seed", 0, "random: seed", min_value=0, max_value=SEED_MAX),
+    ParamSpec("plant.disturbance.scale", 1.0, "factor on d(t) of any type (the paper's too)"),
+)
+"""plant.disturbance.*: d(t) of (1)."""
 
 
 @dataclass(frozen=True)

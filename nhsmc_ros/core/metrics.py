@@ -8,6 +8,7 @@ import numpy as np
 
 from . import diagnostic_keys as keys
 from .arrays import Array
+from .specs import ParamSpec
 
 
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
@@ -387,3 +388,12 @@ def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float,
         "tolerance": tolerance,
         "samples": int(known.sum()),
     }
+
+
+SPECS = (
+    ParamSpec("metrics.threshold", 0.05, "||s|| threshold of reaching_time_s", min_value=0.0),
+    ParamSpec("metrics.settle_s", 1.0, "start of the after-settle window in s", min_value=0.0),
+    ParamSpec("metrics.slip_tolerance", SLIP_TOLERANCE, "mujoco: m/s of slip above which a "
+              "sample counts as slipping (slip.slipping_share)", min_value=0.0),
+)
+"""metrics.*: how a run is measured."""

@@ -17,6 +17,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 
 from .errors import ConfigError
+from .specs import ParamSpec
 from .systems import DifferentialDriveRobot, NonholonomicSystem, WheeledMobileRobot
 
 INTEGRATORS = ("implicitfast", "Euler", "RK4", "implicit")
@@ -196,3 +197,35 @@ def _num(*values: float) -> str:
     """Numbers as MJCF writes them: shortest round-trip form, space-separated."""
     return " ".join(repr(float(v)) if not float(v).is_integer() else str(int(v))
                     for v in values)
+
+
+_MJ = MujocoSettings()
+SPECS = (
+    ParamSpec("plant.friction", list(_MJ.friction), "mujoco: wheel-floor friction: sliding, "
+              "torsional (m), rolling (m)"),
+    ParamSpec("plant.model_file", _MJ.model_file, "mujoco: the robot's MJCF (or URDF) file "
+              "instead of the generated model (empty = generated from plant.system.*)"),
+    ParamSpec("plant.mujoco.timestep", _MJ.timestep, "mujoco: longest step in s (a control "
+              "period is split into equal steps no longer)", min_value=1e-6, max_value=0.1),
+    ParamSpec("plant.mujoco.integrator", _MJ.integrator, "mujoco: integrator", INTEGRATORS),
+    ParamSpec("plant.mujoco.cone", _MJ.cone, "mujoco: friction cone", CONES),
+    ParamSpec("plant.mujoco.impratio", _MJ.impratio, "mujoco: friction-to-normal impedance "
+              "ratio (elliptic cones)", min_value=1.0),
+    ParamSpec("plant.mujoco.solref", list(_MJ.solref), "mujoco: contact time constant in s and "
+              "damping ratio (solref; the time constant at least 2 timesteps)"),
+    ParamSpec("plant.mujoco.noslip_iterations", _MJ.noslip_iterations,
+              "mujoco: noslip solver iterations (0 = off)", min_value=0, max_value=1000),
+    ParamSpec("plant.mujoco.com_height", _MJ.com_height, "mujoco, generated model: height of "
+              "the chassis's centre of mass above the floor in m (0: no load transfer, as the "
+              "planar model)", min_value=0.0),
+    ParamSpec("plant.mujoco.max_wheel_speed", _MJ.max_wheel_speed, "mujoco: rad/s at which "
+              "each wheel motor's driving torque has fallen linearly to zero (a DC motor's "
+              "no-load speed; 0 = an ideal torque source)", min_value=0.0),
+    ParamSpec("plant.mujoco.base_body", _MJ.base_body, "mujoco: the chassis body (free joint; "
+              "frame at the axle midpoint, x forward, z up)"),
+    ParamSpec("plant.mujoco.wheel_joints", [], "mujoco: the driven wheels' hinge joints, right "
+              "then left (empty = <actuator>_joint)", item=str),
+    ParamSpec("plant.mujoco.actuators", [], "mujoco: the model's torque actuators for the "
+              "system's actuators, in order (empty = the same names)", item=str),
+)
+"""plant.friction, plant.model_file and plant.mujoco.*: the MuJoCo plant."""

@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from .errors import ConfigError
+from .specs import ParamSpec
 from .references import Reference, ReferenceSample, hermite_segment, quintic_sample
 from .systems import Array, LookaheadPoint, NonholonomicSystem
 
@@ -339,7 +340,7 @@ class Blend(NamedTuple):
 
 @dataclass(frozen=True)
 class NavigationSettings:
-    """The reference.* parameters of navigation (config.py REFERENCE_PARAMS)."""
+    """The reference.* parameters of navigation (`SPECS` below)."""
 
     limits: Limits = Limits()
     path_speed: float = 0.3
@@ -472,3 +473,19 @@ class NavigationReference(Reference):
         if self._segment is None:
             raise InputError("no robot state yet: the reference starts at the robot's pose")
 
+
+_NAV = NavigationSettings()
+SPECS = (
+    ParamSpec("reference.max_velocity", list(_NAV.limits.max_velocity),
+              "navigation: [linear m/s, angular rad/s] limits of the reference's twist"),
+    ParamSpec("reference.max_acceleration", list(_NAV.limits.max_acceleration),
+              "navigation: [m/s^2, rad/s^2] limits"),
+    ParamSpec("reference.max_jerk", list(_NAV.limits.max_jerk),
+              "navigation: [m/s^3, rad/s^3] limits"),
+    ParamSpec("reference.path_speed", _NAV.path_speed,
+              "navigation: speed in m/s along a path without times", min_value=1e-3),
+    ParamSpec("reference.splice_time", _NAV.splice_time,
+              "navigation: s over which a new path takes over from the old reference",
+              min_value=1e-3),
+)
+"""The navigation reference's limits and splice."""

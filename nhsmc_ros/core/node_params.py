@@ -4,8 +4,8 @@ command line checks a ROS parameter file exactly as the nodes will read it."""
 from __future__ import annotations
 
 from .robot_state import SOURCES
-from .config import (PLANT_PARAMS, REFERENCE_PARAMS, SYSTEM_TYPE, output_param_specs,
-                     system_param_specs, with_presets)
+from .param_table import PLANT_PARAMS, REFERENCE_PARAMS, with_presets
+from .systems import SYSTEM_TYPE, output_param_specs, system_param_specs
 from .controller import controller_specs
 from .specs import ParamSpec
 

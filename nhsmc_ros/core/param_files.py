@@ -16,7 +16,8 @@ from typing import Any, Mapping
 
 import yaml
 
-from .config import SYSTEM_TYPE, output_param_specs, scenario_names
+from .param_table import scenario_names
+from .systems import SYSTEM_TYPE, output_param_specs
 from .specs import check_value, flatten, node_of_section
 from .node_params import NODE_PARAMS, declared_names, node_specs
 from .qos_overrides import ENTITIES, PREFIX, check_override

@@ -21,9 +21,26 @@ import numpy as np
 from .arrays import Array, Vector
 from .disturbances import Disturbance, Disturbances
 from .errors import ConfigError
+from .specs import ParamSpec
 from .systems import NonholonomicSystem, WheeledMobileRobot, mv, stack
 
 METHODS = ("auto", "reduced", "constrained", "fast")
+
+SPECS = (
+    ParamSpec("plant.method", "auto", "integration form (auto = fast path for wmr)", METHODS),
+    ParamSpec("plant.substeps", 1, "RK4 substeps per integration period", min_value=1,
+              max_value=1000),
+    ParamSpec("plant.q0", [], "initial generalized coordinates q(0) (empty = zeros)"),
+    ParamSpec("plant.qd0", [], "initial velocities q'(0) with A q' = 0 (empty = zeros)"),
+)
+"""plant.*: the integration of the equations (1)-(2)."""
+
+ENGINES = ("exact", "mujoco")
+ENGINE_SPEC = ParamSpec(
+    "plant.engine", "exact", "exact: the model's equations (1)-(2) integrated, the "
+    "constraints imposed; mujoco: MuJoCo physics, the constraints held by wheel-floor "
+    "friction (needs the mujoco package)", ENGINES)
+"""Which plant: this module's (exact) or core/mujoco_plant.py's."""
 
 
 class PlantProtocol(Protocol):

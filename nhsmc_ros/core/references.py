@@ -13,6 +13,7 @@ import numpy as np
 
 from .systems import Array
 from .errors import ConfigError
+from .specs import ParamSpec
 
 KINDS = ("paper", "constant", "sinusoid", "circle", "figure8", "spline", "csv", "navigation")
 """navigation: z_d from Path and velocity commands (core/navigation.py, built by config)."""
@@ -229,7 +230,7 @@ def load_csv_reference(path: str | Path, output_names: Sequence[str]) -> Tabulat
 
 
 def make_reference(kind: str, p: int, output_names: Sequence[str] = (), **kw) -> Reference:
-    """Build a reference generator by name with its parameters (see config.py)."""
+    """Build a reference generator by name with its parameters (`SPECS` below)."""
     if kind == "paper":
         if p != 2:
             raise ConfigError("the paper reference has 2 outputs")
@@ -379,3 +380,20 @@ def hermite_segment(h: float, p0: float, p1: float, v0: float, v1: float,
     return [p0, v0, 0.5 * a0, (10.0 * dp - 4.0 * dv * h + 0.5 * da * h ** 2) / h ** 3,
             (-15.0 * dp + 7.0 * dv * h - da * h ** 2) / h ** 4,
             (6.0 * dp - 3.0 * dv * h + 0.5 * da * h ** 2) / h ** 5]
+
+
+SPECS = (
+    ParamSpec("reference.type", "paper", "z_d generator", KINDS),
+    ParamSpec("reference.value", [], "constant: z_d (p values)"),
+    ParamSpec("reference.amplitude", [], "sinusoid: amplitude per output (1 or p values)"),
+    ParamSpec("reference.frequency", [0.1], "sinusoid/circle/figure8: frequency in Hz"),
+    ParamSpec("reference.phase", [], "sinusoid: phase per output in rad"),
+    ParamSpec("reference.offset", [], "sinusoid: offset per output"),
+    ParamSpec("reference.radius", 1.0, "circle/figure8: radius"),
+    ParamSpec("reference.center", [0.0, 0.0], "circle/figure8: center"),
+    ParamSpec("reference.times", [], "spline: waypoint times in s"),
+    ParamSpec("reference.waypoints", [], "spline: row-major waypoints (p per time)"),
+    ParamSpec("reference.degree", 5, "spline degree: 5 (C4) or 3 (C2)"),
+    ParamSpec("reference.file", "", "csv: file with columns t, z..., [z_dot...], [z_ddot...]"),
+)
+"""reference.*: z_d (the navigation ones: core/navigation.py)."""

@@ -11,6 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import ConfigError
+from .specs import SEED_MAX, ParamSpec
 from .arrays import Array
 
 
@@ -36,6 +37,24 @@ class SensorModel:
     def encoders(self) -> bool:
         """Quantised or differenced."""
         return bool(any(self.q_step) or self.qd_difference)
+
+
+NOISE_SPECS = (
+    ParamSpec("plant.noise.q_std", [], "measurement noise: std of q per coordinate (1 or n "
+              "values; empty = none), in the units of q"),
+    ParamSpec("plant.noise.qd_std", [], "measurement noise: std of q' (1 or n values)"),
+    ParamSpec("plant.noise.seed", 0, "measurement noise: seed", min_value=0,
+              max_value=SEED_MAX),
+    ParamSpec("plant.noise.q_step", [], "encoders: quantum of each measured coordinate (1 or "
+              "n values, 0 = none; a 4096-tick wheel: 2 pi / 4096 rad)"),
+    ParamSpec("plant.noise.qd_difference", 0, "encoders: q' measured as the change of the "
+              "measured q over this many samples, as a drive reports it (0: q' measured "
+              "itself)", min_value=0, max_value=1000),
+)
+"""plant.noise.*: what the controller measures of the plant."""
+DELAY_SPEC = ParamSpec(
+    "plant.delay_samples", 0, "measurement delay: the state published (and used) is that of "
+    "this many samples before", min_value=0, max_value=1000)
 
 
 CHUNK = 256

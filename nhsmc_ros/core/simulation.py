@@ -11,6 +11,7 @@ from .record import RunRecord
 from .references import Reference
 from .sensor import Sensor
 from .errors import ConfigError
+from .specs import ParamSpec
 
 
 def simulate(controller: TrackingController, plant: PlantProtocol, reference: Reference,
@@ -71,3 +72,11 @@ def simulate(controller: TrackingController, plant: PlantProtocol, reference: Re
     return RunRecord(sysm, t, out["q"], out["qd"], out["zd"], out["zd_dot"], out["e"],
                      out["e_dot"], out["s"], t, out["tau"], out["u"], eta, saturated, worst,
                      internal, controller.internal_names, slip, plant.slip_names)
+
+
+SPECS = (
+    ParamSpec("simulation.duration", 10.0, "run length in s", min_value=1e-6),
+    ParamSpec("simulation.rate", 1000.0, "control rate in Hz (zero-order hold)", min_value=1e-3,
+              max_value=1e6),
+)
+"""simulation.*: an offline run."""

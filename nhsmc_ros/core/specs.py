@@ -1,6 +1,6 @@
 """Parameter specs (`ParamSpec`: name, type by its default, range, description) and the one
-check of a value against its spec, shared by the scenario table (config.py), each law's
-module (core/laws/), the nodes and the CLI."""
+check of a value against its spec, shared by the modules that own the specs (each of what
+it configures), the parameter table (param_table.py), the nodes and the CLI."""
 
 from __future__ import annotations
 

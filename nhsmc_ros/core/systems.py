@@ -24,6 +24,7 @@ import numpy as np
 from .arrays import Array
 from .errors import ConfigError, ParameterError
 from .metrics import planar_metrics
+from .specs import ParamSpec
 
 
 def _zeros(q: Array, a: int, b: int) -> Array:
@@ -71,6 +72,8 @@ class NonholonomicSystem(ABC):
     no path then)."""
     batch_axis: bool = False
     """Its methods take q of shape (n, N) too (the built-in robots do; see `batched`)."""
+    parameter_presets: ClassVar[dict[str, Any]] = {}
+    """Defaults of other parameters that differ for this system (its reference, its gains)."""
 
     @property
     def n(self) -> int:
@@ -406,6 +409,20 @@ class DifferentialDriveRobot(NonholonomicSystem):
 
     name = "diffdrive"
     batch_axis = True
+    parameter_presets: ClassVar[dict[str, Any]] = {
+        "reference.type": "sinusoid",
+        "reference.amplitude": [6.0, 3.0],
+        "reference.frequency": [0.25, 0.25],
+        "controller.k": [5.0, 5.0],
+        "controller.switching": "saturation",
+        "controller.boundary_layer": 0.5,
+        "controller.eps_mode": "constant",
+        "controller.eps0": 2.0,
+        "controller.torque_limit": [20.0, 20.0],
+        "controller.super_twisting.k1": [0.37, 0.37],
+        "controller.super_twisting.k2": [2.9, 2.9],
+    }
+    """Its defaults that differ from the spec defaults (the Section IV values)."""
     parameter_docs: ClassVar[dict[str, str]] = {
         "mass": "chassis mass in kg, without the wheels (the robot's is mass + 2 wheel_mass)",
         "inertia": "chassis yaw inertia in kg m^2 about its own centre of mass, without the "
@@ -718,6 +735,43 @@ SYSTEMS: dict[str, type[NonholonomicSystem]] = {
     "wmr": WheeledMobileRobot,
     "diffdrive": DifferentialDriveRobot,
 }
+
+
+def system_param_specs(kind: str, prefix: str = "system.") -> tuple[ParamSpec, ...]:
+    """Physical parameters of a built-in system, with that system's defaults (SI units)."""
+    cls = SYSTEMS.get(kind)
+    if cls is None:
+        raise ConfigError(f"unknown system {kind!r}; choose one of {sorted(SYSTEMS)}")
+    units = {"mass": "kg", "inertia": "kg m^2", "wheel_mass": "kg", "wheel_inertia": "kg m^2",
+             "wheel_inertia_diameter": "kg m^2", "half_axle": "m", "wheel_radius": "m",
+             "com_offset": "m"}
+    docs = getattr(cls, "parameter_docs", {})
+    fields: tuple[dataclasses.Field, ...] = dataclasses.fields(cast(Any, cls))
+    return tuple(ParamSpec(prefix + f.name, float(cast(float, f.default)),
+                           f"{kind}: {docs.get(f.name, f'{f.name} in {units[f.name]}')}")
+                 for f in fields)
+
+
+def output_param_specs(kind: str) -> tuple[ParamSpec, ...]:
+    """`system.output` (which z the controller tracks) and the look-ahead distance."""
+    cls = SYSTEMS[kind]
+    return (
+        ParamSpec("system.output", cls.outputs[0],
+                  f"outputs z: {cls.outputs[0]} (the system's own, {list(cls.output_names)}) or "
+                  "lookahead ([x, y] of the point lookahead_distance ahead of the axle)",
+                  cls.outputs, read_only=True),
+        ParamSpec("system.lookahead_distance", cls.lookahead_default,
+                  "look-ahead output: distance b > 0 in m ahead of the axle midpoint",
+                  min_value=1e-6, read_only=True),
+    )
+
+
+SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class (fixed at start-up)",
+                        tuple(SYSTEMS), read_only=True)
+
+
+SYSTEM_TYPE = ParamSpec("system.type", "wmr", "system of the class (fixed at start-up)",
+                        tuple(SYSTEMS), read_only=True)
 
 
 def with_output(system: NonholonomicSystem, output: str, lookahead_distance: float

@@ -20,7 +20,7 @@ from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from std_msgs.msg import String
 
-from ..core.config import SYSTEM_TYPE
+from ..core.systems import SYSTEM_TYPE
 from ..core.specs import ParamSpec, check_value
 from ..core.node_params import REALTIME_PARAMS, node_specs
 from ..realtime import RealtimeReport, RealtimeSettings, apply

@@ -22,7 +22,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core import diagnostic_keys as keys
-from ..core.config import build_reference, build_system, resolve
+from ..core.config import build_reference, build_system
+from ..core.param_table import resolve
 from ..core.errors import ConfigError
 from ..core.navigation import InputError, NavigationReference
 from ..core.robot_state import RobotInterface, RobotState, StateAssembly

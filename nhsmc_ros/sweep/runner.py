@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from typing import IO, Any, Callable, Iterable, Mapping, Sequence
 
 from ..core.batch import batch_key, run_scenarios
-from ..core.config import resolve, scenario_from_params
+from ..core.config import scenario_from_params
+from ..core.param_table import resolve
 from ..core.errors import ConfigError
 from ..core.navigation import NavigationReference
 from .spec import Run, Sweep, flat_row

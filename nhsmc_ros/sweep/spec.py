@@ -38,7 +38,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..core.config import SYSTEM_TYPE, all_specs, resolve
+from ..core.param_table import all_specs, resolve
+from ..core.systems import SYSTEM_TYPE
 from ..core.specs import check_value, flatten
 from ..core.errors import ConfigError
 from ..core.param_files import load_params_file, read_yaml

@@ -13,7 +13,8 @@ from test_batch import check_equal
 
 from nhsmc_ros.core import laws
 from nhsmc_ros.core.batch import batch_key
-from nhsmc_ros.core.config import resolve, scenario_from_params
+from nhsmc_ros.core.config import scenario_from_params
+from nhsmc_ros.core.param_table import resolve
 from nhsmc_ros.core.errors import ConfigError
 from nhsmc_ros.core.laws.base import Integrator, Law, LawInput, per_channel
 from nhsmc_ros.core.specs import ParamSpec

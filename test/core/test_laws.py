@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from nhsmc_ros.core.config import resolve, scenario_from_params
+from nhsmc_ros.core.config import scenario_from_params
+from nhsmc_ros.core.param_table import resolve
 from nhsmc_ros.core import laws
 from nhsmc_ros.core.controller import ControllerSettings, TrackingController
 from nhsmc_ros.core.laws.pid import PidGains

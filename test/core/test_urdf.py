@@ -97,7 +97,7 @@ def test_the_cli_prints_a_parameters_file_the_nodes_take(tmp_path):
         "config/robot/diffbot.urdf")), "--out", str(out)], capture_output=True, text=True,
         timeout=60)
     assert done.returncode == 0, done.stderr
-    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.param_table import resolve
     from nhsmc_ros.core.param_files import load_params_file
 
     values = resolve(load_params_file(out))

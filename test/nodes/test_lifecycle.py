@@ -11,7 +11,7 @@ from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import paper_params
 
-from nhsmc_ros.core.config import resolve, scenario_names
+from nhsmc_ros.core.param_table import resolve, scenario_names
 
 def probe(group, *args, timeout=120):
     proc = subprocess.run(probe_cmd(*args), capture_output=True, text=True, timeout=timeout,

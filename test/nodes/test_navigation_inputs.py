@@ -223,7 +223,7 @@ def test_velocity_commands_are_followed_within_the_limits_then_the_robot_stops(
 
 
 def _reference_values(params):
-    from nhsmc_ros.core.config import resolve
+    from nhsmc_ros.core.param_table import resolve
     from nhsmc_ros.core.param_files import load_params_file
     from nhsmc_ros.resources import package_file
 

@@ -26,7 +26,7 @@ from .estimator import EstimatorSettings, VelocityEstimator, settings_from
 from .laws.base import GainMatrix, Law, LawInput, as_gain_matrix, rows
 from .laws.smc import SWITCHING, SmcGains, SlidingMode
 from .specs import ParamSpec
-from .systems import NonholonomicSystem, WheeledMobileRobot, batched
+from .systems import NonholonomicSystem, WheeledMobileRobot
 
 
 class ControlStep(NamedTuple):
@@ -125,7 +125,9 @@ class BatchStep(NamedTuple):
 
 class BatchLaw:
     """(8)-(10), the law's u and tau within the limits, with anti-windup, for N runs of one
-    law on a model with a batch axis (core/systems.py `stack`, `batched`)."""
+    law: q of shape (n, N) on a model with a batch axis (core/systems.py `stack`), or one
+    robot's q (n,) on any system (its matrices then 2-D). The law sees columns (k, N) either
+    way."""
 
     def __init__(self, model: NonholonomicSystem, settings: Sequence[ControllerSettings]
                  ) -> None:
@@ -134,33 +136,44 @@ class BatchLaw:
         self.law = settings[0].law([s.gains for s in settings], model.p)
         self.limit = rows([s.torque_limit for s in settings])
         self.limited = bool(np.isfinite(self.limit).any())
+        self._none = np.zeros(len(settings), bool)
+        self._all = ~self._none
 
     def sliding(self, q: Array, qd: Array, zd: Array, zd_dot: Array
                 ) -> tuple[Array, Array, Array]:
-        """e (8), e' and s (10); z_d, z_d' of shape (p, N) or (p, 1)."""
+        """e (8), e' and s (10) as columns (p, N); z_d, z_d' of q's shape, or (p, 1)."""
         e = self.model.z(q) - zd
         e_dot = self.model.z_dot(q, qd) - zd_dot
+        if e.ndim == 1:
+            e, e_dot = e[:, None], e_dot[:, None]
         return e, e_dot, e_dot + self.lam @ e
 
     def step(self, t: float, q: Array, qd: Array, zd: Array, zd_dot: Array, zd_ddot: Array
              ) -> BatchStep:
+        """z_d, z_d', z_d'' of q's shape (one robot: (p,)), or (p, 1) shared by N runs."""
         model = self.model
         e, e_dot, s = self.sliding(q, qd, zd, zd_dot)
+        one = q.ndim == 1
+        if one:
+            zd_dot, zd_ddot = zd_dot[:, None], zd_ddot[:, None]
 
         def dynamics(a: Array, w: Array) -> Array:
+            if one:
+                return model.reduced_dynamics(q, qd, a[:, 0], w[:, 0])[:, None]
             return model.reduced_dynamics(q, qd, a, w)
 
-        u, eta = self.law.step(LawInput(t, e, e_dot, s, zd_dot, zd_ddot, qd, self.lam,
-                                        dynamics))
-        tau = model.solve_input(q, u)
-        finite = np.isfinite(tau).all(axis=0)
+        u, eta = self.law.step(LawInput(t, e, e_dot, s, zd_dot, zd_ddot,
+                                        qd[:, None] if one else qd, self.lam, dynamics))
+        tau = model.solve_input(q, u[:, 0])[:, None] if one else model.solve_input(q, u)
+        finite = self._all if np.isfinite(tau).all() else np.isfinite(tau).all(axis=0)
+        saturated = self._none
         if self.limited:
-            saturated = (np.abs(tau) > self.limit).any(axis=0)
-            tau = np.where(saturated, np.clip(tau, -self.limit, self.limit), tau)
-            self.law.hold_deepening(u, saturated)
-        else:
-            saturated = np.zeros(tau.shape[1], bool)
-        if not finite.all():
+            over = (np.abs(tau) > self.limit).any(axis=0)
+            if over.any():
+                saturated = over
+                tau = np.where(over, np.minimum(self.limit, np.maximum(-self.limit, tau)), tau)
+                self.law.hold_deepening(u, over)
+        if finite is not self._all:
             tau = np.where(finite, tau, np.nan)
         return BatchStep(tau, e, e_dot, s, u, eta, saturated, finite)
 
@@ -174,7 +187,7 @@ class TrackingController:
                  ) -> None:
         self.system = system
         self.settings = (settings or ControllerSettings()).validated(system.p, system.r)
-        self.batch = BatchLaw(batched(system), [self.settings])
+        self.batch = BatchLaw(system, [self.settings])
         self.law = self.batch.law
         self._fast = _wmr_kernel(system, self.settings) if isinstance(
             system, WheeledMobileRobot) and _kernel_applies(system, self.settings) else None
@@ -211,7 +224,7 @@ class TrackingController:
     def sliding(self, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector
                 ) -> tuple[Array, Array, Array]:
         """e = z - z_d (8), e' and s = e' + Lambda e (10) at one state."""
-        e, e_dot, s = self.batch.sliding(*_columns(q, qd, zd, zd_dot))
+        e, e_dot, s = self.batch.sliding(*_vectors(q, qd, zd, zd_dot))
         return e[:, 0], e_dot[:, 0], s[:, 0]
 
     def step(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
@@ -230,13 +243,13 @@ class TrackingController:
     def step_general(self, t: float, q: Vector, qd: Vector, zd: Vector, zd_dot: Vector,
                      zd_ddot: Vector) -> ControlStep:
         """`BatchLaw.step` for this one robot (any system of the class)."""
-        columns = _columns(q, qd, zd, zd_dot, zd_ddot)
-        _check_finite(t, *columns)
-        out = self.batch.step(t, *columns)
+        q, qd, zd, zd_dot, zd_ddot = _vectors(q, qd, zd, zd_dot, zd_ddot)
+        _check_finite(t, q, qd, zd, zd_dot, zd_ddot)
+        out = self.batch.step(t, q, qd, zd, zd_dot, zd_ddot)
         if not out.finite[0]:
             self.law.discard_rates()
-            raise NonFiniteInput(f"torque not finite at q={columns[0][:, 0].tolist()} "
-                                 "(singular input map or inputs too large)")
+            raise NonFiniteInput(f"torque not finite at q={q.tolist()} (singular input map or "
+                                 "inputs too large)")
         law, eta = self.law, out.eta
         return ControlStep(out.tau[:, 0], out.e[:, 0], out.e_dot[:, 0], out.s[:, 0],
                            out.u[:, 0], float(eta if isinstance(eta, float) else eta[0]),
@@ -244,9 +257,9 @@ class TrackingController:
                            tuple(law.internal()[:, 0].tolist()) if law.states else ())
 
 
-def _columns(*vectors: Vector) -> list[Array]:
-    """One robot's vectors as (k, 1) columns."""
-    return [np.asarray(v, dtype=float).reshape(-1, 1) for v in vectors]
+def _vectors(*vectors: Vector) -> list[Array]:
+    """One robot's vectors as float arrays (k,)."""
+    return [np.asarray(v, dtype=float).ravel() for v in vectors]
 
 
 def _check_finite(t: float, *arrays: Array) -> None:

@@ -7,8 +7,8 @@ S(q) (A S = 0, full rank everywhere) in which the plant is integrated.
 The built-in robots compute each of these once for one state or for N at once: q of shape (n,)
 gives vectors (k,) and matrices (a, b); q of shape (n, N) gives rows (k, N) and a leading batch
 axis (N, a, b), with parameters that are floats or (N,) arrays (`stack`). A node is N = 1, a
-batch of scenarios (core/batch.py) N > 1; a system of a user's own that handles only (n,) is
-run as a batch of one by `batched`.
+batch of scenarios (core/batch.py) N > 1; a system of a user's own that handles only (n,)
+runs one robot at a time (its `batch_axis` false: the batch runs it alone).
 """
 
 from __future__ import annotations
@@ -30,6 +30,18 @@ from .specs import ParamSpec
 def _zeros(q: Array, a: int, b: int) -> Array:
     """An (a, b) matrix of zeros for one state q (n,), (N, a, b) for N states (n, N)."""
     return np.zeros(np.shape(q)[1:] + (a, b))
+
+
+def _matrix(q: Array, rows: Sequence[Sequence[Any]]) -> Array:
+    """The matrix of `rows` (entries floats, or (N,) rows over the runs) for one state q (n,),
+    or (N, a, b) for N states (n, N)."""
+    if np.ndim(q) == 1:
+        return np.array(rows, dtype=float)
+    out = np.empty((np.shape(q)[1], len(rows), len(rows[0])))
+    for i, row in enumerate(rows):
+        for j, value in enumerate(row):
+            out[:, i, j] = value
+    return out
 
 
 def tr(m: Array) -> Array:
@@ -71,7 +83,7 @@ class NonholonomicSystem(ABC):
     """`run_metrics` needs every row of q (else only its first and last: core/batch.py keeps
     no path then)."""
     batch_axis: bool = False
-    """Its methods take q of shape (n, N) too (the built-in robots do; see `batched`)."""
+    """Its methods take q of shape (n, N) too (the built-in robots do; `stack` needs it)."""
     parameter_presets: ClassVar[dict[str, Any]] = {}
     """Defaults of other parameters that differ for this system (its reference, its gains)."""
 
@@ -282,10 +294,8 @@ class WheeledMobileRobot(NonholonomicSystem):
         _require_positive(self, ("mass", "inertia", "half_axle", "wheel_radius"))
 
     def M(self, q: Array) -> Array:
-        out = _zeros(q, 3, 3)
-        out[..., 0, 0] = out[..., 1, 1] = self.mass
-        out[..., 2, 2] = self.inertia
-        return out
+        m, i = self.mass, self.inertia
+        return _matrix(q, [[m, 0.0, 0.0], [0.0, m, 0.0], [0.0, 0.0, i]])
 
     def C(self, q: Array, qd: Array) -> Array:
         return _zeros(q, 3, 3)
@@ -293,34 +303,20 @@ class WheeledMobileRobot(NonholonomicSystem):
     def E(self, q: Array) -> Array:
         s, c = np.sin(q[2]), np.cos(q[2])
         P, L = self.wheel_radius, self.half_axle
-        out = _zeros(q, 3, 2)
-        out[..., 0, 0] = out[..., 0, 1] = -s / P
-        out[..., 1, 0] = out[..., 1, 1] = c / P
-        out[..., 2, 0] = L / P
-        out[..., 2, 1] = -L / P
-        return out
+        return _matrix(q, [[-s / P, -s / P], [c / P, c / P], [L / P, -L / P]])
 
     def A(self, q: Array) -> Array:
-        out = _zeros(q, 1, 3)
-        out[..., 0, 0], out[..., 0, 1] = np.cos(q[2]), np.sin(q[2])
-        return out
+        return _matrix(q, [[np.cos(q[2]), np.sin(q[2]), 0.0]])
 
     def A_dot(self, q: Array, qd: Array) -> Array:
-        out = _zeros(q, 1, 3)
-        out[..., 0, 0], out[..., 0, 1] = -np.sin(q[2]) * qd[2], np.cos(q[2]) * qd[2]
-        return out
+        return _matrix(q, [[-np.sin(q[2]) * qd[2], np.cos(q[2]) * qd[2], 0.0]])
 
     def R(self, q: Array) -> Array:
-        out = _zeros(q, 3, 2)
-        out[..., 0, 0] = -np.tan(q[2])
-        out[..., 1, 0] = out[..., 2, 1] = 1.0
-        return out
+        return _matrix(q, [[-np.tan(q[2]), 0.0], [1.0, 0.0], [0.0, 1.0]])
 
     def R_dot(self, q: Array, qd: Array) -> Array:
         c = np.cos(q[2])
-        out = _zeros(q, 3, 2)
-        out[..., 0, 0] = -qd[2] / (c * c)
-        return out
+        return _matrix(q, [[-qd[2] / (c * c), 0.0], [0.0, 0.0], [0.0, 0.0]])
 
     def z(self, q: Array) -> Array:
         return np.array(q[1:3], dtype=float)
@@ -329,25 +325,16 @@ class WheeledMobileRobot(NonholonomicSystem):
         return np.array(qd[1:3], dtype=float)
 
     def S(self, q: Array) -> Array:
-        out = _zeros(q, 3, 2)
-        out[..., 0, 0], out[..., 1, 0] = -np.sin(q[2]), np.cos(q[2])
-        out[..., 2, 1] = 1.0
-        return out
+        return _matrix(q, [[-np.sin(q[2]), 0.0], [np.cos(q[2]), 0.0], [0.0, 1.0]])
 
     def S_dot(self, q: Array, qd: Array) -> Array:
         w = qd[2]
-        out = _zeros(q, 3, 2)
-        out[..., 0, 0], out[..., 1, 0] = -np.cos(q[2]) * w, -np.sin(q[2]) * w
-        return out
+        return _matrix(q, [[-np.cos(q[2]) * w, 0.0], [-np.sin(q[2]) * w, 0.0], [0.0, 0.0]])
 
     def Ebar(self, q: Array) -> Array:
         c = np.cos(q[2])
         P, L = self.wheel_radius, self.half_axle
-        out = _zeros(q, 2, 2)
-        out[..., 0, 0] = out[..., 0, 1] = 1.0 / (P * c)
-        out[..., 1, 0] = L / P
-        out[..., 1, 1] = -L / P
-        return out
+        return _matrix(q, [[1.0 / (P * c), 1.0 / (P * c)], [L / P, -L / P]])
 
     def solve_input(self, q: Array, u: Array) -> Array:
         """Closed form of Ebar^-1 u, finite at theta = +-pi/2 (docs/paper-notes.md)."""
@@ -463,13 +450,14 @@ class DifferentialDriveRobot(NonholonomicSystem):
     def M(self, q: Array) -> Array:
         s, c = np.sin(q[2]), np.cos(q[2])
         md = self.mass * self.com_offset
-        out = _zeros(q, 5, 5)
-        out[..., 0, 0] = out[..., 1, 1] = self.total_mass
-        out[..., 0, 2] = out[..., 2, 0] = -md * s
-        out[..., 1, 2] = out[..., 2, 1] = md * c
-        out[..., 2, 2] = self.total_inertia
-        out[..., 3, 3] = out[..., 4, 4] = self.wheel_inertia
-        return out
+        mt, it, iw = self.total_mass, self.total_inertia, self.wheel_inertia
+        return _matrix(q, [
+            [mt, 0.0, -md * s, 0.0, 0.0],
+            [0.0, mt, md * c, 0.0, 0.0],
+            [-md * s, md * c, it, 0.0, 0.0],
+            [0.0, 0.0, 0.0, iw, 0.0],
+            [0.0, 0.0, 0.0, 0.0, iw],
+        ])
 
     def C(self, q: Array, qd: Array) -> Array:
         md_w = self.mass * self.com_offset * qd[2]
@@ -486,40 +474,28 @@ class DifferentialDriveRobot(NonholonomicSystem):
     def A(self, q: Array) -> Array:
         s, c = np.sin(q[2]), np.cos(q[2])
         b, r = self.half_axle, self.wheel_radius
-        out = _zeros(q, 3, 5)
-        out[..., 0, 0], out[..., 0, 1] = -s, c
-        out[..., 1, 0] = out[..., 2, 0] = c
-        out[..., 1, 1] = out[..., 2, 1] = s
-        out[..., 1, 2], out[..., 2, 2] = b, -b
-        out[..., 1, 3] = out[..., 2, 4] = -r
-        return out
+        return _matrix(q, [
+            [-s, c, 0.0, 0.0, 0.0],
+            [c, s, b, -r, 0.0],
+            [c, s, -b, 0.0, -r],
+        ])
 
     def A_dot(self, q: Array, qd: Array) -> Array:
         s, c, w = np.sin(q[2]), np.cos(q[2]), qd[2]
-        out = _zeros(q, 3, 5)
-        out[..., 0, 0], out[..., 0, 1] = -c * w, -s * w
-        out[..., 1, 0] = out[..., 2, 0] = -s * w
-        out[..., 1, 1] = out[..., 2, 1] = c * w
-        return out
+        return _matrix(q, [[-c * w, -s * w, 0.0, 0.0, 0.0], [-s * w, c * w, 0.0, 0.0, 0.0],
+                           [-s * w, c * w, 0.0, 0.0, 0.0]])
 
     def R(self, q: Array) -> Array:
         s, c = np.sin(q[2]), np.cos(q[2])
         h = 0.5 * self.wheel_radius
         k = h / self.half_axle
-        out = _zeros(q, 5, 2)
-        out[..., 0, 0] = out[..., 0, 1] = h * c
-        out[..., 1, 0] = out[..., 1, 1] = h * s
-        out[..., 2, 0], out[..., 2, 1] = k, -k
-        out[..., 3, 0] = out[..., 4, 1] = 1.0
-        return out
+        return _matrix(q, [[h * c, h * c], [h * s, h * s], [k, -k], [1.0, 0.0], [0.0, 1.0]])
 
     def R_dot(self, q: Array, qd: Array) -> Array:
         s, c, w = np.sin(q[2]), np.cos(q[2]), qd[2]
         h = 0.5 * self.wheel_radius
-        out = _zeros(q, 5, 2)
-        out[..., 0, 0] = out[..., 0, 1] = -h * s * w
-        out[..., 1, 0] = out[..., 1, 1] = h * c * w
-        return out
+        return _matrix(q, [[-h * s * w, -h * s * w], [h * c * w, h * c * w], [0.0, 0.0],
+                           [0.0, 0.0], [0.0, 0.0]])
 
     def S_dot(self, q: Array, qd: Array) -> Array:
         return self.R_dot(q, qd)
@@ -538,10 +514,9 @@ class DifferentialDriveRobot(NonholonomicSystem):
 
     def twist_map(self) -> Array:
         h = 0.5 * self.wheel_radius  # S = R: the wheel rates
-        out = np.empty(np.shape(h) + (2, 2))
-        out[..., 0, 0] = out[..., 0, 1] = h
-        out[..., 1, 0], out[..., 1, 1] = h / self.half_axle, -h / self.half_axle
-        return out
+        k = h / self.half_axle
+        w = np.array([[h, h], [k, -k]], dtype=float)
+        return np.moveaxis(w, -1, 0) if w.ndim == 3 else w  # stacked: (N, 2, 2)
 
 
 class LookaheadPoint(NonholonomicSystem):
@@ -621,35 +596,30 @@ class LookaheadPoint(NonholonomicSystem):
     def twist_map(self) -> Array | None:
         return self.base.twist_map()
 
-    def _j_inv(self, yaw: Array) -> Array:
+    def _j_inv(self, q: Array, yaw: Array) -> Array:
         c, s, b = np.cos(yaw), np.sin(yaw), self.b
-        out = np.empty(np.shape(yaw) + (2, 2))
-        out[..., 0, 0], out[..., 0, 1] = c, s
-        out[..., 1, 0], out[..., 1, 1] = -s / b, c / b
-        return out
+        return _matrix(q, [[c, s], [-s / b, c / b]])
 
     def R(self, q: Array) -> Array:
-        return self.base.S(q) @ self._w_inv @ self._j_inv(self.pose_rows(q)[2])
+        return self.base.S(q) @ self._w_inv @ self._j_inv(q, self.pose_rows(q)[2])
 
     def R_dot(self, q: Array, qd: Array) -> Array:
         yaw = self.pose_rows(q)[2]
         c, s, b = np.cos(yaw), np.sin(yaw), self.b
         omega = self.twist_rows(q, qd)[1]
-        j_inv_dot = np.empty(np.shape(yaw) + (2, 2))
-        j_inv_dot[..., 0, 0], j_inv_dot[..., 0, 1] = omega * -s, omega * c
-        j_inv_dot[..., 1, 0], j_inv_dot[..., 1, 1] = omega * (-c / b), omega * (-s / b)
-        return (self.base.S_dot(q, qd) @ self._w_inv @ self._j_inv(yaw)
+        j_inv_dot = _matrix(q, [[omega * -s, omega * c], [omega * (-c / b), omega * (-s / b)]])
+        return (self.base.S_dot(q, qd) @ self._w_inv @ self._j_inv(q, yaw)
                 + self.base.S(q) @ self._w_inv @ j_inv_dot)
 
     def z(self, q: Array) -> Array:
         x, y, yaw = self.pose_rows(q)
-        return np.stack([x + self.b * np.cos(yaw), y + self.b * np.sin(yaw)])
+        return np.array([x + self.b * np.cos(yaw), y + self.b * np.sin(yaw)])
 
     def z_dot(self, q: Array, qd: Array) -> Array:
         yaw = self.pose_rows(q)[2]
         v, omega = self.twist_rows(q, qd)
         c, s, b = np.cos(yaw), np.sin(yaw), self.b
-        return np.stack([v * c - b * omega * s, v * s + b * omega * c])
+        return np.array([v * c - b * omega * s, v * s + b * omega * c])
 
     def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
                     ) -> dict[str, Any]:
@@ -689,46 +659,6 @@ def stack(systems: Sequence[NonholonomicSystem]) -> NonholonomicSystem:
         object.__setattr__(stacked, f.name, np.array([getattr(s, f.name) for s in systems],
                                                      float))
     return stacked
-
-
-def _on_column(name: str, matrix: bool) -> Callable[..., Array]:
-    """A method of OneColumn: the wrapped system's `name` on the column q[:, 0]."""
-    def method(self: "OneColumn", *vectors: Array) -> Array:
-        out = np.asarray(getattr(self.system, name)(*(v[:, 0] for v in vectors)), float)
-        return out[None] if matrix else out[:, None]
-    return method
-
-
-class OneColumn(NonholonomicSystem):
-    """A system of a user's own whose methods take one state (n,) only, as a batch of one:
-    its methods on the column q[:, 0]."""
-
-    batch_axis = True
-
-    def __init__(self, system: NonholonomicSystem) -> None:
-        self.system = system
-        self.name, self.output, self.output_names = (system.name, system.output,
-                                                     system.output_names)
-        self.coordinate_names, self.actuator_names = (system.coordinate_names,
-                                                      system.actuator_names)
-
-    M = _on_column("M", True)
-    C = _on_column("C", True)
-    E = _on_column("E", True)
-    A = _on_column("A", True)
-    R = _on_column("R", True)
-    R_dot = _on_column("R_dot", True)
-    S = _on_column("S", True)
-    S_dot = _on_column("S_dot", True)
-    G = _on_column("G", False)
-    z = _on_column("z", False)
-    z_dot = _on_column("z_dot", False)
-    solve_input = _on_column("solve_input", False)
-
-
-def batched(system: NonholonomicSystem) -> NonholonomicSystem:
-    """`system` with a batch axis: itself, or (a user's own system) `OneColumn` of it."""
-    return system if system.batch_axis else OneColumn(system)
 
 
 SYSTEMS: dict[str, type[NonholonomicSystem]] = {

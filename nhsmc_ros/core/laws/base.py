@@ -89,7 +89,8 @@ class GainMatrix:
         mats = np.array([np.asarray(m, float) for m in matrices])
         p = mats.shape[1]
         self.diagonal = not np.any(mats * (1.0 - np.eye(p)))
-        self.matrix, self.diag = mats, mats[:, np.arange(p), np.arange(p)].T.copy()
+        self.matrix = mats[0] if len(mats) == 1 else mats  # one run: a plain matrix product
+        self.diag = mats[:, np.arange(p), np.arange(p)].T.copy()
 
     def __matmul__(self, vec: Array) -> Array:
         return self.diag * vec if self.diagonal else mv(self.matrix, vec)
@@ -124,7 +125,7 @@ class Integrator:
         """x at sample time t: the last increment rate applied over t - t_last."""
         if self._t is not None and self._rate is not None:
             dt = min(max(t - self._t, 0.0), MAX_DT)
-            self.x = np.clip(self.x + dt * self._rate, self.lo, self.hi)
+            self.x = np.minimum(self.hi, np.maximum(self.lo, self.x + dt * self._rate))
         self._t = t
         self._rate = None
         return self.x
@@ -156,6 +157,7 @@ class LawInput:
         self.zd_dot, self.zd_ddot, self.qd, self.lam, self.dynamics = (zd_dot, zd_ddot, qd,
                                                                        lam, dynamics)
         self.norm_s = np.sqrt((s * s).sum(axis=0))
+        """||s|| per run."""
 
     @cached_property
     def zr_dot(self) -> Array:

@@ -178,11 +178,15 @@ def robust_used(values: Mapping[str, Any]) -> tuple[str, ...]:
     return tuple(s.name for s in (*ROBUST_SPECS, *(ADAPTIVE_SPECS if adaptive else ())))
 
 
+def norms(v: Array) -> Array:
+    """||v|| of each column (per run)."""
+    return np.sqrt((v * v).sum(axis=0))
+
+
 def regressor(x: LawInput) -> Array:
     """phi of Lemma 1 per run, (4, N): eta = bbar . phi."""
-    nzr = np.linalg.norm(x.zr_dot, axis=0)
-    return np.stack([np.linalg.norm(x.zr_ddot, axis=0), nzr,
-                     nzr * np.linalg.norm(x.qd, axis=0), np.ones(len(nzr))])
+    nzr = norms(x.zr_dot)
+    return np.array([norms(x.zr_ddot), nzr, nzr * norms(x.qd), np.ones_like(nzr)])
 
 
 class RobustTerm:
@@ -228,9 +232,8 @@ class RobustTerm:
             eta = self.eta
         else:
             b1, b2, b3, b4 = self.bbar
-            nzr = np.linalg.norm(x.zr_dot, axis=0)
-            eta = (b1 * np.linalg.norm(x.zr_ddot, axis=0) + b2 * nzr
-                   + b3 * nzr * np.linalg.norm(x.qd, axis=0) + b4)
+            nzr = norms(x.zr_dot)
+            eta = b1 * norms(x.zr_ddot) + b2 * nzr + b3 * nzr * norms(x.qd) + b4
         denom = x.norm_s * eta + self.epsilon(x.t)
         return eta * eta / np.where(denom > 0.0, denom, math.inf) * x.s, eta
 
@@ -268,7 +271,7 @@ class SlidingMode(Law):
         if self.switching == "sign":
             return np.sign(s)
         if self.switching == "saturation":
-            return np.clip(s * self.inv_phi, -1.0, 1.0)
+            return np.minimum(1.0, np.maximum(-1.0, s * self.inv_phi))
         return np.tanh(s * self.inv_phi)
 
     def step(self, x: LawInput) -> tuple[Array, Array | float]:

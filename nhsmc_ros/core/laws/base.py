@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from abc import ABC, abstractmethod
-from functools import cached_property
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -158,14 +157,21 @@ class LawInput:
                                                                        lam, dynamics)
         self.norm_s = np.sqrt((s * s).sum(axis=0))
         """||s|| per run."""
+        self._zr: tuple[Array, Array] | None = None
 
-    @cached_property
+    @property
     def zr_dot(self) -> Array:
-        return self.zd_dot - self.lam @ self.e
+        return self._reference_rates()[0]
 
-    @cached_property
+    @property
     def zr_ddot(self) -> Array:
-        return self.zd_ddot - self.lam @ self.e_dot
+        return self._reference_rates()[1]
+
+    def _reference_rates(self) -> tuple[Array, Array]:
+        """z_r' and z_r'' of (9), computed once when a law asks."""
+        if self._zr is None:
+            self._zr = (self.zd_dot - self.lam @ self.e, self.zd_ddot - self.lam @ self.e_dot)
+        return self._zr
 
 
 class Law(ABC):

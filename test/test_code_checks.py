@@ -75,3 +75,11 @@ def test_no_import_circle_in_the_package():
 
     circles = sorted((a, b) for a in graph for b in graph[a] if reaches(b, a))
     assert circles == []
+
+
+def test_type_ignores_stay_few():
+    """Issue 26 cut the package's `# type: ignore` comments from 46 to 7; a new one needs a
+    reason the types cannot give (at most 11, a quarter of the 46)."""
+    found = [f"{path.relative_to(REPO)}:{n}" for path in sorted((REPO / "nhsmc_ros").rglob("*.py"))
+             for n, line in enumerate(path.read_text().splitlines(), 1) if "type: ignore" in line]
+    assert len(found) <= 11, found

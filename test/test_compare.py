@@ -184,6 +184,24 @@ def test_config_super_twisting_is_the_recommendation():
                                                                               recommended)
 
 
+@pytest.mark.parametrize("extra", ["controller.eta_mode: adaptive", "system.output: lookahead\n"
+                                   "controller.law: super_twisting\ncontroller.eta_mode: lemma1"])
+def test_a_diverging_run_of_the_adaptive_and_planar_forms_gives_json_and_no_warning(
+        extra, tmp_path):
+    """The adaptive bound's regressor (it warned of overflows) and the look-ahead output's
+    cross-track (it ended in an IndexError from the nearest-vertex search) on a diverging
+    run: JSON, at most the CLI's own line that the run diverged."""
+    params = tmp_path / "qd0.yaml"
+    params.write_text(f"plant.qd0: [0, 1.0e300, 0]\n{extra}\n")
+    proc = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--params",
+                           str(params), "--json", "--duration", "2"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "Warning" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    out = json.loads(proc.stdout)
+    assert "diverged" in out.get("error", "") or out["rms_e"]["y"] is None, out
+
+
 @pytest.mark.parametrize("law", ["super_twisting", "pid", "computed_torque"])
 def test_a_diverging_run_of_any_law_gives_json_and_no_warning(law, tmp_path):
     params = tmp_path / "qd0.yaml"

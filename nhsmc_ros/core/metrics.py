@@ -221,6 +221,7 @@ def cross_track(z: Array, path: Array) -> Array:
     out = np.full(len(z), np.nan)
     pts = z[finite]
     _, j = cKDTree(path).query(pts)
+    j = np.minimum(j, len(path) - 1)  # a point too far for any distance: index len(path)
     best = np.linalg.norm(pts - path[j], axis=1)
     for lo in (np.maximum(j - 1, 0), np.minimum(j, len(path) - 2)):
         a, b = path[lo], path[lo + 1]

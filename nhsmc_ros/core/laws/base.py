@@ -155,8 +155,8 @@ class LawInput:
         self.t, self.e, self.e_dot, self.s = t, e, e_dot, s
         self.zd_dot, self.zd_ddot, self.qd, self.lam, self.dynamics = (zd_dot, zd_ddot, qd,
                                                                        lam, dynamics)
-        self.norm_s = np.sqrt((s * s).sum(axis=0))
-        """||s|| per run."""
+        self.norm_s = np.hypot.reduce(s, axis=0)
+        """||s|| per run (no overflow for a diverging state)."""
         self._zr: tuple[Array, Array] | None = None
 
     @property

@@ -179,8 +179,8 @@ def robust_used(values: Mapping[str, Any]) -> tuple[str, ...]:
 
 
 def norms(v: Array) -> Array:
-    """||v|| of each column (per run)."""
-    return np.sqrt((v * v).sum(axis=0))
+    """||v|| of each column (per run), without overflow."""
+    return np.hypot.reduce(v, axis=0)
 
 
 def regressor(x: LawInput) -> Array:
@@ -223,6 +223,12 @@ class RobustTerm:
 
     def __call__(self, x: LawInput) -> tuple[Array, Array]:
         """The robust term (p, N) and eta (N,)."""
+        if self.eta_mode == "adaptive":  # a diverging state overflows the regressor: no warning
+            with np.errstate(over="ignore", invalid="ignore"):
+                return self._term(x)
+        return self._term(x)
+
+    def _term(self, x: LawInput) -> tuple[Array, Array]:
         if self.eta_mode == "adaptive":
             beta = self.beta.advance(x.t)
             phi = regressor(x)

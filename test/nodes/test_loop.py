@@ -297,10 +297,12 @@ def test_a_deactivated_controller_is_not_taken_for_a_late_one(group, tmp_path):
     lines = [(float(line.split("[")[2].split("]")[0]), line)
              for line in plant.log().splitlines() if line.count("[") >= 3]
     back = next(t for t, line in lines if "a controller answers again" in line)
-    # from the first window after the deactivation (a loaded machine may make the answers
-    # before it late) to the return (whose own window may be late too on a slow host): the
-    # absence, never lateness
-    absent = [line for t, line in lines if off["done"] + 0.6 < t < back]
+    gone = next(t for t, line in lines if "no controller answers" in line)
+    # from the first window wholly after the last answer (the one before it may say that the
+    # answers it had came late on a loaded machine) to the return (whose own window may be
+    # late too on a slow host): the absence, never lateness. That window ends 0.5-1.0 s after
+    # the last answer, as its phase falls: a fixed "deactivation + 0.6 s" missed it 1 run in 5.
+    absent = [line for t, line in lines if max(off["done"], gone) <= t < back]
     assert absent and not any("degraded" in line or "CPU" in line for line in absent), absent
     statuses = [s for _, _, m in read_decoded(out, ["/diagnostics"]) for s in m.status
                 if s.name.startswith("plant_node")]

@@ -81,14 +81,15 @@ class ProcessGroup:
     def wait_ready(self, states: Mapping[str, str] | None = None,
                    subscribed: Mapping[str, Sequence[str]] | None = None,
                    modes: Mapping[str, str] | None = None, exists: Sequence[str] = (),
-                   timeout: float = 30.0) -> Readiness:
+                   timeout: float = 30.0,
+                   reached: Mapping[str, Mapping[str, float]] | None = None) -> Readiness:
         """ReadinessChecker.wait with the group's own checker, stopped if one of the group's
         nodes ends by itself meanwhile."""
         if self._readiness is None:
             self._readiness = ReadinessChecker(self.env)
         ended = {p.name for p in self.crashed()}  # ended earlier: not this wait's concern
         return self._readiness.wait(states, subscribed, modes, exists, timeout, abort=lambda: any(
-            p.name not in ended for p in self.crashed()))
+            p.name not in ended for p in self.crashed()), reached=reached)
 
     def start_module(self, name: str, module: str, args: Sequence[str] = (),
                      cwd: str | Path | None = None) -> NodeProcess:
@@ -220,17 +221,20 @@ class ReadinessChecker:
     def wait(self, states: Mapping[str, str] | None = None,
              subscribed: Mapping[str, Sequence[str]] | None = None,
              modes: Mapping[str, str] | None = None, exists: Sequence[str] = (),
-             timeout: float = 30.0, abort: Callable[[], bool] | None = None) -> Readiness:
+             timeout: float = 30.0, abort: Callable[[], bool] | None = None,
+             reached: Mapping[str, Mapping[str, float]] | None = None) -> Readiness:
         """Until each node of `states` is in its lifecycle state, each node of `subscribed`
         has subscribed its topics, each node of `modes` says that mode on /diagnostics (after
-        this call began) and the nodes `exists` are in the graph; `abort()` True (a node
+        this call began), each number of `reached` (node -> key -> least value) is said at
+        least so on /diagnostics and the nodes `exists` are in the graph; `abort()` True (a node
         ended) stops the wait. A readiness process that does not answer by its own deadline
         (its DDS participant hung: it happened once on a loaded machine) is replaced, once,
         and asked again."""
         from .readiness import request
 
         req = request(dict(states or {}), {k: list(v) for k, v in (subscribed or {}).items()},
-                      dict(modes or {}), list(exists), timeout)
+                      dict(modes or {}), list(exists), timeout,
+                      {n: dict(kv) for n, kv in (reached or {}).items()})
         result = self._ask(req, timeout, abort)
         if result is None:
             self.close(busy=True)

@@ -1,6 +1,7 @@
 """Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
 a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph),
-nodes say a mode in their /diagnostics status and nodes are in the graph, then prints one JSON
+nodes say a mode in their /diagnostics status, a number in their status has reached a value
+(the plant's `periods`: the loop has run that long) and nodes are in the graph, then prints one JSON
 object and exits 0 (1 when the timeout passes first; the JSON says what is missing). With
 `--serve` it answers one such request per line of stdin (JSON) with one line of JSON, so that a
 process group keeps one participant whose view of the graph is already complete.
@@ -9,7 +10,8 @@ It runs as its own process so that a DDS participant never lives in the caller (
 pytest), whose teardown could hang.
 
     python -m nhsmc_ros.readiness --state /plant_node=active --state /smc_node=active \\
-        --subscribed /recorder=/state,/wheel_torques --mode /smc_node=tracking --timeout 30
+        --subscribed /recorder=/state,/wheel_torques --mode /smc_node=tracking \
+        --reached /plant_node=periods:2000 --timeout 30
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ class Checker:
         self._clients: dict[str, Any] = {}
         self._said: dict[str, tuple[str, int]] = {}
         """hardware_id -> (mode, the status's source timestamp in ns, this host's clock)"""
+        self._numbers: dict[str, dict[str, float]] = {}
+        """hardware_id -> the numbers of its last status"""
         # two parameters: rclpy passes the message info too (typed as one in its stubs)
         self.node.create_subscription(DiagnosticArray, "/diagnostics",
                                       cast(Any, self._on_status), 100)
@@ -52,9 +56,26 @@ class Checker:
 
         sent = int(info["source_timestamp"])
         for status in msg.status:
+            numbers = self._numbers.setdefault(status.hardware_id, {})
             for kv in status.values:
                 if kv.key == MODE:
                     self._said[status.hardware_id] = (kv.value, sent)
+                try:
+                    numbers[kv.key] = float(kv.value)
+                except ValueError:
+                    pass
+
+    def _short_of(self, reached: dict[str, dict[str, float]]) -> list[str]:
+        """What `reached` asks that the nodes' last statuses do not say yet."""
+        short = []
+        for node, wanted in reached.items():
+            numbers = self._numbers.get(node, {})
+            for key, least in wanted.items():
+                now = numbers.get(key)
+                if now is None or now < least:
+                    said = "(nothing yet)" if now is None else f"{now:g}"
+                    short.append(f"{node} says {key} {said}, not yet {least:g}")
+        return short
 
     def _fresh_mode(self, node: str, since_ns: int) -> str | None:
         """The mode `node` said in a status sent after `since_ns` (statuses queued while no
@@ -75,11 +96,12 @@ class Checker:
         return self._clients[name]
 
     def wait(self, states: dict[str, str], subscribed: dict[str, list[str]], timeout: float,
-             modes: dict[str, str] | None = None, exists: list[str] | None = None
-             ) -> dict[str, Any]:
+             modes: dict[str, str] | None = None, exists: list[str] | None = None,
+             reached: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
         from lifecycle_msgs.srv import GetState
 
         modes = dict(modes or {})
+        reached = {n: {k: float(v) for k, v in kv.items()} for n, kv in (reached or {}).items()}
         since = time.time_ns()
         pending: dict[str, tuple[Any, float]] = {}
         seen: dict[str, str] = {}
@@ -112,7 +134,8 @@ class Checker:
                            self.node.get_node_names_and_namespaces()}
             done = (not absent and all(seen.get(n) == s for n, s in states.items())
                     and not any(missing_subs.values())
-                    and all(self._fresh_mode(n, since) == m for n, m in modes.items()))
+                    and all(self._fresh_mode(n, since) == m for n, m in modes.items())
+                    and not self._short_of(reached))
             if done or time.monotonic() >= deadline:
                 break
             self._spin(0.02)
@@ -124,6 +147,7 @@ class Checker:
         said = {n: self._fresh_mode(n, since) for n in modes}
         missing += [f"{n} says mode {said[n] or '(nothing yet)'}, not {m}"
                     for n, m in modes.items() if said[n] != m]
+        missing += self._short_of(reached)
         return {"ready": not missing, "states": seen, "modes": said, "missing": missing}
 
     def close(self) -> None:
@@ -144,16 +168,27 @@ class Checker:
 
 def request(states: dict[str, str] | None = None, subscribed: dict[str, list[str]] | None = None,
             modes: dict[str, str] | None = None, exists: list[str] | None = None,
-            timeout: float = 30.0) -> dict[str, Any]:
+            timeout: float = 30.0, reached: dict[str, dict[str, float]] | None = None
+            ) -> dict[str, Any]:
     """One request in the form `--serve` reads."""
     return {"states": states or {}, "subscribed": subscribed or {}, "modes": modes or {},
-            "exists": list(exists or []), "timeout": timeout}
+            "exists": list(exists or []), "timeout": timeout, "reached": reached or {}}
 
 
 def _answer(checker: Checker, req: dict[str, Any]) -> dict[str, Any]:
     return checker.wait(dict(req.get("states", {})), dict(req.get("subscribed", {})),
                         float(req.get("timeout", 30.0)), dict(req.get("modes", {})),
-                        list(req.get("exists", [])))
+                        list(req.get("exists", [])), dict(req.get("reached", {})))
+
+
+def _reached(items: list[str]) -> dict[str, dict[str, float]]:
+    """`--reached NODE=KEY:VALUE` arguments as a request's `reached`."""
+    out: dict[str, dict[str, float]] = {}
+    for item in items:
+        node, _, kv = item.partition("=")
+        key, _, value = kv.rpartition(":")
+        out.setdefault(node, {})[key] = float(value)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", action="append", default=[], metavar="NODE=MODE",
                         help="the mode the node's /diagnostics status says (smc_node: "
                         "tracking)")
+    parser.add_argument("--reached", action="append", default=[], metavar="NODE=KEY:VALUE",
+                        help="a number the node's /diagnostics status says has reached VALUE "
+                        "(plant_node: periods)")
     parser.add_argument("--exists", action="append", default=[], metavar="NODE")
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--serve", action="store_true",
@@ -182,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
         result = _answer(checker, request(
             dict(item.split("=", 1) for item in args.state),
             {n: t.split(",") for n, t in (item.split("=", 1) for item in args.subscribed)},
-            dict(item.split("=", 1) for item in args.mode), args.exists, args.timeout))
+            dict(item.split("=", 1) for item in args.mode), args.exists, args.timeout,
+            _reached(args.reached)))
         print(json.dumps(result), flush=True)
         return 0 if result["ready"] else 1
     finally:

@@ -159,7 +159,11 @@ def test_each_namespaced_launch_records_its_own_robot_and_the_recording_is_analy
                             realtime=False) for i in (1, 2)}
     for i in (1, 2):
         start_plan(group, plans[i], f"robot{i}_")
-    time.sleep(3.0)
+    # the loops' own count, not wall time: eight processes at 1 kHz on 2 cores run slower
+    # than real time when the host is busy
+    ran = group.wait_ready(reached={f"/robot{i}/plant_node": {"periods": 2000} for i in (1, 2)},
+                           timeout=60.0)
+    assert ran.ready, ran.describe()
     running = [n for n in group.procs if "recorder" not in n]
     codes = group.stop(running)
     codes.update(group.stop([n for n in group.procs if "recorder" in n], timeout=10.0))

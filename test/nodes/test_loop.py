@@ -273,6 +273,31 @@ def test_a_degraded_loop_is_said_in_the_log_and_diagnostics(group, tmp_path):
     assert any(kv.key == "loop_degraded" for kv in degraded[-1].values)
 
 
+def test_readiness_waits_for_the_loop_to_have_run_so_many_periods(group, tmp_path, ros_env):
+    """`reached`: a number of the plant's /diagnostics status (its `periods`, cumulative) at
+    least so; one never reached is named with what the node last said, by the group's checker
+    and by the command line."""
+    start_loop(group, tmp_path / "reached.mcap")
+    ran = group.wait_ready(reached={"/plant_node": {"periods": 1500}}, timeout=60.0)
+    assert ran.ready, ran.describe()
+    never = group.wait_ready(reached={"/plant_node": {"periods": 1e12}}, timeout=2.5)
+    assert not never.ready
+    (said,) = never.missing
+    head, _, tail = said.partition(" says periods ")
+    assert head == "/plant_node" and tail.endswith(", not yet 1e+12"), said
+    assert 1500 <= float(tail.split(",")[0]) < 1e12, said
+    cli = subprocess.run([sys.executable, "-m", "nhsmc_ros.readiness", "--reached",
+                          "/plant_node=periods:1e12", "--reached", "/no_node=periods:1",
+                          "--timeout", "2.5"], capture_output=True, text=True, timeout=60,
+                         env=ros_env)
+    assert cli.returncode == 1, cli.stderr
+    missing = json.loads(cli.stdout)["missing"]
+    assert missing[1] == "/no_node says periods (nothing yet), not yet 1", missing
+    assert missing[0].startswith("/plant_node says periods "), missing
+    codes = stop_loop(group)
+    assert all(c == 0 for c in codes.values()), codes
+
+
 def test_a_deactivated_controller_is_not_taken_for_a_late_one(group, tmp_path):
     """`lifecycle set /smc_node deactivate`: the plant says once that no controller answers
     (and what it does with the torque), never that the loop is degraded by CPU load; it says

@@ -1,17 +1,18 @@
 """Readiness from ROS itself: `python -m nhsmc_ros.readiness` waits until managed nodes are in
 a lifecycle state (their `get_state` service), nodes have subscribed topics (the ROS graph),
 nodes say a mode in their /diagnostics status, a number in their status has reached a value
-(the plant's `periods`: the loop has run that long) and nodes are in the graph, then prints one JSON
-object and exits 0 (1 when the timeout passes first; the JSON says what is missing). With
-`--serve` it answers one such request per line of stdin (JSON) with one line of JSON, so that a
-process group keeps one participant whose view of the graph is already complete.
+(the plant's `steps`: it has simulated that many periods) and nodes are in the graph, then
+prints one JSON object and exits 0 (1 when the timeout passes first; the JSON says what is
+missing). With `--serve` it answers one such request per line of stdin (JSON) with one line
+of JSON, so that a process group keeps one participant whose view of the graph is already
+complete.
 
 It runs as its own process so that a DDS participant never lives in the caller (the CLI,
 pytest), whose teardown could hang.
 
     python -m nhsmc_ros.readiness --state /plant_node=active --state /smc_node=active \\
         --subscribed /recorder=/state,/wheel_torques --mode /smc_node=tracking \
-        --reached /plant_node=periods:2000 --timeout 30
+        --reached /plant_node=steps:2000 --timeout 30
 """
 
 from __future__ import annotations
@@ -200,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
                         "tracking)")
     parser.add_argument("--reached", action="append", default=[], metavar="NODE=KEY:VALUE",
                         help="a number the node's /diagnostics status says has reached VALUE "
-                        "(plant_node: periods)")
+                        "(plant_node: steps)")
     parser.add_argument("--exists", action="append", default=[], metavar="NODE")
     parser.add_argument("--timeout", type=float, default=30.0)
     parser.add_argument("--serve", action="store_true",

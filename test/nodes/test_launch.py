@@ -31,6 +31,15 @@ def start_plan(group, plans, name_prefix="", extra=None, tracking=True):
     return procs
 
 
+def ran_for(group, steps, *namespaces):
+    """Until the plant of each namespace says it has simulated `steps` periods: the loop's own
+    count, not wall time (eight processes at 1 kHz on 2 cores run slower than real time on a
+    busy host: 866 states in 3 s once)."""
+    ran = group.wait_ready(reached={f"{ns}/plant_node": {"steps": steps}
+                                    for ns in namespaces or ("",)}, timeout=90.0)
+    assert ran.ready, ran.describe()
+
+
 def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
     out = tmp_path / "sim.mcap"
     plans = launch_plan(paper_params(), use_sim_time="true", output=str(out))
@@ -41,7 +50,7 @@ def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):
         "wait_for_subscribers"] == 2  # the SMC and the recorder
     # a user who sets use_sim_time on every node, the plant too, gets the same loop
     start_plan(group, plans, extra={"plant_node": {"use_sim_time": True}})
-    time.sleep(3.0)
+    ran_for(group, 2000)
     codes = group.stop(["reference_node", "smc_node", "plant_node"])
     codes.update(group.stop(["recorder"], timeout=10.0))
     assert all(c == 0 for c in codes.values()), codes
@@ -129,7 +138,7 @@ def test_two_robots_in_two_namespaces_each_run_their_parameter_file(group, tmp_p
     assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
     start_plan(group, robot1, "robot1_")
     start_plan(group, robot2, "robot2_")
-    time.sleep(4.0)
+    ran_for(group, 2000, "/robot1", "/robot2")
     codes = group.stop([n for n in group.procs if n != "recorder"])
     codes.update(group.stop(["recorder"], timeout=10.0))
     assert all(c == 0 for c in codes.values()), codes
@@ -159,11 +168,7 @@ def test_each_namespaced_launch_records_its_own_robot_and_the_recording_is_analy
                             realtime=False) for i in (1, 2)}
     for i in (1, 2):
         start_plan(group, plans[i], f"robot{i}_")
-    # the loops' own count, not wall time: eight processes at 1 kHz on 2 cores run slower
-    # than real time when the host is busy
-    ran = group.wait_ready(reached={f"/robot{i}/plant_node": {"periods": 2000} for i in (1, 2)},
-                           timeout=60.0)
-    assert ran.ready, ran.describe()
+    ran_for(group, 2000, "/robot1", "/robot2")
     running = [n for n in group.procs if "recorder" not in n]
     codes = group.stop(running)
     codes.update(group.stop([n for n in group.procs if "recorder" in n], timeout=10.0))

@@ -273,27 +273,27 @@ def test_a_degraded_loop_is_said_in_the_log_and_diagnostics(group, tmp_path):
     assert any(kv.key == "loop_degraded" for kv in degraded[-1].values)
 
 
-def test_readiness_waits_for_the_loop_to_have_run_so_many_periods(group, tmp_path, ros_env):
-    """`reached`: a number of the plant's /diagnostics status (its `periods`, cumulative) at
+def test_readiness_waits_for_the_plant_to_have_simulated_so_many_steps(group, tmp_path, ros_env):
+    """`reached`: a number of the plant's /diagnostics status (its `steps`: periods simulated) at
     least so; one never reached is named with what the node last said, by the group's checker
     and by the command line."""
     start_loop(group, tmp_path / "reached.mcap")
-    ran = group.wait_ready(reached={"/plant_node": {"periods": 1500}}, timeout=60.0)
+    ran = group.wait_ready(reached={"/plant_node": {"steps": 1500}}, timeout=60.0)
     assert ran.ready, ran.describe()
-    never = group.wait_ready(reached={"/plant_node": {"periods": 1e12}}, timeout=2.5)
+    never = group.wait_ready(reached={"/plant_node": {"steps": 1e12}}, timeout=2.5)
     assert not never.ready
     (said,) = never.missing
-    head, _, tail = said.partition(" says periods ")
+    head, _, tail = said.partition(" says steps ")
     assert head == "/plant_node" and tail.endswith(", not yet 1e+12"), said
     assert 1500 <= float(tail.split(",")[0]) < 1e12, said
     cli = subprocess.run([sys.executable, "-m", "nhsmc_ros.readiness", "--reached",
-                          "/plant_node=periods:1e12", "--reached", "/no_node=periods:1",
+                          "/plant_node=steps:1e12", "--reached", "/no_node=steps:1",
                           "--timeout", "2.5"], capture_output=True, text=True, timeout=60,
                          env=ros_env)
     assert cli.returncode == 1, cli.stderr
     missing = json.loads(cli.stdout)["missing"]
-    assert missing[1] == "/no_node says periods (nothing yet), not yet 1", missing
-    assert missing[0].startswith("/plant_node says periods "), missing
+    assert missing[1] == "/no_node says steps (nothing yet), not yet 1", missing
+    assert missing[0].startswith("/plant_node says steps "), missing
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
 
@@ -349,7 +349,8 @@ def test_the_readme_lower_rate_runs_the_loop(group, tmp_path):
     out = tmp_path / "slower.mcap"
     extra = ["--params-file", str(slower)]
     start_loop(group, out, smc_args=extra, plant_args=extra)
-    time.sleep(3.0)
+    ran = group.wait_ready(reached={"/plant_node": {"steps": 500}}, timeout=60.0)
+    assert ran.ready, ran.describe()
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
     assert "at 250 Hz" in group.procs["plant_node"].log()

@@ -189,7 +189,8 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
                 if robot else []),
               *(t for t in bag.topics if t.endswith(CONFIG_TOPIC_SUFFIX)
                 and bag.topics[t] == TYPE_NAME)]
-    raw = bag.read(wanted, progress)
+    with bag:
+        raw = bag.read(wanted, progress)
     progress.close()
     values, source = run_configuration(recorded_configuration(bag, raw), params, ns)
     system = build_system(values)

@@ -397,8 +397,8 @@ def _run_csv_names(bag: str) -> tuple[str, str]:
 def cmd_replay(args: argparse.Namespace) -> int:
     from .mcap_io.bag import Bag
 
-    bag = Bag(args.bag)
-    unknown = sorted(set(args.topics or []) - set(bag.topics))
+    with Bag(args.bag) as bag:
+        unknown = sorted(set(args.topics or []) - set(bag.topics))
     if unknown:
         raise UsageError(f"nhsmc replay: {args.bag} has no topic(s) {unknown}; it has "
                          f"{sorted(bag.topics)}")

@@ -339,7 +339,8 @@ def lose_chunk(buf, f: Frame, index_frames: list[Frame], topic_name: Callable[[i
 
 class Bag:
     """A complete MCAP recording: topics, types, and messages in log-time order. Damage that
-    leaves the rest usable is described in `integrity`."""
+    leaves the rest usable is described in `integrity`. A context manager: leaving it (or
+    `close`) lets go of the file's bytes, after which reading its messages is a BagError."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = check_file(path)
@@ -369,6 +370,18 @@ class Bag:
                        else "" for c in self.channels.values()}
         self.message_count = self.statistics.message_count if self.statistics else 0
         self._opened = copy.deepcopy(self.integrity)
+        self.closed = False
+
+    def __enter__(self) -> "Bag":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Let go of the file's bytes (topics, channels and integrity stay readable)."""
+        self._buf = b""
+        self.closed = True
 
     def keep_integrity(self, found: Integrity) -> None:
         """Take `found` as what opening the file found (a salvaged copy's damage)."""
@@ -459,6 +472,8 @@ class Bag:
              progress: Callable[[float], None] | None = None) -> dict[str, TopicData]:
         """All messages of `topics` (default all) in bulk, from every chunk the data section
         holds, in log-time order per topic; `progress(done_fraction)` is called per chunk."""
+        if self.closed:
+            raise BagError(f"{self.path} is closed: its messages are no longer read")
         self.integrity = copy.deepcopy(self._opened)  # what this read finds, once
         wanted = set(self.topics) if topics is None else set(topics)
         topic_of = {cid: c.topic for cid, c in self.channels.items()}

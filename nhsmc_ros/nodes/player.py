@@ -44,7 +44,9 @@ class Player(Node):
                 self.pubs[channel.topic] = self.create_publisher(
                     cls, channel.topic, matching_profile(profiles_from_metadata(
                         dict(channel.metadata).get("offered_qos_profiles", "")), 100))
-        self.messages = [(m.log_time_ns, m.topic, m.data) for m in self.bag.messages(chosen)]
+        with self.bag:  # what is played is copied out: the file's bytes go
+            self.messages = [(m.log_time_ns, m.topic, m.data)
+                             for m in self.bag.messages(chosen)]
         self.played: dict[str, int] = {}
         if not self.messages:
             raise BagError(f"{self.bag.path} holds no message to play on {chosen}")

@@ -63,3 +63,20 @@ def test_fields_that_overrun_their_record_are_refused():
         rec.parse_schema(rec.frame_at(buf, 0, len(buf)), buf)
     with pytest.raises(rec.RecordError, match="claims"):
         rec.frame_at(buf[:-2], 0, len(buf) - 2)
+
+
+def test_a_bag_is_a_context_manager_that_lets_go_of_the_file():
+    from pathlib import Path
+
+    from nhsmc_ros.mcap_io.bag import Bag
+    from nhsmc_ros.mcap_io.errors import BagError
+
+    path = Path(__file__).resolve().parents[2] / "bags" / "paper_demo.mcap"
+    with Bag(path) as bag:
+        n = len(bag.read(["/state"])["/state"])
+        assert n > 1000 and not bag.closed
+    assert bag.closed and "/state" in bag.topics and bag.integrity.whole
+    with pytest.raises(BagError, match="is closed"):
+        bag.read(["/state"])
+    with pytest.raises(BagError, match="is closed"):
+        next(bag.messages())

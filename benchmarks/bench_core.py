@@ -97,7 +97,7 @@ def main() -> None:
                                                                            zd2), n=5000)
     laws = {}
     for law, extra in (("super_twisting", {}), ("smc + adaptive eta", {
-            "controller.eta_mode": "adaptive"}), ("pid", {}), ("computed_torque", {})):
+            "controller.smc.eta_mode": "adaptive"}), ("pid", {}), ("computed_torque", {})):
         params = {"controller.law": law.split()[0], **extra}
         c = scenario_from_params(params).controller()
         laws[law] = per_call_us(lambda c=c: c.step(1.0, q, qd, zd, zd1, zd2), n=5000)

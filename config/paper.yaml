@@ -30,16 +30,17 @@
     system: {type: wmr, mass: 0.5, inertia: 0.5, half_axle: 1.0, wheel_radius: 1.0}
     controller:
       lambda: [4.0, 4.0]
-      k: [10.0, 10.0]
-      k_d: [2.0, 2.0]
-      eta_mode: constant
-      eta: 5.0
-      bbar: [0.0, 0.0, 0.0, 0.0]
-      eps_mode: exponential
-      eps0: 0.5
-      eps_decay: 0.1
-      switching: sign
-      boundary_layer: 0.05
+      smc:
+        k: [10.0, 10.0]
+        k_d: [2.0, 2.0]
+        eta_mode: constant
+        eta: 5.0
+        bbar: [0.0, 0.0, 0.0, 0.0]
+        eps_mode: exponential
+        eps0: 0.5
+        eps_decay: 0.1
+        switching: sign
+        boundary_layer: 0.05
       torque_limit: [.inf]
     state_timeout: 0.05
     reference_timeout: 1.5

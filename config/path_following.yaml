@@ -15,12 +15,13 @@
   ros__parameters:
     system: {type: diffdrive, output: lookahead, lookahead_distance: 0.2}
     controller:
-      k: [100.0, 100.0]
-      k_d: [10.0, 10.0]
-      eps_mode: exponential
-      eps0: 0.5
-      switching: saturation
-      boundary_layer: 0.02
+      smc:
+        k: [100.0, 100.0]
+        k_d: [10.0, 10.0]
+        eps_mode: exponential
+        eps0: 0.5
+        switching: saturation
+        boundary_layer: 0.02
       torque_limit: [20.0]
 
 /**/reference_node:

@@ -21,8 +21,9 @@
     controller:
       law: super_twisting
       lambda: [4.0, 4.0]
-      k: [10.0, 10.0]
-      eta: 5.0
-      eps_mode: constant
-      eps0: 0.25
+      smc:
+        k: [10.0, 10.0]
+        eta: 5.0
+        eps_mode: constant
+        eps0: 0.25
       super_twisting: {k1: [9.0], k2: [70.0], linear_term: true, robust_term: true}

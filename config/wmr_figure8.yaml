@@ -15,10 +15,11 @@
     system: {type: wmr, output: lookahead, lookahead_distance: 0.5}
     controller:
       lambda: [4.0, 4.0]
-      k: [10.0, 10.0]
-      k_d: [2.0, 2.0]
-      eta: 5.0
-      switching: sign
+      smc:
+        k: [10.0, 10.0]
+        k_d: [2.0, 2.0]
+        eta: 5.0
+        switching: sign
 
 /**/reference_node:
   ros__parameters:

@@ -13,7 +13,7 @@ import numpy as np
 
 from .core import diagnostic_keys as keys
 from .core.config import build_controller_settings, build_system
-from .core.param_table import resolve, scenario_names
+from .core.param_table import current_names, resolve, scenario_names
 from .core.systems import SYSTEM_TYPE
 from .core.controller import TrackingController
 from .core.record import RunRecord
@@ -148,7 +148,7 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
     controllers = [c for c in recorded.values() if c.get("role") == keys.CONTROLLER
                    and _namespace_of(str(c.get("node", ""))) == namespace]
     if len(controllers) == 1:
-        given = controllers[0]["parameters"]
+        given = current_names(controllers[0]["parameters"])  # an older recording's too
         values = resolve({k: v for k, v in given.items() if k in scenario_names()},
                          str(given.get("system.type", SYSTEM_TYPE.default)))
         values["reference_wait"] = bool(given.get("reference_wait", False))

@@ -44,20 +44,21 @@ BAD_FILES = {
     "bad_lookahead": ("system.output: lookahead\nsystem.lookahead_distance: 0.0\n",
                       "system.lookahead_distance must be >="),
     "bad_node_value": ("/**/plant_node:\n  ros__parameters: {rate: -5.0}\n", "rate must be >="),
-    "duplicate_key": ("controller.k: [1, 1]\ncontroller.k: [2, 2]\n", "given twice"),
-    "duplicate_nested": ("controller:\n  k: [1, 1]\n  k: [2, 2]\n", "given twice"),
+    "duplicate_key": ("controller.smc.k: [1, 1]\ncontroller.smc.k: [2, 2]\n", "given twice"),
+    "duplicate_nested": ("controller:\n  smc:\n    k: [1, 1]\n    k: [2, 2]\n",
+                         "given twice"),
     "unknown_flat": ("controller.kk: [1, 1]\n", "unknown parameter(s) ['controller.kk']"),
     "billion_laughs": (_laughs(), "expands to more than"),
     "recursive_alias": ("a: &a [*a]\n", "refers to itself"),
     "deep": ("x: " + "[" * 3000 + "]" * 3000 + "\n", "nest"),
     "deep_block": ("".join("  " * i + f"k{i}:\n" for i in range(200)) + "  " * 200 + "1\n",
                    "nests deeper than"),
-    "huge_list": ("controller.k: [" + ",".join(["1"] * 600_000) + "]\n", "at most"),
-    "long_list": ("controller.k: [" + ",".join(["1"] * 20_000) + "]\n",
-                  "controller.k has 20000 entries, at most 10000"),
+    "huge_list": ("controller.smc.k: [" + ",".join(["1"] * 600_000) + "]\n", "at most"),
+    "long_list": ("controller.smc.k: [" + ",".join(["1"] * 20_000) + "]\n",
+                  "controller.smc.k has 20000 entries, at most 10000"),
     "inf_amplitude": ("reference.type: sinusoid\nreference.amplitude: [.inf, 1.0]\n",
                       "reference.amplitude must be finite"),
-    "nan_gain": ("controller.k: [.nan, 1.0]\n", "must not contain NaN"),
+    "nan_gain": ("controller.smc.k: [.nan, 1.0]\n", "must not contain NaN"),
     "not_mapping": ("[1, 2, 3]\n", "top level must be a mapping"),
     "invalid": ("controller: {k: [1, 2\n", "is not valid YAML"),
 }
@@ -191,7 +192,7 @@ def test_a_node_given_an_out_of_range_parameter_exits_with_one_line(module, args
     assert len(said) == 1, said  # the FATAL line alone
 
 
-@pytest.mark.parametrize("module,needle", [("smc_node", "controller.k ["),
+@pytest.mark.parametrize("module,needle", [("smc_node", "controller.smc.k ["),
                                            ("plant_node", "lockstep ["),
                                            ("recorder", "own_namespace [")])
 def test_a_node_asked_for_help_prints_its_usage_and_starts_nothing(module, needle, ros_env):

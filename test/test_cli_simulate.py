@@ -31,7 +31,7 @@ def test_simulate_json_plot_csv(tmp_path):
 
 def test_simulate_diffdrive_with_params_file(tmp_path):
     params = tmp_path / "p.yaml"
-    params.write_text("controller:\n  switching: tanh\nsimulation:\n  duration: 2.0\n")
+    params.write_text("controller:\n  smc:\n    switching: tanh\nsimulation:\n  duration: 2.0\n")
     proc = nhsmc("simulate", "--system", "diffdrive", "--params", str(params), "--json",
                  "--rate", "500")
     assert proc.returncode == 0, proc.stderr

@@ -128,7 +128,7 @@ def test_a_scenario_that_tunes_the_controller_or_a_law_that_sets_the_plant_is_re
     scenarios = tmp_path / "scenarios"
     scenarios.mkdir()
     (scenarios / "01_tuned.yaml").write_text(
-        "description: x\nparams_file: paper.yaml\nparams: {controller.k: [50.0]}\n")
+        "description: x\nparams_file: paper.yaml\nparams: {controller.smc.k: [50.0]}\n")
     proc = compare("--scenarios-dir", str(scenarios))
     assert proc.returncode == 2 and "may not tune the controller" in proc.stderr, proc.stderr
     laws = tmp_path / "laws.yaml"
@@ -184,8 +184,9 @@ def test_config_super_twisting_is_the_recommendation():
                                                                               recommended)
 
 
-@pytest.mark.parametrize("extra", ["controller.eta_mode: adaptive", "system.output: lookahead\n"
-                                   "controller.law: super_twisting\ncontroller.eta_mode: lemma1"])
+@pytest.mark.parametrize("extra", ["controller.smc.eta_mode: adaptive",
+                                   "system.output: lookahead\ncontroller.law: super_twisting\n"
+                                   "controller.smc.eta_mode: lemma1"])
 def test_a_diverging_run_of_the_adaptive_and_planar_forms_gives_json_and_no_warning(
         extra, tmp_path):
     """The adaptive bound's regressor (it warned of overflows) and the look-ahead output's

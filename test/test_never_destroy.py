@@ -252,10 +252,10 @@ def test_a_symlink_loop_as_an_input_or_output_is_one_line(tmp_path):
 BAD_PARAMS = {
     "seed-negative": "plant.disturbance.seed: -1\n",
     "noise-seed-negative": "plant.noise.seed: -5\n",
-    "bools-as-gains": "controller.k: [true, true]\n",
-    "string-as-number": 'controller.eps0: "2"\n',
+    "bools-as-gains": "controller.smc.k: [true, true]\n",
+    "string-as-number": 'controller.smc.eps0: "2"\n',
     "string-in-list": 'controller.lambda: ["2", 1]\n',
-    "binary-as-number": "controller.eps0: !!binary AAAA\n",
+    "binary-as-number": "controller.smc.eps0: !!binary AAAA\n",
 }
 
 
@@ -269,7 +269,7 @@ def test_a_value_that_is_not_a_number_or_out_of_range_is_refused(tmp_path, name)
 
 def test_exponents_without_a_point_or_sign_are_numbers_as_in_ros(tmp_path):
     path = tmp_path / "p.yaml"
-    path.write_text("simulation.duration: 2e-1\ncontroller.k: [1e1, 1.0e1]\n")
+    path.write_text("simulation.duration: 2e-1\ncontroller.smc.k: [1e1, 1.0e1]\n")
     code, out, err = run_cli(["simulate", "--params", str(path), "--json"])
     assert code == 0, err
     assert json.loads(out)["duration_s"] == pytest.approx(0.2)

@@ -27,4 +27,4 @@ def test_sample_bag_holds_the_configuration_it_was_run_with():
 
     run = load_run(str(BAG))
     assert run.configuration_source == "recording (/smc_node)"
-    assert run.values["controller.k"] == [10.0, 10.0]
+    assert run.values["controller.smc.k"] == [10.0, 10.0]

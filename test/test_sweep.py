@@ -47,8 +47,8 @@ def test_grid_runs_in_order_with_the_laws_of_the_suite(tmp_path):
         {"law": "sign", "plant.system.mass": pytest.approx(0.6),
          "plant.disturbance.scale": 0.0}]
     st = runs[6].params
-    assert st["controller.law"] == "super_twisting" and st["controller.eps0"] == 0.25
-    assert runs[0].params["controller.switching"] == "sign"
+    assert st["controller.law"] == "super_twisting" and st["controller.smc.eps0"] == 0.25
+    assert runs[0].params["controller.smc.switching"] == "sign"
     assert (sweep.plot_x, sweep.plot_y) == ("plant.system.mass", "plant.disturbance.scale")
 
 
@@ -102,20 +102,20 @@ def test_monte_carlo_is_seeded_and_relative(tmp_path):
     spec = {"name": "mc", "params": {"simulation.duration": 0.5},
             "monte_carlo": {"samples": 50, "seed": 4, "params": {
                 "plant.system.mass": {"relative": 0.4},
-                "controller.k": {"relative": 0.2},
+                "controller.smc.k": {"relative": 0.2},
                 "plant.disturbance.type": {"choice": ["paper", "random"]},
                 "plant.disturbance.seed": {"integers": [0, 1000]},
                 "plant.system.inertia": {"normal": [0.5, 0.01]},
-                "controller.eta": {"log_uniform": [1.0, 10.0]}}}}
+                "controller.smc.eta": {"log_uniform": [1.0, 10.0]}}}}
     a, b = (load_sweep(write(tmp_path, spec)).runs() for _ in range(2))
     assert [r.params for r in a] == [r.params for r in b]
     masses = [r.params["plant.system.mass"] for r in a]
     assert all(0.3 <= m <= 0.7 for m in masses) and len(set(masses)) == 50
-    ks = [r.params["controller.k"] for r in a]
+    ks = [r.params["controller.smc.k"] for r in a]
     assert all(len(k) == 2 and 8.0 <= min(k) and max(k) <= 12.0 for k in ks)
     assert any(k[0] != k[1] for k in ks)
     assert {r.params["plant.disturbance.type"] for r in a} == {"paper", "random"}
-    assert all(1.0 <= r.params["controller.eta"] <= 10.0 for r in a)
+    assert all(1.0 <= r.params["controller.smc.eta"] <= 10.0 for r in a)
     spec["monte_carlo"]["seed"] = 5
     c = load_sweep(write(tmp_path, spec)).runs()
     assert [r.params for r in c] != [r.params for r in a]
@@ -136,7 +136,7 @@ def test_monte_carlo_is_seeded_and_relative(tmp_path):
     ({"monte_carlo": {"samples": 3, "params": {"plant.disturbance.scale": {"relative": 0.1}}},
       "grid": {"plant.disturbance.scale": [1.0]}}, "both on a grid axis and drawn"),
     ({"metrics": [{"name": "rms_e", "tolerance": "small"}]}, "tolerance must be a number"),
-    ({"params": {"controller.k": "ten"}}, "controller.k must be a list of numbers"),
+    ({"params": {"controller.smc.k": "ten"}}, "controller.smc.k must be a list of numbers"),
 ])
 def test_a_bad_sweep_file_is_refused_with_its_reason(tmp_path, change, message):
     spec = {**GRID, **change}
@@ -150,7 +150,7 @@ def test_a_bad_sweep_file_is_refused_with_its_reason(tmp_path, change, message):
 
 def test_a_run_that_fails_is_a_row_with_its_error(tmp_path):
     spec = {"name": "failing", "params": {"simulation.duration": 2.0},
-            "grid": {"controller.k": [10.0, 1e5], "plant.q0": [[0.0, 0.0, 0.0],
+            "grid": {"controller.smc.k": [10.0, 1e5], "plant.q0": [[0.0, 0.0, 0.0],
                                                                 [0.0, 0.0, 1.5707963]],
                      "plant.qd0": [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]},
             "metrics": [{"name": "max_abs_e_after_settle", "tolerance": 0.1}]}
@@ -224,3 +224,12 @@ def test_the_shipped_sweeps_load(tmp_path):
         assert sweep.runs() and sweep.metrics
         scenario_from_params(sweep.runs()[-1].params)
         assert all(not math.isnan(m.tolerance) for m in sweep.metrics if m.tolerance)
+
+
+def test_a_former_parameter_name_in_a_sweep_names_its_new_one(tmp_path):
+    for data in ({**GRID, "grid": {"controller.k": [5.0, 10.0]}},
+                 {**GRID, "params": {"controller.eps0": 0.3}}):
+        with pytest.raises(ConfigError, match=r"unknown parameter 'controller\.(k|eps0)' "
+                                              r"\(renamed parameter\(s\): controller\.(k|eps0) "
+                                              r"is now controller\.smc\.(k|eps0)\)"):
+            load_sweep(write(tmp_path, data))

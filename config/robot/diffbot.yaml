@@ -33,13 +33,14 @@
     command_joints: [left_wheel_joint, right_wheel_joint]
     controller:
       lambda: [4.0, 4.0]
-      k: [100.0, 100.0]
-      k_d: [10.0, 10.0]
-      eta: 5.0
-      eps_mode: exponential
-      eps0: 0.5
-      switching: saturation
-      boundary_layer: 0.02
+      smc:
+        k: [100.0, 100.0]
+        k_d: [10.0, 10.0]
+        eta: 5.0
+        eps_mode: exponential
+        eps0: 0.5
+        switching: saturation
+        boundary_layer: 0.02
       # what a 0.05 m wheel pushes through a tyre of mu 1 under half of 9.5 kg is 2.3 N m: a
       # larger torque spins the wheel, and wheel odometry takes the spin for motion (a start at
       # 20 N m left the odometry 0.22 rad off in heading on MuJoCo)

@@ -8,21 +8,21 @@ baseline: sign
 laws:
   sign:
     description: "law (14) as in the paper: sign switching, eta = 5"
-    params: {controller.law: smc, controller.switching: sign}
+    params: {controller.law: smc, controller.smc.switching: sign}
   saturation:
     description: "law (14) with a boundary layer: saturation, width 0.05"
-    params: {controller.law: smc, controller.switching: saturation, controller.boundary_layer: 0.05}
+    params: {controller.law: smc, controller.smc.switching: saturation, controller.smc.boundary_layer: 0.05}
   tanh:
     description: "law (14) with a boundary layer: tanh, width 0.05"
-    params: {controller.law: smc, controller.switching: tanh, controller.boundary_layer: 0.05}
+    params: {controller.law: smc, controller.smc.switching: tanh, controller.smc.boundary_layer: 0.05}
   adaptive:
     description: "law (14) with the bound eta learned on-line (Remark 5), sign switching"
-    params: {controller.law: smc, controller.switching: sign, controller.eta_mode: adaptive}
+    params: {controller.law: smc, controller.smc.switching: sign, controller.smc.eta_mode: adaptive}
   super_twisting:
     description: "super-twisting on s with -K s and the eta^2 term of (14), constant eps 0.25 (the system's k1, k2)"
-    params: {controller.law: super_twisting, controller.eps_mode: constant, controller.eps0: 0.25}
+    params: {controller.law: super_twisting, controller.smc.eps_mode: constant, controller.smc.eps0: 0.25}
     systems:
-      diffdrive: {controller.eps0: 2.0}  # that robot's own eps (its preset)
+      diffdrive: {controller.smc.eps0: 2.0}  # that robot's own eps (its preset)
   pid:
     description: "per-output PID (kp 40, ki 20, kd 10), as joint_trajectory_controller's effort interface"
     params: {controller.law: pid}

@@ -10,9 +10,9 @@ params:
   metrics.settle_s: 3.0
   plant.disturbance.scale: 5.0
 grid:
-  controller.k: {start: 0.5, stop: 50.0, num: 30, log: true}
-  controller.k_d: {start: 0.05, stop: 10.0, num: 30, log: true}
+  controller.smc.k: {start: 0.5, stop: 50.0, num: 30, log: true}
+  controller.smc.k_d: {start: 0.05, stop: 10.0, num: 30, log: true}
 metrics:
   - {name: max_abs_e_after_settle, tolerance: 0.01}
   - {name: chattering_tv_per_s, tolerance: 200.0}
-plot: {x: controller.k, y: controller.k_d}
+plot: {x: controller.smc.k, y: controller.smc.k_d}

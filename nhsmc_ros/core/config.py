@@ -93,7 +93,7 @@ def build_system(values: Mapping[str, Any], prefix: str = "system.", outputs: bo
 def build_controller_settings(values: Mapping[str, Any], system: NonholonomicSystem
                               ) -> ControllerSettings:
     """Validated controller for `system`; a ParameterError names the parameter
-    (`controller.k`)."""
+    (`controller.smc.k`)."""
     try:
         settings = settings_of(values).validated(system.p, system.r)
         VelocityEstimator(settings.estimator, system)  # checks the sizes per coordinate

@@ -1,10 +1,12 @@
 """Parameter files: small, plain YAML read safely (no key twice, bounded size, depth and alias
 expansion).
 
-A file may hold the names flat (`controller.k: [10, 10]`), nested (`controller: {k: [10, 10]}`),
-or as a ROS 2 parameter file (`/**/smc_node: {ros__parameters: ...}`, any namespace), checked as
-the nodes will read it; in that form `system.*` of the plant_node section is the true plant
-(`plant.system.*`), so `nhsmc simulate --params config/paper.yaml` reads the nodes' own file.
+A file may hold the names flat (`controller.smc.k: [10, 10]`), nested (`controller: {smc:
+{k: [10, 10]}}`), or as a ROS 2 parameter file (`/**/smc_node: {ros__parameters: ...}`, any
+namespace), checked as the nodes will read it; in that form `system.*` of the plant_node
+section is the true plant (`plant.system.*`), so `nhsmc simulate --params config/paper.yaml`
+reads the nodes' own file. A parameter's former name (`controller.k`) is refused with its new
+one.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .param_table import scenario_names
+from .param_table import renamed_message, scenario_names
 from .systems import SYSTEM_TYPE, output_param_specs
 from .specs import check_value, flatten, node_of_section
 from .node_params import NODE_PARAMS, declared_names, node_specs
@@ -188,6 +190,9 @@ def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:
                 continue
             owners = [t for t in targets if name in names[t]]
             if not owners:
+                renamed = renamed_message([name])
+                if renamed:
+                    raise ConfigError(f"{path}: {renamed}")
                 raise ConfigError(f"{path}: {name!r} is not a parameter of "
                                  f"{node if node != '**' else 'any node'} (a typo?)")
             for t in owners:

@@ -38,12 +38,36 @@ def all_specs(kind: str) -> dict[str, ParamSpec]:
     return {s.name: s for s in with_presets(specs, kind)}
 
 
+def former_names() -> dict[str, str]:
+    """Each renamed parameter's former name -> its name (`ParamSpec.formerly`)."""
+    return {s.formerly: s.name for kind in SYSTEMS for s in all_specs(kind).values()
+            if s.formerly}
+
+
+def renamed_message(names: Iterable[str]) -> str | None:
+    """What to say of former names among `names` (None: there are none)."""
+    former = former_names()
+    found = sorted(n for n in names if n in former)
+    if not found:
+        return None
+    return "renamed parameter(s): " + ", ".join(f"{n} is now {former[n]}" for n in found)
+
+
+def current_names(params: Mapping[str, Any]) -> dict[str, Any]:
+    """`params` (an older recording's configuration) by today's names."""
+    former = former_names()
+    return {former.get(k, k): v for k, v in params.items()}
+
+
 def resolve(params: Mapping[str, Any], kind: str | None = None) -> dict[str, Any]:
     """Defaults merged with `params`, every value checked against its spec."""
     kind = kind or str(params.get("system.type", SYSTEM_TYPE.default))
     specs = all_specs(kind)
     unknown = sorted(set(params) - set(specs))
     if unknown:
+        renamed = renamed_message(unknown)
+        if renamed:
+            raise ConfigError(renamed)
         raise ConfigError(f"unknown parameter(s) {unknown} for system {kind!r}")
     if kind not in SYSTEMS:
         raise ConfigError(f"system.type must be one of {tuple(SYSTEMS)}, got {kind!r}")

@@ -29,6 +29,9 @@ class ParamSpec:
     """Fixed once the node has started (ROS refuses a change)."""
     item: type = float
     """Type of a list parameter's entries: float, int (CPU numbers) or str (topic names)."""
+    formerly: str = ""
+    """Its name before it was renamed: translated in an older recording's configuration,
+    refused with the new name in a file, on the command line and in a node."""
 
 
 SEED_MAX = 2 ** 62

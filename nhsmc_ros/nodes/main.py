@@ -19,7 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 from ..exit_codes import USAGE, classify
 from ..launcher import PR_SET_TIMERSLACK, prctl
 from .lifecycle import ManagedNode, start_managed
-from .parameters import warn_undeclared
+from .parameters import renamed_given, warn_undeclared
 
 
 def make_executor() -> rclpy.executors.Executor:
@@ -112,6 +112,10 @@ def _run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int
             label = "invalid configuration: " if code == USAGE else ""
             print(f"[FATAL] {label}{message}", file=sys.stderr, flush=True)
             return code
+        renamed = renamed_given(node)
+        if renamed is not None:
+            print(f"[FATAL] invalid configuration: {renamed}", file=sys.stderr, flush=True)
+            return USAGE
         warn_undeclared(node)
         if isinstance(node, ManagedNode):
             node.apply_realtime()

@@ -16,6 +16,7 @@ from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from ..core.param_table import renamed_message
 from ..core.specs import ParamSpec, check_value
 from ..core.qos_overrides import PREFIX as QOS_PREFIX
 
@@ -104,6 +105,12 @@ def accept(reason: str = "") -> SetParametersResult:
 
 def reject(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
+
+
+def renamed_given(node: Node) -> str | None:
+    """What to say of parameters given to `node` by a former name (None: none): a node
+    started with them refuses to run rather than run on the defaults."""
+    return renamed_message(getattr(node, "_parameter_overrides", {}))
 
 
 def warn_undeclared(node: Node, qos: bool = False) -> None:

@@ -38,7 +38,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..core.param_table import all_specs, resolve
+from ..core.param_table import all_specs, renamed_message, resolve
 from ..core.systems import SYSTEM_TYPE
 from ..core.specs import check_value, flatten
 from ..core.errors import ConfigError
@@ -330,12 +330,17 @@ def _specs(kind: str, where: str) -> dict[str, Any]:
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def _renamed(name: str) -> str:
+    said = renamed_message([name])
+    return f" ({said})" if said else ""
+
+
 def _check(params: Mapping[str, Any], specs: Mapping[str, Any], where: str, what: str) -> None:
     for name, value in params.items():
         if name == "system.type":
             continue
         if name not in specs:
-            raise ConfigError(f"{where}: {what}: unknown parameter {name!r}")
+            raise ConfigError(f"{where}: {what}: unknown parameter {name!r}{_renamed(name)}")
         try:
             check_value(specs[name], value)
         except ConfigError as exc:
@@ -357,7 +362,7 @@ def _laws(names: Any, kind: str, where: str) -> tuple[tuple[str, dict[str, Any]]
 def _values(name: Any, spec: Any, specs: Mapping[str, Any], where: str) -> tuple[Any, ...]:
     name = str(name)
     if name not in specs or name == "system.type":
-        raise ConfigError(f"{where}: grid: unknown parameter {name!r}")
+        raise ConfigError(f"{where}: grid: unknown parameter {name!r}{_renamed(name)}")
     if isinstance(spec, Mapping):
         if set(spec) - {"start", "stop", "num", "log"} or not {"start", "stop", "num"} <= set(
                 spec):
@@ -390,7 +395,7 @@ def _values(name: Any, spec: Any, specs: Mapping[str, Any], where: str) -> tuple
 def _draw(name: str, dist: Any, specs: Mapping[str, Any], base: Mapping[str, Any], kind: str,
           where: str) -> tuple[str, str, Any]:
     if name not in specs or name == "system.type":
-        raise ConfigError(f"{where}: monte_carlo: unknown parameter {name!r}")
+        raise ConfigError(f"{where}: monte_carlo: unknown parameter {name!r}{_renamed(name)}")
     if not (isinstance(dist, Mapping) and len(dist) == 1 and next(iter(dist)) in DISTRIBUTIONS):
         raise ConfigError(f"{where}: monte_carlo {name}: one of {DISTRIBUTIONS}, e.g. "
                           f"{{uniform: [lo, hi]}}, got {dist!r}")

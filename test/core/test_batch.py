@@ -56,8 +56,8 @@ def _random_params(rng: np.random.Generator, kind: str, law: str, duration: floa
         "plant.system.mass": mass * rng.uniform(0.6, 1.4),
         "plant.system.inertia": 0.5 * rng.uniform(0.6, 1.4),
         "controller.lambda": [float(x) for x in rng.uniform(2.0, 6.0, 2)],
-        "controller.k": [float(x) for x in rng.uniform(3.0, 15.0, 2)],
-        "controller.k_d": [float(x) for x in rng.uniform(0.5, 3.0, 2)],
+        "controller.smc.k": [float(x) for x in rng.uniform(3.0, 15.0, 2)],
+        "controller.smc.k_d": [float(x) for x in rng.uniform(0.5, 3.0, 2)],
         "plant.disturbance.scale": float(rng.uniform(0.0, 2.0)),
     }
     if rng.random() < 0.5:
@@ -87,9 +87,10 @@ def test_law14_variants_equal_scalar(switching, eta_mode):
     params = []
     for i in range(3):
         p = _random_params(rng, "wmr", "smc", 0.5)
-        p.update({"controller.switching": switching, "controller.eta_mode": eta_mode,
-                  "controller.bbar": [0.1, 0.2, 0.1, 1.0], "controller.boundary_layer": 0.05,
-                  "controller.eps_mode": "constant" if i == 2 else "exponential"})
+        p.update({"controller.smc.switching": switching, "controller.smc.eta_mode": eta_mode,
+                  "controller.smc.bbar": [0.1, 0.2, 0.1, 1.0],
+                  "controller.smc.boundary_layer": 0.05,
+                  "controller.smc.eps_mode": "constant" if i == 2 else "exponential"})
         params.append(p)
     check_equal(params)
 
@@ -129,7 +130,7 @@ def test_metrics_settle_and_threshold_per_run():
 def test_a_diverging_run_fails_alone():
     """A run whose loop is unstable stops with an error, as simulate's does; its batch mates
     are unaffected."""
-    params = [{"simulation.duration": 2.0, "controller.k": [k]} for k in (1e4, 10.0, 1e5)]
+    params = [{"simulation.duration": 2.0, "controller.smc.k": [k]} for k in (1e4, 10.0, 1e5)]
     out = check_equal(params)
     assert out[0].error and "not finite" in out[0].error
     assert out[2].error and "not finite" in out[2].error
@@ -192,8 +193,8 @@ def test_every_field_of_every_law_batches_as_it_runs_alone(kind, law):
     params = []
     for _ in range(8):
         p = {**_random_params(rng, kind, law, 0.4), **perturbed_gains(rng, law)}
-        if p.get("controller.eps_mode") == "exponential":
-            p["controller.eps_decay"] = max(p["controller.eps_decay"], 0.05)
+        if p.get("controller.smc.eps_mode") == "exponential":
+            p["controller.smc.eps_decay"] = max(p["controller.smc.eps_decay"], 0.05)
         params.append(p)
     out = check_equal(params)
     assert all(o.error is None for o in out)

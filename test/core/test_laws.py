@@ -138,11 +138,11 @@ def test_anti_windup_holds_the_integral_while_the_torque_limit_clips():
 
 
 def adaptive_scenario(**params):
-    return scenario_from_params({"controller.eta_mode": "adaptive", **params})
+    return scenario_from_params({"controller.smc.eta_mode": "adaptive", **params})
 
 
 def test_adaptive_estimates_grow_under_an_underestimated_bound():
-    sc = adaptive_scenario(**{"controller.adaptive.beta0": [0.0, 0.0, 0.0, 0.0],
+    sc = adaptive_scenario(**{"controller.smc.adaptive.beta0": [0.0, 0.0, 0.0, 0.0],
                               "plant.disturbance.scale": 3.0})
     record = sc.simulate()
     beta = record.internal
@@ -163,8 +163,8 @@ def test_adaptive_estimates_stay_bounded_under_noise_and_leak_back():
     assert beta[:, 3].max() < 10.0  # sigma-modification: noise alone does not ratchet it up
     late = beta[len(beta) // 2:, 3]
     assert late.max() - late.min() < 1.0  # settled, not drifting
-    fast = adaptive_scenario(**{"controller.adaptive.gamma": [50.0, 50.0, 50.0, 500.0],
-                                "controller.adaptive.beta_max": [1.0, 1.0, 1.0, 8.0]})
+    fast = adaptive_scenario(**{"controller.smc.adaptive.gamma": [50.0, 50.0, 50.0, 500.0],
+                                "controller.smc.adaptive.beta_max": [1.0, 1.0, 1.0, 8.0]})
     assert fast.simulate().internal.max(axis=0).tolist() <= [1.0, 1.0, 1.0, 8.0]  # projection
 
 

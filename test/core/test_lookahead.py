@@ -108,9 +108,10 @@ def test_a_spline_through_waypoints_ends_in_a_hold_at_the_last_one(kind):
         "system.type": kind, "system.output": "lookahead", "reference.type": "spline",
         "reference.times": [0.0, 3.0, 6.0], "reference.waypoints": [0.3, 0.0, 1.5, 1.0, 2.0,
                                                                     0.0],
-        "simulation.duration": 8.0, "controller.k": [100.0, 100.0] if kind == "diffdrive"
-        else [10.0, 10.0], "controller.k_d": [10.0, 10.0] if kind == "diffdrive" else [2.0, 2.0],
-        "controller.switching": "saturation", "controller.boundary_layer": 0.02,
+        "simulation.duration": 8.0,
+        "controller.smc.k": [100.0, 100.0] if kind == "diffdrive" else [10.0, 10.0],
+        "controller.smc.k_d": [10.0, 10.0] if kind == "diffdrive" else [2.0, 2.0],
+        "controller.smc.switching": "saturation", "controller.smc.boundary_layer": 0.02,
         "system.lookahead_distance": 0.3})
     record = sc.simulate()
     m = sc.metrics(record)

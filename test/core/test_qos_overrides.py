@@ -20,7 +20,7 @@ def test_names_split_into_topic_kind_and_policy():
     assert split_name("qos_overrides./robot1/reference.subscription.depth") == (
         "/robot1/reference", "subscription", "depth")
     for bad in ("qos_overrides./state.publisher.durability", "qos_overrides./state.writer.depth",
-                "qos_overrides.publisher.depth", "controller.k", "qos_overrides."):
+                "qos_overrides.publisher.depth", "controller.smc.k", "qos_overrides."):
         assert split_name(bad) is None, bad
 
 

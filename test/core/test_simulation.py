@@ -40,7 +40,7 @@ def test_paper_scenario_reproduces_the_figures(paper):
 
 def test_boundary_layer_chatters_far_less_at_comparable_error(paper):
     _, sign = paper
-    _, smooth = run({"controller.switching": "saturation"})
+    _, smooth = run({"controller.smc.switching": "saturation"})
     for a in ("wheel_1", "wheel_2"):
         assert smooth["chattering_tv_per_s"][a] < 0.05 * sign["chattering_tv_per_s"][a]
     for z in ("y", "theta"):
@@ -65,7 +65,7 @@ def test_same_controller_tracks_on_the_differential_drive_robot():
 
 
 def test_lemma1_bound_tracks_the_paper_reference():
-    _, m = run({"controller.eta_mode": "lemma1", "controller.bbar": [0.5, 0.1, 0.05, 1.5]},
+    _, m = run({"controller.smc.eta_mode": "lemma1", "controller.smc.bbar": [0.5, 0.1, 0.05, 1.5]},
                duration=4.0)
     assert m["reaching_time_s"] <= 0.3
     assert max(m["max_abs_e_after_settle"].values()) < 0.02
@@ -90,7 +90,7 @@ def test_ros_parameter_file_is_read_by_the_core(tmp_path):
 smc_node:
   ros__parameters:
     system: {type: wmr, mass: 0.5}
-    controller: {k: [12.0, 12.0], switching: tanh}
+    controller: {smc: {k: [12.0, 12.0], switching: tanh}}
     state_timeout: 0.1
 plant_node:
   ros__parameters:
@@ -98,7 +98,7 @@ plant_node:
     plant: {substeps: 2}
 """)
     params = load_params_file(path)
-    assert params["controller.k"] == [12.0, 12.0]
+    assert params["controller.smc.k"] == [12.0, 12.0]
     assert params["plant.system.mass"] == 0.9 and params["system.mass"] == 0.5
     assert "state_timeout" not in params
     sc = scenario_from_params(params)
@@ -107,17 +107,17 @@ plant_node:
 
 @pytest.mark.parametrize("params,match", [
     ({"controller.kk": 1.0}, "unknown parameter"),
-    ({"controller.k": "ten"}, "controller.k must be a list of numbers"),
-    ({"controller.eta": float("inf")}, "must be finite"),
-    ({"controller.switching": "bang"}, "must be one of"),
+    ({"controller.smc.k": "ten"}, "controller.smc.k must be a list of numbers"),
+    ({"controller.smc.eta": float("inf")}, "must be finite"),
+    ({"controller.smc.switching": "bang"}, "must be one of"),
     ({"plant.substeps": 0.5}, "must be an integer"),
     ({"system.type": "boat"}, "unknown system"),
     ({"plant.q0": [0.0, 1.0]}, "plant.q0"),
-    ({"controller.k": [1.0, -1.0]}, "^controller.k must be positive definite"),
+    ({"controller.smc.k": [1.0, -1.0]}, "^controller.smc.k must be positive definite"),
     ({"controller.lambda": [1.0, 2.0, 3.0]}, "^controller.lambda needs 1 "),
-    ({"controller.k_d": [1.0, 5.0, 0.0, 1.0]}, "^controller.k_d must be symmetric"),
-    ({"controller.eps_decay": 0.0}, "^controller.eps_decay must be > 0"),
-    ({"controller.bbar": [0.0, 1.0]}, "^controller.bbar needs 4 values"),
+    ({"controller.smc.k_d": [1.0, 5.0, 0.0, 1.0]}, "^controller.smc.k_d must be symmetric"),
+    ({"controller.smc.eps_decay": 0.0}, "^controller.smc.eps_decay must be > 0"),
+    ({"controller.smc.bbar": [0.0, 1.0]}, "^controller.smc.bbar needs 4 values"),
     ({"controller.torque_limit": [1.0, 2.0, 3.0]}, "^controller.torque_limit needs 1 or 2"),
     ({"system.mass": -1.0}, "^system.mass must be a positive finite number"),
     ({"plant.system.inertia": 0.0}, "^plant.system.inertia must be a positive"),
@@ -138,3 +138,31 @@ def test_the_record_gives_named_columns_and_the_system_hook(paper):
     np.testing.assert_allclose(res.z, z, atol=1e-12)
     np.testing.assert_allclose(res.zd, np.array([res.system.z(q) for q in res.q]) - res.e,
                                atol=1e-12)
+
+
+def test_a_former_parameter_name_is_refused_with_its_new_one_and_read_in_a_recording(
+        tmp_path):
+    """Law (14)'s parameters moved under controller.smc: a file or a scenario with the old
+    flat name (`controller.k`) is refused naming the new one, never run on the defaults; an
+    older recording's configuration is read by today's names."""
+    from nhsmc_ros.analysis import run_configuration
+    from nhsmc_ros.core.param_table import resolve
+
+    with pytest.raises(ConfigError, match=r"controller\.k is now controller\.smc\.k$"):
+        scenario_from_params({"controller.k": [12.0, 12.0]})
+    for text in ("controller:\n  switching: tanh\n",
+                 "/**/smc_node:\n  ros__parameters:\n    controller: {switching: tanh}\n"):
+        path = tmp_path / "old.yaml"
+        path.write_text(text)
+        with pytest.raises(ConfigError, match="controller.switching is now "
+                                              "controller.smc.switching"):
+            scenario_from_params(load_params_file(path))
+    recorded = {"/smc_node": {"node": "/smc_node", "role": "controller", "parameters": {
+        "system.type": "wmr", "controller.k": [12.0, 12.0], "controller.switching": "tanh",
+        "controller.adaptive.sigma": 0.2}}}
+    values, source = run_configuration(recorded, None)
+    assert source == "recording (/smc_node)"
+    assert values["controller.smc.k"] == [12.0, 12.0]
+    assert values["controller.smc.switching"] == "tanh"
+    assert values["controller.smc.adaptive.sigma"] == 0.2
+    assert resolve({})["controller.smc.switching"] == "sign"  # those were not the defaults

@@ -395,9 +395,9 @@ def drive_smc_lifecycle(node) -> dict:
                              "during": during, "torques_after": feed(seconds), **extra})
 
     step(None)
-    set_parameter(node, "smc_node", "controller.k", [-1.0, 10.0])
+    set_parameter(node, "smc_node", "controller.smc.k", [-1.0, 10.0])
     step("configure")  # fails: the gains are checked at configure
-    set_parameter(node, "smc_node", "controller.k", [10.0, 10.0])
+    set_parameter(node, "smc_node", "controller.smc.k", [10.0, 10.0])
     step("configure")
     step("activate", 1.0)
     step("deactivate")

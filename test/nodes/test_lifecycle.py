@@ -42,7 +42,7 @@ def test_smc_node_through_every_transition(group):
     assert deactivated["during"].count([0.0, 0.0]) == 1, deactivated["during"]
     assert deactivated["torques_after"] == 0  # ... then silence
     assert steps[("cleanup", True)]["torques_after"] == 0
-    assert "configure failed: controller.k must be positive definite" in smc.log()
+    assert "configure failed: controller.smc.k must be positive definite" in smc.log()
     assert ["unconfigured", "configuring"] in out["events"]
     assert ["active", "deactivating"] in out["events"] and ["inactive", "cleaningup"] in \
         out["events"] and ["unconfigured", "shuttingdown"] in out["events"]
@@ -96,7 +96,7 @@ def test_system_type_alone_gives_every_node_the_systems_preset(group):
         group.start_module(name, f"nhsmc_ros.nodes.{name}", args)
     found = probe(group, "configurations", "3")
     simulate = resolve({"system.type": "diffdrive"})
-    assert simulate["controller.k"] == [5.0, 5.0]  # the preset, not the wmr default
+    assert simulate["controller.smc.k"] == [5.0, 5.0]  # the preset, not the wmr default
     assert set(found) == {"/plant_node", "/smc_node", "/reference_node"}
     checked = 0
     for node, config in found.items():
@@ -104,7 +104,7 @@ def test_system_type_alone_gives_every_node_the_systems_preset(group):
             if name in scenario_names():
                 assert value == simulate[name], (node, name, value, simulate[name])
                 checked += 1
-    assert found["/smc_node"]["parameters"]["controller.switching"] == "saturation"
+    assert found["/smc_node"]["parameters"]["controller.smc.switching"] == "saturation"
     assert found["/smc_node"]["parameters"]["controller.torque_limit"] == [20.0, 20.0]
     assert found["/reference_node"]["parameters"]["reference.type"] == "sinusoid"
     assert found["/smc_node"]["role"] == "controller"

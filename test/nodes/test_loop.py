@@ -178,17 +178,17 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout.strip().splitlines()[-1])
 
-    bad = set_param("controller.k", [-1.0, 10.0])
+    bad = set_param("controller.smc.k", [-1.0, 10.0])
     assert not bad["successful"] and bad["reason"].startswith(
-        "controller.k must be positive definite"), bad
+        "controller.smc.k must be positive definite"), bad
     assert bad["value"] == [10.0, 10.0]
-    assert not set_param("controller.switching", "bang")["successful"]
-    assert not set_param("controller.eta", float("nan"))["successful"]
+    assert not set_param("controller.smc.switching", "bang")["successful"]
+    assert not set_param("controller.smc.eta", float("nan"))["successful"]
     assert not set_param("controller.lambda", [1.0, 2.0, 3.0])["successful"]
-    good = set_param("controller.k", [12.0, 12.0])
+    good = set_param("controller.smc.k", [12.0, 12.0])
     assert good["successful"] and good["value"] == [12.0, 12.0]
     # integers would turn the parameter into an integer array: refused, the type kept
-    ints = set_param("controller.k", [13, 13])
+    ints = set_param("controller.smc.k", [13, 13])
     assert not ints["successful"] and "DOUBLE_ARRAY" in ints["reason"], ints
     assert ints["value"] == [12.0, 12.0]
     assert smc.returncode is None
@@ -230,12 +230,13 @@ def test_integers_in_a_file_are_taken_as_floats(group, tmp_path):
     """`k: [10, 10]` and `state_timeout: 1` (YAML integers) configure the floats they mean,
     so the parameters keep their types (ros2 param describe: double array, double)."""
     ints = tmp_path / "ints.yaml"
-    ints.write_text("/**/smc_node:\n  ros__parameters:\n    controller:\n      k: [11, 11]\n"
+    ints.write_text("/**/smc_node:\n  ros__parameters:\n    controller:\n      smc:\n"
+                    "        k: [11, 11]\n"
                     "    state_timeout: 1\n")
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [
         "--ros-args", "--params-file", paper_params(), "--params-file", str(ints)])
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
-    proc = subprocess.run(probe_cmd("set", "smc_node", "controller.k", json.dumps([12, 12])),
+    proc = subprocess.run(probe_cmd("set", "smc_node", "controller.smc.k", json.dumps([12, 12])),
                           capture_output=True, text=True, timeout=60, env=group.env)
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert not out["successful"] and out["value"] == [11.0, 11.0], out

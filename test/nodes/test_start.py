@@ -122,5 +122,21 @@ def test_every_parameter_a_node_does_not_declare_is_warned_about(group, tmp_path
     assert smc.wait_for_log("'controller.kk' is not a parameter of smc_node", 10.0), smc.log()
     assert smc.wait_for_log("'state_timout' is not a parameter of smc_node", 10.0), smc.log()
     assert "'state_timeout' is not" not in smc.log()
-    assert "'controller.k' is not" not in smc.log()
+    assert "'controller.smc.k' is not" not in smc.log()
     assert group.stop([smc.name]) == {smc.name: 0}
+
+
+def test_a_node_given_a_former_parameter_name_refuses_to_start_naming_the_new_one(group,
+                                                                                    tmp_path):
+    """Run on the default gains instead of the user's, never: a file or -p with law (14)'s
+    old flat names stops the node at start-up (exit 2), naming the new names."""
+    old = tmp_path / "old.yaml"
+    old.write_text("/**/smc_node:\n  ros__parameters:\n    controller:\n      k: [12.0, 12.0]\n")
+    smc = group.start_module("smc", "nhsmc_ros.nodes.smc_node", [
+        "--ros-args", "--params-file", paper_params(), "--params-file", str(old),
+        "-p", "controller.switching:=tanh"])
+    smc.popen.wait(timeout=60)
+    assert smc.returncode == 2, smc.log()
+    assert ("[FATAL] invalid configuration: renamed parameter(s): controller.k is now "
+            "controller.smc.k, controller.switching is now controller.smc.switching") in smc.log()
+    assert "Traceback" not in smc.log()

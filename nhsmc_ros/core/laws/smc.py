@@ -4,7 +4,8 @@
 
 with eta the upper bound of Lemma 1 (a constant as in Section IV, Lemma 1's regressor with
 given bbar, or bbar learned on-line as Remark 5 suggests), eps(t) constant (Remark 6) or
-decaying, and sw the paper's sign or a boundary-layer saturation / tanh.
+decaying, and sw the paper's sign or a boundary-layer saturation / tanh. Its parameters are
+`controller.smc.*` (formerly `controller.*`: `ParamSpec.formerly`).
 
 The robust term (`RobustTerm`, `RobustGains`) is shared with super-twisting (super_twisting.py).
 The adaptive bound: eta = beta_hat . phi with phi = [||zr''||, ||zr'||, ||zr'|| ||q'||, 1]
@@ -43,16 +44,16 @@ class AdaptiveGains:
     beta_max: tuple[float, ...] = (5.0, 5.0, 5.0, 50.0)
 
     def validated(self) -> "AdaptiveGains":
-        beta0 = per_channel(self.beta0, 4, "adaptive.beta0")
-        beta_max = per_channel(self.beta_max, 4, "adaptive.beta_max", True)
+        beta0 = per_channel(self.beta0, 4, "smc.adaptive.beta0")
+        beta_max = per_channel(self.beta_max, 4, "smc.adaptive.beta_max", True)
         if np.any(beta0 > beta_max):
-            raise ParameterError("adaptive.beta0", f"must be <= adaptive.beta_max "
+            raise ParameterError("smc.adaptive.beta0", f"must be <= smc.adaptive.beta_max "
                                  f"{beta_max.tolist()}, got {beta0.tolist()}")
         sigma = float(self.sigma)
         if not (math.isfinite(sigma) and sigma >= 0.0):
-            raise ParameterError("adaptive.sigma", f"must be finite and >= 0, got {sigma!r}")
+            raise ParameterError("smc.adaptive.sigma", f"must be finite and >= 0, got {sigma!r}")
         return AdaptiveGains(tuple(beta0.tolist()),
-                             tuple(per_channel(self.gamma, 4, "adaptive.gamma").tolist()),
+                             tuple(per_channel(self.gamma, 4, "smc.adaptive.gamma").tolist()),
                              sigma, tuple(beta_max.tolist()))
 
 
@@ -75,23 +76,25 @@ class RobustGains:
     def robust_checked(self) -> dict[str, Any]:
         """The robust term's fields, checked."""
         if self.eta_mode not in ETA_MODES:
-            raise ParameterError("eta_mode", f"must be one of {ETA_MODES}, got {self.eta_mode!r}")
+            raise ParameterError("smc.eta_mode", f"must be one of {ETA_MODES}, got "
+                                 f"{self.eta_mode!r}")
         bbar = tuple(float(b) for b in self.bbar)
         if len(bbar) != 4:
-            raise ParameterError("bbar", f"needs 4 values (bbar1..bbar4 of Lemma 1), got "
+            raise ParameterError("smc.bbar", f"needs 4 values (bbar1..bbar4 of Lemma 1), got "
                                  f"{len(bbar)}")
         for b in bbar:
-            finite_nonneg("bbar", b)
+            finite_nonneg("smc.bbar", b)
         if self.eps_mode not in EPS_MODES:
-            raise ParameterError("eps_mode", f"must be one of {EPS_MODES}, got {self.eps_mode!r}")
+            raise ParameterError("smc.eps_mode", f"must be one of {EPS_MODES}, got "
+                                 f"{self.eps_mode!r}")
         if not (math.isfinite(self.eps0) and self.eps0 > 0.0):
-            raise ParameterError("eps0", f"must be positive and finite (law (14)), got "
+            raise ParameterError("smc.eps0", f"must be positive and finite (law (14)), got "
                                  f"{self.eps0!r}")
-        decay = finite_nonneg("eps_decay", self.eps_decay)
+        decay = finite_nonneg("smc.eps_decay", self.eps_decay)
         if self.eps_mode == "exponential" and decay <= 0.0:
-            raise ParameterError("eps_decay", "must be > 0 for an exponential eps (finite "
+            raise ParameterError("smc.eps_decay", "must be > 0 for an exponential eps (finite "
                                  "integral)")
-        return {"eta": finite_nonneg("eta", self.eta), "bbar": bbar, "eps0": float(self.eps0),
+        return {"eta": finite_nonneg("smc.eta", self.eta), "bbar": bbar, "eps0": float(self.eps0),
                 "eps_decay": decay, "adaptive": self.adaptive.validated()}
 
 
@@ -107,14 +110,14 @@ class SmcGains(RobustGains):
 
     def validated(self, p: int) -> "SmcGains":
         if self.switching not in SWITCHING:
-            raise ParameterError("switching", f"must be one of {SWITCHING}, got "
+            raise ParameterError("smc.switching", f"must be one of {SWITCHING}, got "
                                  f"{self.switching!r}")
         if self.switching != "sign" and not (math.isfinite(self.boundary_layer)
                                              and self.boundary_layer > 0.0):
-            raise ParameterError("boundary_layer", f"must be positive, got "
+            raise ParameterError("smc.boundary_layer", f"must be positive, got "
                                  f"{self.boundary_layer!r}")
-        return dataclasses.replace(self, k=as_gain_matrix(self.k, p, "k"),
-                                   k_d=as_gain_matrix(self.k_d, p, "k_d"),
+        return dataclasses.replace(self, k=as_gain_matrix(self.k, p, "smc.k"),
+                                   k_d=as_gain_matrix(self.k_d, p, "smc.k_d"),
                                    boundary_layer=float(self.boundary_layer),
                                    **self.robust_checked())
 
@@ -123,40 +126,50 @@ def _values(value: Any) -> list[float]:
     return np.atleast_1d(np.asarray(value, dtype=float)).tolist()
 
 
+P = "controller.smc."
+"""Law (14)'s parameters (super-twisting reads its K and robust term here too)."""
+
+
+def _spec(name: str, *args: Any, **kwargs: Any) -> ParamSpec:
+    """`controller.smc.<name>`, formerly `controller.<name>`."""
+    return dataclasses.replace(ParamSpec(P + name, *args, **kwargs),
+                               formerly="controller." + name)
+
+
 _D, _A = SmcGains(), AdaptiveGains()
 
-K_SPEC = ParamSpec("controller.k", _values(_D.k),
+K_SPEC = _spec("k", _values(_D.k),
                    "K of (14): p diagonal or p*p row-major, pos. def.")
 ROBUST_SPECS = (
-    ParamSpec("controller.eta_mode", _D.eta_mode, "upper bound eta: constant, Lemma 1 with "
+    _spec("eta_mode", _D.eta_mode, "upper bound eta: constant, Lemma 1 with "
               "bbar, or adaptive (Remark 5)", ETA_MODES),
-    ParamSpec("controller.eta", _D.eta, "constant eta (Section IV: 5)", min_value=0.0),
-    ParamSpec("controller.bbar", list(_D.bbar),
+    _spec("eta", _D.eta, "constant eta (Section IV: 5)", min_value=0.0),
+    _spec("bbar", list(_D.bbar),
               "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
-    ParamSpec("controller.eps_mode", _D.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
+    _spec("eps_mode", _D.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
               EPS_MODES),
-    ParamSpec("controller.eps0", _D.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
-    ParamSpec("controller.eps_decay", _D.eps_decay, "decay rate of eps(t) in 1/s",
+    _spec("eps0", _D.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
+    _spec("eps_decay", _D.eps_decay, "decay rate of eps(t) in 1/s",
               min_value=0.0),
 )
 ADAPTIVE_SPECS = (
-    ParamSpec("controller.adaptive.beta0", list(_A.beta0),
+    _spec("adaptive.beta0", list(_A.beta0),
               "eta_mode adaptive: initial estimates of bbar1..bbar4 (Remark 5)"),
-    ParamSpec("controller.adaptive.gamma", list(_A.gamma),
+    _spec("adaptive.gamma", list(_A.gamma),
               "eta_mode adaptive: adaptation rates of bbar1..bbar4"),
-    ParamSpec("controller.adaptive.sigma", _A.sigma,
+    _spec("adaptive.sigma", _A.sigma,
               "eta_mode adaptive: leakage towards beta0 in 1/s (sigma-modification)",
               min_value=0.0),
-    ParamSpec("controller.adaptive.beta_max", list(_A.beta_max),
+    _spec("adaptive.beta_max", list(_A.beta_max),
               "eta_mode adaptive: upper limits of the estimates (projection)"),
 )
 SPECS = (
     K_SPEC,
-    ParamSpec("controller.k_d", _values(_D.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
+    _spec("k_d", _values(_D.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
     *ROBUST_SPECS,
-    ParamSpec("controller.switching", _D.switching, "switching function of the K_d term",
+    _spec("switching", _D.switching, "switching function of the K_d term",
               SWITCHING),
-    ParamSpec("controller.boundary_layer", _D.boundary_layer,
+    _spec("boundary_layer", _D.boundary_layer,
               "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
     *ADAPTIVE_SPECS,
 )
@@ -164,7 +177,7 @@ SPECS = (
 
 def robust_from(values: Mapping[str, Any]) -> dict[str, Any]:
     """The robust term's fields from resolved parameter values."""
-    c, a = "controller.", "controller.adaptive."
+    c, a = P, P + "adaptive."
     return {"eta_mode": values[c + "eta_mode"], "eta": values[c + "eta"],
             "bbar": tuple(values[c + "bbar"]), "eps_mode": values[c + "eps_mode"],
             "eps0": values[c + "eps0"], "eps_decay": values[c + "eps_decay"],
@@ -174,7 +187,7 @@ def robust_from(values: Mapping[str, Any]) -> dict[str, Any]:
 
 def robust_used(values: Mapping[str, Any]) -> tuple[str, ...]:
     """The robust term's parameters in use (the adaptive ones only with eta_mode adaptive)."""
-    adaptive = values["controller.eta_mode"] == "adaptive"
+    adaptive = values[P + "eta_mode"] == "adaptive"
     return tuple(s.name for s in (*ROBUST_SPECS, *(ADAPTIVE_SPECS if adaptive else ())))
 
 
@@ -262,15 +275,13 @@ class SlidingMode(Law):
 
     @classmethod
     def gains_from(cls, values: Mapping[str, Any]) -> SmcGains:
-        c = "controller."
-        return SmcGains(k=values[c + "k"], k_d=values[c + "k_d"],
-                        switching=values[c + "switching"],
-                        boundary_layer=values[c + "boundary_layer"], **robust_from(values))
+        return SmcGains(k=values[P + "k"], k_d=values[P + "k_d"],
+                        switching=values[P + "switching"],
+                        boundary_layer=values[P + "boundary_layer"], **robust_from(values))
 
     @classmethod
     def used(cls, values: Mapping[str, Any]) -> tuple[str, ...]:
-        own = ("controller.k", "controller.k_d", "controller.switching",
-               "controller.boundary_layer")
+        own = tuple(P + n for n in ("k", "k_d", "switching", "boundary_layer"))
         return own + robust_used(values)
 
     def switch(self, s: Array) -> Array:

@@ -3,8 +3,9 @@
     u = -K s (if `linear_term`) - k1 |s|^(1/2) sign(s) + v - s eta^2 / (||s|| eta + eps)
     v' = -k2 sign(s), |v| <= v_max
 
-with the robust term of (14) if `robust_term` (smc.py's `RobustTerm`, its parameters shared
-with law (14)); k1, k2 are Levant's lambda and alpha in the units of u.
+with the robust term of (14) if `robust_term` (smc.py's `RobustTerm`). K and the robust term
+are law (14)'s parameters (`controller.smc.k`, `controller.smc.eta`, ...); its own are
+`controller.super_twisting.*`; k1, k2 are Levant's lambda and alpha in the units of u.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from ..specs import ParamSpec
 from .base import GainMatrix, Integrator, Law, LawInput, as_gain_matrix, per_channel
 from .registry import register
 from .smc import K_DEFAULT, K_SPEC, ROBUST_SPECS, ADAPTIVE_SPECS, RobustGains, RobustTerm
-from .smc import robust_from, robust_used
+from .smc import P as SMC, robust_from, robust_used
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,7 +44,7 @@ class SuperTwistingGains(RobustGains):
             k2=per_channel(self.k2, p, p_ + "k2", True),
             v_max=per_channel(self.v_max, p, p_ + "v_max", True, allow_inf=True),
             linear_term=bool(self.linear_term), robust_term=bool(self.robust_term),
-            k=as_gain_matrix(self.k, p, "k"), **self.robust_checked())
+            k=as_gain_matrix(self.k, p, "smc.k"), **self.robust_checked())
 
 
 _D = SuperTwistingGains()
@@ -79,11 +80,11 @@ class SuperTwisting(Law):
     @classmethod
     def gains_from(cls, values: Mapping[str, Any]) -> SuperTwistingGains:
         own = {f: values[_P + f] for f in ("k1", "k2", "linear_term", "robust_term", "v_max")}
-        return SuperTwistingGains(**own, k=values["controller.k"], **robust_from(values))
+        return SuperTwistingGains(**own, k=values[SMC + "k"], **robust_from(values))
 
     @classmethod
     def used(cls, values: Mapping[str, Any]) -> tuple[str, ...]:
-        return tuple(s.name for s in OWN_SPECS) + ("controller.k",) + robust_used(values)
+        return tuple(s.name for s in OWN_SPECS) + (SMC + "k",) + robust_used(values)
 
     def step(self, x: LawInput) -> tuple[Array, Array | float]:
         v = self.v.advance(x.t)

@@ -17,7 +17,7 @@ import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Sequence, cast
+from typing import Any, ClassVar, Sequence, cast
 
 import numpy as np
 
@@ -58,10 +58,33 @@ def mv(m: Array, v: Array) -> Array:
 
 
 def solve(a: Array, b: Array) -> Array:
-    """x with a x = b, for one system or per run ((N, k, k), (k, N))."""
+    """x with a x = b, for one system or per run ((N, k, k), (k, N)). A regular 2 x 2 (the
+    diffdrive's reduced mass matrix, its Ebar) in closed form, the same operations for one
+    run and for N: numpy's solve costs about 25 us a call, four calls per plant step."""
+    if a.shape[-2:] == (2, 2):
+        x = _solve_2x2(a, b)
+        if x is not None:
+            return x
     if np.ndim(b) == 1 or np.ndim(a) == 2:
         return np.linalg.solve(a, b)
     return np.linalg.solve(a, b.T[:, :, None])[:, :, 0].T
+
+
+def _solve_2x2(a: Array, b: Array) -> Array | None:
+    """Cramer's rule for a 2 x 2 system (one, or N stacked); None if a determinant is zero
+    or not finite (LAPACK then says what it says)."""
+    if np.ndim(a) == 2 and np.ndim(b) == 1:
+        (a00, a01), (a10, a11) = a.tolist()
+        det = a00 * a11 - a01 * a10
+        if det == 0.0 or not math.isfinite(det):
+            return None
+        b0, b1 = b.tolist()
+        return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
+    a00, a01, a10, a11 = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
+    det = a00 * a11 - a01 * a10
+    if not np.all(np.isfinite(det) & (det != 0.0)):
+        return None
+    return np.array([(a11 * b[0] - a01 * b[1]) / det, (a00 * b[1] - a10 * b[0]) / det])
 
 
 class NonholonomicSystem(ABC):
@@ -151,21 +174,21 @@ class NonholonomicSystem(ABC):
         S = self.S(q)
         return self.reduced_nu_dot(q, S, self.S_dot(q, mv(S, nu)), nu, force)
 
-    def reduced_nu_dot(self, q: Array, S: Array, S_dot: Array, nu: Array, force: Array,
-                       solver: Callable[[Array, Array], Array] = solve) -> Array:
+    def reduced_nu_dot(self, q: Array, S: Array, S_dot: Array, nu: Array, force: Array
+                       ) -> Array:
         """nu' with S(q) and S'(q, q') given (the plant has them already)."""
         M = self.M(q)
         St = tr(S)
-        return solver(St @ M @ S, mv(St, force - mv(M @ S_dot + self.C(q, mv(S, nu)) @ S, nu)))
+        return solve(St @ M @ S, mv(St, force - mv(M @ S_dot + self.C(q, mv(S, nu)) @ S, nu)))
 
     def acceleration(self, q: Array, qd: Array, tau: Array) -> Array:
         """q'' = S nu' + S' nu of (1)-(2) under tau without disturbance, q' first projected
         onto A q' = 0 (least squares in S); one state."""
         S = self.S(q)
-        nu = solve_small(S.T @ S, S.T @ qd)
+        nu = solve(S.T @ S, S.T @ qd)
         S_dot = self.S_dot(q, S @ nu)
-        return S @ self.reduced_nu_dot(q, S, S_dot, nu, self.E(q) @ tau - self.G(q),
-                                       solve_small) + S_dot @ nu
+        return S @ self.reduced_nu_dot(q, S, S_dot, nu, self.E(q) @ tau - self.G(q)) \
+            + S_dot @ nu
 
     def Ebar(self, q: Array) -> Array:
         """Ebar = R^T E of (12)."""
@@ -247,18 +270,6 @@ class NonholonomicSystem(ABC):
         nu = (np.asarray(wheel_rates, dtype=float) if len(wheel_angles)
               else np.linalg.solve(w, np.asarray(twist, dtype=float)))
         return q.tolist(), (self.S(q) @ nu).tolist()
-
-
-def solve_small(a: Array, b: Array) -> Array:
-    """x with a x = b: in closed form for a regular 2 x 2 `a` (numpy's solve costs about 20 us
-    a call, a tenth of a 1 kHz loop's budget for its law), by LAPACK otherwise."""
-    if a.shape == (2, 2):
-        (a00, a01), (a10, a11) = a.tolist()
-        det = a00 * a11 - a01 * a10
-        if det != 0.0 and math.isfinite(det):
-            b0, b1 = b.tolist()
-            return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
-    return np.linalg.solve(a, b)
 
 
 def _directional_derivative(f, q: Array, qd: Array, h: float = 1e-6) -> Array:

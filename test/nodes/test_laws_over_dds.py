@@ -21,7 +21,8 @@ from test_lockstep import DURATION, assert_matches_offline, lockstep_run, record
 LAWS = {  # law, its integral states, a bound on the cross-track error after 1 s that says it
     # tracks (untracked: ~0.5 m); offline they give 0.0085, 0.017, 0.10 and 0.03 m there
     "super_twisting": ({"law": "super_twisting"}, ("v/1", "v/2"), 0.03),
-    "adaptive": ({"eta_mode": "adaptive"}, tuple(f"beta_hat/{i}" for i in range(1, 5)), 0.05),
+    "adaptive": ({"smc": {"eta_mode": "adaptive"}}, tuple(f"beta_hat/{i}" for i in range(1, 5)),
+                 0.05),
     "pid": ({"law": "pid"}, ("i_term/1", "i_term/2"), 0.3),
     "computed_torque": ({"law": "computed_torque"}, (), 0.1),
 }
@@ -33,7 +34,12 @@ def params_with(tmp_path, controller: dict) -> str:
     from nhsmc_ros.resources import package_file
 
     data = yaml.safe_load(package_file("config/wmr_figure8.yaml").read_text())
-    data["/**/smc_node"]["ros__parameters"]["controller"].update(controller)
+    section = data["/**/smc_node"]["ros__parameters"]["controller"]
+    for key, value in controller.items():  # a law's group merged into the file's
+        if isinstance(value, dict):
+            section.setdefault(key, {}).update(value)
+        else:
+            section[key] = value
     path = tmp_path / "law.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)

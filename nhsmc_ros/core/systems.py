@@ -72,7 +72,8 @@ def solve(a: Array, b: Array) -> Array:
 
 def _solve_2x2(a: Array, b: Array) -> Array | None:
     """Cramer's rule for a 2 x 2 system (one, or N stacked); None if a determinant is zero
-    or not finite (LAPACK then says what it says)."""
+    or not finite (LAPACK then says what it says). One system in Python floats: numpy's 0-d
+    arithmetic cost 70 us more per plant step."""
     if np.ndim(a) == 2 and np.ndim(b) == 1:
         (a00, a01), (a10, a11) = a.tolist()
         det = a00 * a11 - a01 * a10

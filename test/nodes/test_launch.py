@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from rosbag_tools import read_decoded, stamp_ns
-from test_loop import paper_params
+from test_loop import paper_params, ran_for
 
 from nhsmc_ros.core.errors import ConfigError
 from nhsmc_ros.launch_plan import launch_plan
@@ -29,15 +29,6 @@ def start_plan(group, plans, name_prefix="", extra=None, tracking=True):
         exists=[n for e, n in fqn.items() if e == "recorder"])
     assert ready.ready, ready.describe() + "".join(p.log() for p in procs)
     return procs
-
-
-def ran_for(group, steps, *namespaces):
-    """Until the plant of each namespace says it has simulated `steps` periods: the loop's own
-    count, not wall time (eight processes at 1 kHz on 2 cores run slower than real time on a
-    busy host: 866 states in 3 s once)."""
-    ran = group.wait_ready(reached={f"{ns}/plant_node": {"steps": steps}
-                                    for ns in namespaces or ("",)}, timeout=90.0)
-    assert ran.ready, ran.describe()
 
 
 def test_use_sim_time_runs_every_node_on_the_plants_clock(group, tmp_path):

@@ -23,6 +23,15 @@ RECORDED = ["/state", "/reference", "/wheel_torques", "/smc_state", "/diagnostic
             "/configuration"]
 
 
+def ran_for(group, steps, *namespaces):
+    """Until the plant of each namespace says it has simulated `steps` periods: the loop's own
+    count, not wall time (eight processes at 1 kHz on 2 cores run slower than real time on a
+    busy host: 866 states in 3 s once)."""
+    ran = group.wait_ready(reached={f"{ns}/plant_node": {"steps": steps}
+                                    for ns in namespaces or ("",)}, timeout=90.0)
+    assert ran.ready, ran.describe()
+
+
 def start_loop(group, out, smc_args=(), plant_args=(), reference=True):
     """The loop of the launch plan with the paper's parameters, ready (by ROS) once it
     returns: what is asserted must be recorded, so the recorder has subscribed first."""
@@ -350,8 +359,7 @@ def test_the_readme_lower_rate_runs_the_loop(group, tmp_path):
     out = tmp_path / "slower.mcap"
     extra = ["--params-file", str(slower)]
     start_loop(group, out, smc_args=extra, plant_args=extra)
-    ran = group.wait_ready(reached={"/plant_node": {"steps": 500}}, timeout=60.0)
-    assert ran.ready, ran.describe()
+    ran_for(group, 500)
     codes = stop_loop(group)
     assert all(c == 0 for c in codes.values()), codes
     assert "at 250 Hz" in group.procs["plant_node"].log()

@@ -139,38 +139,38 @@ def _spec(name: str, *args: Any, **kwargs: Any) -> ParamSpec:
 _D, _A = SmcGains(), AdaptiveGains()
 
 K_SPEC = _spec("k", _values(_D.k),
-                   "K of (14): p diagonal or p*p row-major, pos. def.")
+               "K of (14): p diagonal or p*p row-major, pos. def.")
 ROBUST_SPECS = (
     _spec("eta_mode", _D.eta_mode, "upper bound eta: constant, Lemma 1 with "
-              "bbar, or adaptive (Remark 5)", ETA_MODES),
+          "bbar, or adaptive (Remark 5)", ETA_MODES),
     _spec("eta", _D.eta, "constant eta (Section IV: 5)", min_value=0.0),
     _spec("bbar", list(_D.bbar),
-              "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
+          "bbar1..bbar4 of Lemma 1: eta = b1|zr''| + b2|zr'| + b3|zr'||q'| + b4"),
     _spec("eps_mode", _D.eps_mode, "eps(t): constant or eps0 exp(-decay t)",
-              EPS_MODES),
+          EPS_MODES),
     _spec("eps0", _D.eps0, "eps(0) > 0 of (14)", min_value=1e-12),
     _spec("eps_decay", _D.eps_decay, "decay rate of eps(t) in 1/s",
-              min_value=0.0),
+          min_value=0.0),
 )
 ADAPTIVE_SPECS = (
     _spec("adaptive.beta0", list(_A.beta0),
-              "eta_mode adaptive: initial estimates of bbar1..bbar4 (Remark 5)"),
+          "eta_mode adaptive: initial estimates of bbar1..bbar4 (Remark 5)"),
     _spec("adaptive.gamma", list(_A.gamma),
-              "eta_mode adaptive: adaptation rates of bbar1..bbar4"),
+          "eta_mode adaptive: adaptation rates of bbar1..bbar4"),
     _spec("adaptive.sigma", _A.sigma,
-              "eta_mode adaptive: leakage towards beta0 in 1/s (sigma-modification)",
-              min_value=0.0),
+          "eta_mode adaptive: leakage towards beta0 in 1/s (sigma-modification)",
+          min_value=0.0),
     _spec("adaptive.beta_max", list(_A.beta_max),
-              "eta_mode adaptive: upper limits of the estimates (projection)"),
+          "eta_mode adaptive: upper limits of the estimates (projection)"),
 )
 SPECS = (
     K_SPEC,
     _spec("k_d", _values(_D.k_d), "K_d of (14): p diagonal or p*p, pos. def."),
     *ROBUST_SPECS,
     _spec("switching", _D.switching, "switching function of the K_d term",
-              SWITCHING),
+          SWITCHING),
     _spec("boundary_layer", _D.boundary_layer,
-              "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
+          "boundary-layer width for saturation/tanh (units of s)", min_value=1e-12),
     *ADAPTIVE_SPECS,
 )
 

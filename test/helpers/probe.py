@@ -119,7 +119,7 @@ def resend(node) -> dict:
     end = time.monotonic() + 10.0
     while pub.get_subscription_count() < 1 and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    time.sleep(1.0)  # the controller has a reference by now
+    time.sleep(1.0)  # the controller's side of the match, too
     stamp = node.get_clock().now().nanoseconds
     msg = JointState(name=["x", "y", "theta"], position=[0.0, 0.2, 0.1],
                      velocity=[0.1, 0.0, 0.0])
@@ -144,7 +144,7 @@ def unstamped(node, count: int) -> dict:
     end = time.monotonic() + 10.0
     while pub.get_subscription_count() < 1 and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    time.sleep(1.0)  # the controller has a reference by now
+    time.sleep(1.0)  # the controller's side of the match, too
     sent = []
     for _ in range(count):
         sent.append(node.get_clock().now().nanoseconds)
@@ -174,7 +174,7 @@ def robot_inputs(node) -> dict:
     while (joints.get_subscription_count() < 1 or odom.get_subscription_count() < 1) and \
             time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    time.sleep(1.0)  # the controller has a reference by now
+    time.sleep(1.0)  # the controller's side of the match, too
 
     def js(now, names=("caster_joint", "left_wheel_joint", "right_wheel_joint"),
            pos=(0.0, 0.1, 0.2), vel=(0.0, 1.0, 2.0)):
@@ -235,7 +235,7 @@ def robot_imu(node) -> dict:
     end = time.monotonic() + 10.0
     while min(p.get_subscription_count() for p in pubs) < 1 and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    time.sleep(1.0)  # the controller has a reference by now
+    time.sleep(1.0)  # the controller's side of the match, too
 
     def spin(seconds):
         end = time.monotonic() + seconds

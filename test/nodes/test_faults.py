@@ -44,16 +44,16 @@ def test_sigkill_each_node_then_restart_recovers(group, tmp_path, ros_env):
 
 
 def smc_with_reference(group):
-    """smc_node and reference_node (the paper's), ready: the SMC has subscribed the reference
-    and holds a window once the probe starts feeding states."""
+    """smc_node and reference_node (the paper's), ready: the SMC has received a reference
+    (its own count on /diagnostics) before the probe starts feeding states."""
     ros = ["--ros-args", "--params-file", paper_params()]
     smc = group.start_module("smc_node", "nhsmc_ros.nodes.smc_node", [*ros])
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
     ready = group.wait_ready({"/reference_node": "active"},
-                             {"/smc_node": ["/reference"]})
-    assert ready.ready, ready.describe() + ref.log()
+                             reached={"/smc_node": {"references": 1}})  # discovery can lag
+    assert ready.ready, ready.describe() + ref.log() + smc.log()
     return smc
 
 

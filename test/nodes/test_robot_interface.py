@@ -37,8 +37,9 @@ def robot_smc_answers(group, probe: str, *args: str):
     assert group.wait_ready({"/smc_node": "active"}).ready, smc.log()
     ref = group.start_module("reference_node", "nhsmc_ros.nodes.reference_node",
                              [*ros, "-p", "wait_for_subscribers:=1"])
-    ready = group.wait_ready({"/reference_node": "active"}, {"/smc_node": ["/reference"]})
-    assert ready.ready, ready.describe() + ref.log()
+    ready = group.wait_ready({"/reference_node": "active"},
+                             reached={"/smc_node": {"references": 1}})  # discovery can lag
+    assert ready.ready, ready.describe() + ref.log() + smc.log()
     done = subprocess.run(probe_cmd(probe), capture_output=True, text=True, timeout=90,
                           env=group.env)
     assert done.returncode == 0, done.stderr + smc.log()

@@ -1,8 +1,9 @@
 """The full scenario suite: every law of config/suite/laws.yaml on every scenario of
-config/suite/scenarios/ at full length, offline. Prints the table and the goal, and rewrites
-the generated part of docs/control.md and its plots (docs/compare/errors.png, torques.png).
+config/suite/scenarios/ (each condition on each robot and output) at full length, offline, on
+every usable core. Prints the table and the goal; rewrites the goal in docs/control.md, the
+whole table in docs/compare/table.md and the plots (docs/compare/errors.png, torques.png).
 
-    python benchmarks/compare_laws.py            # about a minute on one core
+    python benchmarks/compare_laws.py            # about 6 minutes on two cores
     python benchmarks/compare_laws.py --no-write # print only
 """
 
@@ -16,9 +17,11 @@ from pathlib import Path
 from generated import rewrite
 from nhsmc_ros import suite
 from nhsmc_ros.plotting import comparison_grid
+from nhsmc_ros.sweep.runner import default_workers
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "control.md"
+TABLE = ROOT / "docs" / "compare" / "table.md"
 BEGIN, END = "<!-- suite:begin (benchmarks/compare_laws.py) -->", "<!-- suite:end -->"
 
 
@@ -41,17 +44,22 @@ def main() -> int:
     laws, scenarios = suite.load_laws(), list(suite.load_scenarios().values())
     t0 = time.perf_counter()
     cells = suite.run_suite(list(laws.laws.values()), scenarios, progress=lambda done, total, c:
-                            print(f"[{done}/{total}] {c.scenario} / {c.law}", file=sys.stderr))
+                            print(f"[{done}/{total}] {c.scenario} / {c.law}", file=sys.stderr),
+                            jobs=default_workers())
     wall = time.perf_counter() - t0
     result = suite.result_object(cells, laws, scenarios)
     print(suite.text_table(cells))
     print("\n".join(goal_lines(result)))
-    print(f"\n{len(cells)} runs in {wall:.1f} s ({wall / len(cells):.2f} s per run)")
+    print(f"\n{len(cells)} runs in {wall:.1f} s on {default_workers()} processes")
     if args.no_write:
         return 0
     comparison_grid(ROOT / "docs" / "compare", cells)
-    rewrite(DOC, BEGIN, END, [suite.markdown_table(cells), "", *goal_lines(result)])
-    print(f"wrote {DOC.relative_to(ROOT)} and docs/compare/*.png")
+    TABLE.write_text("# `nhsmc compare`: every law on every scenario\n\nWritten by "
+                     "benchmarks/compare_laws.py; the figures are explained in "
+                     "[control.md](../control.md#the-suite).\n\n"
+                     + suite.markdown_table(cells) + "\n")
+    rewrite(DOC, BEGIN, END, goal_lines(result))
+    print(f"wrote {DOC.relative_to(ROOT)}, {TABLE.relative_to(ROOT)} and docs/compare/*.png")
     return 0
 
 

@@ -1,8 +1,9 @@
-"""The velocity estimators of core/estimator.py on the suite's `noise` and `encoders` scenarios:
-for each estimator setting, the recommended law and the baseline both read through it, and the
-goal's figures (the recommended law's max |e| and RMS e after settling over the baseline's,
-per output, and its share of the baseline's torque total variation), as `nhsmc compare`
-computes them. Offline and deterministic (seeded noise); the table is in docs/control.md.
+"""The velocity estimators of core/estimator.py on the suite's `wmr_paper/noise` and
+`diffdrive_wheels/encoders` scenarios: for each estimator setting, the recommended law and the
+baseline both read through it, and the goal's figures (the recommended law's max |e| and RMS e
+after settling over the baseline's, per output, and its share of the baseline's torque total
+variation), as `nhsmc compare` computes them. Offline and deterministic (seeded noise); the
+table is in docs/control.md.
 
     PYTHONPATH=. python benchmarks/estimators.py [--duration 10]
 """
@@ -18,14 +19,14 @@ from nhsmc_ros.suite import Entry, goal, load_laws, load_scenarios, run_cell
 KALMAN = "controller.estimator."
 
 SETTINGS: dict[str, list[tuple[str, dict[str, Any]]]] = {
-    "noise": [
+    "wmr_paper/noise": [
         ("none (the measurements)", {KALMAN + "type": "none"}),
         *((f"kalman, bias_drift {d}", {KALMAN + "bias_drift": [d]})
           for d in (0.1, 1.0, 1.73, 3.16, 10.0)),
         ("kalman without the model, bias_drift 1.73", {KALMAN + "model": False}),
         ("kalman on q only, bias_drift 1.73", {KALMAN + "qd_std": [float("inf")]}),
     ],
-    "encoders": [
+    "diffdrive_wheels/encoders": [
         ("none (the differenced speeds)", {KALMAN + "type": "none"}),
         *((f"kalman, bias_drift {d}", {KALMAN + "bias_drift": [d]}) for d in (1.0, 10.0, 100.0)),
         ("kalman without the model, bias_drift 10", {KALMAN + "model": False}),

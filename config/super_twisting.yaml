@@ -1,29 +1,21 @@
-# The recommended law (docs/control.md) on the Section IV robot: super-twisting on s,
-# u = -K s - s eta^2 / (||s|| eta + eps) - k1 |s|^(1/2) sign(s) + v, v' = -k2 sign(s), with a
-# constant eps (a continuous law for all time). Plant, reference and disturbance as
-# config/paper.yaml; `nhsmc compare` measures it against the paper's sign law in every scenario.
-# For the differential-drive robot keep its own gains (`system.type: diffdrive`: k1 0.37,
-# k2 2.9 and eps 2 are its defaults) and set only `controller.law: super_twisting`.
-/**/plant_node:
-  ros__parameters:
-    system: {type: wmr}
-    plant:
-      disturbance: {type: paper}
-
-/**/reference_node:
-  ros__parameters:
-    system: {type: wmr}
-    reference: {type: paper}
-
+# The recommended law (docs/control.md): super-twisting on s,
+#   u = mu (-K s - s eta^2 / (||s|| eta + eps) - k1 |s|^(1/2) sign(s) + v),  v' = -k2 sign(s),
+# with a constant eps (a continuous law for all time) and gains in acceleration units: mu is the
+# controller's model's output inertia (det Mbar(0))^(1/p)), so that this one set means the same
+# on every robot and output. It sets only the controller: give it after the robot's own file,
+#   ros2 run nhsmc_ros smc_node --ros-args --params-file config/diffdrive_figure8.yaml \
+#     --params-file config/super_twisting.yaml
+#   nhsmc simulate --params config/diffdrive_figure8.yaml --params config/super_twisting.yaml
+# (alone: the defaults, the Section IV robot and reference). `nhsmc compare` measures it against
+# each robot's own law (14) in every scenario.
 /**/smc_node:
   ros__parameters:
-    system: {type: wmr}
     controller:
       law: super_twisting
-      lambda: [4.0, 4.0]
+      gain_units: acceleration
       smc:
-        k: [10.0, 10.0]
-        eta: 5.0
+        k: [6.0]
+        eta: 10.0
         eps_mode: constant
-        eps0: 0.25
-      super_twisting: {k1: [9.0], k2: [70.0], linear_term: true, robust_term: true}
+        eps0: 0.5
+      super_twisting: {k1: [6.0], k2: [30.0], linear_term: true, robust_term: true}

@@ -92,12 +92,15 @@ def _fmt(v: Any) -> str:
 
 
 def _given_params(args: argparse.Namespace) -> dict[str, Any]:
-    """The parameters of --params with --system."""
-    params: dict[str, Any] = load_params_file(args.params) if args.params else {}
+    """The parameters of the --params files (a later file's over an earlier's, as ROS reads
+    several --params-file) with --system."""
+    params: dict[str, Any] = {}
+    for path in args.params or ():
+        params.update(load_params_file(path))
     if args.system:
         if params.get("system.type", args.system) != args.system:
             raise UsageError(f"--system {args.system} contradicts system.type "
-                             f"{params['system.type']!r} in {args.params}")
+                             f"{params['system.type']!r} in {', '.join(args.params)}")
         params["system.type"] = args.system
     return params
 
@@ -107,7 +110,7 @@ def cmd_model(args: argparse.Namespace) -> int:
     --from-topic, the diffdrive parameters of a robot's URDF instead."""
     from .core.mjcf import robot_mjcf
 
-    refuse_inputs([("--out", args.out)], [("--params", args.params),
+    refuse_inputs([("--out", args.out)], [*(("--params", p) for p in args.params or ()),
                                            ("--from-urdf", args.from_urdf)])
     if args.from_urdf or args.from_topic:
         return _model_from_urdf(args)
@@ -151,7 +154,8 @@ def _model_from_urdf(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    refuse_inputs([("--csv", args.csv), ("--plot", args.plot)], [("--params", args.params)])
+    refuse_inputs([("--csv", args.csv), ("--plot", args.plot)],
+                  [("--params", p) for p in args.params or ()])
     params = _given_params(args)
     if args.law:
         params["controller.law"] = args.law
@@ -459,9 +463,13 @@ def cmd_recover(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Every law of the suite on every scenario, offline: one table (or JSON object)."""
     from . import suite
+    from .sweep.runner import default_workers
 
     if args.duration is not None and not 0 < args.duration < math.inf:
         raise UsageError(f"nhsmc compare: --duration must be positive, got {args.duration}")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"nhsmc compare: --jobs must be at least 1, got {args.jobs}")
+    args.jobs = args.jobs or default_workers()
     refuse_inputs([("--markdown", args.markdown), ("--plot", args.plot)],
                   [("--laws-file", args.laws_file), ("--scenarios-dir", args.scenarios_dir)]
                   + [("a scenario file", f) for f in suite.scenario_files(args.scenarios_dir)])
@@ -476,7 +484,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             print(f"nhsmc compare: [{done}/{total}] {cell.scenario} / {cell.law} "
                   f"({time.monotonic() - t0:.1f} s)", file=sys.stderr, flush=True)
 
-    cells = suite.run_suite(chosen, scenarios, args.duration, progress)
+    cells = suite.run_suite(chosen, scenarios, args.duration, progress, args.jobs)
     if args.plot:
         from .plotting import comparison_grid
 
@@ -567,7 +575,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "physics (needs the mujoco package)")
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--rate", type=float, metavar="HZ")
-    sim.add_argument("--params", type=_file_name, metavar="FILE.yaml")
+    sim.add_argument("--params", type=_file_name, metavar="FILE.yaml", action="append",
+                     help="parameter file; again for more, each over the one before "
+                     "(config/diffdrive_figure8.yaml --params config/super_twisting.yaml)")
     sim.add_argument("--json", action="store_true", help="print one JSON object of metrics")
     sim.add_argument("--plot", type=_file_name, metavar="FILE.png",
                      help="draw the paper's Figures 1-6")
@@ -578,7 +588,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "system's parameters: a start for plant.model_file; or, from a "
                          "robot's URDF, its diffdrive parameters")
     mod.add_argument("--system", choices=tuple(SYSTEMS))
-    mod.add_argument("--params", type=_file_name, metavar="FILE.yaml")
+    mod.add_argument("--params", type=_file_name, metavar="FILE.yaml", action="append",
+                     help="parameter file; again for more, each over the one before")
     mod.add_argument("--out", type=_file_name, metavar="FILE")
     mod.add_argument("--from-urdf", type=_file_name, metavar="FILE.urdf",
                      help="print the system.* and wheel_joints parameters of this URDF's "
@@ -641,6 +652,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="default: the package's config/suite/laws.yaml")
     cmp.add_argument("--scenarios-dir", type=_file_name, metavar="DIR",
                      help="default: the package's config/suite/scenarios/")
+    cmp.add_argument("--jobs", type=int, metavar="N",
+                     help="processes to run the cells on (default: one per usable core)")
     cmp.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp.set_defaults(func=cmd_compare)
 

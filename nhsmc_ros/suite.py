@@ -1,10 +1,18 @@
 """The scenario suite of `nhsmc compare`: every law of config/suite/laws.yaml on every
 scenario of config/suite/scenarios/, offline, measured the same way, with the same gains
-everywhere."""
+everywhere.
+
+A scenario is a condition (model error, disturbance, noise, delay, rate, torque limit) on a
+robot and output: the folder's robots.yaml names each robot by its parameter file, every other
+*.yaml there is a condition, and the scenario `<robot>/<condition>` is the robot's parameters
+with the condition's on top. A folder without robots.yaml holds whole scenarios, each with its
+own params_file."""
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -75,12 +83,13 @@ def _entry(name: str, data: Any, where: str, keys: set[str]) -> Entry:
 
 
 def load_laws(path: str | Path | None = None) -> Laws:
-    """The laws to compare: each sets controller.* parameters only."""
+    """The laws to compare: each sets controller.* parameters only (its own, or a parameter
+    file's of the package's config/ such as the recommended super_twisting.yaml)."""
     path = Path(path) if path else package_file("config/suite/laws.yaml")
     data = read_yaml(path)
     if not isinstance(data, Mapping) or not isinstance(data.get("laws"), Mapping):
         raise ConfigError(f"{path}: needs a mapping `laws`")
-    laws = {str(name): _entry(str(name), spec, str(path), {"systems"})
+    laws = {str(name): _entry(str(name), spec, str(path), {"systems", "params_file"})
             for name, spec in data["laws"].items()}
     for law in laws.values():
         other = sorted(k for p in (law.params, *law.systems.values()) for k in p
@@ -95,47 +104,125 @@ def load_laws(path: str | Path | None = None) -> Laws:
     return Laws(laws, data["recommended"], data["baseline"])
 
 
+ROBOTS_FILE = "robots.yaml"
+
+
 def scenario_files(folder: str | Path | None = None) -> list[Path]:
-    """The scenario files of a folder (default: the package's), in file-name order."""
+    """The files of a scenario folder (default: the package's), robots.yaml first, then the
+    conditions in file-name order."""
     folder = Path(folder) if folder else package_file("config/suite/scenarios")
-    return sorted(folder.glob("*.yaml"))
+    files = sorted(folder.glob("*.yaml"))
+    return sorted(files, key=lambda f: f.name != ROBOTS_FILE)
+
+
+def load_robots(folder: Path) -> dict[str, Entry] | None:
+    """robots.yaml of a scenario folder: each robot and output by its parameter file (None
+    without one)."""
+    path = folder / ROBOTS_FILE
+    if not path.is_file():
+        return None
+    data = read_yaml(path)
+    if not isinstance(data, Mapping) or not isinstance(data.get("robots"), Mapping) or not \
+            data["robots"]:
+        raise ConfigError(f"{path}: needs a mapping `robots` of names to params_file")
+    robots = {}
+    for name, spec in data["robots"].items():
+        if "/" in str(name) or not isinstance(spec, Mapping) or "params_file" not in spec:
+            raise ConfigError(f"{path}: robot {name!r} needs a name without '/' and a "
+                              "params_file")
+        robots[str(name)] = _entry(str(name), spec, str(path), {"params_file"})
+    return robots
 
 
 def load_scenarios(folder: str | Path | None = None) -> dict[str, Entry]:
-    """The scenarios, in file-name order; a name is the file's stem without its number."""
+    """The scenarios: `<robot>/<condition>` for each robot of robots.yaml (in its order) and
+    each condition it runs on (in file-name order), or the folder's whole scenarios without
+    robots.yaml. A condition's name is its file's stem without the number."""
     folder = Path(folder) if folder else package_file("config/suite/scenarios")
-    out: dict[str, Entry] = {}
-    files: dict[str, Path] = {}
+    robots = load_robots(folder)
+    conditions: dict[str, tuple[Path, Any]] = {}
     for path in scenario_files(folder):
+        if path.name == ROBOTS_FILE:
+            continue
         name = path.stem.split("_", 1)[1] if path.stem[:2].isdigit() else path.stem
-        if name in files:
-            raise ConfigError(f"{path} and {files[name]} both name the scenario {name!r} "
-                              "(a scenario's name is its file name without the number)")
-        files[name] = path
-        data = read_yaml(path)
-        entry = _entry(name, data, str(path), {"params_file"})
-        entry.params.setdefault("metrics.settle_s", SETTLE_S)
-        tuned = sorted(k for k in flatten(data.get("params") or {})
-                       if k.startswith("controller.") and k != "controller.torque_limit"
-                       and not k.startswith("controller.estimator."))
-        if tuned:
-            raise ConfigError(f"{path}: a scenario may not tune the controller ({tuned}); "
-                              "only controller.torque_limit, an actuator's limit, and "
-                              "controller.estimator.*, what its sensors need")
-        out[name] = entry
-    if not out:
+        if name in conditions:
+            raise ConfigError(f"{path} and {conditions[name][0]} both name the scenario "
+                              f"{name!r} (a scenario's name is its file name without the "
+                              "number)")
+        conditions[name] = (path, read_yaml(path))
+    if not conditions:
         raise ConfigError(f"no scenario (*.yaml) in {folder}")
+    if robots is None:
+        return {name: _scenario(name, data, path, None)[0]
+                for name, (path, data) in conditions.items()}
+    checked = {name: _scenario(name, data, path, robots)
+               for name, (path, data) in conditions.items()}
+    out: dict[str, Entry] = {}
+    for robot_name, robot in robots.items():
+        for name, (entry, on) in checked.items():
+            if robot_name in on:
+                out[f"{robot_name}/{name}"] = Entry(
+                    f"{robot_name}/{name}", f"{robot.description}; {entry.description}",
+                    {**robot.params, **entry.params, **entry.systems.get(robot_name, {})})
     return out
+
+
+def _scenario(name: str, data: Any, path: Path, robots: Mapping[str, Entry] | None
+              ) -> tuple[Entry, list[str]]:
+    """A whole scenario (no `robots`) or a condition: its entry (a condition's per-robot
+    parameters in `systems`) and the robots it runs on, checked: it names known robots and
+    does not tune the controller."""
+    on: list[Any] = []
+    if robots is None:
+        entry = _entry(name, data, str(path), {"params_file"})
+    else:
+        if not isinstance(data, Mapping) or not set(data) <= {"description", "params",
+                                                              "robots", "only"}:
+            raise ConfigError(f"{path}: condition {name} needs a mapping of description, "
+                              f"params, robots (parameters per robot), only (the robots it "
+                              f"runs on), got {data!r}")
+        on = data.get("only") or list(robots)
+        if not isinstance(on, list):
+            raise ConfigError(f"{path}: only of {name} must list robots of robots.yaml, got "
+                              f"{on!r}")
+        entry = _entry(name, {"description": data.get("description", ""),
+                              "params": data.get("params"), "systems": data.get("robots")},
+                       str(path), {"systems"})
+        unknown = sorted((set(entry.systems) | set(map(str, on))) - set(robots))
+        if unknown:
+            raise ConfigError(f"{path}: unknown robot(s) {unknown}; robots.yaml names "
+                              f"{list(robots)}")
+    entry.params.setdefault("metrics.settle_s", SETTLE_S)
+    own = [*flatten((data.get("params") if isinstance(data, Mapping) else None) or {}),
+           *(k for p in entry.systems.values() for k in p)]
+    tuned = sorted(k for k in own if k.startswith("controller.")
+                   and k != "controller.torque_limit"
+                   and not k.startswith("controller.estimator."))
+    if tuned:
+        raise ConfigError(f"{path}: a scenario may not tune the controller ({tuned}); "
+                          "only controller.torque_limit, an actuator's limit, and "
+                          "controller.estimator.*, what its sensors need")
+    return entry, [str(r) for r in on]
 
 
 def select(available: Mapping[str, Entry], names: Sequence[str] | None, what: str
            ) -> list[Entry]:
+    """The entries named, in the order named; a scenario may also be named by its robot
+    (`diffdrive_lookahead`: all of its conditions) or its condition (`noise`: on every
+    robot)."""
     if not names:
         return list(available.values())
-    unknown = [n for n in names if n not in available]
+    chosen: dict[str, Entry] = {}
+    unknown = []
+    for n in names:
+        group = [k for k in available if k == n or n in k.split("/")]
+        unknown += [] if group else [n]
+        chosen.update((k, available[k]) for k in group)
     if unknown:
-        raise ConfigError(f"unknown {what} {unknown}; choose from {list(available)}")
-    return [available[n] for n in names]
+        groups = sorted({part for k in available if "/" in k for part in k.split("/")})
+        raise ConfigError(f"unknown {what} {unknown}; choose from {list(available)}"
+                          + (f" or a group of them: {groups}" if groups else ""))
+    return list(chosen.values())
 
 
 @dataclass
@@ -183,15 +270,28 @@ def table_row(m: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def run_suite(laws: Sequence[Entry], scenarios: Sequence[Entry], duration: float | None = None,
-              progress: Callable[[int, int, Cell], None] | None = None) -> list[Cell]:
-    cells = []
-    total = len(laws) * len(scenarios)
-    for scenario in scenarios:
-        for law in laws:
+              progress: Callable[[int, int, Cell], None] | None = None, jobs: int = 1
+              ) -> list[Cell]:
+    """Every law on every scenario, in that order, on `jobs` processes; `progress` is told of
+    each cell as it ends."""
+    pairs = [(scenario, law) for scenario in scenarios for law in laws]
+    if jobs <= 1 or len(pairs) <= 1:
+        cells = []
+        for scenario, law in pairs:
             cells.append(run_cell(scenario, law, duration))
             if progress is not None:
-                progress(len(cells), total, cells[-1])
-    return cells
+                progress(len(cells), len(pairs), cells[-1])
+        return cells
+    out: list[Cell | None] = [None] * len(pairs)
+    context = multiprocessing.get_context("spawn")  # no state of this process in a worker
+    with ProcessPoolExecutor(min(jobs, len(pairs)), mp_context=context) as pool:
+        futures = {pool.submit(run_cell, scenario, law, duration): i
+                   for i, (scenario, law) in enumerate(pairs)}
+        for done, future in enumerate(as_completed(futures), 1):
+            cell = out[futures[future]] = future.result()
+            if progress is not None:
+                progress(done, len(pairs), cell)
+    return [c for c in out if c is not None]
 
 
 def goal(cells: Sequence[Cell], recommended: str, baseline: str) -> dict[str, Any]:
@@ -219,8 +319,8 @@ def law_parameters(law: Entry, kind: str) -> dict[str, Any]:
     for smc_node's section of a parameter file; limits that are off (inf, the default) are
     left out, as JSON has no infinity."""
     values = resolve({"system.type": kind, **law.for_system(kind)})
-    used = ("controller.law", "controller.lambda", *laws.law(values["controller.law"]).used(
-        values), "controller.torque_limit")
+    used = ("controller.law", "controller.gain_units", "controller.lambda",
+            *laws.law(values["controller.law"]).used(values), "controller.torque_limit")
     return {k: values[k] for k in used if math.inf not in np.ravel(values[k]).tolist()}
 
 

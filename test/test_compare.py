@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -104,18 +106,20 @@ def test_plots_and_markdown_are_written(reduced):
 
 def test_a_subset_prints_one_table_and_the_goal():
     proc = compare("--duration", "3.5", "--laws", "sign,super_twisting", "--scenarios",
-                   "paper,diffdrive", "--quiet")
+                   "wmr_paper/nominal,diffdrive_wheels/nominal", "--quiet", "--jobs", "1")
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     lines = proc.stdout.splitlines()
     assert lines[0].split()[:3] == ["scenario", "law", "reach"]
-    assert sum(line.startswith(("paper ", "diffdrive ")) for line in lines) == 4
+    assert sum(line.startswith(("wmr_paper/nominal ", "diffdrive_wheels/nominal "))
+               for line in lines) == 4
     assert "goal (super_twisting against sign" in proc.stdout
 
 
 @pytest.mark.parametrize("args,needle", [
     (["--laws", "sign,lqr"], "unknown law(s) ['lqr']"),
     (["--scenarios", "moon"], "unknown scenario(s) ['moon']"),
+    (["--jobs", "0"], "--jobs must be at least 1"),
     (["--duration", "-1"], "--duration must be positive"),
 ])
 def test_bad_arguments_are_refused_in_one_line(args, needle):
@@ -138,13 +142,57 @@ def test_a_scenario_that_tunes_the_controller_or_a_law_that_sets_the_plant_is_re
     assert proc.returncode == 2 and "controller.* parameters only" in proc.stderr, proc.stderr
 
 
-def test_the_torque_limit_scenario_is_60_percent_of_the_paper_peak():
+@pytest.mark.parametrize("robot", ["wmr_paper", "wmr_lookahead", "diffdrive_wheels",
+                                   "diffdrive_lookahead"])
+def test_the_torque_limit_scenario_is_60_percent_of_the_robots_sign_law_peak(robot):
     from nhsmc_ros.suite import load_laws, load_scenarios, run_cell
 
     scenarios = load_scenarios()
-    peak = run_cell(scenarios["paper"], load_laws().laws["sign"]).row["max_abs_tau"]
-    limit = scenarios["torque_limit"].params["controller.torque_limit"][0]
+    peak = run_cell(scenarios[f"{robot}/nominal"], load_laws().laws["sign"]).row["max_abs_tau"]
+    limit = scenarios[f"{robot}/torque_limit"].params["controller.torque_limit"][0]
     assert limit == pytest.approx(0.6 * peak, abs=0.05), (limit, peak)
+
+
+def test_a_condition_runs_on_each_robot_of_robots_yaml_with_its_own_parameters(tmp_path):
+    """robots.yaml names robots by parameter file; a condition's params go on every robot (or
+    on those of `only`), its `robots` entries on that robot alone; a scenario is named
+    robot/condition and chosen by its name, its robot or its condition; an unknown robot, a
+    key of no meaning and a condition that tunes the controller are refused by name."""
+    from nhsmc_ros.core.errors import ConfigError
+    from nhsmc_ros.suite import load_scenarios, select
+
+    folder = tmp_path / "suite"
+    folder.mkdir()
+    (folder / "robots.yaml").write_text(
+        "robots:\n  one: {description: first, params_file: paper.yaml}\n"
+        "  two: {description: second, params_file: diffdrive.yaml}\n")
+    (folder / "01_base.yaml").write_text("description: as is\n")
+    (folder / "02_heavy.yaml").write_text(
+        "description: heavier\nparams: {plant.disturbance.scale: 2.0}\n"
+        "robots:\n  two: {plant.system.mass: 14.0}\n")
+    (folder / "03_only.yaml").write_text("description: on two\nonly: [two]\n")
+    scenarios = load_scenarios(folder)
+    assert list(scenarios) == ["one/base", "one/heavy", "two/base", "two/heavy", "two/only"]
+    heavy = scenarios["two/heavy"].params
+    assert heavy["system.type"] == "diffdrive" and heavy["plant.system.mass"] == 14.0
+    assert heavy["plant.disturbance.scale"] == 2.0 and heavy["metrics.settle_s"] == 3.0
+    assert scenarios["one/heavy"].params["plant.system.mass"] == 0.5  # paper.yaml's
+    assert scenarios["one/heavy"].description == "first; heavier"
+    assert [e.name for e in select(scenarios, ["two", "one/base"], "scenario(s)")] == [
+        "two/base", "two/heavy", "two/only", "one/base"]
+    assert [e.name for e in select(scenarios, ["heavy"], "scenario(s)")] == [
+        "one/heavy", "two/heavy"]
+    for name, text, needle in [
+        ("04_bad.yaml", "description: x\nrobots: {three: {plant.system.mass: 1.0}}\n",
+         "unknown robot(s) ['three']"),
+        ("04_bad.yaml", "description: x\nonly: [three]\n", "unknown robot(s) ['three']"),
+        ("04_bad.yaml", "description: x\nparams_file: paper.yaml\n", "needs a mapping of"),
+        ("04_bad.yaml", "description: x\nrobots: {one: {controller.smc.k: [1.0]}}\n",
+         "may not tune the controller"),
+    ]:
+        (folder / name).write_text(text)
+        with pytest.raises(ConfigError, match=re.escape(needle)):
+            load_scenarios(folder)
 
 
 def test_the_shipped_scenarios_and_laws_name_only_known_parameters():
@@ -170,6 +218,57 @@ def test_simulate_takes_the_law(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "simulate", "--law", "lqr"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "invalid choice: 'lqr'" in bad.stderr
+
+
+MISSED = {  # docs/control.md, "Where the goal is missed": strict, so that a change is seen
+    "mujoco_paper.yaml": "MuJoCo's wheeled robot with friction at |tau| <= 2 N m: the error is "
+                         "9 times the sign law's",
+    "mujoco_diffdrive.yaml": "MuJoCo's differential-drive robot: 5.7 % of the sign law's "
+                             "torque variation",
+}
+SHIPPED = [pytest.param(p.name, marks=pytest.mark.xfail(strict=True, reason=MISSED[p.name]))
+           if p.name in MISSED else p.name for p in sorted((ROOT / "config").glob("*.yaml"))
+           if p.name != "super_twisting.yaml"]
+
+
+def _figures(record, settle_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """max |e| and RMS e per output after settling and the worst actuator's torque total
+    variation per second, from the record's series with numpy alone."""
+    e = record.e[record.t - record.t[0] >= settle_s]
+    tv = np.abs(np.diff(record.tau, axis=0)).sum(axis=0) / (record.t_tau[-1] - record.t_tau[0])
+    return np.abs(e).max(axis=0), np.sqrt((e * e).mean(axis=0)), float(tv.max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", SHIPPED)
+def test_config_super_twisting_over_each_shipped_config_meets_the_goal_against_its_sign_law(
+        config):
+    """config/super_twisting.yaml given after each shipped parameter file (as a second
+    --params-file): its max |e| and RMS e after settling no worse than that file's own law
+    (14) with sign switching, per output, at most 5 % of its torque variation; the figures
+    from the series themselves, and the suite's row of the same run equal to them."""
+    from nhsmc_ros.core.config import scenario_from_params
+    from nhsmc_ros.core.param_files import load_params_file
+    from nhsmc_ros.suite import TV_SHARE_GOAL, table_row
+
+    base = {**load_params_file(ROOT / "config" / config), "simulation.duration": 8.0,
+            "metrics.settle_s": 3.0}
+    overlay = load_params_file(ROOT / "config" / "super_twisting.yaml")
+    assert overlay and all(k.startswith("controller.") for k in overlay), overlay
+    runs = {}
+    for name, params in (("sign", {**base, "controller.law": "smc",
+                                   "controller.smc.switching": "sign"}),
+                         ("recommended", {**base, **overlay})):
+        sc = scenario_from_params(params)
+        record = sc.simulate()
+        runs[name] = _figures(record, 3.0)
+        row = table_row(sc.metrics(record))
+        np.testing.assert_allclose(list(row["max_abs_e"].values()), runs[name][0], rtol=1e-9)
+        np.testing.assert_allclose(list(row["rms_e"].values()), runs[name][1], rtol=1e-9)
+        assert row["tv_per_s"] == pytest.approx(runs[name][2], rel=1e-9)
+    (sign_max, sign_rms, sign_tv), (rec_max, rec_rms, rec_tv) = runs["sign"], runs["recommended"]
+    assert np.all(rec_max <= sign_max) and np.all(rec_rms <= sign_rms), (runs, config)
+    assert rec_tv <= TV_SHARE_GOAL * sign_tv, (rec_tv / sign_tv, config)
 
 
 def test_config_super_twisting_is_the_recommendation():

@@ -1,8 +1,8 @@
 # The laws `nhsmc compare` runs on every scenario of config/suite/scenarios/, each with one set of
 # gains for all of them (no per-scenario tuning). A law sets only controller.* parameters: on
-# top of a scenario's parameter file they select the law (the other gains are that file's, the
-# paper's Section IV values for the wheeled robot). `recommended` is the law the README
-# recommends; docs/control.md explains the figures.
+# top of a scenario's parameter file they select the law (the other gains are that file's: the
+# `sign` baseline is each robot's own law (14)). `recommended` is the law the README recommends,
+# config/super_twisting.yaml as shipped; docs/control.md explains the figures.
 recommended: super_twisting
 baseline: sign
 laws:
@@ -19,10 +19,8 @@ laws:
     description: "law (14) with the bound eta learned on-line (Remark 5), sign switching"
     params: {controller.law: smc, controller.smc.switching: sign, controller.smc.eta_mode: adaptive}
   super_twisting:
-    description: "super-twisting on s with -K s and the eta^2 term of (14), constant eps 0.25 (the system's k1, k2)"
-    params: {controller.law: super_twisting, controller.smc.eps_mode: constant, controller.smc.eps0: 0.25}
-    systems:
-      diffdrive: {controller.smc.eps0: 2.0}  # that robot's own eps (its preset)
+    description: "super-twisting on s with -K s and the eta^2 term of (14), constant eps, gains in acceleration units (config/super_twisting.yaml)"
+    params_file: super_twisting.yaml
   pid:
     description: "per-output PID (kp 40, ki 20, kd 10), as joint_trajectory_controller's effort interface"
     params: {controller.law: pid}

@@ -57,6 +57,10 @@ class ControllerSettings:
     gains: Any = field(default_factory=SmcGains)
     lambda_: Any = (4.0, 4.0)
     torque_limit: Any = (math.inf,)
+    gain_units: str = "force"
+    """`force`: the law's u as it computes it (its gains in the units of u, the paper's);
+    `acceleration`: mu u, mu the model's output inertia (`output_inertia`), so that its gains
+    act on accelerations and carry over between robots and outputs (docs/control.md)."""
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     """What the law takes for q and q' (core/estimator.py; none: the measurements)."""
 
@@ -76,10 +80,15 @@ class ControllerSettings:
         if np.any(np.isnan(limit)) or np.any(limit <= 0.0):
             raise ParameterError("torque_limit", f"must be positive (inf = none), got "
                                  f"{limit.tolist()}")
+        if self.gain_units not in GAIN_UNITS:
+            raise ParameterError("gain_units", f"must be one of {list(GAIN_UNITS)}, got "
+                                 f"{self.gain_units!r}")
         return dataclasses.replace(self, gains=self.gains.validated(p),
                                    lambda_=as_gain_matrix(self.lambda_, p, "lambda"),
                                    torque_limit=limit)
 
+
+GAIN_UNITS = ("force", "acceleration")
 
 _D = ControllerSettings()
 
@@ -93,6 +102,11 @@ def controller_specs() -> tuple[ParamSpec, ...]:
                   + " (docs/control.md)", laws.names()),
         ParamSpec("controller.lambda", list(_D.lambda_),
                   "Lambda of (9)-(10): p diagonal entries or p*p row-major, positive definite"),
+        ParamSpec("controller.gain_units", _D.gain_units,
+                  "units of the law's gains: force (those of u, the paper's) or acceleration "
+                  "(u times the model's output inertia det(Mbar(0))^(1/p): one set carries "
+                  "over between robots and outputs; computed_torque's are accelerations "
+                  "either way)", GAIN_UNITS),
         *laws.specs(),
         ParamSpec("controller.torque_limit", list(_D.torque_limit),
                   "per-actuator |tau| limit in N m (inf = none); 1 value or one per actuator",
@@ -106,7 +120,7 @@ def settings_of(values: Mapping[str, Any]) -> ControllerSettings:
     limit = values["controller.torque_limit"]
     return ControllerSettings(laws.law(values["controller.law"]).gains_from(values),
                               values["controller.lambda"], limit if limit else math.inf,
-                              settings_from(values))
+                              values["controller.gain_units"], settings_from(values))
 
 
 class BatchStep(NamedTuple):
@@ -134,6 +148,7 @@ class BatchLaw:
         self.model = model
         self.lam = GainMatrix([s.lambda_ for s in settings])
         self.law = settings[0].law([s.gains for s in settings], model.p)
+        self.scale = gain_scale(model, settings, self.law)
         self.limit = rows([s.torque_limit for s in settings])
         self.limited = bool(np.isfinite(self.limit).any())
         self._none = np.zeros(len(settings), bool)
@@ -164,6 +179,8 @@ class BatchLaw:
 
         u, eta = self.law.step(LawInput(t, e, e_dot, s, zd_dot, zd_ddot,
                                         qd[:, None] if one else qd, self.lam, dynamics))
+        if self.scale is not None:
+            u = self.scale * u
         tau = model.solve_input(q, u[:, 0])[:, None] if one else model.solve_input(q, u)
         finite = self._all if np.isfinite(tau).all() else np.isfinite(tau).all(axis=0)
         saturated = self._none
@@ -176,6 +193,17 @@ class BatchLaw:
         if finite is not self._all:
             tau = np.where(finite, tau, np.nan)
         return BatchStep(tau, e, e_dot, s, u, eta, saturated, finite)
+
+
+def gain_scale(model: NonholonomicSystem, settings: Sequence[ControllerSettings], law: Law
+               ) -> Array | None:
+    """What u is multiplied by, per run (1, N): the model's output inertia mu where the gains
+    are accelerations (and the law's are not so already), else 1; None if 1 for every run."""
+    scaled = [s.gain_units == "acceleration" and not law.acceleration_gains for s in settings]
+    if not any(scaled):
+        return None
+    mu = np.broadcast_to(model.output_inertia(len(settings)), (len(settings),))
+    return np.where(scaled, mu, 1.0)[None, :]
 
 
 class TrackingController:
@@ -304,6 +332,7 @@ def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings):
     half_p = 0.5 * system.wheel_radius
     half_p_over_l = 0.5 * system.wheel_radius / system.half_axle
     eps0, decay, decaying = g.eps0, g.eps_decay, g.eps_mode == "exponential"
+    scale = system.output_inertia() if settings.gain_units == "acceleration" else 1.0
     sqrt, cos, exp, tanh, isfinite = math.sqrt, math.cos, math.exp, math.tanh, math.isfinite
 
     def kernel(t, q, qd, zd, zd_dot, zd_ddot) -> ControlStep:
@@ -344,8 +373,8 @@ def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings):
         else:
             w1 = tanh(s1 * inv_phi)
             w2 = tanh(s2 * inv_phi)
-        u1 = -k1 * s1 - gain * s1 - d1 * w1
-        u2 = -k2 * s2 - gain * s2 - d2 * w2
+        u1 = scale * (-k1 * s1 - gain * s1 - d1 * w1)
+        u2 = scale * (-k2 * s2 - gain * s2 - d2 * w2)
         a = half_p * cos(th) * u1
         b = half_p_over_l * u2
         t1 = a + b

@@ -208,6 +208,17 @@ class NonholonomicSystem(ABC):
         R = self.R(q)
         return tr(R) @ self.M(q) @ R
 
+    def output_inertia(self, runs: int = 1) -> float | Array:
+        """mu = det(Mbar(0))^(1/p), the geometric mean of the output inertia's eigenvalues at
+        q = 0 (one per stacked system, (N,), when `runs` > 1): what `controller.gain_units:
+        acceleration` multiplies u by. The shipped robots' Mbar keeps its eigenvalues at every
+        heading and wheel angle, except the wmr's paper outputs (y's grows as 1 / cos^2
+        theta): there mu is the least over q."""
+        mbar = self.Mbar(np.zeros((self.n, runs)) if runs > 1 else np.zeros(self.n))
+        eig = np.linalg.eigvalsh(mbar)
+        mu = np.exp(np.log(eig).mean(axis=-1))
+        return float(mu) if runs == 1 else mu
+
     def Cbar(self, q: Array, qd: Array) -> Array:
         """Cbar = R^T C1 with C1 = M R' + C R (6), (12)."""
         R = self.R(q)

@@ -125,7 +125,9 @@ class SmcNode(ManagedNode):
         self.get_logger().info(
             f"SMC for {self.kind}: states from {source}, outputs {list(self._outputs)}, "
             f"actuators {self._actuators}, "
-            f"law {controller.law.name} {_law_choices(controller.settings.gains)}")
+            f"law {controller.law.name} {_law_choices(controller.settings.gains)}"
+            + (f", gains in acceleration units (u times the output inertia "
+               f"{sysm.output_inertia():.4g})" if controller.batch.scale is not None else ""))
 
     def _subscribe_states(self, interface: RobotInterface) -> list[Any]:
         """`state`, or the robot's joint_states, odom (and imu); one drop counter each, the
@@ -192,9 +194,11 @@ class SmcNode(ManagedNode):
         policy = SessionPolicy.from_values(candidate)
         interface = RobotInterface.from_values(candidate, controller.system)
         old = session.controller
-        if controller.internal_names != old.internal_names:
+        if controller.internal_names != old.internal_names or (
+                controller.settings.gain_units != old.settings.gain_units and old.law.states):
             raise ConfigError("this changes the law's integral states (and the smc_state "
-                              "layout): set it while the node is unconfigured")
+                              "layout, or their units): set it while the node is "
+                              "unconfigured")
         controller.continue_from(old)
         self._values = candidate
         session.controller, session.policy = controller, policy

@@ -104,7 +104,8 @@ def test_the_new_law_runs_in_the_suite(registered, tmp_path):
         "  integral_sliding: {description: PI on s, params: {controller.law: integral_sliding,"
         " controller.integral_sliding.k_s: [10.0]}}\n")
     chosen = load_laws(laws_file)
-    cells = run_suite(list(chosen.laws.values()), [load_scenarios()["paper"]], duration=1.0)
+    cells = run_suite(list(chosen.laws.values()), [load_scenarios()["wmr_paper/nominal"]],
+                      duration=1.0)
     assert [c.law for c in cells] == ["sign", "integral_sliding"]
     assert all(c.row["finite"] for c in cells)
 

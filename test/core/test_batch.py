@@ -67,6 +67,7 @@ def _random_params(rng: np.random.Generator, kind: str, law: str, duration: floa
         p["plant.noise.qd_std"] = [float(rng.uniform(0.0, 1e-2))]
         p["plant.noise.seed"] = int(rng.integers(1000))
         p["plant.delay_samples"] = int(rng.integers(0, 4))
+    p["controller.gain_units"] = str(rng.choice(["force", "acceleration"]))
     return p
 
 

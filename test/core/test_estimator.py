@@ -163,17 +163,20 @@ def test_encoders_quantise_and_difference_as_a_drive_reports():
 
 
 def test_the_encoders_scenario_meets_the_goal_with_the_estimator_and_misses_it_without():
-    """The suite's `encoders` scenario (6 s): super-twisting against the sign law, both through
-    the model-aided filter: error no worse, torque variation <= 5 %; on the differenced speeds
-    themselves the super-twisting law's variation is most of the sign law's."""
+    """The suite's `diffdrive_wheels/encoders` scenario (6 s): super-twisting against the sign
+    law, both through the model-aided filter: error no worse, torque variation <= 5 %; on the
+    differenced speeds themselves the super-twisting law's error is twice the sign law's or
+    more and its torque varies several times as much as through the filter."""
     from nhsmc_ros.suite import TV_SHARE_GOAL, goal, load_laws, load_scenarios, run_cell
 
-    laws, scenario = load_laws(), load_scenarios()["encoders"]
+    laws, scenario = load_laws(), load_scenarios()["diffdrive_wheels/encoders"]
     picked = [laws.laws[laws.baseline], laws.laws[laws.recommended]]
     cells = [run_cell(scenario, law, 6.0) for law in picked]
-    met = goal(cells, laws.recommended, laws.baseline)["encoders"]
+    met = goal(cells, laws.recommended, laws.baseline)[scenario.name]
     assert met["met"] and met["tv_share"] <= TV_SHARE_GOAL, met
     bare = type(scenario)(scenario.name, "", {k: v for k, v in scenario.params.items()
                                               if not k.startswith("controller.estimator.")})
     cells = [run_cell(bare, law, 6.0) for law in picked]
-    assert goal(cells, laws.recommended, laws.baseline)["encoders"]["tv_share"] > 0.3
+    raw = goal(cells, laws.recommended, laws.baseline)[scenario.name]
+    assert not raw["met"] and min(raw["rms_e"].values()) > 2.0, raw
+    assert raw["tv_share"] > 4 * met["tv_share"], (raw, met)

@@ -260,3 +260,78 @@ def test_a_step_that_fails_does_not_feed_the_integrals():
         ctrl.step(0.01, [1e308], [0.0], [0.0], [0.0], [0.0])  # e finite, the torque is not
     after = ctrl.step(0.02, [0.1], [0.0], [0.0], [0.0], [0.0])
     assert after.internal == pytest.approx((20.0 * 0.1 * 0.01,))  # only the first step's
+
+
+def _hand_output_inertia(kind: str, output: str, b: float | None = None) -> float:
+    """det(Mbar)^(1/p) from the robots' kinetic energy, independently of core/systems.py:
+    the wmr's (m, I) on its paper outputs at theta = 0 and (m, I / b^2) at the look-ahead
+    point; the diffdrive's body (m_t + 2 I_w / r^2 forward, I_axle + 2 I_w L^2 / r^2 in yaw)
+    through the wheel Jacobian, or over b^2 at the look-ahead point."""
+    if kind == "wmr":
+        m, i = 0.5, 0.5
+        return math.sqrt(m * i) if output == "paper" else math.sqrt(m * i) / b
+    m_c, i_c, m_w, i_w, i_d, L, r, d = 10.0, 0.5, 0.5, 0.005, 0.0025, 0.2, 0.05, 0.05
+    m_t = m_c + 2 * m_w
+    i_axle = i_c + m_c * d * d + 2 * (i_d + m_w * L * L)
+    if output == "lookahead":
+        return math.sqrt((m_t + 2 * i_w / r ** 2) * (i_axle + 2 * i_w * L * L / r ** 2)) / b
+    jac = np.array([[r / 2, r / 2], [r / (2 * L), -r / (2 * L)]])
+    mbar = jac.T @ np.diag([m_t, i_axle]) @ jac + i_w * np.eye(2)
+    return math.sqrt(np.linalg.det(mbar))
+
+
+@pytest.mark.parametrize("kind,output,b", [("wmr", "paper", None), ("wmr", "lookahead", 0.5),
+                                           ("diffdrive", "wheels", None),
+                                           ("diffdrive", "lookahead", 0.2),
+                                           ("diffdrive", "lookahead", 0.1)])
+def test_the_output_inertia_is_the_robots_own_and_the_same_at_every_heading(kind, output, b):
+    """mu = det(Mbar(0))^(1/p), as the kinetic energy gives it; the same at every heading and
+    wheel angle except on the wmr's paper outputs, where y's inertia is m / cos^2 theta."""
+    system = make_system(kind) if b is None else with_output(make_system(kind), output, b)
+    mu = system.output_inertia()
+    assert mu == pytest.approx(_hand_output_inertia(kind, output, b), rel=1e-12)
+    for heading in (0.7, -2.5):
+        q = np.zeros(system.n)
+        q[2] = heading
+        q[3:] = 1.3
+        det = np.linalg.det(system.Mbar(q)) ** (1 / system.p)
+        grows = 1.0 / abs(math.cos(heading)) if (kind, output) == ("wmr", "paper") else 1.0
+        assert det == pytest.approx(mu * grows, rel=1e-9)
+
+
+@pytest.mark.parametrize("gains", [SmcGains(), SmcGains(switching="tanh", eta_mode="adaptive"),
+                                   SuperTwistingGains(), PidGains()],
+                         ids=["smc", "adaptive", "super_twisting", "pid"])
+@pytest.mark.parametrize("kind", ["wmr", "diffdrive"])
+def test_acceleration_gains_answer_the_output_inertia_times_u(gains, kind):
+    """With `gain_units: acceleration` u is mu times what the same gains give in force units,
+    integral states included (they are accelerations: v of super-twisting, the PID's
+    integral, beta_hat), on the wmr's scalar kernel and the general path alike."""
+    system = make_system(kind)
+    mu = system.output_inertia()
+    force, accel = (TrackingController(system, ControllerSettings(gains, gain_units=units))
+                    for units in ("force", "acceleration"))
+    assert (force._fast is None) == (accel._fast is None)
+    rng = np.random.default_rng(5)
+    for k in range(4):
+        q, qd = rng.normal(0.0, 0.3, system.n), rng.normal(0.0, 0.3, system.n)
+        zd, zd1, zd2 = (rng.normal(0.0, 0.3, system.p) for _ in range(3))
+        a, b = (c.step(0.01 * k, q, qd, zd, zd1, zd2) for c in (force, accel))
+        np.testing.assert_allclose(b.u, mu * np.asarray(a.u), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b.tau, mu * np.asarray(a.tau), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b.internal, a.internal, rtol=1e-12, atol=1e-15)
+
+
+def test_computed_torque_and_an_unknown_unit_are_not_scaled():
+    """Computed torque's kp and kd are accelerations in either unit; another unit is refused
+    naming the parameter."""
+    robot = make_system("diffdrive")
+    from nhsmc_ros.core.laws.computed_torque import ComputedTorqueGains
+    steps = [TrackingController(robot, ControllerSettings(ComputedTorqueGains(), gain_units=u))
+             .step(0.0, np.full(5, 0.1), np.full(5, 0.2), [0.3, 0.0], [0.0, 0.1], [0.0, 0.0])
+             for u in ("force", "acceleration")]
+    np.testing.assert_array_equal(steps[0].tau, steps[1].tau)
+    with pytest.raises(ParameterError, match="gain_units must be one of"):
+        TrackingController(robot, ControllerSettings(gain_units="newton"))
+    with pytest.raises(ValueError, match="controller.gain_units must be one of"):
+        resolve({"controller.gain_units": "newton"})

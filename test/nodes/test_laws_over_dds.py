@@ -89,7 +89,10 @@ def test_super_twisting_lockstep_matches_offline(tmp_path, ros_env):
     the offline one to 1e-9 in q, q' and tau."""
     from nhsmc_ros.resources import package_file
 
-    data = yaml.safe_load(package_file("config/super_twisting.yaml").read_text())
+    data = yaml.safe_load(package_file("config/paper.yaml").read_text())
+    overlay = yaml.safe_load(package_file("config/super_twisting.yaml").read_text())
+    data["/**/smc_node"]["ros__parameters"]["controller"].update(
+        overlay["/**/smc_node"]["ros__parameters"]["controller"])  # its second file
     data["/**/reference_node"]["ros__parameters"]["point_spacing"] = 0.005
     params = tmp_path / "st.yaml"
     params.write_text(yaml.safe_dump(data))
@@ -139,7 +142,7 @@ def test_encoders_and_the_estimator_in_the_nodes_equal_simulate(tmp_path, ros_en
     `simulate` share the sensor, the estimator and its time steps."""
     from nhsmc_ros.suite import load_scenarios
 
-    scenario = load_scenarios()["encoders"].params
+    scenario = load_scenarios()["diffdrive_wheels/encoders"].params
     data: dict = {f"/**/{node}": {"ros__parameters": {"system": {"type": "diffdrive"}}}
                   for node in ("plant_node", "smc_node", "reference_node")}
     data["/**/plant_node"]["ros__parameters"]["plant"] = {"noise": {

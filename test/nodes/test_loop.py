@@ -200,6 +200,8 @@ def test_bad_parameter_update_is_rejected_and_old_value_kept(group, ros_env):
     ints = set_param("controller.smc.k", [13, 13])
     assert not ints["successful"] and "DOUBLE_ARRAY" in ints["reason"], ints
     assert ints["value"] == [12.0, 12.0]
+    assert not set_param("controller.gain_units", "newton")["successful"]
+    assert set_param("controller.gain_units", "acceleration")["successful"]  # (14): no state
     assert smc.returncode is None
 
 

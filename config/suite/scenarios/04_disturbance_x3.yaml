@@ -1,3 +1,2 @@
 description: "the paper's disturbance three times over: d = 3 [0, sin t, cos t]"
-params_file: paper.yaml
 params: {plant.disturbance.scale: 3.0}

@@ -1,3 +1,2 @@
 description: "a one-sample measurement delay (1 ms): the controller acts on q(t - 1 ms)"
-params_file: paper.yaml
 params: {plant.delay_samples: 1}

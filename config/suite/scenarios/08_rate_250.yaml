@@ -1,3 +1,2 @@
 description: "control at 250 Hz (zero-order hold of 4 ms)"
-params_file: paper.yaml
 params: {simulation.rate: 250.0}

@@ -186,6 +186,9 @@ class Law(ABC):
     """The frozen dataclass of its gains; its default instance is the law's defaults."""
     specs: ClassVar[tuple[ParamSpec, ...]] = ()
     """Every parameter it reads (its own, and those it shares with another law)."""
+    acceleration_gains: ClassVar[bool] = False
+    """Its u is the model's inertia times its gains' terms already (computed torque):
+    `controller.gain_units` does not scale it."""
 
     def __init__(self, gains: Sequence[Any], p: int) -> None:
         self.gains, self.p, self.runs = gains, p, len(gains)

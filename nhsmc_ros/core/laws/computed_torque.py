@@ -44,6 +44,7 @@ class ComputedTorque(Law):
     description = "computed-torque PD on the controller's model (baseline)"
     gains_type = ComputedTorqueGains
     specs = SPECS
+    acceleration_gains = True
 
     def __init__(self, gains: Sequence[ComputedTorqueGains], p: int) -> None:
         super().__init__(gains, p)

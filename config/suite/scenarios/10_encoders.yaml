@@ -1,5 +1,5 @@
-description: "the differential-drive robot on 4096-tick wheel encoders, wheel speeds differenced over 1 ms (a quantum of 1.5 rad/s), read through the model-aided Kalman filter"
-params_file: diffdrive.yaml
+description: "4096-tick wheel encoders, wheel speeds differenced over 1 ms (a quantum of 1.5 rad/s), read through the model-aided Kalman filter"
+only: [diffdrive_wheels, diffdrive_lookahead]
 params:
   plant.noise: {q_step: [0.0, 0.0, 0.0, 0.0015339807878856412, 0.0015339807878856412], qd_difference: 1}
   # positions only (q' differenced is not used); a wheel's quantum / sqrt(12)

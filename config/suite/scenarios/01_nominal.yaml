@@ -1,0 +1,1 @@
+description: "nominal: the plant as the controller's model"

@@ -1,6 +1,7 @@
 """Start plant_node, smc_node, reference_node (and the recorder) with one parameter file.
 
-    ros2 launch nhsmc_ros nhsmc.launch.py [params:=FILE.yaml] [record:=true] [output:=run.mcap]
+    ros2 launch nhsmc_ros nhsmc.launch.py [params:=FILE.yaml] [more_params:=FILE.yaml]
+        [record:=true] [output:=run.mcap]
         [overwrite:=false] [use_sim_time:=false] [namespace:=robot1] [realtime:=true]
         [plant:=true]
 
@@ -16,8 +17,8 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
-ARGUMENTS = ("params", "use_sim_time", "record", "output", "overwrite", "namespace", "realtime",
-             "plant")
+ARGUMENTS = ("params", "more_params", "use_sim_time", "record", "output", "overwrite",
+             "namespace", "realtime", "plant")
 
 
 def _nodes(context):
@@ -50,6 +51,10 @@ def generate_launch_description() -> LaunchDescription:
             "params", description="ROS parameter file of the nodes (must exist)",
             default_value=PathJoinSubstitution([FindPackageShare("nhsmc_ros"), "config",
                                                 "paper.yaml"])),
+        DeclareLaunchArgument("more_params", default_value="",
+                              description="a second parameter file over params for every "
+                                          "node, e.g. the package's config/super_twisting.yaml "
+                                          "(the recommended law)"),
         DeclareLaunchArgument("record", default_value="true",
                               description="record every topic to MCAP"),
         DeclareLaunchArgument("output", default_value="",

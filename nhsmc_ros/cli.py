@@ -18,7 +18,7 @@ from .core.plant import ENGINES
 from .core.errors import ConfigError
 from .core.laws import names as law_names
 from .core.systems import SYSTEMS
-from .core.param_files import load_params_file
+from .core.param_files import load_params_file, load_params_files
 from .core.qos_overrides import (LOCKSTEP_DEPTH, LOCKSTEP_DRAIN_S, LOCKSTEP_STREAMS,
                                  lockstep_overrides)
 from .exit_codes import classify
@@ -94,9 +94,7 @@ def _fmt(v: Any) -> str:
 def _given_params(args: argparse.Namespace) -> dict[str, Any]:
     """The parameters of the --params files (a later file's over an earlier's, as ROS reads
     several --params-file) with --system."""
-    params: dict[str, Any] = {}
-    for path in args.params or ():
-        params.update(load_params_file(path))
+    params = load_params_files(args.params or ())
     if args.system:
         if params.get("system.type", args.system) != args.system:
             raise UsageError(f"--system {args.system} contradicts system.type "

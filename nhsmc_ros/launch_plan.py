@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .core.param_files import load_params_file
+from .core.param_files import load_params_files
 from .core.errors import ConfigError
 
 
@@ -29,24 +29,26 @@ def parse_bool(name: str, text: str | bool) -> bool:
 
 @dataclass(frozen=True)
 class NodePlan:
-    """One node: executable (= node name), namespace, parameter file and overrides."""
+    """One node: executable (= node name), namespace, parameter files (each over the one
+    before, as several --params-file) and overrides."""
 
     executable: str
     namespace: str
-    params_file: str
+    params_files: tuple[str, ...]
     overrides: dict[str, Any] = field(default_factory=dict)
 
     @property
     def parameters(self) -> list[Any]:
-        """launch_ros.actions.Node's `parameters`: the file, then the overrides."""
-        return [self.params_file, self.overrides] if self.overrides else [self.params_file]
+        """launch_ros.actions.Node's `parameters`: the files, then the overrides."""
+        return [*self.params_files, *([self.overrides] if self.overrides else [])]
 
     def ros_args(self, extra: dict[str, Any] | None = None) -> list[str]:
         """The same as command-line arguments of the executable."""
         args = ["--ros-args"]
         if self.namespace:
             args += ["-r", f"__ns:={self.namespace}"]
-        args += ["--params-file", self.params_file]
+        for path in self.params_files:
+            args += ["--params-file", path]
         for name, value in {**self.overrides, **(extra or {})}.items():
             args += ["-p", f"{name}:={_ros_value(value)}"]
         return args
@@ -87,32 +89,40 @@ def exit_reason(name: str, returncode: int | None) -> str:
 
 def launch_plan(params: str, use_sim_time: str | bool = False, record: str | bool = True,
                 output: str = "", namespace: str = "", realtime: str | bool = True,
-                overwrite: str | bool = False, plant: str | bool = True) -> list[NodePlan]:
+                overwrite: str | bool = False, plant: str | bool = True,
+                more_params: str = "") -> list[NodePlan]:
     """The nodes of the launch file; ValueError (which launch reports) for a parameter file
-    that is missing or unusable, or a bad argument. `realtime` false: the plant and the SMC
-    at normal priority (thread_priority 0) whatever the file says; true: as the file says
+    that is missing or unusable, or a bad argument. `more_params`: a second file over
+    `params` for every node (the recommended law's config/super_twisting.yaml). `realtime`
+    false: the plant and the SMC at normal priority (thread_priority 0) whatever the file
+    says; true: as the file says
     (the parameter's default is SCHED_FIFO 50, applied when permitted). `plant` false: no
     plant_node, the controller drives a robot of its own (its ros2_control, or its simulator,
     which then publishes /clock with use_sim_time)."""
-    path = Path(params).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"params:={params}: no such file")
-    load_params_file(path)
+    files = []
+    for name, given in (("params", params), ("more_params", more_params)):
+        if name == "more_params" and not given:
+            continue
+        path = Path(given).expanduser()
+        if not path.is_file():
+            raise ConfigError(f"{name}:={given}: no such file")
+        files.append(str(path))
+    load_params_files(files)
     sim = parse_bool("use_sim_time", use_sim_time)
     ns = normalize_namespace(namespace)
     recording = parse_bool("record", record)
     follow = {"use_sim_time": True} if sim else {}
     normal = {} if parse_bool("realtime", realtime) else {"thread_priority": 0}
     # z_d starts once the SMC (and the recorder) listen to it
-    plans = [NodePlan("plant_node", ns, str(path),
+    plans = [NodePlan("plant_node", ns, tuple(files),
                       {**({"publish_clock": True} if sim else {}), **normal}),
-             NodePlan("smc_node", ns, str(path), {**follow, **normal}),
-             NodePlan("reference_node", ns, str(path),
+             NodePlan("smc_node", ns, tuple(files), {**follow, **normal}),
+             NodePlan("reference_node", ns, tuple(files),
                       {**follow, "wait_for_subscribers": 2 if recording else 1})]
     if not parse_bool("plant", plant):
         plans = plans[1:]
     if recording:
-        plans.insert(0, NodePlan("recorder", ns, str(path),
+        plans.insert(0, NodePlan("recorder", ns, tuple(files),
                                  {**follow, **({"output": output} if output else {}),
                                   **({"overwrite": True} if parse_bool("overwrite", overwrite)
                                      else {})}))

@@ -15,6 +15,8 @@ from nhsmc_ros.cli import main
 from nhsmc_ros.core.batch import run_one
 from nhsmc_ros.core.config import scenario_from_params
 from nhsmc_ros.core.errors import ConfigError
+from nhsmc_ros.core.param_files import load_params_file
+from nhsmc_ros.resources import package_file
 from nhsmc_ros.sweep import load_sweep, run_sweep
 from nhsmc_ros.sweep.spec import flat_row
 from nhsmc_ros.sweep.table import JOURNAL
@@ -47,7 +49,9 @@ def test_grid_runs_in_order_with_the_laws_of_the_suite(tmp_path):
         {"law": "sign", "plant.system.mass": pytest.approx(0.6),
          "plant.disturbance.scale": 0.0}]
     st = runs[6].params
-    assert st["controller.law"] == "super_twisting" and st["controller.smc.eps0"] == 0.25
+    shipped = load_params_file(package_file("config/super_twisting.yaml"))  # the suite's law
+    assert st["controller.law"] == "super_twisting" and st["controller.gain_units"] == \
+        "acceleration" and st["controller.smc.eps0"] == shipped["controller.smc.eps0"]
     assert runs[0].params["controller.smc.switching"] == "sign"
     assert (sweep.plot_x, sweep.plot_y) == ("plant.system.mass", "plant.disturbance.scale")
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import re
 import stat
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
@@ -143,6 +143,15 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     if not any(isinstance(v, Mapping) and "ros__parameters" in v for v in data.values()):
         return flatten(data)
     return _ros_file_params(path, data)
+
+
+def load_params_files(paths: Sequence[str | Path]) -> dict[str, Any]:
+    """Several files' parameters, each over the one before (as ROS reads several
+    --params-file): each checked by `load_params_file`."""
+    params: dict[str, Any] = {}
+    for path in paths:
+        params.update(load_params_file(path))
+    return params
 
 
 def _ros_file_params(path: Path, data: Mapping[str, Any]) -> dict[str, Any]:

@@ -82,6 +82,34 @@ def test_launch_plan_refuses_a_missing_parameter_file(tmp_path):
         launch_plan(str(package_file("config/paper.yaml")), use_sim_time="ture")
 
 
+def test_more_params_is_a_second_file_over_params_for_every_node(tmp_path):
+    """more_params:=config/super_twisting.yaml: every node gets both files in that order (as
+    ros2 run with two --params-file); a missing one is refused naming the argument."""
+    overlay = str(package_file("config/super_twisting.yaml"))
+    figure8 = str(package_file("config/diffdrive_figure8.yaml"))
+    for p in launch_plan(figure8, more_params=overlay, record=False):
+        assert p.params_files == (figure8, overlay), p
+        args = p.ros_args()
+        assert args.index(figure8) < args.index(overlay) and args.count("--params-file") == 2
+    assert all(p.params_files == (figure8,) for p in launch_plan(figure8))
+    with pytest.raises(ConfigError, match="more_params:=.*missing.yaml: no such file"):
+        launch_plan(figure8, more_params=str(tmp_path / "missing.yaml"))
+    text = (Path(__file__).resolve().parents[2] / "launch" / "nhsmc.launch.py").read_text()
+    assert 'DeclareLaunchArgument("more_params"' in text and '"more_params"' in text
+
+
+def test_the_recommended_law_over_a_robots_file_runs_on_its_robot(group):
+    """smc_node given diffdrive_figure8.yaml and then super_twisting.yaml (the plan's two
+    --params-file) runs the look-ahead robot's super-twisting law in acceleration units."""
+    plans = launch_plan(str(package_file("config/diffdrive_figure8.yaml")),
+                        more_params=str(package_file("config/super_twisting.yaml")),
+                        record=False)
+    procs = start_plan(group, plans)
+    smc = next(p for p in procs if p.name == "smc_node")
+    assert "SMC for diffdrive" in smc.log() and "law super_twisting" in smc.log(), smc.log()
+    assert "gains in acceleration units (u times the output inertia 16.55)" in smc.log()
+
+
 def test_plant_false_leaves_the_plant_to_the_users_robot():
     plans = launch_plan(str(package_file("config/robot/diffbot.yaml")), plant="false")
     assert [p.executable for p in plans] == ["recorder", "smc_node", "reference_node"]

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from calm_runs import on_a_calm_run
 from conftest import probe_cmd
 from rosbag_tools import read_decoded
 from test_loop import start_loop, stop_loop
@@ -60,18 +61,29 @@ def test_readme_rclpy_publisher_drives_the_controller(group, tmp_path, ros_env):
     code = re.search(r"```python\n(.*?)```", README.read_text(), re.S).group(1)
     script = tmp_path / "my_reference.py"
     script.write_text(code)
-    out = tmp_path / "custom.mcap"
-    start_loop(group, out, reference=False)
-    pub = group.start("my_reference", [sys.executable, str(script)])
-    ready = group.wait_ready(modes={"/smc_node": "tracking"}, timeout=60)
-    assert ready.ready, ready.describe() + pub.log()
-    time.sleep(3.0)
-    assert pub.returncode is None, pub.log()
-    # Ctrl-C ends the snippet cleanly, however long a loaded host takes to shut DDS down (more
-    # than the loop's 5 s once: SIGTERM, exit -15)
-    codes = group.stop(["my_reference"], timeout=30.0)
-    codes.update(stop_loop(group))
-    assert all(c == 0 for c in codes.values()), codes
-    assert "Traceback" not in pub.log(), pub.log()
-    assert "tracking" in smc_modes(out)
-    assert max(final_errors(out)) < 0.05
+
+    def run(out):
+        start_loop(group, out, reference=False)
+        pub = group.start("my_reference", [sys.executable, str(script)])
+        ready = group.wait_ready(modes={"/smc_node": "tracking"}, timeout=60)
+        assert ready.ready, ready.describe() + pub.log()
+        # 3 s of the loop's own time: the SMC's count of answers, not wall time
+        ran = group.wait_ready(reached={"/smc_node": {"torques": 3000}}, timeout=90.0)
+        assert ran.ready, ran.describe() + pub.log()
+        assert pub.returncode is None, pub.log()
+        # Ctrl-C ends the snippet cleanly, however long a loaded host takes to shut DDS down
+        # (more than the loop's 5 s once: SIGTERM, exit -15)
+        codes = group.stop(["my_reference"], timeout=30.0)
+        codes.update(stop_loop(group))
+        return codes, pub.log()
+
+    def check(out, result):
+        codes, log = result
+        assert all(c == 0 for c in codes.values()), codes
+        assert "Traceback" not in log, log
+        assert "tracking" in smc_modes(out)
+        assert max(final_errors(out)) < 0.05
+
+    # theta's ramp follows the snippet's clock: a host that held the loop up once left it
+    # 0.097 behind (CI), a run to be made again
+    on_a_calm_run(tmp_path, "custom", run, check)

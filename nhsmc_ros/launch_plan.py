@@ -95,14 +95,12 @@ def launch_plan(params: str, use_sim_time: str | bool = False, record: str | boo
     that is missing or unusable, or a bad argument. `more_params`: a second file over
     `params` for every node (the recommended law's config/super_twisting.yaml). `realtime`
     false: the plant and the SMC at normal priority (thread_priority 0) whatever the file
-    says; true: as the file says
-    (the parameter's default is SCHED_FIFO 50, applied when permitted). `plant` false: no
-    plant_node, the controller drives a robot of its own (its ros2_control, or its simulator,
-    which then publishes /clock with use_sim_time)."""
+    says; true: as the file says (the parameter's default is SCHED_FIFO 50, applied when
+    permitted). `plant` false: no plant_node, the controller drives a robot of its own (its
+    ros2_control, or its simulator, which then publishes /clock with use_sim_time)."""
     files = []
-    for name, given in (("params", params), ("more_params", more_params)):
-        if name == "more_params" and not given:
-            continue
+    for name, given in [("params", params), *([("more_params", more_params)]
+                                              if more_params else [])]:
         path = Path(given).expanduser()
         if not path.is_file():
             raise ConfigError(f"{name}:={given}: no such file")

@@ -111,8 +111,7 @@ def scenario_files(folder: str | Path | None = None) -> list[Path]:
     """The files of a scenario folder (default: the package's), robots.yaml first, then the
     conditions in file-name order."""
     folder = Path(folder) if folder else package_file("config/suite/scenarios")
-    files = sorted(folder.glob("*.yaml"))
-    return sorted(files, key=lambda f: f.name != ROBOTS_FILE)
+    return sorted(folder.glob("*.yaml"), key=lambda f: (f.name != ROBOTS_FILE, f.name))
 
 
 def load_robots(folder: Path) -> dict[str, Entry] | None:
@@ -216,7 +215,8 @@ def select(available: Mapping[str, Entry], names: Sequence[str] | None, what: st
     unknown = []
     for n in names:
         group = [k for k in available if k == n or n in k.split("/")]
-        unknown += [] if group else [n]
+        if not group:
+            unknown.append(n)
         chosen.update((k, available[k]) for k in group)
     if unknown:
         groups = sorted({part for k in available if "/" in k for part in k.split("/")})

@@ -217,11 +217,16 @@ class TrackingController:
         self.settings = (settings or ControllerSettings()).validated(system.p, system.r)
         self.batch = BatchLaw(system, [self.settings])
         self.law = self.batch.law
-        self._fast = _wmr_kernel(system, self.settings) if isinstance(
+        self._fast = _wmr_kernel(system, self.settings, self.gain_scale) if isinstance(
             system, WheeledMobileRobot) and _kernel_applies(system, self.settings) else None
         est = self.settings.estimator
         self.estimator = VelocityEstimator(est, system) if est.active else None
         self._tau: Array | None = None
+
+    @property
+    def gain_scale(self) -> float:
+        """What u is multiplied by (`gain_scale`): mu with acceleration gains, else 1."""
+        return 1.0 if self.batch.scale is None else float(self.batch.scale[0, 0])
 
     @property
     def internal_names(self) -> tuple[str, ...]:
@@ -311,7 +316,7 @@ def _kernel_applies(system: NonholonomicSystem, settings: ControllerSettings) ->
                 for x in (settings.lambda_, g.k, g.k_d)))
 
 
-def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings):
+def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings, scale: float):
     """Law (14) for the Section IV robot with diagonal gains in plain float arithmetic.
 
     The same mathematics as laws/smc.py through `BatchLaw` (a test checks agreement),
@@ -332,7 +337,6 @@ def _wmr_kernel(system: WheeledMobileRobot, settings: ControllerSettings):
     half_p = 0.5 * system.wheel_radius
     half_p_over_l = 0.5 * system.wheel_radius / system.half_axle
     eps0, decay, decaying = g.eps0, g.eps_decay, g.eps_mode == "exponential"
-    scale = system.output_inertia() if settings.gain_units == "acceleration" else 1.0
     sqrt, cos, exp, tanh, isfinite = math.sqrt, math.cos, math.exp, math.tanh, math.isfinite
 
     def kernel(t, q, qd, zd, zd_dot, zd_ddot) -> ControlStep:

@@ -127,7 +127,7 @@ class SmcNode(ManagedNode):
             f"actuators {self._actuators}, "
             f"law {controller.law.name} {_law_choices(controller.settings.gains)}"
             + (f", gains in acceleration units (u times the output inertia "
-               f"{sysm.output_inertia():.4g})" if controller.batch.scale is not None else ""))
+               f"{controller.gain_scale:.4g})" if controller.batch.scale is not None else ""))
 
     def _subscribe_states(self, interface: RobotInterface) -> list[Any]:
         """`state`, or the robot's joint_states, odom (and imu); one drop counter each, the

@@ -4,8 +4,6 @@ metrics, and loop health from the stamps (latency, unanswered and late periods, 
 from __future__ import annotations
 
 import struct
-import sys
-import time
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -24,6 +22,7 @@ from .mcap_io.bag import Bag, BagError
 from .mcap_io.errors import UnsupportedEncoding
 from .mcap_io.integrity import Integrity
 from .mcap_io.recover import open_salvaged
+from .progress import Progress
 from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
                        decode_odometry, unsupported_encapsulation)
 from .wire.configuration import METADATA_NAME, TYPE_NAME, decode_string, parse_configuration
@@ -45,35 +44,6 @@ class Run:
     @property
     def system(self):
         return self.record.system
-
-
-class _Progress:
-    """A progress bar on a terminal's stderr, shown only once the work takes more than a
-    second, redrawn at most ten times a second."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.t0 = time.monotonic()
-        self.last = 0.0
-        self.shown = False
-        self.enabled = sys.stderr.isatty()
-
-    def __call__(self, frac: float) -> None:
-        now = time.monotonic()
-        if not self.enabled or now - self.t0 < 1.0 or now - self.last < 0.1:
-            return
-        self.shown, self.last = True, now
-        self._draw(min(1.0, frac))
-
-    def _draw(self, frac: float) -> None:
-        bar = "#" * int(30 * frac)
-        print(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%", end="", file=sys.stderr,
-              flush=True)
-
-    def close(self) -> None:
-        if self.shown:
-            self._draw(1.0)
-            print(file=sys.stderr, flush=True)
 
 
 CONFIG_TOPIC_SUFFIX = "/configuration"
@@ -182,7 +152,7 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     if missing:
         raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})"
                        + _damage_note(bag.integrity))
-    progress = _Progress(f"reading {path}")
+    progress = Progress(f"reading {path}")
     wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
               *([names["slip"]] if names["slip"] in bag.topics else []),
               *([names["joints"]] + ([names["odom"]] if names["odom"] in bag.topics else [])

@@ -418,6 +418,30 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return player_main(["nhsmc_replay", *ros])
 
 
+def cmd_info(args: argparse.Namespace) -> int:
+    from .info import as_dict, text
+    from .mcap_io.errors import BagError
+    from .mcap_io.info import bag_info
+    from .progress import Progress
+
+    found, failed = [], 0
+    for path in args.bags:
+        progress = Progress(f"verifying {path}") if args.verify else None
+        try:
+            found.append(bag_info(path, args.verify, progress))
+        except BagError as exc:
+            print(f"nhsmc: {exc}", file=sys.stderr)
+            failed += 1
+        finally:
+            if progress is not None:
+                progress.close()
+    if args.json:
+        print(dumps({"files": [as_dict(info) for info in found]}))
+    else:
+        print("\n\n".join(text(info) for info in found))
+    return 1 if failed else 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from .mcap_io.errors import BagError
     from .mcap_io.recover import recover
@@ -683,6 +707,15 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--topics", nargs="+", metavar="TOPIC")
     rep.add_argument("--remap", action="append", metavar="FROM:=TO")
     rep.set_defaults(func=cmd_replay)
+
+    inf = sub.add_parser("info", help="what recordings hold: duration, topics, counts, rates, "
+                         "compression, the recorded configuration and whether each is whole")
+    inf.add_argument("bags", type=_file_name, nargs="+", metavar="BAG.mcap")
+    inf.add_argument("--verify", action="store_true",
+                     help="read the data and check it against the summary (default: the "
+                     "summary alone, fast at any length)")
+    inf.add_argument("--json", action="store_true", help='one JSON object: {"files": [...]}')
+    inf.set_defaults(func=cmd_info)
 
     rec = sub.add_parser("recover", help="salvage every intact message of a damaged, truncated "
                          "or crashed MCAP file into a new one")

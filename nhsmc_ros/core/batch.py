@@ -2,7 +2,7 @@
 program (states, gains, plant parameters, disturbances, measurement noise as arrays with a
 leading batch axis), stepped together. Each run equals `Scenario.simulate` of its scenario to
 round-off: the same operations in the same order as `simulation.simulate`, `Plant.step` and
-`SlidingModeController.step_general` (tests check 1e-9 on random scenarios).
+`TrackingController.step_general` (tests check 1e-9 on random scenarios).
 
 Metrics are accumulated as the runs go (`metrics.TrackingMetrics`), so a batch keeps no time
 series unless `records` is asked for. Scenarios the batch does not cover (the MuJoCo plant, the

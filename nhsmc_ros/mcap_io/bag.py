@@ -13,6 +13,7 @@ import os
 import stat
 import struct
 import zlib
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
@@ -619,6 +620,20 @@ class Bag:
                                        f"{self._topic_name(cid)}, the chunks "
                                        f"{counted.get(cid, 0)}")
 
+    def chunk_sizes(self) -> tuple[dict[str, int], int, int]:
+        """Chunks per compression, and their compressed and uncompressed bytes, of the chunks
+        whose header reads."""
+        compression: Counter[str] = Counter()
+        compressed = uncompressed = 0
+        for f in self.section.chunks:
+            try:
+                h = rec.parse_chunk(f, self._buf)
+            except RecordError:
+                continue
+            compression[h.compression or "none"] += 1
+            compressed, uncompressed = compressed + len(h.data), uncompressed + h.size
+        return dict(compression), compressed, uncompressed
+
     def messages(self, topics: Sequence[str] | None = None) -> Iterator[RawMessage]:
         """Messages (optionally of some topics) in log-time order."""
         data = self.read(topics)
@@ -635,10 +650,11 @@ class Summary:
     channels: dict[int, Channel]
     statistics: rec.Statistics | None
     chunk_indexes: list[rec.ChunkIndex]
+    metadata_indexes: list[tuple[int, int]]
 
     @classmethod
     def parse(cls, buf, start: int, stop: int) -> "Summary":
-        out = cls({}, {}, None, [])
+        out = cls({}, {}, None, [], [])
         for f in rec.frames(buf, start, stop):
             if f.op == rec.OP_SCHEMA:
                 s = rec.parse_schema(f, buf)
@@ -650,8 +666,9 @@ class Summary:
                 out.statistics = rec.parse_statistics(f, buf)
             elif f.op == rec.OP_CHUNK_INDEX:
                 out.chunk_indexes.append(rec.parse_chunk_index(f, buf))
-            elif f.op not in (rec.OP_METADATA_INDEX, rec.OP_SUMMARY_OFFSET,
-                              rec.OP_ATTACHMENT_INDEX):
+            elif f.op == rec.OP_METADATA_INDEX:
+                out.metadata_indexes.append(rec.parse_metadata_index(f, buf))
+            elif f.op not in (rec.OP_SUMMARY_OFFSET, rec.OP_ATTACHMENT_INDEX):
                 raise RecordError(f"unexpected record 0x{f.op:02x} in the summary")
         return out
 

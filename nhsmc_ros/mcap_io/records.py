@@ -252,6 +252,12 @@ def parse_metadata(f: Frame, buf) -> tuple[str, dict[str, str]]:
     return b.string(), b.string_map()
 
 
+def parse_metadata_index(f: Frame, buf) -> tuple[int, int]:
+    """(offset, length) of the metadata record a metadata index entry points to."""
+    b = _Body(buf, f.start, f.end)
+    return b.u64(), b.u64()
+
+
 def parse_data_end(f: Frame, buf) -> int:
     b = _Body(buf, f.start, f.end)
     return b.u32()

@@ -234,13 +234,10 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
     if not len(idx_states):
         raise BagError(f"{path}: no tracking sample (no valid state between the first and the "
                        "last torque that a reference covers)" + _damage_note(integrity))
-    p = system.p
-    zd = np.empty((len(idx_states), p))
-    zd_dot, e, e_dot, s = (np.empty_like(zd) for _ in range(4))
-    for k, i in enumerate(idx_states):
-        ref = trajectories[which[i]][1](t_ctrl[i])
-        zd[k], zd_dot[k] = ref.zd, ref.zd_dot
-        e[k], e_dot[k], s[k] = controller.sliding(q[i], qd[i], ref.zd, ref.zd_dot)
+    zd, zd_dot = reference_samples([tr for _, tr in trajectories], which[idx_states],
+                                   t_ctrl[idx_states], system.p)
+    e, e_dot, s = (x.T for x in controller.batch.sliding(q[idx_states].T, qd[idx_states].T,
+                                                          zd.T, zd_dot.T))
     t = (stamps[idx_states] - start_ns) * 1e-9
     t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
     covered = valid & (which >= 0)
@@ -259,6 +256,17 @@ def load_run(path: str, params: Mapping[str, Any] | None = None,
                        q_odom=None if q_odom is None else q_odom[idx_states])
     return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
                values, source)
+
+
+def reference_samples(windows: Sequence[PointsTrajectory], which: np.ndarray, t: np.ndarray,
+                      p: int) -> tuple[np.ndarray, np.ndarray]:
+    """z_d and z_d' (N, p) of each sample from its window `which` at its time t."""
+    zd, zd_dot = np.empty((len(t), p)), np.empty((len(t), p))
+    order = np.argsort(which, kind="stable")
+    bounds = np.flatnonzero(np.diff(which[order])) + 1
+    for rows in np.split(order, bounds) if len(order) else ():
+        zd[rows], zd_dot[rows] = windows[int(which[rows[0]])].samples(t[rows])
+    return zd, zd_dot
 
 
 def covering_windows(ref_log: np.ndarray, starts: np.ndarray, ends: np.ndarray,

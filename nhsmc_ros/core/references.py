@@ -354,6 +354,32 @@ class PointsTrajectory(Reference):
         return quintic_sample(self._segment(i), t - times[i])
 
 
+    def samples(self, t: Array) -> tuple[Array, Array]:
+        """z_d and z_d' (N, p) at the instants t (N,): `__call__` over an array, with the
+        same operations per sample."""
+        t = np.asarray(t, float)
+        zd, zd_dot = np.empty((len(t), self.p)), np.zeros((len(t), self.p))
+        if self._setpoint is not None:
+            zd[:], zd_dot[:] = self._setpoint.zd, self._setpoint.zd_dot
+            return zd, zd_dot
+        times = self._times
+        i = np.searchsorted(self.t, t, side="right") - 1
+        held = t >= times[-1]
+        zd[held] = self._hold[0]
+        early = (i < 0) & (times[0] - t > times[1] - times[0])
+        if early.any():
+            zd[early] = [c[0] for c in self._segment(0)]
+        inside = ~held & ~early
+        i = np.maximum(i, 0)
+        for seg in np.unique(i[inside]).tolist():
+            rows = inside & (i == seg)
+            x = (t[rows] - times[seg])[:, None]
+            c0, c1, c2, c3, c4, c5 = np.array(self._segment(seg)).T[:, None, :]
+            zd[rows] = ((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0
+            zd_dot[rows] = (((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1
+        return zd, zd_dot
+
+
 def quintic_sample(segment: Sequence[Sequence[float]], x: float) -> ReferenceSample:
     """Value, first and second derivative at x of one quintic per output (ascending
     coefficients, as `hermite_segment` gives them)."""

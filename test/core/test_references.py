@@ -146,6 +146,25 @@ def test_points_trajectory_ends_setpoint_and_bad_input():
             PointsTrajectory(times, pos)
 
 
+@pytest.mark.parametrize("given", ["pva", "pv", "p", "single"])
+def test_points_trajectory_samples_are_its_calls_over_an_array(given):
+    """`samples` (the analysis' path) equals `__call__` sample by sample, bit for bit: before
+    the first point (extended, then held), on every segment, at the knots, after the end."""
+    from nhsmc_ros.core.references import PointsTrajectory
+
+    rng = np.random.default_rng(len(given))
+    times = np.array([0.0]) if given == "single" else np.cumsum(rng.uniform(0.01, 0.05, 7))
+    pos, vel, acc = (rng.normal(size=(len(times), 2)) for _ in range(3))
+    traj = PointsTrajectory(times, pos, vel if given in ("pva", "pv", "single") else None,
+                            acc if given == "pva" else None)
+    t = np.concatenate([rng.uniform(times[0] - 0.2, times[-1] + 0.1, 300), times,
+                        [times[0] - 1.0, times[-1]]])
+    zd, zd_dot = traj.samples(t)
+    for k, tk in enumerate(t):
+        one = traj(float(tk))
+        assert zd[k].tolist() == one.zd.tolist() and zd_dot[k].tolist() == one.zd_dot.tolist()
+
+
 def test_points_trajectory_windows_track_the_generator():
     """20 ms windows of 26 points, as the reference node sends them, reproduce z_d."""
     from nhsmc_ros.core.references import PointsTrajectory

@@ -51,8 +51,8 @@ def build(path: Path, messages: int) -> int:
         cids = {c.topic: writer.register_channel(c.topic, c.message_encoding,
                                                  ids[c.schema_id], c.metadata)
                 for c in channels.values()}
-        for name, data in metadata:
-            writer.add_metadata(name, data)
+        for name, entries in metadata:
+            writer.add_metadata(name, entries)
         copy = 0
         while written < messages:
             shift = copy * period

@@ -174,32 +174,71 @@ def planar_metrics(t: Array, z: Array, zd: Array, zd_dot: Array, yaw: Array, set
     cross-track (distance from z to the polyline of the z_d samples), along-track (e along
     the path's tangent z_d'/|z_d'|), heading (yaw - the tangent's direction, where the path
     moves), each as max |.| over t >= t0 + settle_s and RMS there, and the final position
-    error |z(T) - z_d(T)|. None where there is no sample (or the run diverged)."""
-    t = np.asarray(t, float)
-    z, zd, zd_dot = (np.asarray(a, float).reshape(len(t), 2) for a in (z, zd, zd_dot))
-    after = (t - t[0]) >= settle_s
-    cross = cross_track(z, zd)
-    speed = np.linalg.norm(zd_dot, axis=1)
-    moving = speed > 1e-6
-    tangent = zd_dot / np.where(moving, speed, 1.0)[:, None]
-    along = np.einsum("ij,ij->i", z - zd, tangent)
-    heading = np.angle(np.exp(1j * (np.asarray(yaw, float)
-                                    - np.arctan2(zd_dot[:, 1], zd_dot[:, 0]))))
+    error |z(T) - z_d(T)|. None where there is no sample (or the run diverged). One run of
+    `PlanarMetrics`."""
+    acc = PlanarMetrics(settle_s)
+    acc.add(t, z, zd, zd_dot, yaw)
+    return acc.result()
 
-    def stat(values: Array, mask: Array, how: str) -> float | None:
-        v = values[mask]
-        if not len(v) or not np.isfinite(v).all():
-            return None
-        return float(np.abs(v).max() if how == "max" else np.sqrt(np.mean(v * v)))
 
-    final = float(np.linalg.norm(z[-1] - zd[-1]))
-    return {
-        "max_cross_track_after_settle": stat(cross, after, "max"),
-        "rms_cross_track_after_settle": stat(cross, after, "rms"),
-        "max_along_track_after_settle": stat(along, after & moving, "max"),
-        "max_heading_error_after_settle": stat(heading, after & moving, "max"),
-        "final_position_error": final if np.isfinite(final) else None,
-    }
+class PlanarMetrics:
+    """`planar_metrics` accumulated chunk by chunk. The cross-track needs the whole path: it
+    keeps the z_d samples, and z after settling (32 bytes a sample)."""
+
+    def __init__(self, settle_s: float) -> None:
+        self.settle_s = settle_s
+        self.t0: float | None = None
+        self._path: list[Array] = []
+        self._z_after: list[Array] = []
+        self._max = {"along": 0.0, "heading": 0.0}
+        self._seen = {"along": 0, "heading": 0}
+        self._finite = {"along": True, "heading": True}
+        self._last: tuple[Array, Array] | None = None
+
+    @np.errstate(all="ignore")
+    def add(self, t: Array, z: Array, zd: Array, zd_dot: Array, yaw: Array) -> None:
+        t = np.asarray(t, float)
+        if not len(t):
+            return
+        z, zd, zd_dot = (np.asarray(a, float).reshape(len(t), 2) for a in (z, zd, zd_dot))
+        if self.t0 is None:
+            self.t0 = float(t[0])
+        after = (t - self.t0) >= self.settle_s
+        self._path.append(zd)
+        self._z_after.append(z[after])
+        speed = np.linalg.norm(zd_dot, axis=1)
+        moving = speed > 1e-6
+        tangent = zd_dot / np.where(moving, speed, 1.0)[:, None]
+        along = np.einsum("ij,ij->i", z - zd, tangent)
+        heading = np.angle(np.exp(1j * (np.asarray(yaw, float)
+                                        - np.arctan2(zd_dot[:, 1], zd_dot[:, 0]))))
+        for key, values in (("along", along), ("heading", heading)):
+            v = values[after & moving]
+            if len(v):
+                self._seen[key] += len(v)
+                self._finite[key] &= bool(np.isfinite(v).all())
+                self._max[key] = max(self._max[key], float(np.abs(v).max()))
+        self._last = (z[-1], zd[-1])
+
+    def result(self) -> dict[str, float | None]:
+        if self._last is None:
+            return {}
+        after = np.concatenate(self._z_after)
+        cross = cross_track(after, np.concatenate(self._path))
+
+        def stat(key: str) -> float | None:
+            return self._max[key] if self._seen[key] and self._finite[key] else None
+
+        finite = len(cross) and np.isfinite(cross).all()
+        final = float(np.linalg.norm(self._last[0] - self._last[1]))
+        return {
+            "max_cross_track_after_settle": float(np.abs(cross).max()) if finite else None,
+            "rms_cross_track_after_settle": float(np.sqrt(np.mean(cross * cross)))
+            if finite else None,
+            "max_along_track_after_settle": stat("along"),
+            "max_heading_error_after_settle": stat("heading"),
+            "final_position_error": final if np.isfinite(final) else None,
+        }
 
 
 def cross_track(z: Array, path: Array) -> Array:
@@ -368,27 +407,56 @@ def slip_metrics(t: Array, slip: Array, names: Sequence[str], settle_s: float,
                  tolerance: float = SLIP_TOLERANCE) -> dict[str, Any]:
     """A MuJoCo plant's slip (m/s; lateral, then each wheel's longitudinal): max_abs over the
     run and after settle_s, rms after settle_s, and the share of samples in which any slip
-    exceeds `tolerance` (the constraints broken, not only the contacts' compliance)."""
-    slip = np.asarray(slip, float).reshape(len(t), -1)
-    known = np.isfinite(slip).all(axis=1)
-    after = known & ((np.asarray(t, float) - t[0]) >= settle_s) if len(t) else known
-    mag = np.abs(slip)
+    exceeds `tolerance` (the constraints broken, not only the contacts' compliance). One run
+    of `SlipMetrics`."""
+    acc = SlipMetrics(names, settle_s, tolerance)
+    acc.add(t, slip)
+    return acc.result()
 
-    def per(rows: Array, rms: bool = False) -> dict[str, float | None] | None:
-        if not rows.any():
-            return None
-        values = np.sqrt(np.mean(mag[rows] ** 2, axis=0)) if rms else mag[rows].max(axis=0)
-        return {n: float(v) for n, v in zip(names, values)}
 
-    return {
-        "max_abs": per(known),
-        "max_abs_after_settle": per(after),
-        "rms_after_settle": per(after, rms=True),
-        "slipping_share": float((mag[known].max(axis=1) > tolerance).mean())
-        if known.any() else None,
-        "tolerance": tolerance,
-        "samples": int(known.sum()),
-    }
+class SlipMetrics:
+    """`slip_metrics` accumulated chunk by chunk (the samples' t, from the run's first)."""
+
+    def __init__(self, names: Sequence[str], settle_s: float,
+                 tolerance: float = SLIP_TOLERANCE) -> None:
+        self.names, self.settle_s, self.tolerance = list(names), settle_s, tolerance
+        self.t0: float | None = None
+        k = len(self.names)
+        self._max, self._max_after = np.zeros(k), np.zeros(k)
+        self._sq_after = np.zeros(k)
+        self._known = self._after = self._slipping = 0
+
+    @np.errstate(all="ignore")
+    def add(self, t: Array, slip: Array) -> None:
+        t = np.asarray(t, float)
+        if not len(t):
+            return
+        if self.t0 is None:
+            self.t0 = float(t[0])
+        mag = np.abs(np.asarray(slip, float).reshape(len(t), -1))
+        known = np.isfinite(mag).all(axis=1)
+        after = known & ((t - self.t0) >= self.settle_s)
+        if known.any():
+            self._max = np.maximum(self._max, mag[known].max(axis=0))
+            self._known += int(known.sum())
+            self._slipping += int((mag[known].max(axis=1) > self.tolerance).sum())
+        if after.any():
+            self._max_after = np.maximum(self._max_after, mag[after].max(axis=0))
+            self._sq_after += (mag[after] ** 2).sum(axis=0)
+            self._after += int(after.sum())
+
+    def result(self) -> dict[str, Any]:
+        def per(values: Array, count: int) -> dict[str, float | None] | None:
+            return {n: float(v) for n, v in zip(self.names, values)} if count else None
+
+        return {
+            "max_abs": per(self._max, self._known),
+            "max_abs_after_settle": per(self._max_after, self._after),
+            "rms_after_settle": per(np.sqrt(self._sq_after / max(self._after, 1)), self._after),
+            "slipping_share": self._slipping / self._known if self._known else None,
+            "tolerance": self.tolerance,
+            "samples": self._known,
+        }
 
 
 SPECS = (

@@ -4,12 +4,94 @@ series on the controller's time axis, its metrics, its CSV columns and its plot 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
-from .metrics import SLIP_TOLERANCE, compute_metrics, slip_metrics
+from .metrics import SLIP_TOLERANCE, SlipMetrics, TrackingMetrics
 from .systems import Array, NonholonomicSystem
+
+
+class RunMetrics:
+    """A run's metric object accumulated chunk by chunk (tracking samples and torques, each
+    in time order): the core's (`TrackingMetrics`), the system's own (`run_metrics_stream`),
+    the slip and, for a robot-shaped recording, the odometry's (which keeps its series)."""
+
+    def __init__(self, system: NonholonomicSystem, threshold: float, settle_s: float,
+                 slip_tolerance: float = SLIP_TOLERANCE, slip_names: Sequence[str] = (),
+                 odometry: bool = False) -> None:
+        self.system, self.settle_s = system, settle_s
+        self.tracking = TrackingMetrics(1, threshold, settle_s, system.output_names,
+                                        system.actuator_names)
+        self.own = system.run_metrics_stream(settle_s)
+        self.slip = SlipMetrics(slip_names, settle_s, slip_tolerance) if slip_names else None
+        self._odometry: list[tuple[Array, ...]] | None = [] if odometry else None
+
+    def add_tracking(self, t: Array, q: Array, zd: Array, zd_dot: Array, e: Array,
+                     e_dot: Array, s: Array, slip: Array | None = None,
+                     q_odom: Array | None = None) -> None:
+        t = np.asarray(t, float)
+        e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1, 1) for a in (e, e_dot, s))
+        self.tracking.add_tracking(t, e, e_dot, s)
+        self.own.add(t, q, zd, zd_dot)
+        if self.slip is not None and slip is not None:
+            self.slip.add(t, slip)
+        if self._odometry is not None and q_odom is not None:
+            self._odometry.append((t, q, q_odom, zd, zd_dot))
+
+    def add_torque(self, t_tau: Array, tau: Array) -> None:
+        t_tau = np.asarray(t_tau, float)
+        self.tracking.add_torque(t_tau, np.asarray(tau, float).reshape(len(t_tau), -1, 1))
+
+    def result(self, constraint_residual: float | None = None,
+               saturated: Array | None = None) -> dict[str, Any]:
+        out = self.tracking.result(0)
+        out.update(self.own.result())
+        if constraint_residual is not None:
+            out["constraint_residual_max"] = constraint_residual
+        if saturated is not None:
+            out["torque_limit_hit"] = bool(np.any(saturated))
+        if self.slip is not None:
+            out["slip"] = self.slip.result()
+        if self._odometry is not None:
+            n, p = self.system.n, self.system.p
+            t, q, q_odom, zd, zd_dot = (np.concatenate(parts) for parts in zip(*self._odometry)) \
+                if self._odometry else (np.zeros(0), np.zeros((0, n)), np.zeros((0, n)),
+                                        np.zeros((0, p)), np.zeros((0, p)))
+            out["odometry"] = odometry_metrics(self.system, t, q, q_odom, zd, zd_dot,
+                                               self.settle_s)
+        out["system"] = self.system.name
+        return out
+
+
+def odometry_metrics(sysm: NonholonomicSystem, t: Array, q: Array, q_odom: Array, zd: Array,
+                     zd_dot: Array, settle_s: float) -> dict[str, Any]:
+    """The error the controller believed (the system's run metrics on the odometry's
+    state), the odometry's drift from the truth (position in m, heading in rad), and its
+    calibration: the factors on its wheel radius and separation multipliers that make its
+    path as long as the truth's and its turns as large (distance and total heading change
+    over the run)."""
+    ok = np.isfinite(q_odom).all(axis=1)
+    q_odom = q_odom[ok]
+    truth = np.array([sysm.planar_pose(row) for row in q[ok]]).reshape(-1, 3)
+    odom = np.array([sysm.planar_pose(row) for row in q_odom]).reshape(-1, 3)
+    position = np.hypot(*(odom[:, :2] - truth[:, :2]).T)
+    heading = np.abs(np.remainder(odom[:, 2] - truth[:, 2] + np.pi, 2 * np.pi) - np.pi)
+    believed = sysm.run_metrics(t[ok], q_odom, zd[ok], zd_dot[ok], settle_s)
+
+    def travel(pose: Array) -> tuple[float, float]:
+        step = np.diff(pose, axis=0)
+        return float(np.hypot(*step[:, :2].T).sum()), float(np.abs(step[:, 2]).sum())
+
+    (length, turn), (odom_length, odom_turn) = travel(truth), travel(odom)
+    radius = length / odom_length if odom_length > 0 else None
+    separation = (radius * odom_turn / turn if radius is not None and turn > 0 else None)
+    return {"samples": int(ok.sum()), "believed": believed,
+            "drift_max_m": float(position.max(initial=0.0)),
+            "drift_final_m": float(position[-1]) if len(position) else None,
+            "heading_drift_max_rad": float(heading.max(initial=0.0)),
+            "calibration": {"wheel_radius_factor": radius,
+                            "wheel_separation_factor": separation}}
 
 
 @dataclass
@@ -50,53 +132,14 @@ class RunRecord:
 
     def metrics(self, threshold: float = 0.05, settle_s: float = 1.0,
                 slip_tolerance: float = SLIP_TOLERANCE) -> dict[str, Any]:
-        """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`."""
-        sysm = self.system
-        out = compute_metrics(self.t, self.e, self.e_dot, self.s, self.tau,
-                              threshold=threshold, settle_s=settle_s,
-                              output_names=sysm.output_names,
-                              actuator_names=sysm.actuator_names, t_tau=self.t_tau)
-        out.update(sysm.run_metrics(self.t, self.q, self.zd, self.zd_dot, settle_s))
-        if self.constraint_residual is not None:
-            out["constraint_residual_max"] = self.constraint_residual
-        if self.saturated is not None:
-            out["torque_limit_hit"] = bool(np.any(self.saturated))
-        if self.slip is not None:
-            out["slip"] = slip_metrics(self.t, self.slip, self.slip_names, settle_s,
-                                       slip_tolerance)
-        if self.q_odom is not None:
-            out["odometry"] = self.odometry_metrics(settle_s)
-        out["system"] = sysm.name
-        return out
-
-    def odometry_metrics(self, settle_s: float) -> dict[str, Any]:
-        """The error the controller believed (the system's run metrics on the odometry's
-        state), the odometry's drift from the truth (position in m, heading in rad), and its
-        calibration: the factors on its wheel radius and separation multipliers that make its
-        path as long as the truth's and its turns as large (distance and total heading change
-        over the run)."""
-        assert self.q_odom is not None
-        sysm, ok = self.system, np.isfinite(self.q_odom).all(axis=1)
-        q_odom = self.q_odom[ok]
-        truth = np.array([sysm.planar_pose(q) for q in self.q[ok]]).reshape(-1, 3)
-        odom = np.array([sysm.planar_pose(q) for q in q_odom]).reshape(-1, 3)
-        position = np.hypot(*(odom[:, :2] - truth[:, :2]).T)
-        heading = np.abs(np.remainder(odom[:, 2] - truth[:, 2] + np.pi, 2 * np.pi) - np.pi)
-        believed = sysm.run_metrics(self.t[ok], q_odom, self.zd[ok], self.zd_dot[ok], settle_s)
-
-        def travel(pose: Array) -> tuple[float, float]:
-            step = np.diff(pose, axis=0)
-            return float(np.hypot(*step[:, :2].T).sum()), float(np.abs(step[:, 2]).sum())
-
-        (length, turn), (odom_length, odom_turn) = travel(truth), travel(odom)
-        radius = length / odom_length if odom_length > 0 else None
-        separation = (radius * odom_turn / turn if radius is not None and turn > 0 else None)
-        return {"samples": int(ok.sum()), "believed": believed,
-                "drift_max_m": float(position.max(initial=0.0)),
-                "drift_final_m": float(position[-1]) if len(position) else None,
-                "heading_drift_max_rad": float(heading.max(initial=0.0)),
-                "calibration": {"wheel_radius_factor": radius,
-                                "wheel_separation_factor": separation}}
+        """The metric object of `nhsmc simulate --json` and `nhsmc analyze --json`: one chunk
+        of `RunMetrics`."""
+        acc = RunMetrics(self.system, threshold, settle_s, slip_tolerance, self.slip_names,
+                         self.q_odom is not None)
+        acc.add_tracking(self.t, self.q, self.zd, self.zd_dot, self.e, self.e_dot, self.s,
+                         self.slip, self.q_odom)
+        acc.add_torque(self.t_tau, self.tau)
+        return acc.result(self.constraint_residual, self.saturated)
 
     def plot_series(self) -> dict[str, Array]:
         """The input of plotting.plot_figures: e, e', s against t, the planar pose (x, y, yaw)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .arrays import Array
 from .errors import ConfigError, ParameterError
-from .metrics import planar_metrics
+from .metrics import PlanarMetrics
 from .specs import ParamSpec
 
 
@@ -244,8 +244,15 @@ class NonholonomicSystem(ABC):
 
     def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
                     ) -> dict[str, Any]:
-        """Metrics particular to this system of a run (the per-system hook of the metrics)."""
-        return {}
+        """Metrics particular to this system of a run (the per-system hook of the metrics):
+        one chunk of `run_metrics_stream`."""
+        acc = self.run_metrics_stream(settle_s)
+        acc.add(t, q, zd, zd_dot)
+        return acc.result()
+
+    def run_metrics_stream(self, settle_s: float) -> "RunMetricsStream":
+        """`run_metrics` accumulated chunk by chunk (t, q (C, n), z_d, z_d' (C, p))."""
+        return RunMetricsStream()
 
     def twist_rows(self, q: Array, qd: Array) -> tuple[Array, Array]:
         """(forward speed, yaw rate) in the body frame, of one state or per run."""
@@ -381,19 +388,8 @@ class WheeledMobileRobot(NonholonomicSystem):
     def twist_map(self) -> Array:
         return np.eye(2)  # S's coordinates are (forward speed, theta')
 
-    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
-                    ) -> dict[str, Any]:
-        """x_drift_end: x(T) - x_d(T), the coordinate z does not track, with x_d' =
-        -tan(theta_d) y_d' from the reference kinematics q_d' = R(q_d) z_d' (trapezoidal),
-        x_d(0) = x(0)."""
-        if not len(t):
-            return {}
-        theta_d, y_d_dot = zd[:, 1], zd_dot[:, 0]
-        c = np.cos(theta_d)
-        c = np.where(np.abs(c) < 1e-12, np.copysign(1e-12, c), c)
-        xd_dot = -np.sin(theta_d) / c * y_d_dot
-        xd_end = float(q[0, 0]) + float(np.trapezoid(xd_dot, t))
-        return {"x_drift_end": float(q[-1, 0]) - xd_end}
+    def run_metrics_stream(self, settle_s: float) -> "RunMetricsStream":
+        return _XDrift()
 
 
 @dataclass(frozen=True)
@@ -644,14 +640,67 @@ class LookaheadPoint(NonholonomicSystem):
         c, s, b = np.cos(yaw), np.sin(yaw), self.b
         return np.array([v * c - b * omega * s, v * s + b * omega * c])
 
-    def run_metrics(self, t: Array, q: Array, zd: Array, zd_dot: Array, settle_s: float
-                    ) -> dict[str, Any]:
+    def run_metrics_stream(self, settle_s: float) -> "RunMetricsStream":
         """The planar metrics of the point (metrics.planar_metrics)."""
+        return _PointMetrics(self, settle_s)
+
+
+class RunMetricsStream:
+    """A system's own run metrics (`NonholonomicSystem.run_metrics`), chunk by chunk: none."""
+
+    def add(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> None:
+        pass
+
+    def result(self) -> dict[str, Any]:
+        return {}
+
+
+class _XDrift(RunMetricsStream):
+    """x_drift_end: x(T) - x_d(T), the coordinate z does not track, with x_d' =
+    -tan(theta_d) y_d' from the reference kinematics q_d' = R(q_d) z_d' (trapezoidal),
+    x_d(0) = x(0)."""
+
+    def __init__(self) -> None:
+        self.x0: float | None = None
+        self.x_end = self.integral = 0.0
+        self._prev: tuple[float, float] | None = None
+
+    def add(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> None:
         if not len(t):
+            return
+        theta_d, y_d_dot = zd[:, 1], zd_dot[:, 0]
+        c = np.cos(theta_d)
+        c = np.where(np.abs(c) < 1e-12, np.copysign(1e-12, c), c)
+        xd_dot = -np.sin(theta_d) / c * y_d_dot
+        t = np.asarray(t, float)
+        if self._prev is not None:
+            t, xd_dot = np.append(self._prev[0], t), np.append(self._prev[1], xd_dot)
+        self.integral += float(np.trapezoid(xd_dot, t))
+        if self.x0 is None:
+            self.x0 = float(q[0, 0])
+        self.x_end = float(q[-1, 0])
+        self._prev = (float(t[-1]), float(xd_dot[-1]))
+
+    def result(self) -> dict[str, Any]:
+        if self.x0 is None:
             return {}
-        poses = np.array([self.base.planar_pose(row) for row in q])
-        z = poses[:, :2] + self.b * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-        return planar_metrics(t, z, zd, zd_dot, poses[:, 2], settle_s)
+        return {"x_drift_end": self.x_end - (self.x0 + self.integral)}
+
+
+class _PointMetrics(RunMetricsStream):
+    def __init__(self, system: "LookaheadPoint", settle_s: float) -> None:
+        self.system, self.acc = system, PlanarMetrics(settle_s)
+
+    def add(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> None:
+        if not len(t):
+            return
+        x, y, yaw = (np.asarray(v, float) for v in self.system.base.pose_rows(q.T))
+        b = self.system.b
+        z = np.column_stack([x + b * np.cos(yaw), y + b * np.sin(yaw)])
+        self.acc.add(t, z, zd, zd_dot, yaw)
+
+    def result(self) -> dict[str, Any]:
+        return self.acc.result()
 
 
 def _require_positive(obj: object, fields: tuple[str, ...]) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import struct
-import zlib
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,8 +17,9 @@ from . import records as rec
 from .bag import Summary, check_file
 from .errors import BagError
 from .integrity import Integrity
-from .records import MAGIC, RecordError
+from .records import RecordError
 from .recover import open_salvaged
+from .stream import NO_SUMMARY, pread, read_tail
 
 MAX_METADATA_BYTES = 1 << 24
 """Metadata records read from the summary's index at most (16 MiB in all)."""
@@ -114,40 +114,16 @@ class _Unusable:
     damage: bool = True
 
 
-def _pread(fh: BinaryIO, offset: int, n: int) -> bytes:
-    data = os.pread(fh.fileno(), n, offset)
-    if len(data) != n:
-        raise BagError(f"{fh.name} shrank while it was read (is it being written or truncated?)")
-    return data
-
-
 def _from_summary(path: Path) -> BagInfo | _Unusable:
     """The info the summary section gives, or why it cannot be used."""
     with path.open("rb") as fh:
         size = os.fstat(fh.fileno()).st_size
-        foot = _pread(fh, size - 2 * len(MAGIC) - rec.FOOTER_SIZE, len(MAGIC) + rec.FOOTER_SIZE
-                      + len(MAGIC))
+        tail = read_tail(fh, size)
+        if isinstance(tail, str):
+            return _Unusable(tail, damage=tail != NO_SUMMARY)
+        summary, data_start, start, profile = (tail.summary, tail.data_start,
+                                               tail.summary_start, tail.profile)
         try:
-            start, _offsets, crc = rec.parse_footer(foot, len(foot))
-            head = _pread(fh, len(MAGIC), 9)
-            op, length = struct.unpack("<BQ", head)
-            if op != rec.OP_HEADER or length > size - 2 * len(MAGIC) - 9:
-                raise RecordError("no header record after the magic")
-            header = head + _pread(fh, len(MAGIC) + 9, length)
-            profile = rec.parse_header(rec.frame_at(header, 0, len(header)), header)
-        except RecordError as exc:
-            return _Unusable(f"no usable header or footer ({exc})")
-        footer_pos = size - len(MAGIC) - rec.FOOTER_SIZE
-        data_start = len(MAGIC) + 9 + length
-        if start == 0:
-            return _Unusable("the file has no summary section", damage=False)
-        if not data_start <= start <= footer_pos:
-            return _Unusable(f"footer: summary offset {start} is outside the file")
-        tail = _pread(fh, start, size - start)
-        if crc and zlib.crc32(tail[:footer_pos - start + 9 + 16]) != crc:
-            return _Unusable("the summary section fails its CRC")
-        try:
-            summary = Summary.parse(tail, 0, footer_pos - start)
             metadata = _metadata(fh, summary, data_start, start)
         except (RecordError, struct.error) as exc:
             return _Unusable(f"summary section unreadable ({exc})")
@@ -191,7 +167,7 @@ def _metadata(fh: BinaryIO, summary: Summary, data_start: int, data_stop: int
         total += length
         if not data_start <= offset <= offset + length <= data_stop or total > MAX_METADATA_BYTES:
             raise RecordError(f"a metadata index entry points outside the data (offset {offset})")
-        buf = _pread(fh, offset, length)
+        buf = pread(fh, offset, length)
         f = rec.frame_at(buf, 0, len(buf))
         if f.op != rec.OP_METADATA:
             raise RecordError(f"no metadata record at offset {offset}")

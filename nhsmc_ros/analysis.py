@@ -14,14 +14,15 @@ from .core.config import build_controller_settings, build_system
 from .core.param_table import current_names, resolve, scenario_names
 from .core.systems import SYSTEM_TYPE
 from .core.controller import TrackingController
-from .core.record import RunRecord
+from .core.record import RunMetrics, RunRecord
 from .core.robot_state import unwrap, wheel_joints, yaw_of
 from .core.references import PointsTrajectory
 from .core.session import WindowClock
-from .mcap_io.bag import Bag, BagError
-from .mcap_io.errors import UnsupportedEncoding
+from .mcap_io.bag import BagError, TopicData
+from .mcap_io.errors import TruncatedBag, UnsupportedEncoding
 from .mcap_io.integrity import Integrity
 from .mcap_io.recover import open_salvaged
+from .mcap_io.stream import ChunkStream, NotWhole
 from .progress import Progress
 from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
                        decode_odometry, unsupported_encapsulation)
@@ -31,31 +32,32 @@ from .wire.readers import Drop, WindowReader
 
 @dataclass
 class Run:
-    """One recorded run: its record (t = 0 at the first torque), loop health, damage, and the
-    configuration it was analysed with (and where that came from)."""
+    """One recorded run: its metric object, loop health, damage, the configuration it was
+    analysed with (and where that came from), and its record (t = 0 at the first torque) when
+    its series were kept."""
 
-    record: RunRecord
+    record: RunRecord | None
     health: dict[str, Any]
     messages: int
     integrity: Integrity
     values: dict[str, Any]
     configuration_source: str
-
-    @property
-    def system(self):
-        return self.record.system
+    system: Any
+    metrics: dict[str, Any]
+    streamed: bool = False
+    """Read chunk by chunk in bounded memory (else whole, in memory)."""
 
 
 CONFIG_TOPIC_SUFFIX = "/configuration"
 
 
-def recorded_configuration(bag: Bag, raw: Mapping[str, Any] | None = None
-                           ) -> dict[str, dict[str, Any]]:
+def recorded_configuration(metadata: Iterable[tuple[str, Mapping[str, str]]],
+                           raw: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
     """node -> {node, role, parameters} as the recording holds them: the recorder's
     `nhsmc_ros.configuration` metadata, else (a crashed or recovered recording) the last
     message of each node on a `configuration` topic."""
     found: dict[str, dict[str, Any]] = {}
-    for name, data in bag.section.metadata:
+    for name, data in metadata:
         if name == METADATA_NAME:
             for text in data.values():
                 config = parse_configuration(text)
@@ -132,133 +134,514 @@ def run_configuration(recorded: Mapping[str, Mapping[str, Any]],
         f"config/paper.yaml (the recording {why} configuration)"
 
 
-def load_run(path: str, params: Mapping[str, Any] | None = None,
-             topics: Mapping[str, str] | None = None, namespace: str | None = None) -> Run:
-    """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
-    configuration of `run_configuration`; the loop's topics are those of `loop_namespace`."""
-    bag = open_salvaged(path)
-    ns = loop_namespace(path, bag.topics, recorded_configuration(bag), namespace)
+class _Unstreamable(Exception):
+    """The recording is analysed whole (in memory): a file `ChunkStream` cannot show to be
+    whole, a robot-shaped recording, or one whose order streaming cannot follow."""
+
+
+@dataclass
+class _Prepared:
+    ns: str
+    names: dict[str, str]
+    robot: bool
+    wanted: list[str]
+
+
+def _prepare(path: str, topics: Mapping[str, str], metadata: Sequence[Any],
+             given: Mapping[str, str] | None, namespace: str | None,
+             integrity: Integrity) -> _Prepared:
+    ns = loop_namespace(path, topics, recorded_configuration(metadata), namespace)
     names = {"state": f"{ns}/state", "reference": f"{ns}/reference",
              "torque": f"{ns}/wheel_torques", "slip": f"{ns}/slip",
              "truth": f"{ns}/ground_truth", "joints": f"{ns}/joint_states",
-             "odom": f"{ns}/odom", **(topics or {})}
-    robot = names["state"] not in bag.topics and all(
-        names[k] in bag.topics for k in ("truth", "joints"))
+             "odom": f"{ns}/odom", **(given or {})}
+    robot = names["state"] not in topics and all(names[k] in topics for k in ("truth", "joints"))
     """A robot-shaped plant's recording: the truth from ground_truth and joint_states."""
     if robot:
         names["state"] = names["truth"]
     missing = [t for t in (names["state"], names["reference"], names["torque"])
-               if t not in bag.topics]
+               if t not in topics]
     if missing:
-        raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(bag.topics)})"
-                       + _damage_note(bag.integrity))
-    progress = Progress(f"reading {path}")
+        raise BagError(f"{path} has no {', '.join(missing)} (topics: {sorted(topics)})"
+                       + _damage_note(integrity))
     wanted = [names["state"], names["reference"], names["torque"], "/diagnostics",
-              *([names["slip"]] if names["slip"] in bag.topics else []),
-              *([names["joints"]] + ([names["odom"]] if names["odom"] in bag.topics else [])
+              *([names["slip"]] if names["slip"] in topics else []),
+              *([names["joints"]] + ([names["odom"]] if names["odom"] in topics else [])
                 if robot else []),
-              *(t for t in bag.topics if t.endswith(CONFIG_TOPIC_SUFFIX)
-                and bag.topics[t] == TYPE_NAME)]
-    with bag:
-        raw = bag.read(wanted, progress)
-    progress.close()
-    values, source = run_configuration(recorded_configuration(bag, raw), params, ns)
-    system = build_system(values)
-    controller = TrackingController(system, build_controller_settings(values, system))
-    states_raw, refs_raw, torques_raw = (raw[names[k]] for k in ("state", "reference", "torque"))
-    if not len(states_raw) or not len(refs_raw) or not len(torques_raw):
-        raise BagError(f"{path}: state, reference or torque stream is empty"
-                       + _damage_note(bag.integrity))
-    integrity = bag.integrity
-    for key, stream in (("state", states_raw), ("reference", refs_raw), ("torque", torques_raw)):
-        encoding = unsupported_encapsulation(stream.data)
-        if encoding is not None:
-            raise UnsupportedEncoding(f"{path}: {names[key]} is {encoding}, which nhsmc does "
-                                      "not decode (it reads the little-endian CDR that ROS 2 "
-                                      "middlewares write): convert the recording first")
-    torques = decode_joint_states(torques_raw.data)
-    st_log, tq_log = states_raw.log_ns, torques_raw.log_ns
-    actuators = wheel_joints({"wheel_joints": values.get("wheel_joints", [])}, system)
-    tau = torques.matrix("effort", actuators)
-    q_odom = None
-    if robot:
-        truth = _RobotStates(raw, names, system, actuators, integrity)
-        stamps, q, qd, q_odom = truth.stamp_ns, truth.q, truth.qd, truth.q_odom
-    else:
-        states = decode_joint_states(states_raw.data)
-        stamps = states.stamp_ns
-        q = states.matrix("position", system.coordinate_names)
-        qd = states.matrix("velocity", system.coordinate_names)
-        _match_names(path, names["state"], states, system.coordinate_names, system.name)
-    _match_names(path, names["torque"], torques, actuators, system.name)
-    valid = _usable(integrity, names["state"], stamps, st_log, np.hstack([q, qd]))
-    valid &= newer_than_before(stamps, valid)
-    tq_valid = _usable(integrity, names["torque"], torques.stamp_ns, tq_log, tau)
-    tq_valid &= newer_than_before(torques.stamp_ns, tq_valid)
-    if not tq_valid.any():
-        raise BagError(f"{path}: no valid torque message" + _damage_note(integrity))
-    start_ns = int(torques.stamp_ns[tq_valid][0])
+              *(t for t in topics if t.endswith(CONFIG_TOPIC_SUFFIX)
+                and topics[t] == TYPE_NAME)]
+    return _Prepared(ns, names, robot, wanted)
 
-    trajectories = []
-    windows = WindowClock(take_stamps=values.get("reference_wait", False))
-    reader = WindowReader(system.output_names)
-    for log_ns, data in zip(refs_raw.log_ns.tolist(), refs_raw.data):
-        window = reader.read(data)
-        if isinstance(window, Drop):
-            integrity.lose(names["reference"], 1, log_ns, log_ns)
-            integrity.problem(f"{names['reference']}: a message is not a trajectory of "
-                              f"{list(system.output_names)} ({window.reason})")
-            continue
-        times = windows.times(window.stamp_ns, window.time_from_start_ns, log_ns)
+
+class Sink:
+    """Receives a run's time series piece by piece (`load_run`): each piece a RunRecord of
+    consecutive tracking samples and the torques received with them."""
+
+    def add(self, piece: RunRecord) -> None:
+        raise NotImplementedError
+
+    def restart(self) -> None:
+        """Forget what was received: the recording is read again, whole."""
+        raise NotImplementedError
+
+
+def load_run(path: str, params: Mapping[str, Any] | None = None,
+             topics: Mapping[str, str] | None = None, namespace: str | None = None,
+             series: bool = True, sinks: Sequence[Sink] = (), stream: bool = True) -> Run:
+    """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
+    configuration of `run_configuration`; the loop's topics are those of `loop_namespace`.
+
+    A whole recording is read chunk by chunk and analysed as it goes, in bounded memory
+    (README, "Long recordings"); any other is read whole, with the same computation.
+    `series` keeps the run's time series in `Run.record`; each of `sinks` receives them piece
+    by piece. `stream` False reads even a whole recording whole."""
+    progress = Progress(f"reading {path}")
+    try:
+        if stream:
+            return _streamed(path, params, topics, namespace, series, sinks, progress)
+    except _Unstreamable:
+        for sink in sinks:
+            sink.restart()
+    finally:
+        progress.close()
+    progress = Progress(f"reading {path}")
+    try:
+        with open_salvaged(path) as bag:
+            prep = _prepare(path, bag.topics, bag.section.metadata, topics, namespace,
+                            bag.integrity)
+            raw = bag.read(prep.wanted, progress)
+    finally:
+        progress.close()
+    values, source = run_configuration(recorded_configuration(bag.section.metadata, raw),
+                                       params, prep.ns)
+    run = _Analysis(path, prep, values, bag.integrity, series, sinks, streaming=False)
+    run.add(raw)
+    return run.finish(source)
+
+
+def _streamed(path: str, params: Mapping[str, Any] | None, topics: Mapping[str, str] | None,
+              namespace: str | None, series: bool, sinks: Sequence[Sink], progress: Progress
+              ) -> Run:
+    try:
+        stream = ChunkStream(path)
+    except (NotWhole, TruncatedBag):
+        raise _Unstreamable from None
+    with stream:
+        prep = _prepare(path, stream.topics, stream.metadata, topics, namespace, Integrity())
+        if prep.robot:
+            raise _Unstreamable
         try:
-            traj = PointsTrajectory(times, window.positions, window.velocities,
-                                    window.accelerations)
-        except ValueError as exc:
-            integrity.lose(names["reference"], 1, log_ns, log_ns)
-            integrity.problem(f"{names['reference']}: a trajectory is unusable ({exc})")
-            continue
-        trajectories.append((log_ns, traj))
-    if not trajectories:
-        raise BagError(f"{path}: no usable reference message" + _damage_note(integrity))
-    ref_log = np.array([lt for lt, _ in trajectories], dtype=np.int64)
-
-    end_ns = int(torques.stamp_ns[tq_valid].max())
-    sel = valid & (stamps >= start_ns) & (stamps <= end_ns)
-    t_ctrl = (stamps - windows.origin_ns) * 1e-9
-    starts = np.array([tr.t[0] for _, tr in trajectories])
-    ends = np.array([tr.t[-1] for _, tr in trajectories])
-    which = (stamped_windows(starts, ends, t_ctrl) if windows.take_stamps
-             else covering_windows(ref_log, starts, ends, st_log, t_ctrl))
-    sel &= which >= 0
-    idx_states = np.flatnonzero(sel)
-    if not len(idx_states):
-        raise BagError(f"{path}: no tracking sample (no valid state between the first and the "
-                       "last torque that a reference covers)" + _damage_note(integrity))
-    zd, zd_dot = reference_samples([tr for _, tr in trajectories], which[idx_states],
-                                   t_ctrl[idx_states], system.p)
-    e, e_dot, s = (x.T for x in controller.batch.sliding(q[idx_states].T, qd[idx_states].T,
-                                                          zd.T, zd_dot.T))
-    t = (stamps[idx_states] - start_ns) * 1e-9
-    t_tau = (torques.stamp_ns[tq_valid] - start_ns) * 1e-9
-    covered = valid & (which >= 0)
-    first_state = int(stamps[covered].min()) if covered.any() else start_ns
-    answered = stamps[sel]
-    if robot:  # the controller answers joint_states; the truth is sampled at odom's rate
-        answered = truth.loop_stamps[(truth.loop_stamps >= max(first_state, start_ns))
-                                     & (truth.loop_stamps <= end_ns)]
-    health = loop_health(answered, torques.stamp_ns[tq_valid], tq_log[tq_valid],
-                         tau[tq_valid], first_state, start_ns)
-    health.update(plant_timing(raw.get("/diagnostics"), integrity, ns))
-    slip, slip_names = _slip_at(raw.get(names["slip"]), stamps[idx_states],
-                                system.actuator_names)
-    record = RunRecord(system, t, q[idx_states], qd[idx_states], zd, zd_dot, e, e_dot, s,
-                       t_tau, tau[tq_valid], slip=slip, slip_names=slip_names,
-                       q_odom=None if q_odom is None else q_odom[idx_states])
-    return Run(record, health, len(states_raw) + len(refs_raw) + len(torques_raw), integrity,
-               values, source)
+            recorded = recorded_configuration(stream.metadata)
+            if params is None and not recorded:  # a crashed or rewritten recording's topics
+                recorded = recorded_configuration((), stream.topic_messages(
+                    [t for t in prep.wanted if t.endswith(CONFIG_TOPIC_SUFFIX)]))
+            values, source = run_configuration(recorded, params, prep.ns)
+            run = _Analysis(path, prep, values, Integrity(), series, sinks, streaming=True)
+            for batch in stream.batches(prep.wanted, progress):
+                run.add(batch)
+        except NotWhole:
+            raise _Unstreamable from None
+        return run.finish(source)
 
 
-def reference_samples(windows: Sequence[PointsTrajectory], which: np.ndarray, t: np.ndarray,
+SLIP_HORIZON_NS = 1_000_000_000
+"""A state's slip sample is taken as missing once slip samples 1 s newer have arrived."""
+
+
+class _Column:
+    """A growing 1-D array."""
+
+    def __init__(self, dtype: Any) -> None:
+        self._data = np.zeros(64, dtype)
+        self.n = 0
+
+    def extend(self, values: Any) -> None:
+        values = np.asarray(values, self._data.dtype)
+        need = self.n + len(values)
+        if need > len(self._data):
+            grown = np.zeros(max(need, 2 * len(self._data)), self._data.dtype)
+            grown[:self.n] = self._data[:self.n]
+            self._data = grown
+        self._data[self.n:need] = values
+        self.n = need
+
+    @property
+    def values(self) -> np.ndarray:
+        return self._data[:self.n]
+
+
+def _cat(parts: list[np.ndarray], empty: np.ndarray) -> np.ndarray:
+    return np.concatenate(parts) if parts else empty
+
+
+class _Analysis:
+    """The tracking signals, metrics and loop health of one recorded run, from batches of its
+    messages in log-time order (one batch: the whole recording). A state is done once nothing
+    still to come can change what it is compared with: the reference window (SEARCH_WINDOWS
+    later windows, or with reference_wait one that starts after it), the torque answering it
+    (a torque of a later stamp has arrived: valid stamps only grow) and its slip sample (one
+    SLIP_HORIZON_NS newer has arrived). What streaming cannot follow (a window that starts
+    before a state already done, a slip sample for one) is `_Unstreamable`."""
+
+    def __init__(self, path: str, prep: _Prepared, values: dict[str, Any],
+                 integrity: Integrity, series: bool, sinks: Sequence[Sink],
+                 streaming: bool) -> None:
+        self.path, self.prep, self.values, self.integrity = path, prep, values, integrity
+        self.system = system = build_system(values)
+        self.controller = TrackingController(system, build_controller_settings(values, system))
+        self.actuators = wheel_joints({"wheel_joints": values.get("wheel_joints", [])}, system)
+        names = prep.names
+        self.slip_names = ("lateral", *system.actuator_names)
+        self.metrics = RunMetrics(system, values["metrics.threshold"], values["metrics.settle_s"],
+                                  values["metrics.slip_tolerance"], self.slip_names,
+                                  prep.robot and names["odom"] in prep.wanted)
+        self.series, self.sinks, self.streaming = series, sinks, streaming
+        self.windows = WindowClock(take_stamps=values.get("reference_wait", False))
+        self.reader = WindowReader(system.output_names)
+        self.counts = {"state": 0, "reference": 0, "torque": 0}
+        self.decoded = {"state": [False, False], "torque": [False, False]}
+        self.bad: dict[tuple[str, str], int] = {}
+        self.ref_problems: list[str] = []
+        self.early = Integrity()  # a robot recording's pairing problem, said first
+        self.carry = {"state": -1, "torque": -1}
+        self.pending: list[tuple[np.ndarray, ...]] = []
+        self.ref_log, self.starts, self.ends = (_Column(np.int64), _Column(float),
+                                                _Column(float))
+        self.trajs: dict[int, PointsTrajectory] = {}
+        self.start_ns: int | None = None
+        self.last_torque = -1
+        self.join: list[tuple[np.ndarray, np.ndarray]] = []
+        self.h_state, self.h_latency = _Column(np.int64), _Column(float)
+        self.h_tstamp, self.h_tlog = _Column(np.int64), _Column(np.int64)
+        self.zero_ns = 0
+        self.prev_torque: tuple[int, bool] | None = None
+        self.first_state: int | None = None
+        self.done_t = -np.inf
+        self.slip_parts: list[tuple[np.ndarray, np.ndarray]] = []
+        self.slip_seen = 0
+        self.slip_max = -1
+        self.slip_done = -1
+        self.timing = PlantTiming(prep.ns)
+        self.torque_piece: list[tuple[np.ndarray, np.ndarray]] = []
+        self.kept: list[RunRecord] = []
+        self.robot: _RobotStates | None = None
+        self.tracked = 0
+
+    # -- decoding ---------------------------------------------------------------------------
+    def add(self, batch: Mapping[str, Any]) -> None:
+        names, empty = self.prep.names, TopicData(np.zeros(0, np.int64), np.zeros(0, np.int64), [])
+        streams = {key: batch.get(names[key], empty) for key in self.counts}
+        for key, stream in streams.items():
+            self.counts[key] += len(stream)
+            encoding = unsupported_encapsulation(stream.data)
+            if encoding is not None:
+                raise UnsupportedEncoding(f"{self.path}: {names[key]} is {encoding}, which nhsmc "
+                                          "does not decode (it reads the little-endian CDR that "
+                                          "ROS 2 middlewares write): convert the recording first")
+        self._torques(streams["torque"])
+        if self.prep.robot:
+            if self.robot is not None:
+                raise _Unstreamable  # a robot-shaped recording is analysed in one batch
+            self.robot = _RobotStates(batch, names, self.system, self.actuators, self.early)
+            r = self.robot
+            self._states(streams["state"], r.stamp_ns, r.q, r.qd, r.q_odom)
+        else:
+            states = decode_joint_states(streams["state"].data)
+            coords = self.system.coordinate_names
+            self._seen("state", states, coords)
+            self._states(streams["state"], states.stamp_ns, states.matrix("position", coords),
+                         states.matrix("velocity", coords), None)
+        self._references(streams["reference"])
+        if names["slip"] in batch:
+            self._slips(batch[names["slip"]])
+        self.timing.add(batch.get("/diagnostics"))
+        if self.streaming:
+            self._finish_states(final=False)
+
+    def _seen(self, key: str, stream: Any, wanted: Sequence[str]) -> None:
+        for g in stream.groups:
+            if len(g.rows):
+                self.decoded[key][0] = True
+                self.decoded[key][1] |= set(wanted) <= set(g.names)
+
+    def _usable(self, topic: str, stamps: np.ndarray, log: np.ndarray, values: np.ndarray
+                ) -> np.ndarray:
+        """Messages that decoded, with every wanted joint and finite values; the rest are
+        lost (said in `finish`)."""
+        decoded = stamps >= 0
+        complete = decoded & np.all(np.isfinite(values), axis=1)
+        for mask, why in ((~decoded, DECODE_WHY), (decoded & ~complete, INCOMPLETE_WHY)):
+            if mask.any():
+                self.bad[topic, why] = self.bad.get((topic, why), 0) + int(mask.sum())
+                self.integrity.lose(topic, int(mask.sum()), int(log[mask].min()),
+                                    int(log[mask].max()))
+        return complete
+
+    def _newer(self, key: str, stamps: np.ndarray, usable: np.ndarray) -> np.ndarray:
+        """`usable` and `newer_than_before`, the newest usable stamp carried over batches."""
+        valid = usable & newer_than_before(stamps, usable, self.carry[key])
+        if usable.any():
+            self.carry[key] = max(self.carry[key], int(stamps[usable].max()))
+        return valid
+
+    def _torques(self, stream: Any) -> None:
+        torques = decode_joint_states(stream.data)
+        tau = torques.matrix("effort", self.actuators)
+        self._seen("torque", torques, self.actuators)
+        usable = self._usable(self.prep.names["torque"], torques.stamp_ns, stream.log_ns, tau)
+        valid = self._newer("torque", torques.stamp_ns, usable)
+        stamps, log, tau = torques.stamp_ns[valid], stream.log_ns[valid], tau[valid]
+        if not len(stamps):
+            return
+        if self.start_ns is None:
+            self.start_ns = int(stamps[0])
+        self.last_torque = int(stamps[-1])
+        zero = np.all(tau == 0.0, axis=1)
+        if self.prev_torque is not None and self.prev_torque[1]:
+            self.zero_ns += int(log[0]) - self.prev_torque[0]
+        self.zero_ns += int(np.diff(log)[zero[:-1]].sum())
+        self.prev_torque = (int(log[-1]), bool(zero[-1]))
+        self.h_tstamp.extend(stamps)
+        self.h_tlog.extend(log)
+        self.join.append((stamps, log))
+        t_tau = (stamps - self.start_ns) * 1e-9
+        self.metrics.add_torque(t_tau, tau)
+        if self.series or self.sinks:
+            self.torque_piece.append((t_tau, tau))
+
+    def _states(self, stream: Any, stamps: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                q_odom: np.ndarray | None) -> None:
+        usable = self._usable(self.prep.names["state"], stamps, stream.log_ns, np.hstack([q, qd]))
+        valid = self._newer("state", stamps, usable)
+        if valid.any():
+            self.pending.append((stamps[valid], stream.log_ns[valid], q[valid], qd[valid],
+                                 *(() if q_odom is None else (q_odom[valid],))))
+
+    def _references(self, stream: Any) -> None:
+        topic, outputs = self.prep.names["reference"], list(self.system.output_names)
+        for log_ns, data in zip(stream.log_ns.tolist(), stream.data):
+            window = self.reader.read(data)
+            if isinstance(window, Drop):
+                self.integrity.lose(topic, 1, log_ns, log_ns)
+                self.ref_problems.append(f"{topic}: a message is not a trajectory of {outputs} "
+                                         f"({window.reason})")
+                continue
+            times = self.windows.times(window.stamp_ns, window.time_from_start_ns, log_ns)
+            try:
+                traj = PointsTrajectory(times, window.positions, window.velocities,
+                                        window.accelerations)
+            except ValueError as exc:
+                self.integrity.lose(topic, 1, log_ns, log_ns)
+                self.ref_problems.append(f"{topic}: a trajectory is unusable ({exc})")
+                continue
+            if self.windows.take_stamps and traj.t[0] <= self.done_t:
+                raise _Unstreamable  # it may be the window of a state already done
+            self.trajs[self.ref_log.n] = traj
+            self.ref_log.extend([log_ns])
+            self.starts.extend([traj.t[0]])
+            self.ends.extend([traj.t[-1]])
+
+    def _slips(self, stream: Any) -> None:
+        decoded = decode_joint_states(stream.data)
+        if not len(decoded.stamp_ns):
+            return
+        if decoded.stamp_ns.min() <= self.slip_done:
+            raise _Unstreamable  # it may be the slip of a state already done
+        self.slip_seen += len(decoded.stamp_ns)
+        self.slip_max = max(self.slip_max, int(decoded.stamp_ns.max()))
+        self.slip_parts.append((decoded.stamp_ns, decoded.matrix("velocity", self.slip_names)))
+
+    # -- states done -----------------------------------------------------------------------
+    def _finish_states(self, final: bool) -> None:
+        if not self.pending:
+            return
+        cols = [np.concatenate(c) for c in zip(*self.pending)]
+        stamps, log = cols[0], cols[1]
+        origin = self.windows.origin_ns
+        if origin is None or self.start_ns is None:
+            if final:
+                self.pending = []
+            return
+        ref_log, starts, ends = self.ref_log.values, self.starts.values, self.ends.values
+        t_ctrl = (stamps - origin) * 1e-9
+        w = np.searchsorted(ref_log, log, side="right") - 1
+        if final:
+            k = len(stamps)
+        else:
+            ok = stamps <= self.last_torque
+            if self.windows.take_stamps:
+                ok &= t_ctrl < starts.max()
+            else:
+                ok &= (w < 0) | (len(ref_log) >= w + SEARCH_WINDOWS)
+            if self.prep.names["slip"] in self.prep.wanted:
+                ok &= stamps + SLIP_HORIZON_NS <= self.slip_max
+            k = len(stamps) if ok.all() else int(np.argmin(ok))
+        if k == 0:
+            return
+        done, rest = [c[:k] for c in cols], [c[k:] for c in cols]
+        self.pending = [tuple(rest)] if len(rest[0]) else []
+        self._done(done, t_ctrl[:k], ref_log, starts, ends)
+        if self.pending:
+            keep_from = int(w[k]) - SEARCH_WINDOWS
+        else:
+            keep_from = self.ref_log.n - 1 - SEARCH_WINDOWS
+        if self.windows.take_stamps:
+            keep_from = min(keep_from, self._chosen - SEARCH_WINDOWS)
+        if not final:
+            for i in [i for i in self.trajs if i < keep_from]:
+                del self.trajs[i]
+
+    _chosen = 0
+
+    def _done(self, cols: list[np.ndarray], t_ctrl: np.ndarray, ref_log: np.ndarray,
+              starts: np.ndarray, ends: np.ndarray) -> None:
+        stamps, log, q, qd = cols[:4]
+        q_odom = cols[4] if len(cols) > 4 else None
+        assert self.start_ns is not None
+        which = (stamped_windows(starts, ends, t_ctrl) if self.windows.take_stamps
+                 else covering_windows(ref_log, starts, ends, log, t_ctrl))
+        covered = which >= 0
+        if self.first_state is None and covered.any():
+            self.first_state = int(stamps[covered][0])
+        self.done_t = float(t_ctrl[-1])
+        if covered.any():
+            self._chosen = max(self._chosen, int(which[covered].max()))
+        sel = covered & (stamps >= self.start_ns) & (stamps <= self.last_torque)
+        idx = np.flatnonzero(sel)
+        jst, jlog = (_cat([j[k] for j in self.join], np.zeros(0, np.int64)) for k in (0, 1))
+        if not self.prep.robot:
+            answered = stamps[sel]
+            self.h_state.extend(answered)
+            self.h_latency.extend(_latency(answered, jst, jlog))
+            keep = jst > stamps[-1]
+            self.join = [(jst[keep], jlog[keep])]
+        slip = None
+        if self.prep.names["slip"] in self.prep.wanted:
+            sst, srows = (_cat([p[k] for p in self.slip_parts],
+                               np.zeros((0,) if k == 0 else (0, len(self.slip_names))))
+                          for k in (0, 1))
+            row, hit = first_at(sst, stamps[idx])
+            slip = srows[row] if len(sst) else np.full((len(idx), len(self.slip_names)), np.nan)
+            slip[~hit] = np.nan
+            self.slip_done = int(stamps[-1])
+            keep = sst > self.slip_done
+            self.slip_parts = [(sst[keep], srows[keep])]
+        if not len(idx):
+            return
+        try:
+            zd, zd_dot = reference_samples(self.trajs, which[idx], t_ctrl[idx], self.system.p)
+        except KeyError:
+            raise _Unstreamable from None  # a window let go of
+        e, e_dot, s = (x.T for x in self.controller.batch.sliding(q[idx].T, qd[idx].T, zd.T,
+                                                                   zd_dot.T))
+        t = (stamps[idx] - self.start_ns) * 1e-9
+        odom = None if q_odom is None else q_odom[idx]
+        self.metrics.add_tracking(t, q[idx], zd, zd_dot, e, e_dot, s, slip, odom)
+        self.tracked += len(idx)
+        t_tau, tau = self._torques_since()
+        self._piece(RunRecord(self.system, t, q[idx], qd[idx], zd, zd_dot, e, e_dot, s,
+                              t_tau, tau, slip=slip,
+                              slip_names=self.slip_names if slip is not None else (),
+                              q_odom=odom))
+
+    def _torques_since(self) -> tuple[np.ndarray, np.ndarray]:
+        """The torques received since the last piece (t_tau, tau)."""
+        out = (_cat([p[0] for p in self.torque_piece], np.zeros(0)),
+               _cat([p[1] for p in self.torque_piece], np.zeros((0, self.system.r))))
+        self.torque_piece = []
+        return out
+
+    def _piece(self, piece: RunRecord) -> None:
+        if self.series:
+            self.kept.append(piece)
+        for sink in self.sinks:
+            sink.add(piece)
+
+    # -- the run ---------------------------------------------------------------------------
+    def finish(self, source: str) -> Run:
+        self._finish_states(final=True)
+        names, path, integrity = self.prep.names, self.path, self.integrity
+        for problem in self.early.problems:
+            integrity.problem(problem)
+        if not all(self.counts.values()):
+            raise BagError(f"{path}: state, reference or torque stream is empty"
+                           + _damage_note(integrity))
+        system = self.system
+        for key, wanted in ((("torque", self.actuators),) if self.prep.robot else
+                            (("state", system.coordinate_names), ("torque", self.actuators))):
+            decoded, matched = self.decoded[key]
+            if decoded and not matched:
+                raise BagError(f"{path}: {names[key]} carries joints other than the "
+                               f"{list(wanted)} of system {system.name!r}: give the run's "
+                               "parameters (--params)")
+        for topic in (names["state"], names["torque"]):
+            for why in (DECODE_WHY, INCOMPLETE_WHY):
+                if (topic, why) in self.bad:
+                    integrity.problem(f"{self.bad[topic, why]} {topic} message(s) {why}")
+        if self.start_ns is None:
+            raise BagError(f"{path}: no valid torque message" + _damage_note(integrity))
+        for problem in self.ref_problems:
+            integrity.problem(problem)
+        if not self.ref_log.n:
+            raise BagError(f"{path}: no usable reference message" + _damage_note(integrity))
+        if not self.tracked:
+            raise BagError(f"{path}: no tracking sample (no valid state between the first and "
+                           "the last torque that a reference covers)" + _damage_note(integrity))
+        first_state = self.first_state if self.first_state is not None else self.start_ns
+        if self.robot is not None:  # the controller answers joint_states
+            loop = self.robot.loop_stamps
+            answered = loop[(loop >= max(first_state, self.start_ns)) & (loop <= self.last_torque)]
+            self.h_state.extend(answered)
+            self.h_latency.extend(_latency(answered, self.h_tstamp.values, self.h_tlog.values))
+        health = health_of(self.h_state.values, self.h_latency.values, self.h_tstamp.values,
+                           self.h_tlog.values, self.zero_ns, first_state, self.start_ns)
+        health.update(self.timing.result(integrity))
+        if self.torque_piece:  # torques after the last tracking sample
+            n, p = system.n, system.p
+            t_tau, tau = self._torques_since()
+            odom = self.robot is not None and self.robot.q_odom is not None
+            self._piece(RunRecord(system, np.zeros(0), np.zeros((0, n)), np.zeros((0, n)),
+                                  np.zeros((0, p)), np.zeros((0, p)), np.zeros((0, p)),
+                                  np.zeros((0, p)), np.zeros((0, p)), t_tau, tau,
+                                  slip=np.zeros((0, len(self.slip_names))) if self.slip_seen
+                                  else None, slip_names=self.slip_names if self.slip_seen
+                                  else (), q_odom=np.zeros((0, n)) if odom else None))
+        if not self.slip_seen:
+            self.metrics.slip = None
+        record = joined_record(system, self.kept, self.slip_seen > 0) if self.series else None
+        return Run(record, health, sum(self.counts.values()), integrity, self.values, source,
+                   system, self.metrics.result(), self.streaming)
+
+
+DECODE_WHY = "do not decode as sensor_msgs/JointState"
+INCOMPLETE_WHY = "lack a joint or carry a non-finite value"
+
+
+def _latency(stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray
+             ) -> np.ndarray:
+    """`answer_latency` for torque stamps that only grow (each stamp once)."""
+    at = np.minimum(np.searchsorted(torque_stamps, stamps), max(len(torque_stamps) - 1, 0))
+    out = np.full(len(stamps), np.nan)
+    if len(torque_stamps):
+        hit = torque_stamps[at] == stamps
+        out[hit] = (torque_log[at[hit]] - stamps[hit]) * 1e-9
+    return out
+
+
+def joined_record(system: Any, pieces: Sequence[RunRecord], slip: bool) -> RunRecord:
+    """One record of consecutive pieces (`slip`: the recording has the plant's slip)."""
+    def cat(key: str) -> Any:
+        parts = [getattr(p, key) for p in pieces]
+        return None if any(x is None for x in parts) else np.concatenate(parts)
+
+    return RunRecord(system, cat("t"), cat("q"), cat("qd"), cat("zd"), cat("zd_dot"), cat("e"),
+                     cat("e_dot"), cat("s"), cat("t_tau"), cat("tau"),
+                     slip=cat("slip") if slip else None,
+                     slip_names=pieces[0].slip_names if slip else (), q_odom=cat("q_odom"))
+
+
+def reference_samples(windows: Mapping[int, PointsTrajectory] | Sequence[PointsTrajectory],
+                      which: np.ndarray, t: np.ndarray,
                       p: int) -> tuple[np.ndarray, np.ndarray]:
     """z_d and z_d' (N, p) of each sample from its window `which` at its time t."""
     zd, zd_dot = np.empty((len(t), p)), np.empty((len(t), p))
@@ -311,20 +694,6 @@ def stamped_windows(starts: np.ndarray, ends: np.ndarray, t: np.ndarray) -> np.n
 
 SEARCH_WINDOWS = 50
 """How many windows before and after the recorded order `covering_windows` looks through."""
-
-
-def _slip_at(stream: Any, stamps: np.ndarray, actuators: Sequence[str]
-             ) -> tuple[np.ndarray | None, tuple[str, ...]]:
-    """The plant's recorded slip (a MuJoCo plant's `slip`) at the state stamps (NaN where a
-    sample is missing), or None without one."""
-    if stream is None or not len(stream):
-        return None, ()
-    names = ("lateral", *actuators)
-    decoded = decode_joint_states(stream.data)
-    row, hit = first_at(decoded.stamp_ns, stamps)
-    out = decoded.matrix("velocity", names)[row]
-    out[~hit] = np.nan
-    return out, names
 
 
 def first_at(stamps: np.ndarray, wanted: np.ndarray, by: np.ndarray | None = None
@@ -399,75 +768,64 @@ def _robot_q(system: Any, pose_twist: np.ndarray, pos: np.ndarray, vel: np.ndarr
     return q, qd
 
 
-def _match_names(path: str, topic: str, stream: Any, wanted: Any, system: str) -> None:
-    """BagError when no decoded message of `topic` carries the system's joint names."""
-    decoded = [g for g in stream.groups if len(g.rows)]
-    if decoded and not any(set(wanted) <= set(g.names) for g in decoded):
-        raise BagError(f"{path}: {topic} carries joints {list(decoded[0].names)}, not the "
-                       f"{list(wanted)} of system {system!r}: give the run's parameters "
-                       "(--params)")
-
-
-def newer_than_before(stamps: np.ndarray, usable: np.ndarray) -> np.ndarray:
+def newer_than_before(stamps: np.ndarray, usable: np.ndarray, newest: int = -1) -> np.ndarray:
     """Messages stamped later than every usable one received before them: one sample per
     stamp, the first. A state sent again (a lockstep resend, the first state repeated while
     the plant holds) is no new sample; nor is a torque answering no state of the stream (the
     SMC's zero at deactivation carries its clock: in lockstep the last /clock, the stamp of an
     answered state or older)."""
     s = np.where(usable, stamps, -1)
-    before = np.maximum.accumulate(np.concatenate([[-1], s[:-1]])) if len(s) else s
+    before = np.maximum.accumulate(np.concatenate([[newest], s[:-1]])) if len(s) else s
     return stamps > before
 
 
-def _usable(integrity: Integrity, topic: str, stamps: np.ndarray, log: np.ndarray,
-            values: np.ndarray) -> np.ndarray:
-    """Messages that decoded, with every wanted joint and finite values; the rest are lost."""
-    decoded = stamps >= 0
-    complete = decoded & np.all(np.isfinite(values), axis=1)
-    for mask, why in ((~decoded, "do not decode as sensor_msgs/JointState"),
-                      (decoded & ~complete, "lack a joint or carry a non-finite value")):
-        if mask.any():
-            integrity.problem(f"{int(mask.sum())} {topic} message(s) {why}")
-            integrity.lose(topic, int(mask.sum()), int(log[mask].min()), int(log[mask].max()))
-    return complete
-
-
-def plant_timing(diagnostics: Any, integrity: Integrity, namespace: str = "") -> dict[str, Any]:
+class PlantTiming:
     """The plant's own count of control periods whose state was answered before its next
     tick, and its stamp-to-arrival latency of those answers (its last /diagnostics), where it
     was recorded; the scheduling the plant's and the controller's processes had
     (`plant_realtime`, `controller_realtime`). Only the nodes in `namespace` count (by the
     status's hardware_id, the node's full name; one without one counts too)."""
-    last: dict[str, str] = {}
-    realtime: dict[str, str] = {}
-    for log_ns, data in (zip(diagnostics.log_ns.tolist(), diagnostics.data)
-                         if diagnostics is not None else []):
-        try:
-            statuses = decode_diagnostic_array(data)
-        except (CdrError, UnicodeDecodeError, struct.error):
+
+    def __init__(self, namespace: str = "") -> None:
+        self.namespace = namespace
+        self.last: dict[str, str] = {}
+        self.realtime: dict[str, str] = {}
+        self.unreadable: list[int] = []
+
+    def add(self, diagnostics: Any) -> None:
+        for log_ns, data in (zip(diagnostics.log_ns.tolist(), diagnostics.data)
+                             if diagnostics is not None else []):
+            try:
+                statuses = decode_diagnostic_array(data)
+            except (CdrError, UnicodeDecodeError, struct.error):
+                self.unreadable.append(log_ns)
+                continue
+            for _, name, _, hardware_id, values in statuses:
+                if hardware_id and _namespace_of(hardware_id) != self.namespace:
+                    continue
+                plant = values.get(keys.ROLE) == keys.PLANT or (
+                    keys.ROLE not in values and name.split(":")[0] == "plant_node")  # before 0.5
+                if plant and keys.PERIODS in values:
+                    self.last = values
+                if keys.REALTIME in values and values.get(keys.ROLE) in (keys.PLANT,
+                                                                         keys.CONTROLLER):
+                    self.realtime[f"{values[keys.ROLE]}_realtime"] = values[keys.REALTIME]
+
+    def result(self, integrity: Integrity) -> dict[str, Any]:
+        for log_ns in self.unreadable:
             integrity.problem("a /diagnostics message does not decode")
             integrity.lose("/diagnostics", 1, log_ns, log_ns)
-            continue
-        for _, name, _, hardware_id, values in statuses:
-            if hardware_id and _namespace_of(hardware_id) != namespace:
-                continue
-            plant = values.get(keys.ROLE) == keys.PLANT or (
-                keys.ROLE not in values and name.split(":")[0] == "plant_node")  # before 0.5
-            if plant and keys.PERIODS in values:
-                last = values
-            if keys.REALTIME in values and values.get(keys.ROLE) in (keys.PLANT,
-                                                                     keys.CONTROLLER):
-                realtime[f"{values[keys.ROLE]}_realtime"] = values[keys.REALTIME]
-    try:
-        periods, in_time = int(last[keys.PERIODS]), int(last[keys.ANSWERED_IN_TIME])
-    except (KeyError, ValueError):
-        return dict(realtime)
-    out: dict[str, Any] = {**realtime, "plant_periods": periods,
-                           "plant_on_time_share": in_time / periods if periods else None}
-    for key in keys.LATENCY_KEYS:
-        if key in last:
-            out[f"plant_{key}"] = float(last[key])
-    return out
+        last = self.last
+        try:
+            periods, in_time = int(last[keys.PERIODS]), int(last[keys.ANSWERED_IN_TIME])
+        except (KeyError, ValueError):
+            return dict(self.realtime)
+        out: dict[str, Any] = {**self.realtime, "plant_periods": periods,
+                               "plant_on_time_share": in_time / periods if periods else None}
+        for key in keys.LATENCY_KEYS:
+            if key in last:
+                out[f"plant_{key}"] = float(last[key])
+        return out
 
 
 def answer_latency(state_stamps: np.ndarray, torque_stamps: np.ndarray,
@@ -505,6 +863,17 @@ def interruptions(streams: Sequence[np.ndarray], longer_than_s: float,
 def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log: np.ndarray,
                 tau: np.ndarray, first_state_ns: int | None = None, origin_ns: int = 0
                 ) -> dict[str, Any]:
+    """`health_of` the states (stamps), and the torques (stamps, receive times and values)
+    that answer them."""
+    zero = np.all(tau == 0.0, axis=1)
+    zero_ns = int(np.sum(np.diff(torque_log)[zero[:-1]])) if len(torque_log) > 1 else 0
+    return health_of(state_stamps, answer_latency(state_stamps, torque_stamps, torque_log),
+                     torque_stamps, torque_log, zero_ns, first_state_ns, origin_ns)
+
+
+def health_of(state_stamps: np.ndarray, latency: np.ndarray, torque_stamps: np.ndarray,
+              torque_log: np.ndarray, zero_ns: int, first_state_ns: int | None = None,
+              origin_ns: int = 0) -> dict[str, Any]:
     """Latency (torque receive time - the state stamp it answers), unanswered and late periods,
     the time spent on zero torque (stale input) or without any torque, and interruptions: a
     gap in the state stamps or in the stamps the torques answer (the stamps, not the
@@ -514,10 +883,8 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     `interruption_spans_s`: each one's [start, end] on the run's time axis (0 = `origin_ns`,
     the first torque's stamp)."""
     period = float(np.median(np.diff(state_stamps))) * 1e-9 if len(state_stamps) > 2 else 0.0
-    latency = answer_latency(state_stamps, torque_stamps, torque_log)
     answered = ~np.isnan(latency)
     lat_ans = latency[answered]
-    zero = np.all(tau == 0.0, axis=1)
     gaps = np.diff(torque_log) * 1e-9 if len(torque_log) > 1 else np.zeros(0)
     big = gaps[gaps > 3.0 * period] if period > 0 else np.zeros(0)
     state_gaps = np.diff(state_stamps) * 1e-9 if len(state_stamps) > 1 else np.zeros(0)
@@ -533,8 +900,7 @@ def loop_health(state_stamps: np.ndarray, torque_stamps: np.ndarray, torque_log:
     spans = interruptions([state_stamps, np.sort(torque_stamps)], late, extra) \
         if period > 0 else []
     stalls = [(b - a) * 1e-9 for a, b in spans]
-    zero_time = float(np.sum(np.diff(torque_log)[zero[:-1]]) * 1e-9) if len(torque_log) > 1 \
-        else 0.0
+    zero_time = float(zero_ns * 1e-9)
     return {
         "state_period_s": period,
         "states": int(len(state_stamps)),
@@ -597,14 +963,10 @@ def _pct(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q) * 1e3) if len(values) else None
 
 
-def run_metrics(run: Run, threshold: float | None = None, settle_s: float | None = None
-                ) -> dict[str, Any]:
+def run_metrics(run: Run) -> dict[str, Any]:
     """The core's metric object for a recorded run (its metric window from the run's
-    configuration unless given), plus loop health, damage and the configuration's source."""
-    metrics = run.record.metrics(
-        run.values["metrics.threshold"] if threshold is None else threshold,
-        run.values["metrics.settle_s"] if settle_s is None else settle_s,
-        run.values["metrics.slip_tolerance"])
+    configuration), plus loop health, damage and the configuration's source."""
+    metrics = dict(run.metrics)
     metrics["loop"] = run.health
     metrics["damage"] = run.integrity.as_dict()
     metrics["configuration"] = run.configuration_source

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import math
 import signal
@@ -260,7 +261,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                              f"simulated time within {wall:.0f} s: no result")
     from .analysis import load_run, run_metrics
 
-    run = load_run(str(out))
+    run = load_run(str(out), series=False)
     metrics = run_metrics(run)
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
@@ -342,7 +343,8 @@ def _demo_failure(group, reason: str) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from .analysis import load_run, run_metrics
+    from .analysis import run_metrics
+    from .run_outputs import PlotSamples
 
     inputs = [("BAG", args.bag), ("--compare", args.compare), ("--params", args.params)]
     refuse_inputs([("--plot", args.plot)], inputs)
@@ -350,13 +352,20 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         refuse_inputs([(f"--csv {args.csv}:", Path(args.csv) / name)
                        for label in (args.bag, args.compare) if label
                        for name in _run_csv_names(label)], inputs)
+        _csv_folder(Path(args.csv))
     params = load_params_file(args.params) if args.params else None
-    runs = [(Path(args.bag).name, load_run(args.bag, params, namespace=args.namespace))]
-    if args.compare:
-        runs.append((Path(args.compare).name, load_run(args.compare, params,
-                                                       namespace=args.namespace)))
-    results = [(label, run_metrics(run)) for label, run in runs]
-    for (_, run), path in zip(runs, (args.bag, args.compare)):
+    runs = []
+    with contextlib.ExitStack() as stack:
+        for path in (args.bag, args.compare):
+            if not path:
+                continue
+            plot = PlotSamples() if args.plot else None
+            sinks = [*([plot] if plot else []),
+                     *([_csv_sink(stack, Path(args.csv), path)] if args.csv else [])]
+            run = _load(path, params, args.namespace, sinks)
+            runs.append((Path(path).name, run, plot))
+    results = [(label, run_metrics(run)) for label, run, _ in runs]
+    for (_, run, _), path in zip(runs, (args.bag, args.compare)):
         if args.strict and not run.integrity.whole:
             from .mcap_io.errors import BagError
 
@@ -364,10 +373,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         _warn_damage(str(path), run.integrity)
         _warn_interruptions(str(path), run.health)
     if args.plot:
-        _plot(args.plot, [(label, r.record.plot_series()) for label, r in runs],
-              runs[0][1].system.output_names)
-    if args.csv:
-        _write_run_csv(Path(args.csv), runs)
+        _plot(args.plot, [(plot.label(label), plot.series()) for label, _, plot in runs
+                          if plot is not None], runs[0][1].system.output_names)
     if args.json:
         out = results[0][1] if len(results) == 1 else {label: m for label, m in results}
         print(dumps(out))
@@ -378,17 +385,29 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_run_csv(folder: Path, runs) -> None:
+def _load(path: str, params: Any, namespace: str | None, sinks: Sequence[Any]) -> Any:
+    from .analysis import load_run
+
+    return load_run(path, params, namespace=namespace, series=False, sinks=sinks)
+
+
+def _csv_folder(folder: Path) -> None:
     if folder.exists() and not folder.is_dir():
         raise OutputError(f"cannot write CSV files into {folder}: not a directory", True)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create {folder}: {exc.strerror}") from None
-    for label, run in runs:
-        tracking, torques = _run_csv_names(label)
-        _write_csv(folder / tracking, run.record.tracking_columns())
-        _write_csv(folder / torques, run.record.torque_columns())
+
+
+def _csv_sink(stack: contextlib.ExitStack, folder: Path, bag: str) -> Any:
+    """The run's two CSV files, written as it is read (each renamed into place at the end)."""
+    from .run_outputs import CsvSink
+
+    files = [stack.enter_context(open(stack.enter_context(atomic_output(folder / name)), "w",
+                                      newline=""))
+             for name in _run_csv_names(Path(bag).name)]
+    return CsvSink(*files)
 
 
 def _run_csv_names(bag: str) -> tuple[str, str]:

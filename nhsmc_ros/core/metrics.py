@@ -11,6 +11,38 @@ from .arrays import Array
 from .specs import ParamSpec
 
 
+BLOCK = 8192
+"""Samples a run's sums add up at a time (`record.RunMetrics`, `BlockSum`): the same blocks
+however a run arrives, so its figures do not depend on how it was read (in one piece or chunk
+by chunk), to the last bit."""
+
+
+class BlockSum:
+    """A sum of terms in arrival order, added up in blocks of BLOCK terms."""
+
+    def __init__(self) -> None:
+        self.total = 0.0
+        self._parts: list[Array] = []
+        self._n = 0
+
+    def add(self, terms: Array) -> None:
+        self._parts.append(np.asarray(terms, float))
+        self._n += len(terms)
+        if self._n >= BLOCK:
+            self._sum(whole_blocks=True)
+
+    def _sum(self, whole_blocks: bool) -> None:
+        terms = np.concatenate(self._parts) if self._parts else np.zeros(0)
+        end = len(terms) - len(terms) % BLOCK if whole_blocks else len(terms)
+        for a in range(0, end, BLOCK):
+            self.total += float(terms[a:a + BLOCK].sum())
+        self._parts, self._n = [terms[end:]], len(terms) - end
+
+    def value(self) -> float:
+        self._sum(whole_blocks=False)
+        return self.total
+
+
 def compute_metrics(t: Array, e: Array, e_dot: Array, s: Array, tau: Array, *,
                     threshold: float = 0.05, settle_s: float = 1.0,
                     output_names: Sequence[str] = (), actuator_names: Sequence[str] = (),

@@ -8,14 +8,42 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .metrics import SLIP_TOLERANCE, SlipMetrics, TrackingMetrics
+from .metrics import BLOCK, SLIP_TOLERANCE, SlipMetrics, TrackingMetrics
 from .systems import Array, NonholonomicSystem
+
+
+class _Blocks:
+    """Rows of several arrays regrouped into blocks of BLOCK."""
+
+    def __init__(self, take: Any) -> None:
+        self.take, self.rows = take, 0
+        self.parts: list[tuple[Any, ...]] = []
+
+    def add(self, *arrays: Any) -> None:
+        self.parts.append(arrays)
+        self.rows += len(arrays[0])
+        if self.rows >= BLOCK:
+            self.flush(whole_blocks=True)
+
+    def flush(self, whole_blocks: bool = False) -> None:
+        if not self.parts:
+            return
+        cols = [None if parts[0] is None else np.concatenate(parts)
+                for parts in zip(*self.parts)]
+        n = self.rows
+        end = n - n % BLOCK if whole_blocks else n
+        for a in range(0, end, BLOCK):
+            self.take(*(None if c is None else c[a:min(a + BLOCK, end)] for c in cols))
+        rest = [None if c is None else c[end:] for c in cols]
+        self.parts = [tuple(rest)] if end < n else []
+        self.rows = n - end
 
 
 class RunMetrics:
     """A run's metric object accumulated chunk by chunk (tracking samples and torques, each
-    in time order): the core's (`TrackingMetrics`), the system's own (`run_metrics_stream`),
-    the slip and, for a robot-shaped recording, the odometry's (which keeps its series)."""
+    in time order, added up in blocks of BLOCK): the core's (`TrackingMetrics`), the
+    system's own (`run_metrics_stream`), the slip and, for a robot-shaped recording, the
+    odometry's (which keeps its series)."""
 
     def __init__(self, system: NonholonomicSystem, threshold: float, settle_s: float,
                  slip_tolerance: float = SLIP_TOLERANCE, slip_names: Sequence[str] = (),
@@ -26,11 +54,23 @@ class RunMetrics:
         self.own = system.run_metrics_stream(settle_s)
         self.slip = SlipMetrics(slip_names, settle_s, slip_tolerance) if slip_names else None
         self._odometry: list[tuple[Array, ...]] | None = [] if odometry else None
+        self._tracking, self._torques = _Blocks(self._add_tracking), _Blocks(self._add_torque)
 
     def add_tracking(self, t: Array, q: Array, zd: Array, zd_dot: Array, e: Array,
                      e_dot: Array, s: Array, slip: Array | None = None,
                      q_odom: Array | None = None) -> None:
         t = np.asarray(t, float)
+        if len(t):
+            self._tracking.add(t, q, zd, zd_dot, e, e_dot, s, slip, q_odom)
+
+    def add_torque(self, t_tau: Array, tau: Array) -> None:
+        t_tau = np.asarray(t_tau, float)
+        if len(t_tau):
+            self._torques.add(t_tau, np.asarray(tau, float))
+
+    def _add_tracking(self, t: Array, q: Array, zd: Array, zd_dot: Array, e: Array,
+                      e_dot: Array, s: Array, slip: Array | None, q_odom: Array | None
+                      ) -> None:
         e, e_dot, s = (np.asarray(a, float).reshape(len(t), -1, 1) for a in (e, e_dot, s))
         self.tracking.add_tracking(t, e, e_dot, s)
         self.own.add(t, q, zd, zd_dot)
@@ -39,12 +79,13 @@ class RunMetrics:
         if self._odometry is not None and q_odom is not None:
             self._odometry.append((t, q, q_odom, zd, zd_dot))
 
-    def add_torque(self, t_tau: Array, tau: Array) -> None:
-        t_tau = np.asarray(t_tau, float)
-        self.tracking.add_torque(t_tau, np.asarray(tau, float).reshape(len(t_tau), -1, 1))
+    def _add_torque(self, t_tau: Array, tau: Array) -> None:
+        self.tracking.add_torque(t_tau, tau.reshape(len(t_tau), -1, 1))
 
     def result(self, constraint_residual: float | None = None,
                saturated: Array | None = None) -> dict[str, Any]:
+        self._tracking.flush()
+        self._torques.flush()
         out = self.tracking.result(0)
         out.update(self.own.result())
         if constraint_residual is not None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from .arrays import Array
 from .errors import ConfigError, ParameterError
-from .metrics import PlanarMetrics
+from .metrics import BlockSum, PlanarMetrics
 from .specs import ParamSpec
 
 
@@ -662,7 +662,8 @@ class _XDrift(RunMetricsStream):
 
     def __init__(self) -> None:
         self.x0: float | None = None
-        self.x_end = self.integral = 0.0
+        self.x_end = 0.0
+        self.integral = BlockSum()
         self._prev: tuple[float, float] | None = None
 
     def add(self, t: Array, q: Array, zd: Array, zd_dot: Array) -> None:
@@ -675,7 +676,7 @@ class _XDrift(RunMetricsStream):
         t = np.asarray(t, float)
         if self._prev is not None:
             t, xd_dot = np.append(self._prev[0], t), np.append(self._prev[1], xd_dot)
-        self.integral += float(np.trapezoid(xd_dot, t))
+        self.integral.add(np.diff(t) * (xd_dot[1:] + xd_dot[:-1]) / 2.0)  # np.trapezoid's
         if self.x0 is None:
             self.x0 = float(q[0, 0])
         self.x_end = float(q[-1, 0])
@@ -684,7 +685,7 @@ class _XDrift(RunMetricsStream):
     def result(self) -> dict[str, Any]:
         if self.x0 is None:
             return {}
-        return {"x_drift_end": self.x_end - (self.x0 + self.integral)}
+        return {"x_drift_end": self.x_end - (self.x0 + self.integral.value())}
 
 
 class _PointMetrics(RunMetricsStream):

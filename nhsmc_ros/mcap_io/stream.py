@@ -121,6 +121,7 @@ class ChunkStream:
         self._records: list[_Record] = []
         self._data_end: int | None = None
         self._walk(tail.data_start, tail.summary_start)
+        self._indexes = summary.chunk_indexes
         indexed = {(i.offset, i.length, i.start_ns, i.end_ns, i.compression, i.compressed_size,
                     i.size)
                    for i in summary.chunk_indexes}
@@ -187,6 +188,20 @@ class ChunkStream:
         if self._data_end is None:
             raise NotWhole("the data section has no data-end record")
         self._chunk_keys = keys
+
+    def topic_messages(self, topics: Sequence[str]) -> dict[str, TopicData]:
+        """All messages of a few small `topics` (a configuration), from the chunks the chunk
+        index says hold them; NotWhole as `batches` would say it."""
+        cids = {cid for cid, c in self.channels.items() if c.topic in topics}
+        held = {i.offset for i in self._indexes if cids & set(i.message_index_offsets)
+                or not i.message_index_offsets}
+        topic_of = {cid: c.topic for cid, c in self.channels.items()}
+        pending: dict[str, list] = {t: [] for t in topics}
+        for r in self._records:
+            if r.op == rec.OP_CHUNK and r.offset in held:
+                self._take(pread(self._fh, r.offset, 9 + r.length), r, topic_of, set(topics),
+                           pending, {})
+        return self._emit(pending, LAST)
 
     def close(self) -> None:
         self._fh.close()

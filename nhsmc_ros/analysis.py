@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -21,8 +22,8 @@ from .core.session import WindowClock
 from .mcap_io.bag import BagError, TopicData
 from .mcap_io.errors import TruncatedBag, UnsupportedEncoding
 from .mcap_io.integrity import Integrity
-from .mcap_io.recover import open_salvaged
-from .mcap_io.stream import ChunkStream, NotWhole
+from .mcap_io.recording import Streams, Whole, label, recording_files
+from .mcap_io.stream import NotWhole
 from .progress import Progress
 from .wire.cdr import (CdrError, decode_diagnostic_array, decode_joint_states,
                        decode_odometry, unsupported_encapsulation)
@@ -185,49 +186,53 @@ class Sink:
         raise NotImplementedError
 
 
-def load_run(path: str, params: Mapping[str, Any] | None = None,
+def load_run(path: str | Sequence[str], params: Mapping[str, Any] | None = None,
              topics: Mapping[str, str] | None = None, namespace: str | None = None,
              series: bool = True, sinks: Sequence[Sink] = (), stream: bool = True) -> Run:
-    """Decode a recording and rebuild the tracking signals (BagError if it cannot), with the
-    configuration of `run_configuration`; the loop's topics are those of `loop_namespace`.
+    """Decode a recording (one file, or the files or folder of a split one: `recording_files`)
+    and rebuild the tracking signals (BagError if it cannot), with the configuration of
+    `run_configuration`; the loop's topics are those of `loop_namespace`.
 
     A whole recording is read chunk by chunk and analysed as it goes, in bounded memory
     (README, "Long recordings"); any other is read whole, with the same computation.
     `series` keeps the run's time series in `Run.record`; each of `sinks` receives them piece
     by piece. `stream` False reads even a whole recording whole."""
-    progress = Progress(f"reading {path}")
+    files = recording_files(path)
+    name = label(files)
+    progress = Progress(f"reading {name}")
     try:
         if stream:
-            return _streamed(path, params, topics, namespace, series, sinks, progress)
+            return _streamed(files, name, params, topics, namespace, series, sinks, progress)
     except _Unstreamable:
         for sink in sinks:
             sink.restart()
     finally:
         progress.close()
-    progress = Progress(f"reading {path}")
+    progress = Progress(f"reading {name}")
+    whole = Whole(files)
     try:
-        with open_salvaged(path) as bag:
-            prep = _prepare(path, bag.topics, bag.section.metadata, topics, namespace,
-                            bag.integrity)
-            raw = bag.read(prep.wanted, progress)
+        prep = _prepare(name, whole.topics, whole.metadata, topics, namespace,
+                        whole.integrity)
+        raw = whole.read(prep.wanted, progress)
     finally:
+        whole.close()
         progress.close()
-    values, source = run_configuration(recorded_configuration(bag.section.metadata, raw),
-                                       params, prep.ns)
-    run = _Analysis(path, prep, values, bag.integrity, series, sinks, streaming=False)
+    values, source = run_configuration(recorded_configuration(whole.metadata, raw), params,
+                                       prep.ns)
+    run = _Analysis(name, prep, values, whole.integrity, series, sinks, streaming=False)
     run.add(raw)
     return run.finish(source)
 
 
-def _streamed(path: str, params: Mapping[str, Any] | None, topics: Mapping[str, str] | None,
-              namespace: str | None, series: bool, sinks: Sequence[Sink], progress: Progress
-              ) -> Run:
+def _streamed(files: Sequence[Path], name: str, params: Mapping[str, Any] | None,
+              topics: Mapping[str, str] | None, namespace: str | None, series: bool,
+              sinks: Sequence[Sink], progress: Progress) -> Run:
     try:
-        stream = ChunkStream(path)
+        stream = Streams(files)
     except (NotWhole, TruncatedBag):
         raise _Unstreamable from None
     with stream:
-        prep = _prepare(path, stream.topics, stream.metadata, topics, namespace, Integrity())
+        prep = _prepare(name, stream.topics, stream.metadata, topics, namespace, Integrity())
         if prep.robot:
             raise _Unstreamable
         try:
@@ -236,7 +241,7 @@ def _streamed(path: str, params: Mapping[str, Any] | None, topics: Mapping[str, 
                 recorded = recorded_configuration((), stream.topic_messages(
                     [t for t in prep.wanted if t.endswith(CONFIG_TOPIC_SUFFIX)]))
             values, source = run_configuration(recorded, params, prep.ns)
-            run = _Analysis(path, prep, values, Integrity(), series, sinks, streaming=True)
+            run = _Analysis(name, prep, values, Integrity(), series, sinks, streaming=True)
             for batch in stream.batches(prep.wanted, progress):
                 run.add(batch)
         except NotWhole:
@@ -299,7 +304,9 @@ class _Analysis:
         self.windows = WindowClock(take_stamps=values.get("reference_wait", False))
         self.reader = WindowReader(system.output_names)
         self.counts = {"state": 0, "reference": 0, "torque": 0}
-        self.decoded = {"state": [False, False], "torque": [False, False]}
+        self.decoded: dict[str, list[Any]] = {"state": [None, False], "torque": [None, False]}
+        """Per stream: the joint names of its first decoded message, and whether a decoded
+        message carries the system's."""
         self.bad: dict[tuple[str, str], int] = {}
         self.ref_problems: list[str] = []
         self.early = Integrity()  # a robot recording's pairing problem, said first
@@ -361,7 +368,8 @@ class _Analysis:
     def _seen(self, key: str, stream: Any, wanted: Sequence[str]) -> None:
         for g in stream.groups:
             if len(g.rows):
-                self.decoded[key][0] = True
+                if self.decoded[key][0] is None:
+                    self.decoded[key][0] = list(g.names)
                 self.decoded[key][1] |= set(wanted) <= set(g.names)
 
     def _usable(self, topic: str, stamps: np.ndarray, log: np.ndarray, values: np.ndarray
@@ -569,9 +577,9 @@ class _Analysis:
         system = self.system
         for key, wanted in ((("torque", self.actuators),) if self.prep.robot else
                             (("state", system.coordinate_names), ("torque", self.actuators))):
-            decoded, matched = self.decoded[key]
-            if decoded and not matched:
-                raise BagError(f"{path}: {names[key]} carries joints other than the "
+            first, matched = self.decoded[key]
+            if first is not None and not matched:
+                raise BagError(f"{path}: {names[key]} carries joints {first}, not the "
                                f"{list(wanted)} of system {system.name!r}: give the run's "
                                "parameters (--params)")
         for topic in (names["state"], names["torque"]):

@@ -261,7 +261,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
                              f"simulated time within {wall:.0f} s: no result")
     from .analysis import load_run, run_metrics
 
-    run = load_run(str(out), series=False)
+    from .mcap_io.split import written_files
+
+    run = load_run([str(f) for f in written_files(out)] or str(out), series=False)
     metrics = run_metrics(run)
     metrics["wall_s"] = wall
     metrics["lockstep"] = bool(args.lockstep)
@@ -346,26 +348,29 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from .analysis import run_metrics
     from .run_outputs import PlotSamples
 
-    inputs = [("BAG", args.bag), ("--compare", args.compare), ("--params", args.params)]
+    from .mcap_io.recording import recording_files
+
+    recordings = [recording_files(args.bag), *([recording_files(args.compare)]
+                                               if args.compare else [])]
+    inputs = [*(("BAG", f) for files in recordings for f in files),
+              ("--params", args.params)]
     refuse_inputs([("--plot", args.plot)], inputs)
     if args.csv:
         refuse_inputs([(f"--csv {args.csv}:", Path(args.csv) / name)
-                       for label in (args.bag, args.compare) if label
-                       for name in _run_csv_names(label)], inputs)
+                       for files in recordings for name in _run_csv_names(files[0].name)],
+                      inputs)
         _csv_folder(Path(args.csv))
     params = load_params_file(args.params) if args.params else None
     runs = []
     with contextlib.ExitStack() as stack:
-        for path in (args.bag, args.compare):
-            if not path:
-                continue
+        for files in recordings:
             plot = PlotSamples() if args.plot else None
             sinks = [*([plot] if plot else []),
-                     *([_csv_sink(stack, Path(args.csv), path)] if args.csv else [])]
-            run = _load(path, params, args.namespace, sinks)
-            runs.append((Path(path).name, run, plot))
+                     *([_csv_sink(stack, Path(args.csv), files[0].name)] if args.csv else [])]
+            run = _load([str(f) for f in files], params, args.namespace, sinks)
+            runs.append((files[0].name, run, plot))
     results = [(label, run_metrics(run)) for label, run, _ in runs]
-    for (_, run, _), path in zip(runs, (args.bag, args.compare)):
+    for (_, run, _), path in zip(runs, (" ".join(args.bag), args.compare)):
         if args.strict and not run.integrity.whole:
             from .mcap_io.errors import BagError
 
@@ -385,7 +390,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load(path: str, params: Any, namespace: str | None, sinks: Sequence[Any]) -> Any:
+def _load(path: Sequence[str], params: Any, namespace: str | None, sinks: Sequence[Any]
+          ) -> Any:
     from .analysis import load_run
 
     return load_run(path, params, namespace=namespace, series=False, sinks=sinks)
@@ -416,13 +422,15 @@ def _run_csv_names(bag: str) -> tuple[str, str]:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from .mcap_io.bag import Bag
+    from .mcap_io.recording import open_recording, recording_files
 
-    with Bag(args.bag) as bag:
-        unknown = sorted(set(args.topics or []) - set(bag.topics))
+    recording = open_recording(recording_files(args.bag))
+    topics = recording.topics
+    recording.close()
+    unknown = sorted(set(args.topics or []) - set(topics))
     if unknown:
         raise UsageError(f"nhsmc replay: {args.bag} has no topic(s) {unknown}; it has "
-                         f"{sorted(bag.topics)}")
+                         f"{sorted(topics)}")
     ros = ["--ros-args", "-p", f"bag:={args.bag}", "-p", f"rate:={args.rate}",
            "-p", f"start:={args.start}", "-p", f"loop:={str(args.loop).lower()}",
            "-p", f"clock:={str(args.clock).lower()}"]
@@ -443,8 +451,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     from .mcap_io.info import bag_info
     from .progress import Progress
 
+    from .mcap_io.recording import recording_files
+
     found, failed = [], 0
-    for path in args.bags:
+    for path in [f for given in args.bags for f in (
+            recording_files(given) if Path(given).is_dir() else [given])]:
         progress = Progress(f"verifying {path}") if args.verify else None
         try:
             found.append(bag_info(path, args.verify, progress))
@@ -662,14 +673,17 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=cmd_demo)
 
     ana = sub.add_parser("analyze", help="metrics, loop health and figures of a recording")
-    ana.add_argument("bag", type=_file_name, metavar="BAG.mcap")
+    ana.add_argument("bag", type=_file_name, nargs="+", metavar="BAG.mcap",
+                     help="a recording: a file, or the files or folder of a split one (read as "
+                     "one, in the order of their first message)")
     ana.add_argument("--params", type=_file_name, metavar="FILE.yaml",
                      help="parameters of the run (Lambda, system); default: the configuration "
                      "the recording holds, else the package's paper config")
     ana.add_argument("--json", action="store_true")
     ana.add_argument("--plot", type=_file_name, metavar="FILE.png")
     ana.add_argument("--csv", type=_file_name, metavar="DIR")
-    ana.add_argument("--compare", type=_file_name, metavar="OTHER.mcap")
+    ana.add_argument("--compare", type=_file_name, metavar="OTHER.mcap",
+                     help="another recording (a file or a split one's folder)")
     ana.add_argument("--strict", action="store_true",
                      help="refuse a damaged file (exit 1) instead of analysing what is intact")
     ana.add_argument("--namespace", metavar="NS",
@@ -718,7 +732,8 @@ def build_parser() -> argparse.ArgumentParser:
     swp.set_defaults(func=cmd_sweep)
 
     rep = sub.add_parser("replay", help="republish a recording with its original timing")
-    rep.add_argument("bag", type=_file_name, metavar="BAG.mcap")
+    rep.add_argument("bag", type=_file_name, metavar="BAG.mcap",
+                     help="a recording: a file, or a split one's folder")
     rep.add_argument("--rate", type=float, default=1.0, metavar="X")
     rep.add_argument("--start", type=float, default=0.0, metavar="S")
     rep.add_argument("--loop", action="store_true")

@@ -188,6 +188,11 @@ RECORDER_PARAMS = (
               min_value=0.001),
     ParamSpec("discovery_period", 0.2, "s between looks for new topics", min_value=0.01),
     ParamSpec("compression", "zstd", "chunk compression", ("zstd", "none")),
+    ParamSpec("max_bag_duration", 0.0, "s of log time after which the recording goes on in a "
+              "new file, <output stem>_<i>.mcap (rosbag2's --max-bag-duration; 0 = one file)",
+              min_value=0.0, read_only=True),
+    ParamSpec("max_bag_size", 0, "bytes after which the recording goes on in a new file "
+              "(rosbag2's --max-bag-size; 0 = one file)", min_value=0, read_only=True),
     ParamSpec("queue_depth", 1000, "subscription queue depth", min_value=1),
     ParamSpec("stop_drain", 0.3, "wall s after a stop for which what is still queued is "
               "recorded (it ends sooner once nothing has come for 0.3 s): a recorder behind "

@@ -212,20 +212,29 @@ class ChunkStream:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def first_chunk_ns(self) -> int:
+        """The earliest log time a chunk of this file states (LAST: none)."""
+        return min((r.start_ns for r in self._records if r.op == rec.OP_CHUNK), default=LAST)
+
     def batches(self, topics: Sequence[str] | None = None,
-                progress: Callable[[float], None] | None = None
-                ) -> Iterator[dict[str, TopicData]]:
+                progress: Callable[[float], None] | None = None, after: int = LAST,
+                pending: dict[str, list] | None = None) -> Iterator[dict[str, TopicData]]:
         """The messages of `topics` (default all) in log-time order, in batches, each after
         its chunk (a message waits until no chunk still to be read can hold an earlier one);
         NotWhole as soon as the file is found not to be whole (at the latest after the last
-        batch)."""
+        batch). A file followed by others of one recording: `after`, the earliest log time
+        of those, and `pending`, the messages still waiting, carried from file to file."""
         wanted = set(self.topics) if topics is None else set(topics)
         topic_of = {cid: c.topic for cid, c in self.channels.items()}
         chunks = [r for r in self._records if r.op == rec.OP_CHUNK]
-        bounds, first = [0] * len(chunks), LAST
+        bounds, first = [0] * len(chunks), after
         for k in range(len(chunks) - 1, -1, -1):
             bounds[k], first = first, min(first, chunks[k].start_ns)
-        pending: dict[str, list] = {t: [] for t in wanted}
+        if pending is None:
+            pending = {}
+        for t in wanted:
+            pending.setdefault(t, [])
         counted: dict[int, int] = {}
         crc = zlib.crc32(pread(self._fh, 0, self._records[0].offset if self._records else 0))
         done = 0
@@ -304,4 +313,4 @@ class ChunkStream:
         return out
 
 
-__all__ = ["ChunkStream", "NotWhole", "Tail", "pread", "read_tail"]
+__all__ = ["LAST", "ChunkStream", "NotWhole", "Tail", "pread", "read_tail"]

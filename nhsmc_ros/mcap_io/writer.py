@@ -226,6 +226,12 @@ class BagWriter:
         return sum(self._channel_counts.values())
 
     @property
+    def size(self) -> int:
+        """Bytes written to the file so far, and the open chunk's records uncompressed (what
+        it will take at most)."""
+        return self._offset + self._pending_size
+
+    @property
     def counts(self) -> dict[str, int]:
         out: dict[str, int] = {}
         for (name, _), n in self._topic_counts().items():

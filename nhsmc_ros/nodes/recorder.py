@@ -1,4 +1,5 @@
-"""recorder: records topics to one MCAP file the way rosbag2's MCAP storage does.
+"""recorder: records topics to MCAP the way rosbag2's MCAP storage does (one file, or split
+after max_bag_duration or max_bag_size).
 
 Raw subscriptions keep the exact CDR bytes; log_time is the receive time on the node's clock
 (simulation time under use_sim_time), publish_time the source time: the header stamp of
@@ -20,7 +21,7 @@ from std_msgs.msg import String
 from ..wire.msgdefs import message_definition
 from ..wire.configuration import METADATA_NAME, parse_configuration
 from ..wire.qos import matching_profile, plain_profile
-from ..mcap_io.writer import BagWriter
+from ..mcap_io.split import SplitWriter
 from ..core.node_params import RECORDER_PARAMS as NODE_PARAMS
 from .clocks import clock_ns
 from .guard import CallbackGuard
@@ -67,22 +68,27 @@ class Recorder(Node):
         ns = self.get_namespace().rstrip("/")
         self._under = (ns + "/") if ns and self.values["own_namespace"] else ""
         output = self.values["output"] or default_output_name()
-        self.bag = BagWriter(output, self.values["compression"],
-                             overwrite=self.values["overwrite"])
+        self._configuration: dict[str, str] = {}
+        self.bag = SplitWriter(output, self.values["compression"],
+                               overwrite=self.values["overwrite"],
+                               max_duration_s=self.values["max_bag_duration"],
+                               max_bytes=self.values["max_bag_size"],
+                               metadata=self._metadata)
         self._subs: dict[str, Any] = {}
         self._failed: set[str] = set()
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # also under use_sim_time
         self.guard = CallbackGuard(self)
         self.guard.timer(self.values["discovery_period"], self._discover, clock=wall)
         self.guard.timer(self.values["flush_period"], self.bag.flush, clock=wall)
-        self._configuration: dict[str, str] = {}
         if self.values["configuration_topic"]:
             self.create_subscription(String, self.values["configuration_topic"],
                                      self._on_configuration, CONFIGURATION_READER_QOS)
         self._discover()
         what = (sorted(self._wanted) if self._wanted else f"the topics under {self._under}"
                 if self._under else "all topics")
-        self.get_logger().info(f"recording {what} to {self.bag.path}")
+        split = (f" (a new file every {self.values['max_bag_duration']:g} s or "
+                 f"{self.values['max_bag_size']} bytes, 0 = no limit)" if self.bag.split else "")
+        self.get_logger().info(f"recording {what} to {self.bag.path}{split}")
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -139,13 +145,18 @@ class Recorder(Node):
         """Messages written so far: run_node drains until it stays the same for `drain_s`."""
         return self.bag.message_count
 
+    def _metadata(self) -> dict[str, dict[str, str]]:
+        """What each file is closed with: the configuration of each node in the
+        `nhsmc_ros.configuration` metadata."""
+        return {METADATA_NAME: dict(self._configuration)} if self._configuration else {}
+
     def finish(self) -> None:
-        """Complete the file (run_node has drained the queues), with the configuration of
-        each node in the `nhsmc_ros.configuration` metadata."""
-        if self._configuration:
-            self.bag.add_metadata(METADATA_NAME, self._configuration)
+        """Complete the file (run_node has drained the queues)."""
         self.bag.close()
-        self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}")
+        files = self.bag.files
+        where = (f"{len(files)} files, {files[0].name} to {files[-1].name}" if len(files) > 1
+                 else str(files[0]))
+        self.get_logger().info(f"wrote {self.bag.message_count} messages to {where}")
 
 
 def main(argv: list[str] | None = None) -> int:

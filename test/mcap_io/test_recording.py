@@ -328,3 +328,33 @@ def test_a_recording_cut_in_half_is_analysed_from_its_intact_part_with_a_warning
     strict = subprocess.run([sys.executable, "-m", "nhsmc_ros.cli", "analyze", str(half),
                              "--strict"], capture_output=True, text=True, timeout=120)
     assert strict.returncode == 1 and "--strict" in strict.stderr, strict.stderr
+
+
+def test_the_recorder_splits_without_losing_a_message_at_a_boundary(tmp_path, group, ros_env):
+    """max_bag_duration: a new complete file every 0.4 s of log time; the 1500 reliable
+    messages of a 1 kHz publisher are each in exactly one of them, in order."""
+    from nhsmc_ros.mcap_io.bag import Bag
+    from nhsmc_ros.mcap_io.info import bag_info
+    from nhsmc_ros.mcap_io.split import written_files
+    from nhsmc_ros.wire.cdr import decode_joint_states
+
+    out = tmp_path / "split.mcap"
+    rec = group.start_module("recorder", "nhsmc_ros.nodes.recorder",
+                             ["--ros-args", "-p", f"output:={out}", "-p", "topics:=['/bench']",
+                              "-p", "max_bag_duration:=0.4"])
+    assert group.wait_ready(exists=["/recorder"]).ready, rec.log()
+    flood = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[2] /
+                                                "benchmarks" / "flood.py"), "1500", "1000"],
+                           capture_output=True, text=True, timeout=120, env=ros_env)
+    assert flood.returncode == 0, flood.stderr
+    time.sleep(0.5)
+    assert group.stop(["recorder"], timeout=20)["recorder"] == 0, rec.log()
+    files = written_files(out)
+    assert len(files) >= 3 and files[0] == tmp_path / "split" / "split_0.mcap", files
+    stamps = []
+    for f in files:
+        assert bag_info(f, verify=True).integrity.whole, f
+        with Bag(f) as bag:
+            stamps += decode_joint_states(bag.read(["/bench"])["/bench"].data).stamp_ns.tolist()
+    assert stamps == list(range(1500))
+    assert f"wrote 1500 messages to {len(files)} files" in rec.log()

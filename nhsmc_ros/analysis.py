@@ -17,7 +17,7 @@ from .core.systems import SYSTEM_TYPE
 from .core.controller import TrackingController
 from .core.record import RunMetrics, RunRecord
 from .core.robot_state import unwrap, wheel_joints, yaw_of
-from .core.references import PointsTrajectory
+from .core.references import PointsTrajectory, window_samples
 from .core.session import WindowClock
 from .mcap_io.bag import BagError, TopicData
 from .mcap_io.errors import TruncatedBag, UnsupportedEncoding
@@ -649,15 +649,13 @@ def joined_record(system: Any, pieces: Sequence[RunRecord], slip: bool) -> RunRe
 
 
 def reference_samples(windows: Mapping[int, PointsTrajectory] | Sequence[PointsTrajectory],
-                      which: np.ndarray, t: np.ndarray,
-                      p: int) -> tuple[np.ndarray, np.ndarray]:
+                      which: np.ndarray, t: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
     """z_d and z_d' (N, p) of each sample from its window `which` at its time t."""
-    zd, zd_dot = np.empty((len(t), p)), np.empty((len(t), p))
-    order = np.argsort(which, kind="stable")
-    bounds = np.flatnonzero(np.diff(which[order])) + 1
-    for rows in np.split(order, bounds) if len(order) else ():
-        zd[rows], zd_dot[rows] = windows[int(which[rows[0]])].samples(t[rows])
-    return zd, zd_dot
+    if not len(t):
+        return np.empty((0, p)), np.empty((0, p))
+    used = np.unique(which)
+    local = np.searchsorted(used, which)
+    return window_samples([windows[int(w)] for w in used], local, t)
 
 
 def covering_windows(ref_log: np.ndarray, starts: np.ndarray, ends: np.ndarray,

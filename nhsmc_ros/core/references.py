@@ -356,28 +356,54 @@ class PointsTrajectory(Reference):
 
     def samples(self, t: Array) -> tuple[Array, Array]:
         """z_d and z_d' (N, p) at the instants t (N,): `__call__` over an array, with the
-        same operations per sample."""
+        same operations per sample (`window_samples` of this one window)."""
         t = np.asarray(t, float)
-        zd, zd_dot = np.empty((len(t), self.p)), np.zeros((len(t), self.p))
-        if self._setpoint is not None:
-            zd[:], zd_dot[:] = self._setpoint.zd, self._setpoint.zd_dot
-            return zd, zd_dot
-        times = self._times
-        i = np.searchsorted(self.t, t, side="right") - 1
-        held = t >= times[-1]
-        zd[held] = self._hold[0]
-        early = (i < 0) & (times[0] - t > times[1] - times[0])
-        if early.any():
-            zd[early] = [c[0] for c in self._segment(0)]
-        inside = ~held & ~early
-        i = np.maximum(i, 0)
-        for seg in np.unique(i[inside]).tolist():
-            rows = inside & (i == seg)
-            x = (t[rows] - times[seg])[:, None]
-            c0, c1, c2, c3, c4, c5 = np.array(self._segment(seg)).T[:, None, :]
-            zd[rows] = ((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0
-            zd_dot[rows] = (((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1
+        return window_samples([self], np.zeros(len(t), dtype=np.int64), t)
+
+
+def window_samples(windows: Sequence[PointsTrajectory], which: Array, t: Array
+                   ) -> tuple[Array, Array]:
+    """z_d and z_d' (N, p) of sample k from windows[which[k]] at t[k], over many windows at
+    once: `PointsTrajectory.__call__` with the same operations per sample."""
+    t = np.asarray(t, float)
+    used, at = np.unique(np.asarray(which), return_inverse=True)
+    ws = [windows[int(u)] for u in used]
+    p = ws[0].p if ws else 0
+    zd, zd_dot = np.empty((len(t), p)), np.zeros((len(t), p))
+    if not len(t):
         return zd, zd_dot
+    width = max(len(w.t) for w in ws)
+    knots = np.full((len(ws), width), np.inf)
+    hold = np.empty((len(ws), p))
+    for j, w in enumerate(ws):
+        knots[j, :len(w.t)] = w.t
+        hold[j] = w._hold[0]
+    count = np.array([len(w.t) for w in ws])[at]
+    mine = knots[at]
+    i = (mine <= t[:, None]).sum(axis=1) - 1
+    single = count == 1
+    last = mine[np.arange(len(t)), count - 1]
+    held = ~single & (t >= last)
+    first, second = mine[:, 0], mine[:, 1] if width > 1 else mine[:, 0]
+    early = ~single & ~held & (i < 0) & (first - t > second - first)
+    inside = ~single & ~held & ~early
+    for j in np.unique(at[single]).tolist():
+        rows = single & (at == j)
+        sp = ws[j]._setpoint
+        assert sp is not None
+        zd[rows], zd_dot[rows] = sp.zd, sp.zd_dot
+    zd[held] = hold[at[held]]
+    for j in np.unique(at[early]).tolist():
+        zd[early & (at == j)] = [c[0] for c in ws[j]._segment(0)]
+    if inside.any():
+        seg = np.maximum(i[inside], 0)
+        pairs, pair_at = np.unique(at[inside] * width + seg, return_inverse=True)
+        coef = np.array([ws[int(k) // width]._segment(int(k) % width) for k in pairs])
+        x = (t[inside] - mine[inside][np.arange(len(seg)), seg])[:, None]
+        c0, c1, c2, c3, c4, c5 = np.moveaxis(coef[pair_at], 2, 0)
+        zd[inside] = ((((c5 * x + c4) * x + c3) * x + c2) * x + c1) * x + c0
+        zd_dot[inside] = (((5.0 * c5 * x + 4.0 * c4) * x + 3.0 * c3) * x + 2.0 * c2) * x + c1
+    return zd, zd_dot
 
 
 def quintic_sample(segment: Sequence[Sequence[float]], x: float) -> ReferenceSample:

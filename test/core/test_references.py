@@ -165,6 +165,27 @@ def test_points_trajectory_samples_are_its_calls_over_an_array(given):
         assert zd[k].tolist() == one.zd.tolist() and zd_dot[k].tolist() == one.zd_dot.tolist()
 
 
+def test_window_samples_over_many_windows_are_their_calls():
+    """The analysis evaluates every sample of a batch at once, each from its own window (of
+    any number of points, a setpoint among them), bit for bit as a call of that window."""
+    from nhsmc_ros.core.references import PointsTrajectory, window_samples
+
+    rng = np.random.default_rng(7)
+    windows = []
+    for k in range(12):
+        n = 1 if k == 3 else int(rng.integers(2, 9))
+        times = np.cumsum(rng.uniform(0.01, 0.05, n)) + 0.1 * k
+        pos, vel, acc = (rng.normal(size=(n, 2)) for _ in range(3))
+        windows.append(PointsTrajectory(times, pos, vel if k % 3 else None,
+                                        acc if k % 2 else None))
+    which = rng.integers(0, len(windows), 2000)
+    t = np.array([rng.uniform(windows[w].t[0] - 0.3, windows[w].t[-1] + 0.1) for w in which])
+    zd, zd_dot = window_samples(windows, which, t)
+    for k, (w, tk) in enumerate(zip(which.tolist(), t.tolist())):
+        one = windows[w](tk)
+        assert zd[k].tolist() == one.zd.tolist() and zd_dot[k].tolist() == one.zd_dot.tolist()
+
+
 def test_points_trajectory_windows_track_the_generator():
     """20 ms windows of 26 points, as the reference node sends them, reproduce z_d."""
     from nhsmc_ros.core.references import PointsTrajectory

@@ -485,8 +485,14 @@ def cmd_recover(args: argparse.Namespace) -> int:
         raise UsageError(f"nhsmc recover: {dst.parent} (OUT's folder) is not a directory")
     if dst.exists() and not args.overwrite:
         raise UsageError(f"nhsmc recover: {dst} exists: refusing to overwrite it (--overwrite)")
+    from .progress import Progress
+
+    progress = Progress(f"recovering {src}")
     with atomic_output(dst) as tmp:
-        salvage = recover(src, tmp, file_name=dst.name)
+        try:
+            salvage = recover(src, tmp, file_name=dst.name, progress=progress)
+        finally:
+            progress.close()
         if not salvage.messages:
             raise BagError(f"{src}: no intact message to recover "
                            f"({'; '.join(salvage.integrity.problems[:2]) or 'no messages'})")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import yaml
@@ -44,7 +44,8 @@ class Salvage:
                 "damage": self.integrity.as_dict()}
 
 
-def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> Salvage:
+def recover(src: str | Path, dst: str | Path, file_name: str | None = None,
+            progress: Callable[[float], None] | None = None) -> Salvage:
     """Write every intact message of `src` into a complete file `dst` (replaced if it exists;
     `file_name`: the name its rosbag2 metadata gives it); BagError if `src` is unusable.
     Every channel and schema is kept as written (its encodings, its metadata); a message
@@ -76,7 +77,7 @@ def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> S
     new_ids: dict[int, int] = {}
     with BagWriter(dst, overwrite=True, file_name=file_name,
                    message_compression=info.compression) as writer:
-        for message in _messages(buf, good, sec, integrity):
+        for message in _messages(buf, good, sec, integrity, progress):
             cid, _seq, log, pub, data = message
             key = hash(message)
             if key in suspects:
@@ -96,11 +97,15 @@ def recover(src: str | Path, dst: str | Path, file_name: str | None = None) -> S
     return out
 
 
-def _messages(buf, good: list[Frame], sec: Section, integrity: Integrity
+def _messages(buf, good: list[Frame], sec: Section, integrity: Integrity,
+              progress: Callable[[float], None] | None = None
               ) -> Iterator[tuple[int, int, int, int, bytes]]:
     """(channel id, sequence, log ns, publish ns, data) of every message of the good chunks
-    (one chunk decompressed at a time) and of every message outside chunks."""
-    for f in good:
+    (one chunk decompressed at a time; `progress(done_fraction)` after each) and of every
+    message outside chunks."""
+    for k, f in enumerate(good):
+        if progress is not None:
+            progress(k / len(good))
         records = rec.chunk_records(rec.parse_chunk(f, buf), f.offset)
         msgs = chunk_messages(records)
         for cid, seq, log, pub, a, b in zip(msgs.cid.tolist(), msgs.sequence.tolist(),

@@ -252,6 +252,7 @@ class PlanarMetrics:
                 self._max[key] = max(self._max[key], float(np.abs(v).max()))
         self._last = (z[-1], zd[-1])
 
+    @np.errstate(all="ignore")
     def result(self) -> dict[str, float | None]:
         if self._last is None:
             return {}

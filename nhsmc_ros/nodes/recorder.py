@@ -86,8 +86,11 @@ class Recorder(Node):
         self._discover()
         what = (sorted(self._wanted) if self._wanted else f"the topics under {self._under}"
                 if self._under else "all topics")
-        split = (f" (a new file every {self.values['max_bag_duration']:g} s or "
-                 f"{self.values['max_bag_size']} bytes, 0 = no limit)" if self.bag.split else "")
+        limits = [f"{self.values['max_bag_duration']:g} s" if self.values["max_bag_duration"]
+                  else "", f"{self.values['max_bag_size']} bytes"
+                  if self.values["max_bag_size"] else ""]
+        split = (f" (a new file after {' or '.join(x for x in limits if x)})"
+                 if self.bag.split else "")
         self.get_logger().info(f"recording {what} to {self.bag.path}{split}")
 
     def _discover(self) -> None:

@@ -323,6 +323,7 @@ class _Analysis:
         self.zero_ns = 0
         self.prev_torque: tuple[int, bool] | None = None
         self.first_state: int | None = None
+        self._chosen = 0  # the newest window a done state was compared with
         self.done_t = -np.inf
         self.slip_parts: list[tuple[np.ndarray, np.ndarray]] = []
         self.slip_seen = 0
@@ -499,7 +500,6 @@ class _Analysis:
             for i in [i for i in self.trajs if i < keep_from]:
                 del self.trajs[i]
 
-    _chosen = 0
 
     def _done(self, cols: list[np.ndarray], t_ctrl: np.ndarray, ref_log: np.ndarray,
               starts: np.ndarray, ends: np.ndarray) -> None:
@@ -537,7 +537,7 @@ class _Analysis:
         if not len(idx):
             return
         try:
-            zd, zd_dot = reference_samples(self.trajs, which[idx], t_ctrl[idx], self.system.p)
+            zd, zd_dot = window_samples(self.trajs, which[idx], t_ctrl[idx])
         except KeyError:
             raise _Unstreamable from None  # a window let go of
         e, e_dot, s = (x.T for x in self.controller.batch.sliding(q[idx].T, qd[idx].T, zd.T,
@@ -646,16 +646,6 @@ def joined_record(system: Any, pieces: Sequence[RunRecord], slip: bool) -> RunRe
                      cat("e_dot"), cat("s"), cat("t_tau"), cat("tau"),
                      slip=cat("slip") if slip else None,
                      slip_names=pieces[0].slip_names if slip else (), q_odom=cat("q_odom"))
-
-
-def reference_samples(windows: Mapping[int, PointsTrajectory] | Sequence[PointsTrajectory],
-                      which: np.ndarray, t: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
-    """z_d and z_d' (N, p) of each sample from its window `which` at its time t."""
-    if not len(t):
-        return np.empty((0, p)), np.empty((0, p))
-    used = np.unique(which)
-    local = np.searchsorted(used, which)
-    return window_samples([windows[int(w)] for w in used], local, t)
 
 
 def covering_windows(ref_log: np.ndarray, starts: np.ndarray, ends: np.ndarray,

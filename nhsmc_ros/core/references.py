@@ -7,7 +7,7 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -361,10 +361,11 @@ class PointsTrajectory(Reference):
         return window_samples([self], np.zeros(len(t), dtype=np.int64), t)
 
 
-def window_samples(windows: Sequence[PointsTrajectory], which: Array, t: Array
-                   ) -> tuple[Array, Array]:
-    """z_d and z_d' (N, p) of sample k from windows[which[k]] at t[k], over many windows at
-    once: `PointsTrajectory.__call__` with the same operations per sample."""
+def window_samples(windows: Mapping[int, PointsTrajectory] | Sequence[PointsTrajectory],
+                   which: Array, t: Array) -> tuple[Array, Array]:
+    """z_d and z_d' (N, p) of sample k from windows[which[k]] at t[k] (KeyError for a window
+    `windows` lacks), over many windows at once: `PointsTrajectory.__call__` with the same
+    operations per sample."""
     t = np.asarray(t, float)
     used, at = np.unique(np.asarray(which), return_inverse=True)
     ws = [windows[int(u)] for u in used]
